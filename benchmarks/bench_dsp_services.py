@@ -6,9 +6,9 @@ algorithmic delay."
 
 Three measurements:
 
-0. the service classes alone, in this process (no Zenoh, no Rerun): ``on_message`` per batch
-   of 10 at 1 kHz through :class:`imuflow.cli._stages.OfflineNode` (encoding included, the
-   recording write a no-op) -- the compute floor;
+0. the stages alone, in this process (no Zenoh, no Rerun): decode, the stage's ``process``
+   and encode per batch of 10 at 1 kHz through :class:`imuflow.stages.harness.StageRun` --
+   the compute floor;
 1. inside each service: the time ``on_message`` takes per batch (decode done, up to and
    including its ``send``/``forward`` and its Rerun logging), as the node records it
    (``node.processing_time`` -> status info ``proc_ms_p50/p99/max`` over the last 1000-1999
@@ -135,35 +135,33 @@ def beyond_algorithm(probe, plan=None, warmup_s=2.0, rate=1000.0):
 
 
 def offline_compute(rate, batch, n=20_000):
-    """Per-batch time of each service class without transport (ms: p50, p99, max, first)."""
-    from imuflow.cli._stages import OfflineNode, manifest
-    from imuflow.runtime.codec import Header, codec, imu_arrays
-    from imuflow.runtime.manifest import load_callable
-
-    class NoWrite:
-        def write(self, *a, **k):
-            pass
+    """Per-batch time of each stage without transport, decoding and encoding included
+    (ms: p50, p99, max, first)."""
+    from imuflow.msg import imu as imu_msg
+    from imuflow.msg.codec import Header, codec
+    from imuflow.stages import Denoise, Prefilter, Spectrum
+    from imuflow.stages.harness import StageRun
 
     rng = np.random.default_rng(0)
     c = codec("ImuBatch")
-    msgs = []
+    payloads = []
     for k in range(0, n, batch):
         t = (np.arange(k, k + batch) * 1e9 / rate).astype(np.int64)
-        data = c.encode(Header(seq=k // batch, node="s"), {"nominal_rate_hz": rate},
-                        imu_arrays(t, rng.normal(0, 1e-3, (batch, 3)), rng.normal(0, 1e-2, (batch, 3)),
-                                   arrival_time_ns=np.full(batch, 1, np.int64)))
-        msgs.append(c.decode(data))
+        payloads.append(c.encode(Header(seq=k // batch, node="s"), {"nominal_rate_hz": rate},
+                                 imu_msg.imu_arrays(t, rng.normal(0, 1e-3, (batch, 3)),
+                                                    rng.normal(0, 1e-2, (batch, 3)),
+                                                    arrival_time_ns=np.full(batch, 1, np.int64))))
     out = {}
-    for svc, entry, extra in (("prefilter", "node.py:Prefilter", {}),
-                              ("wavelet_denoise", "node.py:WaveletDenoise", {}),
-                              ("spectrum", "node.py:Spectrum", {"nperseg": 1024, "report_s": 1.0})):
-        m = manifest(svc)
-        params = dict(m.defaults(), **extra)
-        obj = load_callable(m, entry)(OfflineNode(svc, params, NoWrite(), "x"))
+    for svc, stage, params in (("prefilter", Prefilter, {}), ("wavelet_denoise", Denoise, {}),
+                               ("spectrum", Spectrum, {"nperseg": 1024, "report_s": 1.0})):
+        run = StageRun(stage, params)
         ts = []
-        for msg in msgs:
+        for data in payloads:
             t0 = time.perf_counter()
-            obj.on_message("imu", msg)
+            y = run.feed("imu", imu_msg.samples_from_message(c.decode(data)))
+            if getattr(y, "t_ns", None) is not None and len(y):
+                fields, arrays = imu_msg.message_parts(y)
+                c.encode(Header(), fields, arrays)
             ts.append(time.perf_counter() - t0)
         a = np.array(ts[100:]) * 1e3
         out[svc] = (*np.percentile(a, [50, 99]), a.max(), ts[0] * 1e3)
@@ -184,15 +182,14 @@ def main():
     args = ap.parse_args()
     modes = {"off": [(False, 1)], "save": [(True, 1), (True, 10)],
              "all": [(False, 1), (True, 1), (True, 10)]}[args.rerun]
-    from imuflow.runtime.manifest import SERVICES_DIR, load_callable, load_folder
+    from imuflow.stages import Denoise
 
-    m = load_folder(SERVICES_DIR / "wavelet_denoise")
-    den = load_callable(m, "node.py:denoiser")(m.defaults())
+    den = Denoise.from_params().denoiser
     plan = (den.edge, den.hop, den.block)
     print(f"1 kHz, batches of {args.batch}, {args.duration:g} s per pipeline; de-noiser db5 level 4: "
           f"E {den.edge}, H {den.hop}, B {den.block} samples (steady latency "
           f"{den.steady_latency_samples} samples = {den.steady_latency_samples / args.rate * 1e3:.0f} ms)")
-    print("\n== service classes alone (no Zenoh, no Rerun), ms per batch ==")
+    print("\n== stages alone (no Zenoh, no Rerun; decode and encode included), ms per batch ==")
     for svc, (a, b, c, first) in offline_compute(args.rate, args.batch).items():
         print(f"  {svc:<16} p50 {a:.3f}  p99 {b:.3f}  max {c:.3f}  (first batch {first:.0f}: "
               f"{'the filter design' if svc == 'prefilter' else 'set-up'})")

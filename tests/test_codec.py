@@ -6,7 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from imuflow.runtime.codec import MESSAGE_TYPES, SCHEMA_VERSION, CodecError, Header, codec, imu_arrays
+from imuflow.msg.codec import MESSAGE_TYPES, SCHEMA_VERSION, CodecError, Header, codec
+from imuflow.msg.imu import imu_arrays
 from imuflow.v1 import gnss_pb2, imu_pb2, nav_pb2
 
 floats = st.floats(allow_nan=False, width=64)

@@ -11,7 +11,8 @@ from scipy import signal
 
 from imuflow.cli import main
 from imuflow.io.mcap_io import McapRecorder, iter_messages
-from imuflow.runtime.codec import Header, codec, imu_arrays
+from imuflow.msg.codec import Header, codec
+from imuflow.msg.imu import imu_arrays
 
 from test_dsp_services import block_reference, close, samples
 
@@ -167,7 +168,7 @@ def test_mistakes_give_one_line_and_exit_2(recording, tmp_path, capsys):
     cases = [
         (["filter", str(tmp_path / "none.mcap"), str(tmp_path / "o.mcap")], "no such file"),
         (["filter", str(recording), str(tmp_path / "o.mcap"), "--stopband-hz", "5"],
-         "--passband-hz: need 0 < passband_hz < stopband_hz"),
+         "--stopband-hz: 5 Hz must lie above the passband edge (10 Hz)"),
         (["filter", str(recording), str(tmp_path / "o.mcap"), "--max-taps", "11"], "--max-taps:"),
         (["denoise", str(recording), str(tmp_path / "o.mcap"), "--wavelet", "db99"],
          "--wavelet: unknown wavelet 'db99': accepted are the PyWavelets discrete wavelets"),

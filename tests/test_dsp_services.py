@@ -11,7 +11,7 @@ import pytest
 from scipy import signal
 
 from imuflow.io.mcap_io import ReadReport, iter_messages
-from imuflow.runtime.codec import codec
+from imuflow.msg.codec import codec
 
 IMU = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
 
@@ -115,7 +115,7 @@ def test_streaming_stages_equal_scipy_and_the_offline_library(pipeline_run):
 
 SOURCE = '''
 import numpy as np
-from imuflow.runtime.codec import imu_arrays
+from imuflow.msg.imu import imu_arrays
 
 RATE, N, BATCH, GAP_AT, GAP_NS = 200.0, 1600, 25, 800, 500_000_000
 

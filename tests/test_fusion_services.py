@@ -19,7 +19,7 @@ import pytest
 
 from conftest import REPO, PipelineRun
 from imuflow.io.mcap_io import iter_messages
-from imuflow.runtime.codec import codec
+from imuflow.msg.codec import codec
 from imuflow.sim.gnss import GnssParams
 from imuflow.sim.imu_errors import ImuErrorParams
 
@@ -119,8 +119,9 @@ def test_paper_flight_fused_below_gnss_error_outage_detected_no_divergence(pipel
 PLUGIN = '''
 import math
 import numpy as np
-from imuflow.runtime.codec import IMU_ACCEL, IMU_GYRO, gnss_arrays, imu_arrays
-from imuflow.sim import messages
+from imuflow.msg.gnss import gnss_arrays
+from imuflow.msg.imu import ACCEL, GYRO, imu_arrays
+from imuflow.msg.nav import truth_arrays
 from imuflow.sim.scenario import Simulator
 
 JUMP_M = 1000.0
@@ -194,7 +195,7 @@ class SimWithFaults:
             node.send("gnss", gnss_arrays(fixes) if len(fixes["t_ns"]) else None,
                       {"sensor_id": "sim"}, done)
             if len(chunk["truth"]["t_ns"]):
-                node.send("truth", messages.truth_arrays(chunk["truth"]), {"kind": "truth"})
+                node.send("truth", truth_arrays(chunk["truth"]), {"kind": "truth"})
 '''
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from conftest import wait_for
 from imuflow.io.mcap_io import ReadReport, iter_messages
-from imuflow.runtime.codec import codec
+from imuflow.msg.codec import codec
 
 
 def samples_by_topic(path):
@@ -92,7 +92,8 @@ def test_ros2_bag_replays_with_values_converted_to_frd(pipeline_run, tmp_path):
 
 def test_truncated_recording_replays_what_is_readable_and_says_where(pipeline_run, tmp_path):
     from imuflow.io.mcap_io import McapRecorder
-    from imuflow.runtime.codec import Header, imu_arrays
+    from imuflow.msg.codec import Header
+    from imuflow.msg.imu import imu_arrays
 
     path = tmp_path / "full.mcap"
     rec = McapRecorder(path, chunk_bytes=20_000)

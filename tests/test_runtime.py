@@ -14,7 +14,7 @@ import pytest
 
 from conftest import rrd_rows, wait_for
 from imuflow.io.mcap_io import ReadReport, iter_messages
-from imuflow.runtime.codec import codec
+from imuflow.msg.codec import codec
 from imuflow.runtime.rerun_sink import verify
 
 

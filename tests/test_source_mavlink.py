@@ -12,7 +12,7 @@ import pytest
 
 from conftest import SHARED_DATA
 from imuflow.io.mcap_io import iter_messages
-from imuflow.runtime.codec import codec
+from imuflow.msg.codec import codec
 
 TLOG = SHARED_DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
 pytestmark = pytest.mark.skipif(not TLOG.exists(), reason=f"reference log {TLOG} not present "

@@ -424,6 +424,16 @@ class AllanMonitor:
         """Bytes of state (estimators and detector buffer)."""
         return self.estimator.nbytes + self._recent.nbytes + self.detector._buf.nbytes
 
+    @property
+    def static_samples(self) -> int:
+        """Samples judged (or declared) static so far: what the model rests on."""
+        return self._static_samples
+
+    @property
+    def last_time_ns(self) -> int | None:
+        """Sensor time of the newest sample taken, ns."""
+        return self._last_ns
+
     def process(self, t_ns, gyro, accel):
         """Consume a batch; return an AllanResult when the update interval has elapsed.
 

@@ -17,18 +17,13 @@ def register(sub):
 def main(args):
     pipe = load_pipeline(args.pipeline, parse_set(args.set))
     print(f"{args.pipeline}: ok — pipeline {pipe.name!r}, {len(pipe.nodes)} nodes")
-    from imuflow.runtime.manifest import load_callable
+    from imuflow.manifest import stage_class
 
     for n in pipe.nodes.values():
         wiring = ", ".join(f"{i} <- {s}/{o}" for i, (s, o) in n.inputs.items()) or "source"
         print(f"  {n.id:<10} {n.manifest.name:<16} {wiring}")
-        if n.manifest.check:
-            checker_mod = n.manifest.check.rsplit(":", 1)[0]
-            try:
-                describe = load_callable(n.manifest, f"{checker_mod}:describe")
-            except Exception:
-                describe = None
-            if describe is not None:
-                for line in describe(n.params):
-                    print(f"      {line}")
+        describe = getattr(stage_class(n.manifest), "describe", None)
+        if describe is not None:
+            for line in describe(n.params):
+                print(f"      {line}")
     return 0

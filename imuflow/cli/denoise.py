@@ -51,16 +51,18 @@ def main(args):
         return paper_fig6(args, params)
     if len(args.files) != 2:
         raise UserError("give IN.mcap and OUT.mcap (or --paper-fig6); see imuflow denoise --help")
-    nodes, copied = rewrite(args.files[0], args.files[1], "wavelet_denoise",
-                            "node.py:WaveletDenoise", params, args.topic, args.quiet, "denoise")
-    for topic, node in nodes.items():
-        c = node.counters
-        print(f"{topic}: {c['samples_in']} samples in, {c['samples_out']} out "
-              f"({c['messages_out']} messages); {node.info.get('summary', '')}")
+    from imuflow.stages.denoise import Denoise
+
+    runs, copied = rewrite(args.files[0], args.files[1], Denoise, params, args.topic, args.quiet,
+                           "denoise")
+    for topic, run in runs.items():
+        c, info = run.report.counters, run.report.info
+        print(f"{topic}: {c.get('samples_in', 0)} samples in, {c.get('samples_out', 0)} out "
+              f"({c.get('batches_out', 0)} messages); {info.get('summary', '')}")
         extra = [f"{k} {c[k]}" for k in ("denoiser_resets", "repaired_samples", "decode_errors")
                  if c.get(k)]
-        if "latency_s" in node.info:
-            extra.insert(0, f"live latency {node.info['latency_s']} s")
+        if "latency_s" in info:
+            extra.insert(0, f"live latency {info['latency_s']} s")
         if extra:
             print("  " + ", ".join(extra))
     print(f"copied {copied} messages of the other topics; wrote {args.files[1]}")

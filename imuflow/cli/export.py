@@ -28,7 +28,7 @@ def main(args):
 
     from imuflow.io import ros2
     from imuflow.io.mcap_io import ReadReport, iter_messages
-    from imuflow.runtime.codec import CodecError, codec
+    from imuflow.msg.codec import CodecError, codec
 
     if not Path(args.input).exists():
         raise UserError(f"{args.input}: no such file")

@@ -47,15 +47,16 @@ def main(args):
     args.fs_hz = rate or given_fs
     params = params_from_args(args, m)
     params["fs_hz"] = given_fs
-    nodes, copied = rewrite(args.input, args.output, "prefilter", "node.py:Prefilter", params,
-                            args.topic, args.quiet, "filter")
-    for topic, node in nodes.items():
-        c = node.counters
-        print(f"{topic}: {c['samples_in']} samples in, {c['samples_out']} out "
-              f"({c['messages_out']} messages); {node.info.get('summary', '')}")
+    from imuflow.stages.prefilter import Prefilter
+
+    runs, copied = rewrite(args.input, args.output, Prefilter, params, args.topic, args.quiet, "filter")
+    for topic, run in runs.items():
+        c, info = run.report.counters, run.report.info
+        print(f"{topic}: {c.get('samples_in', 0)} samples in, {c.get('samples_out', 0)} out "
+              f"({c.get('batches_out', 0)} messages); {info.get('summary', '')}")
         extra = [f"{k} {c[k]}" for k in ("filter_resets", "repaired_samples", "decode_errors") if c.get(k)]
-        if "design" in node.info:
-            print(f"  design: {node.info['design']}")
+        if "design" in info:
+            print(f"  design: {info['design']}")
         if extra:
             print("  " + ", ".join(extra))
     print(f"copied {copied} messages of the other topics; wrote {args.output}")

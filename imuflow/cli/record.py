@@ -24,7 +24,7 @@ def main(args):
     from imuflow.cli.run import load_pipeline
     from imuflow.cli.status import newest_endpoint
     from imuflow.runtime.graph import NodeSpec
-    from imuflow.runtime.manifest import resolve
+    from imuflow.manifest import resolve
     from imuflow.runtime.runner import Runner
 
     pipe = load_pipeline(args.pipeline)

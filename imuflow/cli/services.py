@@ -11,7 +11,7 @@ def register(sub):
 
 
 def main(args):
-    from imuflow.runtime.manifest import ManifestError, builtin_services, resolve
+    from imuflow.manifest import ManifestError, builtin_services, resolve
 
     if not args.name:
         for name in builtin_services():

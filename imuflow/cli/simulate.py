@@ -31,8 +31,10 @@ def main(args):
 
     from imuflow.io.mcap_io import McapRecorder
     from imuflow.progress import Progress
-    from imuflow.runtime.codec import SCHEMA_VERSION, Header, codec, gnss_arrays, imu_arrays
-    from imuflow.sim import messages
+    from imuflow.msg.codec import SCHEMA_VERSION, Header, codec
+    from imuflow.msg.gnss import gnss_arrays
+    from imuflow.msg.imu import imu_arrays
+    from imuflow.msg.nav import truth_arrays
     from imuflow.sim.scenario import Simulator
 
     if args.scenario.endswith((".yaml", ".yml")):
@@ -76,7 +78,7 @@ def main(args):
         if len(chunk["gnss"]["t_ns"]):
             put("gnss", gnss_arrays(chunk["gnss"]), {"sensor_id": "sim"}, t0)
         if len(chunk["truth"]["t_ns"]):
-            put("truth", messages.truth_arrays(chunk["truth"]), {"kind": "truth"}, t0)
+            put("truth", truth_arrays(chunk["truth"]), {"kind": "truth"}, t0)
         bar.update(len(imu["t_ns"]))
     rec.close()
     bar.close()

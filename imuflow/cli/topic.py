@@ -31,7 +31,7 @@ def main(args):
     import queue
 
     from imuflow.runtime import transport
-    from imuflow.runtime.codec import CodecError, codec
+    from imuflow.msg.codec import CodecError, codec
 
     key = args.key if args.key.startswith("imuflow/") or not args.pipeline else \
         f"imuflow/{args.pipeline}/{args.key}"

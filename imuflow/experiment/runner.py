@@ -1,4 +1,4 @@
-"""One simulated flight through a named variant, in-process, with the services' library code.
+"""One simulated flight through a named variant, in-process, with the services' own stages.
 
 The experiment of Ma, Zheng & Wu 2007, section 5 (Fig. 7): the paper's flight (120 E, 40 N,
 5000 m, due north at 300 m/s for 300 s, GNSS at 1 Hz lost from 120 s to 150 s) through
@@ -6,37 +6,31 @@ The experiment of Ma, Zheng & Wu 2007, section 5 (Fig. 7): the paper's flight (1
 - (A) *direct Kalman integration*: the raw IMU into the GNSS/INS filter with the data-sheet
   noise model (:func:`imuflow.ins.noise.datasheet`), and
 - (B) *pre-processed*: the optimal FIR low-pass, Donoho wavelet de-noising, and the filter
-  with the Allan-identified model (the prior ``recordings/paper-static/allan_model.json``,
-  identified on a simulated 7 h static record, as the ``allan_monitor`` service publishes it),
+  with the Allan-identified model (the prior the ``allan`` node publishes, identified on a
+  simulated 7 h static record),
 
 plus the chains in between (:data:`CHAINS`) and several IMU environments
 (:data:`ENVIRONMENTS`). A *variant* is ``"<environment>/<chain>"``.
 
-Each stage is composed exactly as its service composes it (``services/prefilter``,
-``services/wavelet_denoise``, ``services/gnss_fusion``, ``services/nav_eval``): the same
-library classes, the same parameters (those of ``pipeline.yaml`` over the manifests'
-defaults, see :data:`PREFILTER`, :data:`WAVELET`, :data:`FUSION`), the same output decimation
-(10 Hz) and the same outage rule, so that a seed here gives the numbers
-``imuflow run pipelines/paper-ab.yaml`` prints for that seed. The streaming classes are fed
-the whole flight in one batch; by their contract (a stream of batches equals the offline
-result) that is what the services compute batch by batch.
+Every stage is the very object its service runs (:mod:`imuflow.stages`: Prefilter, Denoise,
+AllanMonitor, Fusion, NavEval, driven by :mod:`imuflow.stages.harness`), with the params of
+its node in ``pipelines/paper-ab.yaml`` over its manifest's defaults (:data:`GRAPH`; nothing
+is copied here), so that a seed here gives the numbers ``imuflow run pipelines/paper-ab.yaml``
+prints for that seed. A chain is a wiring of that graph's nodes (:class:`Chain`). The stages
+are fed the whole flight in one batch; by their contract (a stream of batches equals the
+offline result) that is what the services compute batch by batch.
 
-The stated rules (nothing tuned to the paper's numbers; the same for every run):
-
-- prefilter and wavelet parameters: those of the default pipeline (passband 10 Hz = the
-  upper edge of the motion band assumed for an aircraft, stopband 20 Hz, 0.1 dB ripple,
-  60 dB attenuation, Parks-McClellan, linear phase; db5, level 4 (the middle of the paper's
-  3-5), universal threshold, soft, noise sigma by MAD of the finest level);
-- fusion: the ``gnss_fusion`` defaults (alignment from the first GNSS velocity, initial
-  attitude 1-sigma 0.5/0.5/2 deg, chi-square gate 0.9999, covariance step 10 ms, Gauss-Markov
-  time 300 s for the Allan bias instability);
-- vibration (:data:`VIBRATION`): 1 deg/s RMS per gyro axis and 0.1 g RMS per accelerometer
-  axis, half the power in one sinusoidal line and half in a 20 Hz wide random band around
-  it; "above the motion band": line at 30 Hz, band 25-45 Hz (between the prefilter's 20 Hz
-  stopband edge and the 50 Hz Nyquist frequency); "aliased into the band": line at 95 Hz
-  (folds to 5 Hz), band 90-110 Hz (folds onto 0-10 Hz); applied before sampling with no
-  anti-alias filter, as a MEMS without one sees it;
-- evaluation: the ``nav_eval`` defaults (the first 10 s left out of the GNSS-valid RMS).
+The stated rules (nothing tuned to the paper's numbers; the same for every run): the stages'
+params are those of the A/B graph, which are the default pipeline's (passband 10 Hz = the
+upper edge of the motion band assumed for an aircraft, stopband 20 Hz, 0.1 dB ripple, 60 dB,
+Parks-McClellan, linear phase; db5, level 4 (the middle of the paper's 3-5), universal
+threshold, soft; the ``gnss_fusion`` and ``nav_eval`` defaults); vibration
+(:data:`VIBRATION`): 1 deg/s RMS per gyro axis and 0.1 g RMS per accelerometer axis, half the
+power in one sinusoidal line and half in a 20 Hz wide random band around it; "above the
+motion band": line at 30 Hz, band 25-45 Hz (between the prefilter's 20 Hz stopband edge and
+the 50 Hz Nyquist frequency); "aliased into the band": line at 95 Hz (folds to 5 Hz), band
+90-110 Hz (folds onto 0-10 Hz); applied before sampling with no anti-alias filter, as a MEMS
+without one sees it.
 
 Also here: the free-inertial references (:func:`free_inertial`, a strapdown run over the
 outage from the true state) and their closed forms (:func:`free_inertial_closed_form`), and
@@ -56,31 +50,41 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[2]
-PRIOR_MODEL = ROOT / "recordings" / "paper-static" / "allan_model.json"
-"""The Allan model the ``allan`` node of the pipelines publishes as its prior."""
+import imuflow
+
+PACKAGE = Path(imuflow.__file__).resolve().parent
+GRAPH_FILE = PACKAGE / "pipelines" / "paper-ab.yaml"
+"""The A/B graph whose nodes' params the experiment runs."""
 
 FS_HZ = 100.0
+"""The paper's IMU rate, Hz."""
 OUTAGE_S = (120.0, 150.0)
 """The paper's GNSS outage, s from the start of the flight."""
 
+
+def _graph():
+    from imuflow.runtime import graph
+
+    return graph.load(GRAPH_FILE)
+
+
+GRAPH = _graph()
+"""``pipelines/paper-ab.yaml``, checked, every node's params over its manifest's defaults."""
+
+
+def node_params(node: str) -> dict:
+    """The params of node ``node`` of :data:`GRAPH`."""
+    return dict(GRAPH.nodes[node].params)
+
+
+PREFILTER = node_params("lpf")
+WAVELET = node_params("wden")
+FUSION = node_params("ins_pre")
+"""``prefilter``, ``wavelet_denoise`` and (pre-processed) ``gnss_fusion`` params of the graph."""
+PRIOR_MODEL = PACKAGE / node_params("allan")["prior"]
+"""The Allan model the ``allan`` node publishes as its prior (path relative to the checkout)."""
+
 # --- the stated rules -----------------------------------------------------------------------
-
-PREFILTER = {"passband_hz": 10.0, "stopband_hz": 20.0, "ripple_db": 0.1, "attenuation_db": 60.0,
-             "method": "remez", "phase": "linear", "max_taps": 401}
-"""``prefilter`` params: pipeline.yaml's over the manifest's defaults."""
-
-WAVELET = {"wavelet": "db5", "level": 4, "threshold": "universal", "mode": "soft",
-           "sigma": "level-independent", "translation_invariant": False, "hop": 0}
-"""``wavelet_denoise`` params: pipeline.yaml's over the manifest's defaults."""
-
-FUSION = {"align": "gnss_velocity", "heading_deg": 0.0, "init_att_sigma_deg": [0.5, 0.5, 2.0],
-          "lever_arm_m": [0.0, 0.0, 0.0], "gate_probability": 0.9999, "cov_interval_s": 0.01,
-          "max_delay_s": 5.0, "bias_tau_s": 300.0, "output_rate_hz": 10.0, "outage_s": 1.5}
-"""``gnss_fusion`` params (its manifest's defaults)."""
-
-SETTLE_S = 10.0
-"""``nav_eval`` settle_s: left out of the GNSS-valid RMS after the first estimate."""
 
 GYRO_VIB_RMS_DEG_S = 1.0
 ACCEL_VIB_RMS_G = 0.1
@@ -141,18 +145,26 @@ ENVIRONMENTS = {
 
 @dataclass(frozen=True)
 class Chain:
+    """A wiring of :data:`GRAPH`'s nodes between the simulated IMU and a fusion node (which
+    takes the ``allan`` node's model when its ``noise`` input is wired)."""
+
     prefilter: bool
     wavelet: bool
-    noise: str          # "datasheet" or "allan"
+    fusion: str          # node id: "ins_direct" or "ins_pre"
     label: str
+
+    @property
+    def noise(self) -> str:
+        """``"allan"`` if the fusion node takes the Allan model, else ``"datasheet"``."""
+        return "allan" if "noise" in GRAPH.nodes[self.fusion].inputs else "datasheet"
 
 
 CHAINS = {
-    "A": Chain(False, False, "datasheet", "direct: raw IMU, data-sheet noise model"),
-    "A+allan": Chain(False, False, "allan", "raw IMU, Allan noise model"),
-    "lpf": Chain(True, False, "allan", "prefilter only, Allan model"),
-    "wden": Chain(False, True, "allan", "wavelet only, Allan model"),
-    "B": Chain(True, True, "allan", "pre-processed: prefilter + wavelet, Allan model"),
+    "A": Chain(False, False, "ins_direct", "direct: raw IMU, data-sheet noise model"),
+    "A+allan": Chain(False, False, "ins_pre", "raw IMU, Allan noise model"),
+    "lpf": Chain(True, False, "ins_pre", "prefilter only, Allan model"),
+    "wden": Chain(False, True, "ins_pre", "wavelet only, Allan model"),
+    "B": Chain(True, True, "ins_pre", "pre-processed: prefilter + wavelet, Allan model"),
 }
 """Processing chains between the simulated IMU and the fusion."""
 
@@ -194,192 +206,139 @@ def parse_variants(specs) -> list[Variant]:
     return [Variant(*v.split("/")) for v in out]
 
 
-# --- stages as the services compose them ------------------------------------------------------
+# --- the graph's stages, in-process -----------------------------------------------------------
 
-def prefilter(t_ns, x, fs_hz=FS_HZ, params=PREFILTER):
-    """The ``prefilter`` service on a whole record: FIR, delay compensated in the timestamps.
+def _samples(t_ns, x, rate_hz=FS_HZ):
+    from imuflow.imu import ImuSamples
+
+    return ImuSamples(t_ns, x[:, :3], x[:, 3:], rate_hz=rate_hz, sensor_id="sim", frame="FRD")
+
+
+def _through(stage_cls, params, t_ns, x):
+    """A whole record through an IMU stage (the service's batches joined, the end flushed)."""
+    from imuflow.stages import harness
+
+    outs = harness.run(stage_cls, [("imu", _samples(t_ns, x))], params).outputs["imu"]
+    if not outs:
+        return np.empty(0, np.int64), np.empty((0, x.shape[1]))
+    return np.concatenate([o.t_ns for o in outs]), np.concatenate([o.x for o in outs])
+
+
+def prefilter(t_ns, x, params=PREFILTER):
+    """The ``lpf`` node on a whole record (n, 6): FIR, delay compensated in the timestamps.
 
     Returns (t_ns, x) with the samples the service emits (the last ``delay`` samples stay in
     the filter, as in the service, which does not flush a FIR).
     """
-    from imuflow.dsp.lowpass import StreamingFir, TimedStream, design_lowpass
+    from imuflow.stages import Prefilter
 
-    d = design_lowpass(fs_hz, params["passband_hz"], params["stopband_hz"], params["ripple_db"],
-                       params["attenuation_db"], method=params["method"], phase=params["phase"],
-                       max_taps=params["max_taps"], on_cap="raise")
-    stream = TimedStream(StreamingFir(d, n_channels=x.shape[1], initial="steady"), fs_hz)
-    t, y = stream.process(t_ns, x)
-    t2, y2 = stream.flush()
-    return np.concatenate([t, t2]), np.concatenate([y, y2.reshape(-1, x.shape[1])])
+    return _through(Prefilter, params, t_ns, x)
 
 
-def denoiser(params=WAVELET, n_channels=6):
-    """The ``wavelet_denoise`` service's StreamingDenoiser (hop about the block edge)."""
-    import pywt
+def wavelet(t_ns, x, params=WAVELET):
+    """The ``wden`` node on a whole record (n, 6) (process, then flush at the end)."""
+    from imuflow.stages import Denoise
 
-    from imuflow.dsp.wavelet import StreamingDenoiser, edge_samples
-
-    level = params["level"]
-    hop = params["hop"]
-    if not hop:
-        p = 2 ** level
-        hop = max(p, -(-edge_samples(pywt.Wavelet(params["wavelet"]), level) // p) * p)
-    return StreamingDenoiser(params["wavelet"], level, params["threshold"], params["mode"],
-                             params["sigma"], params["translation_invariant"], hop=hop,
-                             n_channels=n_channels)
+    return _through(Denoise, params, t_ns, x)
 
 
-def wavelet(t_ns, x, fs_hz=FS_HZ, params=WAVELET):
-    """The ``wavelet_denoise`` service on a whole record (process, then flush at the end)."""
-    from imuflow.dsp.lowpass import TimedStream
+def denoiser(params=WAVELET):
+    """The ``wden`` node's StreamingDenoiser (block, hop and edge of the block scheme)."""
+    from imuflow.stages import Denoise
 
-    stream = TimedStream(denoiser(params, x.shape[1]), fs_hz)
-    t, y = stream.process(t_ns, x)
-    t2, y2 = stream.flush()
-    return np.concatenate([t, t2]), np.concatenate([y, y2.reshape(-1, x.shape[1])])
+    return Denoise.from_params(params).denoiser
 
 
-_ALLAN_TERMS_CACHE: dict = {}
+_PRIOR: dict = {}
 
 
-def allan_terms(path=PRIOR_MODEL) -> dict:
-    """Per-axis ``{"n", "b", "k"}`` (SI, None where not identified) of an Allan model JSON, as
-    ``gnss_fusion`` reads them from the ``allan_monitor``'s message."""
-    key = str(path)
-    if key not in _ALLAN_TERMS_CACHE:
-        from imuflow.allan.messages import load_model_json
+def prior_model() -> dict:
+    """The model the ``allan`` node publishes at its start (its prior, dict form)."""
+    if "model" not in _PRIOR:
+        from imuflow.stages import AllanMonitor
 
-        d = load_model_json(path)
-        terms = {}
-        for ax in d["axes"]:
-            row = {}
-            for t in ("N", "B", "K"):
-                td = ax["terms"][t]
-                v = td.get("value")
-                ok = bool(td.get("valid", True)) and v is not None and math.isfinite(v)
-                row[t.lower()] = float(v) if ok else None
-            terms[ax["axis"]] = row
-        _ALLAN_TERMS_CACHE[key] = terms
-    return _ALLAN_TERMS_CACHE[key]
+        allan = node_params("allan")
+        allan["prior"] = str(PRIOR_MODEL)
+        _PRIOR["model"] = AllanMonitor.from_params(allan).start()
+    return _PRIOR["model"]
 
 
-def noise_model(kind: str, prior=PRIOR_MODEL, bias_tau_s=FUSION["bias_tau_s"]):
-    """The filter's ImuNoise: ``datasheet`` (gnss_fusion's preset) or ``allan`` (the preset
-    replaced by the Allan model, as gnss_fusion does when the model arrives)."""
-    from imuflow.ins.noise import datasheet, from_allan_terms
+def allan_terms() -> dict:
+    """Per-axis ``{"n", "b", "k"}`` (SI, None where not identified) of :func:`prior_model`, as
+    the fusion reads them."""
+    from imuflow.stages.fusion import _terms
 
-    base = datasheet()
-    if kind == "datasheet":
-        return base
-    if kind == "allan":
-        return from_allan_terms(allan_terms(prior), base, bias_tau_s)
-    raise ValueError(f"noise must be 'datasheet' or 'allan', got {kind!r}")
+    return _terms(prior_model())
 
 
-def fuse(t_ns, gyro, accel, gnss: dict, noise, params=FUSION):
-    """The ``gnss_fusion`` service offline: every fix queued, then the IMU in one batch.
+def fuse(t_ns, gyro, accel, gnss: dict, node: str = "ins_pre"):
+    """The fusion node ``node`` offline: every fix, then its noise model if its ``noise``
+    input is wired, then the IMU in one batch.
 
     Returns
     -------
-    sol : NavSolution
-        At every IMU sample.
-    fix_times : ndarray int64
-        Times of the fixes the filter accepted.
-    ekf : Ekf
+    rows : NavOutput
+        The rows the service publishes (``output_rate_hz``).
+    fusion : Fusion
+        The stage (``full_rate``: the solution at every IMU sample; ``ekf``).
     """
-    from imuflow.ins import ekf as E
+    from imuflow.imu import ImuSamples
+    from imuflow.stages import Fusion, harness
 
-    cfg = E.EkfConfig(lever_arm_m=tuple(params["lever_arm_m"]), gate_probability=params["gate_probability"],
-                      cov_interval_s=params["cov_interval_s"], max_delay_s=params["max_delay_s"],
-                      align=params["align"], heading_rad=math.radians(params["heading_deg"]))
-    sigma = E.InitialSigma(att_rad=tuple(np.radians(params["init_att_sigma_deg"])))
-    f = E.Ekf(noise, sigma=sigma, config=cfg)
-    n = len(gnss["t_ns"])
-    for i in range(n):
-        h = float(gnss["h_acc_m"][i])
-        v = float(gnss["v_acc_m"][i])
-        f.add_gnss(E.GnssFix(int(gnss["t_ns"][i]), math.radians(gnss["lat_deg"][i]),
-                             math.radians(gnss["lon_deg"][i]), float(gnss["alt_m"][i]),
-                             pos_std_m=(h, h, v), vel_ned=np.asarray(gnss["vel_ned"][i], float),
-                             vel_std_mps=float(gnss["s_acc_mps"][i]), fix_type=int(gnss["fix_type"][i])))
-    sol = f.process(t_ns, gyro, accel)
-    recs = {r["index"]: r for r in f.innovations}
-    fix_times = np.array(sorted(int(r["t_ns"]) for r in recs.values() if r["accepted"] is not False),
-                         dtype=np.int64)
-    return sol, fix_times, f
+    script = [("gnss", gnss)]
+    if "noise" in GRAPH.nodes[node].inputs:
+        script.append(("noise", prior_model()))
+    script.append(("imu", ImuSamples(t_ns, gyro, accel, rate_hz=FS_HZ)))
+    run = harness.run(Fusion, script, node_params(node))
+    from imuflow.ins.rows import NavRows
+
+    outs = run.outputs["nav"]
+    rows = NavRows(type(outs[0].solution).concatenate([o.solution for o in outs]),
+                   np.concatenate([o.std for o in outs]), np.concatenate([o.flags for o in outs]))
+    return rows, run.stage
 
 
-def decimate(sol, period_s=0.1):
-    """Rows the service publishes: the first sample at or after each multiple of the output
-    period from the first sample."""
-    t = sol.t_ns
-    period = int(round(period_s * 1e9))
-    marks = np.arange(int(t[0]), int(t[-1]) + 1, period, dtype=np.int64)
-    idx = np.unique(np.searchsorted(t, marks))
-    return idx[idx < len(t)]
+def truth_solution(truth):
+    """The simulator's truth as a NavSolution."""
+    from imuflow.stages.sources import truth_solution as ts
+
+    return ts(truth)
 
 
-def outage_intervals(rows_ns, fix_times_ns, outage_s=FUSION["outage_s"]):
-    """The rule of gnss_fusion (flag: no accepted fix for ``outage_s``) and nav_eval (runs of
-    flags after the first fix; each interval from the last unflagged row to the last flagged)."""
-    if fix_times_ns.size:
-        j = np.searchsorted(fix_times_ns, rows_ns, side="right") - 1
-        last = np.where(j >= 0, fix_times_ns[np.maximum(j, 0)], -(1 << 62))
-        flags = (rows_ns - last) > outage_s * 1e9
-    else:
-        flags = np.ones(len(rows_ns), bool)
-    out = []
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], flags.astype(np.int8), [0]])))
-    for a, b in zip(edges[::2], edges[1::2]):
-        if a == 0:
-            continue
-        out.append((int(rows_ns[a - 1]), int(rows_ns[b - 1])))
-    return out
-
-
-def _truth_solution(truth):
-    from imuflow.ins.strapdown import NavSolution
-
-    return NavSolution(truth["t_ns"], truth["lat_rad"], truth["lon_rad"], truth["alt_m"],
-                       truth["vel_ned"], truth["quat"])
-
-
-def evaluate_run(sol, fix_times, truth_sol, settle_s=SETTLE_S, outage_s=OUTAGE_S):
-    """nav_eval on the published rows, plus the paper's two figures.
+def evaluate_run(rows, truth_sol, outage_s=OUTAGE_S):
+    """The ``eval_*`` node (``nav_eval``) on the published rows, plus the paper's figures.
 
     Returns
     -------
     err : NavErrors
-        At the published rows (10 Hz).
+        At the rows compared (those after the filter aligned, within the truth).
     std : ndarray (n, 15)
         The filter's own 1-sigma at those rows.
     summary : dict
         ``nav_eval``: the service's summary (its outages are every run of rows without an
-        accepted fix for 1.5 s, so gate rejections add some); and the paper's figures, with
-        the GNSS validity *scheduled* by the scenario: ``rms_horizontal_gnss_m``,
-        ``rms_ned_gnss_m``, ``rms_3d_gnss_m`` over the rows after ``settle_s`` outside the
-        outage, and ``outage``: the error at the last row before the outage's end (before the
-        first fix after it is applied) with ``ned_m``, ``horizontal_m``, ``d3_m``,
-        ``sigma_ned_m`` (the filter's 1-sigma there) and ``end_s``.
+        accepted fix for ``outage_s`` of the fusion, so gate rejections add some); and the
+        paper's figures, with the GNSS validity *scheduled* by the scenario:
+        ``rms_horizontal_gnss_m``, ``rms_ned_gnss_m``, ``rms_3d_gnss_m`` over the rows after
+        ``settle_s`` outside the outage, and ``outage``: the error at the last row before the
+        outage's end (before the first fix after it is applied) with ``ned_m``,
+        ``horizontal_m``, ``d3_m``, ``sigma_ned_m`` (the filter's 1-sigma there) and
+        ``end_s``.
     """
     from imuflow.ins import evaluate
-    from imuflow.ins.strapdown import NavSolution
+    from imuflow.stages import NavEval, harness
 
-    idx = decimate(sol, 1.0 / FUSION["output_rate_hz"])
-    rows = sol.t_ns[idx]
-    keep = (rows >= truth_sol.t_ns[0]) & (rows <= truth_sol.t_ns[-1])
-    idx, rows = idx[keep], rows[keep]
-    nav = NavSolution(rows, sol.lat_rad[idx], sol.lon_rad[idx], sol.alt_m[idx], sol.vel_ned[idx],
-                      sol.quat[idx])
-    err = evaluate.compare(nav, truth_sol)
-    std = np.sqrt(np.maximum(sol.p_diag[idx, :15], 0.0))
+    params = node_params("eval_pre")
+    run = harness.run(NavEval, [("truth", truth_sol), ("nav", rows)], params)
+    ev = run.stage.evaluated
+    err = evaluate.NavErrors.concatenate([e.errors for e in ev])
+    std = np.concatenate([e.std for e in ev])
+    ne = run.final
     e = np.column_stack([err.ned, err.vel])
     with np.errstate(invalid="ignore", divide="ignore"):
         nees = np.sum((e / std[:, :6]) ** 2, axis=1)
-    ne = evaluate.summarize(err, outage_intervals(rows, fix_times), nees, settle_s)
-    rel = (rows - truth_sol.t_ns[0]) / 1e9
+    rel = (err.t_ns - truth_sol.t_ns[0]) / 1e9
     ok = np.all(np.isfinite(err.ned), axis=1)
-    valid = ok & (rel >= settle_s) & ~((rel > outage_s[0]) & (rel <= outage_s[1]))
+    valid = ok & (rel >= params["settle_s"]) & ~((rel > outage_s[0]) & (rel <= outage_s[1]))
 
     def rms(x):
         return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
@@ -397,6 +356,27 @@ def evaluate_run(sol, fix_times, truth_sol, settle_s=SETTLE_S, outage_s=OUTAGE_S
                        "horizontal_m": float(err.horizontal[i]), "d3_m": float(err.d3[i]),
                        "sigma_ned_m": [float(v) for v in std[i, :3]]}
     return err, std, s
+
+
+def run_chain(chain: str, t_ns, x, gnss, truth_sol, cache=None):
+    """One chain on one flight: its pre-processing (cached by ``(prefilter, wavelet)``), the
+    fusion and the evaluation. Returns (t_ns, x) fused, the fusion stage, errors, 1-sigma and
+    the summary of :func:`evaluate_run`."""
+    c = CHAINS[chain]
+    key = (c.prefilter, c.wavelet)
+    if cache is None or key not in cache:
+        t, y = t_ns, x
+        if c.prefilter:
+            t, y = prefilter(t, y)
+        if c.wavelet:
+            t, y = wavelet(t, y)
+        if cache is not None:
+            cache[key] = (t, y)
+    else:
+        t, y = cache[key]
+    rows, fusion = fuse(t, y[:, :3], y[:, 3:], gnss, c.fusion)
+    err, std, s = evaluate_run(rows, truth_sol)
+    return t, y, fusion, err, std, s
 
 
 # --- free-inertial references -----------------------------------------------------------------
@@ -441,7 +421,7 @@ def free_inertial(imu_t, gyro, accel, truth, t_start_s=OUTAGE_S[0], t_end_s=OUTA
 
     one = NavSolution(np.array([last.t_ns]), np.array([last.lat_rad]), np.array([last.lon_rad]),
                       np.array([last.alt_m]), last.vel_ned[None], last.quat[None])
-    return evaluate.compare(one, _truth_solution(truth)).ned[0]
+    return evaluate.compare(one, truth_solution(truth)).ned[0]
 
 
 def sensor_errors_at(sim, truth, imu_t, t_start_s=OUTAGE_S[0]):
@@ -584,7 +564,7 @@ def state_errors_at(sol, truth, t_s):
         return None
     one = NavSolution(sol.t_ns[i:i + 1], sol.lat_rad[i:i + 1], sol.lon_rad[i:i + 1], sol.alt_m[i:i + 1],
                       sol.vel_ned[i:i + 1], sol.quat[i:i + 1])
-    e = evaluate.compare(one, _truth_solution(truth))
+    e = evaluate.compare(one, truth_solution(truth))
     return {"gyro_bias": (sol.gyro_bias[i] - truth["gyro_bias"][j]).tolist(),
             "accel_bias": (sol.accel_bias[i] - truth["accel_bias"][j]).tolist(),
             "att": e.att[0].tolist(), "vel": e.vel[0].tolist()}
@@ -625,7 +605,6 @@ def heading_check(seeds, chain="A"):
     from imuflow.sim.scenario import Simulator
     from imuflow.units import DEG, DEG_PER_S
 
-    c = CHAINS[chain]
     cases = {"paper": "paper",
              "paper, no vertical turn-on bias": {"base": "paper", "gyro": {"turn_on_bias_sigma_deg_per_s": [0.3, 0.3, 0.0]}}}
     out = {}
@@ -634,9 +613,9 @@ def heading_check(seeds, chain="A"):
         for seed in seeds:
             d = Simulator({"scenario": "paper", "seed": int(seed), "imu": imu}).run()
             i = d["imu"]
-            sol, ft, _ = fuse(i["t_ns"], i["gyro"], i["accel"], d["gnss"], noise_model(c.noise))
-            _, _, s = evaluate_run(sol, ft, _truth_solution(d["truth"]))
-            st = state_errors_at(sol, d["truth"], OUTAGE_S[0])
+            x = np.column_stack([i["gyro"], i["accel"]])
+            _, _, fusion, _, _, s = run_chain(chain, i["t_ns"], x, d["gnss"], truth_solution(d["truth"]))
+            st = state_errors_at(fusion.full_rate, d["truth"], OUTAGE_S[0])
             if st is None or s["outage"] is None:
                 continue
             hd.append(st["att"][2] / DEG)
@@ -663,7 +642,6 @@ def gnss_check(seeds, env="paper", chain="A"):
     (means over ``seeds``)."""
     from imuflow.sim.scenario import Simulator
 
-    c = CHAINS[chain]
     out = {}
     for name, gn in RECEIVERS.items():
         rows = []
@@ -671,13 +649,8 @@ def gnss_check(seeds, env="paper", chain="A"):
             d = Simulator({"scenario": "paper", "seed": int(seed), "imu": ENVIRONMENTS[env]["imu"],
                            "gnss": gn}).run()
             imu = d["imu"]
-            t_ns, y = imu["t_ns"], np.column_stack([imu["gyro"], imu["accel"]])
-            if c.prefilter:
-                t_ns, y = prefilter(t_ns, y)
-            if c.wavelet:
-                t_ns, y = wavelet(t_ns, y)
-            sol, fix_times, _ = fuse(t_ns, y[:, :3], y[:, 3:], d["gnss"], noise_model(c.noise))
-            _, _, s = evaluate_run(sol, fix_times, _truth_solution(d["truth"]))
+            x = np.column_stack([imu["gyro"], imu["accel"]])
+            s = run_chain(chain, imu["t_ns"], x, d["gnss"], truth_solution(d["truth"]))[-1]
             rows.append([_gnss_error(d["gnss"], d["truth"])["horizontal_rms_m"], s["rms_horizontal_gnss_m"],
                          s["mean_nees"], s["outage"]["horizontal_m"] if s["outage"] else math.nan])
         m = np.nanmean(np.array(rows), axis=0)
@@ -699,7 +672,7 @@ def _gnss_error(gnss, truth, outage=OUTAGE_S):
     de = (np.radians(gnss["lon_deg"]) - truth["lon_rad"][j]) * (rn + alt) * np.cos(lat)
     dd = -(gnss["alt_m"] - alt)
     rel = (gnss["t_ns"] - tt[0]) / 1e9
-    ok = rel >= SETTLE_S
+    ok = rel >= node_params("eval_pre")["settle_s"]
     if not ok.any():
         return {"horizontal_rms_m": math.nan, "down_rms_m": math.nan}
     return {"horizontal_rms_m": float(np.sqrt(np.mean(dn[ok] ** 2 + de[ok] ** 2))),
@@ -746,26 +719,16 @@ def run_seed(seed: int, variants, *, duration_s=None, keep_series=True, free=Tru
         sim = Simulator(cfg)
         data = sim.run()
         imu, gnss, truth = data["imu"], data["gnss"], data["truth"]
-        truth_sol = _truth_solution(truth)
+        truth_sol = truth_solution(truth)
         t_sim = time.perf_counter() - t0
         x = np.column_stack([imu["gyro"], imu["accel"]])
         info = {"gnss": _gnss_error(gnss, truth), "simulate_s": t_sim,
                 "clipped": {k: v.tolist() for k, v in sim.imu_model.clipped_count.items()}}
         cache: dict = {}
         for chain in chains:
-            c = CHAINS[chain]
             t1 = time.perf_counter()
-            key = (c.prefilter, c.wavelet)
-            if key not in cache:
-                t_ns, y = imu["t_ns"], x
-                if c.prefilter:
-                    t_ns, y = prefilter(t_ns, y)
-                if c.wavelet:
-                    t_ns, y = wavelet(t_ns, y)
-                cache[key] = (t_ns, y)
-            t_ns, y = cache[key]
-            sol, fix_times, f = fuse(t_ns, y[:, :3], y[:, 3:], gnss, noise_model(c.noise))
-            err, std, s = evaluate_run(sol, fix_times, truth_sol)
+            t_ns, y, fusion, err, std, s = run_chain(chain, imu["t_ns"], x, gnss, truth_sol, cache)
+            sol, f = fusion.full_rate, fusion.ekf
             res = {"rms_horizontal_gnss_m": s["rms_horizontal_gnss_m"], "rms_ned_gnss_m": s["rms_ned_gnss_m"],
                    "rms_3d_gnss_m": s["rms_3d_gnss_m"], "mean_nees": s["mean_nees"], "outage": s["outage"],
                    "nav_eval": s["nav_eval"],

@@ -9,8 +9,9 @@ Provides
 - :func:`nees`, :func:`nees_bounds`: normalised estimation error squared and the two-sided
   chi-square bounds of its average over Monte Carlo runs (Bar-Shalom, Li and Kirubarajan,
   "Estimation with Applications to Tracking and Navigation", 2001, section 5.4.2).
-- :func:`outages_from_fixes`, :func:`summarize`, :func:`format_summary`: RMS error while
-  GNSS is valid, the error at the end of each outage, maxima.
+- :func:`outage_intervals`, :func:`outages_from_fixes`, :func:`summarize`,
+  :func:`format_summary`: RMS error while GNSS is valid, the error at the end of each
+  outage, maxima.
 
 Units: m, m/s, rad; times int64 ns. Attitude error: the rotation vector (NED, rad) of
 ``C_nav C_truth^T``; position error: nav minus truth in local NED metres.
@@ -26,7 +27,7 @@ from .attitude import quat_conjugate, quat_multiply, quat_normalize, quat_to_rot
 from .earth import radii
 
 __all__ = ["NavErrors", "compare", "error_state", "nees", "nees_bounds",
-           "outages_from_fixes", "summarize", "format_summary"]
+           "outage_intervals", "outages_from_fixes", "summarize", "format_summary"]
 
 
 @dataclass
@@ -52,6 +53,12 @@ class NavErrors:
     d3: np.ndarray
     vel: np.ndarray
     att: np.ndarray
+
+    @staticmethod
+    def concatenate(parts) -> "NavErrors":
+        """Join errors in time order."""
+        parts = list(parts)
+        return NavErrors(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in parts[0].__dict__})
 
 
 def _interp_truth(truth, t):
@@ -158,6 +165,19 @@ def nees_bounds(dof, runs, probability=0.95):
     a = (1.0 - probability) / 2.0
     n = runs * dof
     return chi2.ppf(a, n) / runs, chi2.ppf(1.0 - a, n) / runs
+
+
+def outage_intervals(t_ns, in_outage):
+    """``[(start_ns, end_ns)]`` of the runs of rows flagged ``in_outage`` that begin after
+    the first row (a run at the very start is a filter waiting for its first fix, not an
+    outage); each from the last unflagged row before it to its last flagged row."""
+    out = []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(in_outage).astype(np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2]):
+        if a == 0:
+            continue
+        out.append((int(t_ns[a - 1]), int(t_ns[b - 1])))
+    return out
 
 
 def outages_from_fixes(fix_t_ns, nominal_interval_s=1.0, factor=1.5, t_end_ns=None):

@@ -149,6 +149,11 @@ class NavSolution:
         """``[roll, pitch, yaw]`` (n, 3) in rad."""
         return attitude.quat_to_euler(self.quat)
 
+    def take(self, idx) -> "NavSolution":
+        """The rows ``idx`` (indices, a boolean mask or a slice) as a new solution."""
+        return NavSolution(**{k: (v[idx] if isinstance(v, np.ndarray) else v)
+                              for k, v in self.__dict__.items()})
+
     def state(self, i=-1):
         """The :class:`NavState` of row ``i``."""
         return NavState(

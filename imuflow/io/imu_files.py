@@ -54,7 +54,7 @@ def iter_imu_chunks(path: str | Path, topic: str | None = None, chunk: int = 100
 def _mcap(path, topic):
     from imuflow.io import ros2
     from imuflow.io.replay import ReplayPlan
-    from imuflow.runtime.codec import codec
+    from imuflow.msg.codec import codec
 
     plan = ReplayPlan.from_file(str(path), imu_topic=topic or "auto")
     if "imu" not in plan.topic_of:

@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from imuflow.runtime.codec import MESSAGE_TYPES, codec
+from imuflow.msg.codec import MESSAGE_TYPES, codec
 
 CHUNK_BYTES = 1 << 20
 

@@ -15,7 +15,7 @@ import numpy as np
 from imuflow.errors import UserInputError
 from imuflow.io import ros2
 from imuflow.io.mcap_io import ReadReport, iter_messages
-from imuflow.runtime.codec import MESSAGE_TYPES
+from imuflow.msg.codec import MESSAGE_TYPES
 
 
 class ReplayError(UserInputError):

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import yaml
 
-from imuflow.runtime import manifest as mf
+from imuflow import manifest as mf
 
 TOP_LEVEL_KEYS = {
     "name": "pipeline name (letters, digits, - and _): the Zenoh key prefix imuflow/<name>/",
@@ -283,7 +283,7 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
             if port.required and iname not in inputs:
                 err(f"required input {iname!r} ({port.schema}) is not wired", *p, node=nid,
                     fld=f"inputs.{iname}")
-        checker = mf.load_callable(manifest, manifest.check) if manifest.check else None
+        checker = mf.param_checker(manifest)
         if checker is not None:
             try:
                 for fld, message in checker(params):

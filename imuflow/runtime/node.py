@@ -10,12 +10,16 @@ A :class:`Node` owns the process's Zenoh session and gives the service
   graph says exist (a message put before a route exists is lost);
 - validated ``params``, a ``log`` (the process's log file), a Rerun handle (``rr``) already
   attached to the run's recording, and ``plot`` for batch logging with ``rr.send_columns``;
+- what a stage reports (:mod:`imuflow.stages.base`): ``count``, ``info``, ``warn`` and
+  ``note``, and for a stage that merges inputs ``wired``, ``watermark`` and ``input_ended``;
 - a liveliness token, a status queryable and a params queryable, a status published each second
   and a final status at exit;
 - clean shutdown: end-of-stream on every output, Rerun flushed and disconnected, session closed.
 
 A service is a class with ``__init__(self, node)`` and either ``run(self)`` (sources) or
 ``on_message(self, input, msg)`` and optionally ``on_end(self)``; or a function ``main(node)``.
+The built-in services are adapters around a stage object of :mod:`imuflow.stages`: decode,
+call the stage, encode, draw.
 """
 
 from __future__ import annotations
@@ -35,7 +39,8 @@ import numpy as np
 
 from imuflow.errors import EXIT_USER_ERROR, UserInputError
 from imuflow.runtime import transport
-from imuflow.runtime.codec import SCHEMA_VERSION, CodecError, Header, Message, codec
+from imuflow.msg.codec import SCHEMA_VERSION, CodecError, Header, Message, codec
+from imuflow.msg.imu import ACCEL, GYRO
 
 STATUS_PERIOD_S = 1.0
 QUEUE_DEPTH = 256          # messages buffered per node before the Zenoh thread waits (backpressure)
@@ -195,6 +200,12 @@ class Node:
             indexes=[rr.TimeColumn("sensor_time", duration=np.asarray(t_ns).astype("timedelta64[ns]"))],
             columns=rr.Scalars.columns(scalars=values.reshape(-1)).partition([k] * n))
 
+    def plot_imu(self, samples, prefix: str = "") -> None:
+        """Log an :class:`~imuflow.imu.ImuSamples` batch as ``<prefix>gyro`` and
+        ``<prefix>accel`` series."""
+        self.plot(f"{prefix}gyro", samples.t_ns, samples.gyro, names=list(GYRO))
+        self.plot(f"{prefix}accel", samples.t_ns, samples.accel, names=list(ACCEL))
+
     # -- status ---------------------------------------------------------------------------
     def processing_time(self, seconds: float) -> None:
         """Record the time a service spent on one batch (reported as p50/p99/max in status)."""
@@ -215,21 +226,30 @@ class Node:
         """Add ``k`` to a status counter (created at 0)."""
         self.counters[name] = self.counters.get(name, 0) + int(k)
 
-    def warn(self, message: str) -> None:
-        """A warning a user should see: log file, status, and the Rerun text log."""
+    def warn(self, message: str, t_ns: int | None = None) -> None:
+        """A warning a user should see: log file, status, and the Rerun status log, at sensor
+        time ``t_ns`` (default: the newest sample received)."""
         self.log.warning(message)
         self.warnings.append(message)
         del self.warnings[:-20]
-        if self.rr is not None:
-            # on the sensor_time timeline at the newest sample received, so that the status
-            # log shows it where it happened
-            t = max((st.last_t_ns for st in self._inputs.values() if st.last_t_ns is not None),
-                    default=None)
-            if t is not None:
-                self.rr.set_time("sensor_time", duration=np.timedelta64(int(t), "ns"))
-            self.rr.log(self.entity("log"), self.rr.TextLog(message, level="WARN"))
-            if t is not None:
-                self.rr.reset_time()
+        self._text_log(message, "WARN", t_ns)
+
+    def note(self, message: str, t_ns: int | None = None) -> None:
+        """An event for the log file and the Rerun status log that is not a warning."""
+        self.log.info(message)
+        self._text_log(message, "INFO", t_ns)
+
+    def _text_log(self, message: str, level: str, t_ns: int | None) -> None:
+        if self.rr is None:
+            return
+        if t_ns is None:
+            t_ns = max((st.last_t_ns for st in self._inputs.values() if st.last_t_ns is not None),
+                       default=None)
+        if t_ns is not None:
+            self.rr.set_time("sensor_time", duration=np.timedelta64(int(t_ns), "ns"))
+        self.rr.log(self.entity("log"), self.rr.TextLog(message, level=level))
+        if t_ns is not None:
+            self.rr.reset_time()
 
     def status(self, final: bool = False):
         from imuflow.v1 import status_pb2
@@ -366,6 +386,10 @@ class Node:
                 return
             time.sleep(0.002)
 
+    def wired(self, input_name: str) -> bool:
+        """True if ``input_name`` is connected in the graph."""
+        return input_name in self._inputs
+
     def input_ended(self, input_name: str) -> bool:
         """True once ``input_name`` has sent its end-of-stream."""
         return self._inputs[input_name].ended
@@ -498,7 +522,7 @@ class Node:
 
 
 def _load_entry(config: NodeConfig):
-    from imuflow.runtime import manifest as mf
+    from imuflow import manifest as mf
 
     entry = config.entry
     file_part, _, attr = entry.partition(":")

@@ -32,10 +32,10 @@ from pathlib import Path
 from imuflow.errors import EXIT_USER_ERROR
 from imuflow.runtime import transport
 from imuflow.runtime.graph import NodeSpec, Pipeline
-from imuflow.runtime.manifest import resolve
+from imuflow.manifest import resolve
 from imuflow.runtime.node import NodeConfig
 
-PRELOAD = ["numpy", "zenoh", "rerun", "yaml", "imuflow.runtime.node", "imuflow.runtime.codec",
+PRELOAD = ["numpy", "zenoh", "rerun", "yaml", "imuflow.runtime.node", "imuflow.msg.codec",
            "scipy.signal", "pywt"]
 READY_TIMEOUT_S = 120.0   # generous: a busy 2-core machine
 DRAIN_TIMEOUT_S = 30.0
@@ -350,7 +350,7 @@ class Runner:
                 self._put_eos(u, out, f"{src} ended before {p.spec.id} restarted")
 
     def _put_eos(self, p: NodeProc, out: str, reason: str) -> None:
-        from imuflow.runtime.codec import SCHEMA_VERSION, Header, codec
+        from imuflow.msg.codec import SCHEMA_VERSION, Header, codec
         from imuflow.runtime.node import RUNNER_EOS_SEQ
 
         spec = p.config.outputs[out]

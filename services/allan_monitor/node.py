@@ -1,149 +1,35 @@
-"""Allan monitor: the library's streaming AllanMonitor on IMU batches; publishes the model."""
+"""Allan monitor service: the Allan monitor stage (imuflow/stages/allan_monitor.py) on IMU
+batches; publishes the noise model (the prior first, when one is given)."""
 
 import time
 
-import numpy as np
+from imuflow.msg import imu as imu_msg
+from imuflow.msg.allan import model_fields
+from imuflow.stages.allan_monitor import AllanMonitor
 
-from imuflow.allan.messages import load_model_json, model_fields
-from imuflow.runtime.codec import IMU_ACCEL, IMU_GYRO
-
-# gyro x/y/z in warm colours, accel x/y/z in cool ones: the two groups apart at a glance
-COLORS = [(255, 90, 60), (255, 170, 40), (230, 70, 160), (60, 150, 255), (40, 200, 200), (150, 120, 255)]
-GRID = (90, 90, 90)
+from .views import AllanViews
 
 
 class AllanMonitorNode:
     def __init__(self, node):
         self.node = node
-        self.monitor = None
-        self.published = 0
-        self.warned: set = set()
-        self.prior_samples = 0
-        if node.params["prior"]:
-            # before any IMU flows: the fusion starts with this model (it waits for one)
-            prior = load_model_json(node.params["prior"])
-            self.prior_samples = int(prior.get("n_samples", 0))
-            self.publish(prior, "prior")
+        self.stage = AllanMonitor.from_params(node.params, report=node)
+        self.views = AllanViews(node)
+        self.publish(self.stage.start())   # before any IMU: the fusion waits for a model
 
     def on_message(self, name, msg):
-        node, p = self.node, self.node.params
         t0 = time.perf_counter()
-        if self.monitor is None:
-            from imuflow.allan.streaming import AllanMonitor
+        drawn = self.stage.result
+        self.publish(self.stage.process(imu_msg.samples_from_message(msg)))
+        if self.stage.result is not drawn:
+            self.views.draw(self.stage.result)
+        self.node.processing_time(time.perf_counter() - t0)
 
-            rate = msg.fields.nominal_rate_hz
-            if not rate:
-                node.warn("input has no nominal rate: cannot compute Allan deviations")
-                return
-            self.monitor = AllanMonitor(rate, update_interval_s=p["update_interval_s"],
-                                        assume_static=p["assume_static"], max_overlap=p["max_overlap"],
-                                        baseline_s=p["baseline_s"], recent_s=p["recent_s"],
-                                        departure_factor=p["departure_factor"])
-        res = self.monitor.process(msg["sensor_time_ns"], msg.stack(*IMU_GYRO), msg.stack(*IMU_ACCEL))
-        if res is not None:
-            self.on_result(res)
-        node.processing_time(time.perf_counter() - t0)
-
-    def on_result(self, res):
-        node = self.node
-        static_s = self.monitor._static_samples / self.monitor.fs_hz
-        node.info["static_s"] = f"{static_s:.1f}"
-        node.info["state_bytes"] = str(self.monitor.nbytes)
-        rr = node.rr
-        for w in res.warnings:
-            code = w.get("code", "") if isinstance(w, dict) else str(w)
-            key = (code, w.get("axis")) if isinstance(w, dict) else code   # one per axis
-            if key not in self.warned and code != "no_static_data":
-                self.warned.add(key)
-                if rr is not None:   # the status log entry at the sensor time it refers to
-                    rr.set_time("sensor_time", duration=np.timedelta64(int(res.sensor_time_ns or 0), "ns"))
-                node.warn(w.get("message", str(w)) if isinstance(w, dict) else str(w))
-                if rr is not None:
-                    rr.reset_time()
-        if self.ready(static_s):
-            self.publish(res.to_dict(), "live")
-        self.log(res)
-
-    def ready(self, static_s):
-        """Publish an own model once it rests on enough static data, and on more than the prior."""
-        return (static_s >= self.node.params["min_static_s"]
-                and self.monitor._static_samples > self.prior_samples)
-
-    def publish(self, d, origin):
-        self.node.send("model", None, model_fields(d, origin))
-        self.published += 1
-        self.node.info["last_model"] = f"{origin}: {d.get('n_samples', 0)} samples"
-
-    def log(self, res):
-        """The Allan plot as 2D line strips: x = log10 tau (s), y = -log10 ADEV (a 2D view's y
-        axis points down, so minus puts large deviations at the top as on paper), with a
-        decade grid labelled in real units (a 2D view has no axes of its own)."""
-        rr = self.node.rr
-        if rr is None:
-            return
-        t = res.sensor_time_ns or 0
-        strips = []
-        for ax in res.axes:
-            ok = np.isfinite(ax.adev) & (ax.adev > 0)
-            strips.append(np.column_stack([np.log10(ax.taus[ok]), -np.log10(ax.adev[ok])]))
-        rr.set_time("sensor_time", duration=np.timedelta64(int(t), "ns"))
-        rr.log(self.node.entity("adev"), rr.LineStrips2D(strips, colors=COLORS[:len(strips)],
-                                                        radii=rr.Radius.ui_points(1.5),
-                                                        labels=[a.axis for a in res.axes],
-                                                        show_labels=False))
-        # one label per sensor, just above the middle of its first axis's curve
-        heads = [(i, a.axis.split("_")[0]) for i, a in enumerate(res.axes)
-                 if len(strips[i]) and (i == 0 or res.axes[i - 1].axis.split("_")[0] != a.axis.split("_")[0])]
-        if heads:
-            units = {"gyro": "rad/s", "accel": "m/s²"}
-            rr.log(self.node.entity("adev/labels"), rr.Points2D(
-                [strips[i][len(strips[i]) // 2] - (0.0, 0.35) for i, _ in heads],
-                radii=rr.Radius.ui_points(0.1),
-                colors=[COLORS[i] for i, _ in heads],
-                labels=[f"{g} x y z ({units.get(g, '')})" for _, g in heads]))
-        rr.reset_time()
-        self.log_grid(strips)
-        for sensor in ("gyro", "accel"):     # one plot per sensor: their units differ
-            axes = [a for a in res.axes if a.axis.startswith(sensor)]
-            if axes:
-                self.node.plot(f"params/{sensor}", np.array([t]),
-                               np.array([[a.n.value for a in axes] + [a.b.value for a in axes]]),
-                               names=[f"N {a.axis}" for a in axes] + [f"B {a.axis}" for a in axes])
-
-    def log_grid(self, strips):
-        """Decade grid lines and labels (static), re-logged when the data extend past them."""
-        pts = np.concatenate([s for s in strips if len(s)]) if any(len(s) for s in strips) else None
-        if pts is None:
-            return
-        x0, x1 = int(np.floor(pts[:, 0].min())), int(np.ceil(pts[:, 0].max()))
-        y0, y1 = int(np.floor(pts[:, 1].min())), int(np.ceil(pts[:, 1].max()))
-        if getattr(self, "_grid", None) == (x0, x1, y0, y1):
-            return
-        self._grid = (x0, x1, y0, y1)
-        rr = self.node.rr
-        lines = [[(x, y0), (x, y1)] for x in range(x0, x1 + 1)] + \
-                [[(x0, y), (x1, y)] for y in range(y0, y1 + 1)]
-        rr.log(self.node.entity("adev/grid"), rr.LineStrips2D(
-            lines, colors=[GRID] * len(lines), radii=rr.Radius.ui_points(0.5), draw_order=-10.0),
-            static=True)
-
-        def tau(k):
-            return f"{10.0 ** k:g} s"
-        labels = [((x, y1 + 0.25), tau(x)) for x in range(x0, x1 + 1)] + \
-                 [((x0 - 0.45, y), f"1e{-y}") for y in range(y0, y1 + 1)]
-        rr.log(self.node.entity("adev/grid_labels"), rr.Points2D(
-            [p for p, _ in labels], labels=[s for _, s in labels], colors=[(170, 170, 170)] * len(labels),
-            radii=rr.Radius.ui_points(0.1), show_labels=True, draw_order=-5.0), static=True)
+    def publish(self, model):
+        if model is not None:
+            self.node.send("model", None, model_fields(model, model["origin"]))
 
     def on_end(self):
-        node = self.node
-        if self.monitor is not None:
-            res = self.monitor.snapshot(self.monitor._last_ns)
-            static_s = self.monitor._static_samples / self.monitor.fs_hz
-            if self.ready(static_s):
-                self.publish(res.to_dict(), "live")
-            self.log(res)
-            node.info["summary"] = (f"{static_s:.0f} s of static data seen; {self.published} model(s) "
-                                    f"published; state {self.monitor.nbytes / 1e3:.0f} kB")
-        else:
-            node.info["summary"] = f"{self.published} model(s) published"
+        self.publish(self.stage.finish())
+        if self.stage.result is not None:
+            self.views.draw(self.stage.result)

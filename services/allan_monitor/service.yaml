@@ -1,6 +1,7 @@
 name: allan_monitor
 summary: Live Allan deviation and five-term noise identification (Q, N, B, K, R) on static periods, in bounded memory; publishes the noise model the fusion uses and warns when it departs from its baseline.
 entry: node.py:AllanMonitorNode
+stage: imuflow.stages.allan_monitor:AllanMonitor
 inputs:
   imu: {schema: ImuBatch, help: "raw IMU (before any filtering: the model describes the sensor)"}
 outputs:

@@ -1,6 +1,7 @@
 name: gnss_fusion
 summary: Strapdown INS and a loosely coupled 15-state error-state Kalman filter with GNSS; process noise from the Allan monitor's model when wired, else from params.
 entry: node.py:GnssFusion
+stage: imuflow.stages.fusion:Fusion
 inputs:
   imu: {schema: ImuBatch, help: "IMU (raw, or pre-processed by prefilter / wavelet_denoise)"}
   gnss: {schema: GnssFix, help: "GNSS fixes; applied at their own time even when they arrive late"}

@@ -1,6 +1,7 @@
 name: nav_eval
 summary: Compares the fused navigation with truth (simulator) or a reference (MAVLink SIMSTATE) - position, velocity and attitude errors, NEES, and an end-of-run summary.
 entry: node.py:NavEval
+stage: imuflow.stages.nav_eval:NavEval
 inputs:
   nav: {schema: NavState, help: "estimated states (gnss_fusion/nav)"}
   truth: {schema: NavState, help: "truth (source_sim/truth) or reference (source_mavlink/reference)"}

@@ -1,6 +1,6 @@
 """Pass-through stage: the same samples out, a new header (sequence, sender)."""
 
-from imuflow.runtime.codec import IMU_ACCEL, IMU_GYRO
+from imuflow.msg import imu as imu_msg
 
 
 class Passthrough:
@@ -13,6 +13,4 @@ class Passthrough:
         self.node.forward("imu", msg)
         self.k += 1
         if self.every and self.k % self.every == 0:
-            t = msg["sensor_time_ns"]
-            self.node.plot("gyro", t, msg.stack(*IMU_GYRO), names=list(IMU_GYRO))
-            self.node.plot("accel", t, msg.stack(*IMU_ACCEL), names=list(IMU_ACCEL))
+            self.node.plot_imu(imu_msg.samples_from_message(msg))

@@ -1,7 +1,7 @@
 name: prefilter
 summary: Optimal FIR low-pass (Parks-McClellan minimax or least squares) that removes short-term errors above the motion band; timestamps compensated for its delay.
 entry: node.py:Prefilter
-check: node.py:check_params
+stage: imuflow.stages.prefilter:Prefilter
 inputs:
   imu: {schema: ImuBatch, help: "raw IMU"}
 outputs:

@@ -1,7 +1,7 @@
 name: spectrum
 summary: Live Welch PSD and STFT spectrogram of every IMU axis in Rerun; estimates the motion band's upper edge and the vibration lines and reports them in its status.
 entry: node.py:Spectrum
-check: node.py:check_params
+stage: imuflow.stages.spectrum:Spectrum
 inputs:
   imu: {schema: ImuBatch, help: "any IMU stream (raw, to see what the prefilter should remove)"}
 outputs: {}

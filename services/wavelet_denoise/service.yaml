@@ -1,7 +1,7 @@
 name: wavelet_denoise
 summary: Donoho wavelet threshold de-noising (db5, levels 3-5 as the paper) of what remains inside the motion band, streaming by overlapping blocks.
 entry: node.py:WaveletDenoise
-check: node.py:check_params
+stage: imuflow.stages.denoise:Denoise
 inputs:
   imu: {schema: ImuBatch, help: "IMU (usually low-passed)"}
 outputs:

@@ -1,17 +1,14 @@
-"""Allan results <-> the AllanModel message (schemas/imuflow/v1/allan.proto), SI throughout.
+"""Allan models: the ``AllanModel`` message (schemas/imuflow/v1/allan.proto) <-> the dict form
+of :meth:`imuflow.allan.result.AllanResult.to_dict`, SI throughout.
 
-The same dict form is what ``imuflow allan FILE --json`` writes (``AllanResult.to_dict``), so a
-model identified offline on a static record can be the prior that ``allan_monitor`` publishes
-before it has static data of its own.
+The dict form is also what ``imuflow allan FILE --json`` writes, so a model identified offline
+on a static record can be the prior that ``allan_monitor`` publishes before it has static data
+of its own, and the fusion reads a model the same way whichever way it came.
 """
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
-
-from imuflow.errors import UserInputError
 
 TERMS = ("Q", "N", "B", "K", "R")
 
@@ -42,26 +39,31 @@ def model_fields(d: dict, sensor_id: str = "") -> dict:
             "warnings": [w["message"] if isinstance(w, dict) else str(w) for w in d.get("warnings", [])]}
 
 
-def load_model_json(path: str | Path) -> dict:
-    """Read a model written by ``imuflow allan --json`` (or ``AllanResult.to_json``)."""
-    path = Path(path)
-    try:
-        d = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise UserInputError(f"{path}: no such Allan model file (make one with "
-                             "`imuflow allan RECORD --json FILE`)") from None
-    except json.JSONDecodeError as e:
-        raise UserInputError(f"{path}: not JSON ({e})") from None
-    d = d.get("result", d)
-    if "axes" not in d:
-        raise UserInputError(f"{path}: not an Allan model (no 'axes'); expected the JSON of "
-                             "`imuflow allan --json`")
-    return d
-
-
 def _num(v) -> float:
     return float("nan") if v is None else float(v)
 
 
 def _nums(vs) -> list:
     return [_num(v) for v in vs]
+
+
+def model_dict(msg) -> dict:
+    """The dict form (``AllanResult.to_dict`` keys used downstream) of a decoded AllanModel.
+
+    A term the message marks not valid has ``"valid": False``; its value is kept as sent.
+    """
+    f = msg.fields
+    axes = []
+    for ax in f.axes:
+        terms = {}
+        for t in TERMS:
+            term = getattr(ax, t.lower())
+            terms[t] = {"name": t, "value": term.value, "lo": term.lo, "hi": term.hi,
+                        "unit": term.unit, "tau_min_s": term.tau_min_s,
+                        "tau_max_s": term.tau_max_s, "valid": bool(term.valid)}
+        axes.append({"axis": ax.axis, "tau_s": list(ax.tau_s), "adev": list(ax.adev),
+                     "adev_lo": list(ax.adev_lo), "adev_hi": list(ax.adev_hi), "terms": terms})
+    return {"sensor_time_ns": int(f.sensor_time_ns), "n_samples": int(f.samples),
+            "fs_hz": float(f.rate_hz), "static": bool(f.static_data),
+            "confidence": float(f.confidence), "axes": axes, "sensor_id": f.sensor_id,
+            "warnings": list(f.warnings)}

@@ -6,6 +6,9 @@ A service is a folder with ``service.yaml``::
     summary: Optimal FIR low-pass that removes short-term errors above the motion band.
     entry: node.py:Prefilter          # Python: file.py:Class or file.py:function
     # entry: {command: ["./mynode", "--fast"]}   # any language speaking Zenoh + the schemas
+    stage: imuflow.stages.prefilter:Prefilter   # optional: the stage object the entry runs;
+                                       # its check(params) and describe(params) serve
+                                       # `imuflow check` (or ``check: file.py:function``)
     source: false                      # true: no inputs, starts last, sends end-of-stream
     inputs:
       imu: {schema: ImuBatch, required: true, help: "raw IMU"}
@@ -27,6 +30,7 @@ point group ``imuflow.services``), or ``package.module:Class`` whose class has a
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.metadata
 import os
@@ -35,10 +39,11 @@ from pathlib import Path
 
 import yaml
 
-from imuflow.runtime.codec import MESSAGE_TYPES
+from imuflow.msg.codec import MESSAGE_TYPES
 
-SERVICES_DIR = Path(__file__).resolve().parents[2] / "services"
-"""The built-in services folder of this checkout."""
+SERVICES_DIR = Path(__file__).resolve().parent / "services"
+"""The built-in services folder: in a checkout a link to the top-level ``services/``, in an
+installed wheel the copy pyproject.toml packs there."""
 
 ENTRY_POINT_GROUP = "imuflow.services"
 
@@ -113,6 +118,7 @@ class Manifest:
     example: str = ""
     dynamic_inputs: bool = False      # accepts inputs under any name (e.g. the recorder)
     check: str | None = None          # "file.py:function": params -> [(param, problem)]
+    stage: str | None = None          # "module:Class" of imuflow.stages the service runs
     rerun_views: list = field(default_factory=list)  # views for the default blueprint
 
     def defaults(self) -> dict:
@@ -156,6 +162,7 @@ def parse_manifest(raw: dict, where: str, folder: Path | None = None, entry=None
         inputs=_ports(raw.get("inputs"), where), outputs=_ports(raw.get("outputs"), where),
         params=params, example=raw.get("example", ""),
         dynamic_inputs=bool(raw.get("dynamic_inputs", False)), check=raw.get("check"),
+        stage=raw.get("stage"),
         rerun_views=list(raw.get("rerun_views") or []))
 
 
@@ -166,6 +173,15 @@ def load_folder(folder: Path) -> Manifest:
     with open(path) as f:
         raw = yaml.safe_load(f)
     return parse_manifest(raw, str(path), folder)
+
+
+@functools.lru_cache(maxsize=None)
+def builtin_manifest(name: str) -> Manifest:
+    """The manifest of built-in service ``name`` (read once; stages take their defaults here)."""
+    folder = SERVICES_DIR / name
+    if not (folder / "service.yaml").is_file():
+        raise ManifestError(f"no built-in service {name!r}; built-in: {', '.join(builtin_services())}")
+    return load_folder(folder)
 
 
 def builtin_services() -> list[str]:
@@ -212,22 +228,46 @@ def _from_object(target: str, where: str) -> Manifest:
     return parse_manifest(raw, where, None, entry=target)
 
 
+def service_package(manifest: Manifest) -> str:
+    """Import name of a service folder as a package (``imuflow_service_<name>``), so that its
+    ``node.py`` can import its other modules relatively (``from .views import ...``)."""
+    import sys
+    import types
+
+    name = "imuflow_service_" + manifest.name.replace("-", "_")
+    pkg = sys.modules.get(name)
+    if pkg is None or list(getattr(pkg, "__path__", [])) != [str(manifest.folder)]:
+        pkg = types.ModuleType(name, f"the {manifest.name} service folder")
+        pkg.__path__ = [str(manifest.folder)]
+        sys.modules[name] = pkg
+    return name
+
+
+def stage_class(manifest: Manifest):
+    """The stage class a manifest names (``stage: module:Class``), or None."""
+    if not manifest.stage:
+        return None
+    module, _, attr = manifest.stage.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def param_checker(manifest: Manifest):
+    """``params -> [(param, problem)]`` of a service: its stage's ``check``, else the
+    manifest's ``check:`` function, else None."""
+    cls = stage_class(manifest)
+    if cls is not None and hasattr(cls, "check"):
+        return cls.check
+    return load_callable(manifest, manifest.check) if manifest.check else None
+
+
 def load_callable(manifest: Manifest, target: str):
-    """Import ``file.py:name`` relative to the service folder, or ``module:name``."""
+    """Import ``file.py:name`` of the service folder, or ``module:name``."""
     file_part, _, attr = target.partition(":")
     if manifest.folder is not None and file_part.endswith(".py"):
-        import importlib.util
-        import sys
         path = manifest.folder / file_part
-        mod_name = f"imuflow_service_{manifest.name}_{path.stem}"
-        module = sys.modules.get(mod_name)
-        if module is None:
-            spec = importlib.util.spec_from_file_location(mod_name, path)
-            if spec is None:
-                raise ManifestError(f"{manifest.folder}: cannot load {file_part}")
-            module = importlib.util.module_from_spec(spec)
-            sys.modules[mod_name] = module
-            spec.loader.exec_module(module)
+        if not path.is_file():
+            raise ManifestError(f"{manifest.folder}: no {file_part}")
+        module = importlib.import_module(f"{service_package(manifest)}.{path.stem}")
     else:
         module = importlib.import_module(file_part)
     try:

@@ -307,34 +307,3 @@ def codec(schema: str) -> Codec:
     if c is None:
         c = _CODECS[schema] = Codec(schema)
     return c
-
-
-IMU_GYRO = ("gyro_x", "gyro_y", "gyro_z")
-IMU_ACCEL = ("accel_x", "accel_y", "accel_z")
-
-
-def imu_arrays(t_ns, gyro, accel, **optional) -> dict:
-    """Array dict of an ImuBatch from (n,) times and (n, 3) gyro [rad/s] / accel [m/s^2]."""
-    gyro = np.asarray(gyro, dtype=np.float64)
-    accel = np.asarray(accel, dtype=np.float64)
-    out = {"sensor_time_ns": np.asarray(t_ns, dtype=np.int64)}
-    for i, name in enumerate(IMU_GYRO):
-        out[name] = gyro[:, i]
-    for i, name in enumerate(IMU_ACCEL):
-        out[name] = accel[:, i]
-    for name, values in optional.items():
-        if values is not None and len(values):
-            out[name] = values
-    return out
-
-
-def gnss_arrays(fixes: dict) -> dict:
-    """Array dict of a GnssFix from a fix dict with ``t_ns``, ``lat_deg``, ``lon_deg``,
-    ``alt_m``, ``vel_ned`` (n, 3) m/s, ``h_acc_m``, ``v_acc_m``, ``s_acc_mps``, ``fix_type``,
-    ``num_sats`` (the keys of the simulator and of the MAVLink decoder)."""
-    v = np.asarray(fixes["vel_ned"], dtype=np.float64).reshape(-1, 3)
-    return {"sensor_time_ns": fixes["t_ns"], "lat_deg": fixes["lat_deg"], "lon_deg": fixes["lon_deg"],
-            "alt_m": fixes["alt_m"], "vel_n": v[:, 0], "vel_e": v[:, 1], "vel_d": v[:, 2],
-            "h_acc_m": fixes["h_acc_m"], "v_acc_m": fixes["v_acc_m"], "s_acc_mps": fixes["s_acc_mps"],
-            "fix_type": np.asarray(fixes["fix_type"]).astype(np.int32),
-            "num_sats": np.asarray(fixes["num_sats"]).astype(np.int32)}

@@ -1,0 +1,77 @@
+"""IMU samples as the library's stages pass them: one batch of a stream, SI units.
+
+:class:`ImuSamples` is the value a source produces and the prefilter, the de-noiser, the
+spectrum, the Allan monitor and the fusion consume. It is the library's side of the
+``ImuBatch`` message (``schemas/imuflow/v1/imu.proto``); :mod:`imuflow.msg.imu` converts
+between the two. Conventions: sensor time int64 ns, body frame FRD, gyro in rad/s, specific
+force in m/s^2 (docs/CONVENTIONS.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+__all__ = ["ImuSamples"]
+
+
+@dataclass
+class ImuSamples:
+    """A batch of IMU samples of one stream.
+
+    Attributes
+    ----------
+    t_ns : ndarray (n,) int64
+        Sensor time of each sample, ns.
+    gyro : ndarray (n, 3)
+        Angular rate about the body axes, rad/s.
+    accel : ndarray (n, 3)
+        Specific force along the body axes, m/s^2.
+    rate_hz : float
+        Nominal sample rate the sensor states, Hz; 0 when unknown.
+    sensor_id : str
+        Which sensor (``"sim"``, ``"mavlink:1:RAW_IMU"``, ...).
+    frame : str
+        Body frame name (``"FRD"``).
+    arrival_ns : ndarray (n,) int64 or None
+        Wall clock (Unix ns) when each sample reached the pipeline, for latency.
+    flags : ndarray (n,) uint32 or None
+        Per-sample :class:`imuflow.msg.flags.SampleFlag` bits.
+    temperature_c : ndarray (n,) or None
+        Sensor temperature, degrees Celsius.
+    """
+
+    t_ns: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+    rate_hz: float = 0.0
+    sensor_id: str = ""
+    frame: str = "FRD"
+    arrival_ns: np.ndarray | None = None
+    flags: np.ndarray | None = None
+    temperature_c: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.t_ns = np.asarray(self.t_ns, dtype=np.int64)
+        n = self.t_ns.shape[0]
+        self.gyro = np.asarray(self.gyro, dtype=np.float64).reshape(n, 3)
+        self.accel = np.asarray(self.accel, dtype=np.float64).reshape(n, 3)
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])
+
+    @property
+    def x(self) -> np.ndarray:
+        """Gyro then accel as one (n, 6) array: the six channels a DSP stage filters."""
+        return np.column_stack([self.gyro, self.accel])
+
+    def with_samples(self, t_ns, x, arrival_ns=None) -> "ImuSamples":
+        """The same stream (rate, sensor, frame) with other samples: ``x`` (m, 6) gyro|accel.
+
+        Per-sample flags and temperatures do not carry over (a filter's output sample is not
+        the input sample they described).
+        """
+        x = np.asarray(x, dtype=np.float64).reshape(-1, 6)
+        return replace(self, t_ns=t_ns, gyro=x[:, :3], accel=x[:, 3:], arrival_ns=arrival_ns,
+                       flags=None, temperature_c=None)

@@ -1,0 +1,87 @@
+"""``NavState`` messages <-> the INS library's :class:`~imuflow.ins.strapdown.NavSolution`.
+
+The message is a batch of navigation rows (``kind`` says whose: ``estimate``, ``truth`` or
+``reference``); latitude and longitude travel in degrees, so radians become degrees here and
+nowhere else. ``std`` holds the 1-sigma of the filter's 15 error states per row, ``flags``
+:class:`imuflow.msg.flags.NavFlag` bits.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from imuflow.ins.strapdown import NavSolution
+
+N_STD = 15
+"""Error-state standard deviations per row in ``NavState.std``."""
+
+
+def _triple(a: dict, prefix: str, n: int, names: str = "xyz"):
+    cols = [a.get(f"{prefix}{k}") for k in names]
+    if any(c is None or c.size != n for c in cols):
+        return None
+    return np.column_stack(cols)
+
+
+def solution_from_arrays(a: dict) -> NavSolution:
+    """A NavSolution from NavState arrays (``lat_deg``..., ``quat_w``..., optional biases);
+    a missing attitude is the identity, a missing velocity NaN."""
+    n = len(a["sensor_time_ns"])
+    quat = _triple(a, "quat_", n, "wxyz")
+    if quat is None:
+        quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    vel = _triple(a, "vel_", n, "ned")
+    return NavSolution(t_ns=np.asarray(a["sensor_time_ns"], dtype=np.int64),
+                       lat_rad=np.radians(a["lat_deg"]), lon_rad=np.radians(a["lon_deg"]),
+                       alt_m=np.asarray(a["alt_m"], dtype=float),
+                       vel_ned=vel if vel is not None else np.full((n, 3), np.nan), quat=quat,
+                       gyro_bias=_triple(a, "gyro_bias_", n), accel_bias=_triple(a, "accel_bias_", n))
+
+
+def std_from_arrays(a: dict, n: int) -> np.ndarray:
+    """The (n, 15) 1-sigma of a NavState's arrays (NaN when it carries none)."""
+    return a["std"].reshape(-1, N_STD) if a["std"].size else np.full((n, N_STD), np.nan)
+
+
+def flags_from_arrays(a: dict, n: int) -> np.ndarray:
+    """The (n,) NavFlag bits of a NavState's arrays (0 when it carries none)."""
+    return a["flags"] if a["flags"].size else np.zeros(n, np.uint32)
+
+
+def nav_arrays(sol: NavSolution, std: np.ndarray | None = None, flags=None) -> dict:
+    """NavState arrays of every row of ``sol``, with (n, 15) ``std`` and (n,) ``flags``."""
+    v, q = sol.vel_ned, sol.quat
+    out = {"sensor_time_ns": sol.t_ns, "lat_deg": np.degrees(sol.lat_rad),
+           "lon_deg": np.degrees(sol.lon_rad), "alt_m": sol.alt_m,
+           "vel_n": v[:, 0], "vel_e": v[:, 1], "vel_d": v[:, 2],
+           "quat_w": q[:, 0], "quat_x": q[:, 1], "quat_y": q[:, 2], "quat_z": q[:, 3]}
+    for name in ("gyro_bias", "accel_bias"):
+        b = getattr(sol, name)
+        if b is not None:
+            b = np.broadcast_to(b, (len(sol), 3))
+            for i, ax in enumerate("xyz"):
+                out[f"{name}_{ax}"] = b[:, i]
+    if std is not None:
+        out["std"] = np.asarray(std).reshape(-1)
+    if flags is not None:
+        out["flags"] = flags
+    return out
+
+
+def truth_arrays(truth: dict) -> dict:
+    """NavState arrays of the simulator's truth dict (``t_ns``, ``lat_rad``, ``lon_rad``,
+    ``alt_m``, ``vel_ned``, ``quat``, optional ``gyro_bias`` / ``accel_bias``)."""
+    sol = NavSolution(truth["t_ns"], truth["lat_rad"], truth["lon_rad"], truth["alt_m"],
+                      truth["vel_ned"], truth["quat"], truth.get("gyro_bias"), truth.get("accel_bias"))
+    return nav_arrays(sol)
+
+
+def reference_arrays(b: dict) -> dict:
+    """NavState arrays of a MAVLink reference batch (attitude ``quat``, and the position when
+    the message carried one: SIMSTATE)."""
+    q = b["quat"]
+    out = {"sensor_time_ns": b["t_ns"], "quat_w": q[:, 0], "quat_x": q[:, 1], "quat_y": q[:, 2],
+           "quat_z": q[:, 3]}
+    if "lat_deg" in b and np.isfinite(b["lat_deg"]).any():
+        out.update(lat_deg=b["lat_deg"], lon_deg=b["lon_deg"], alt_m=b["alt_m"])
+    return out

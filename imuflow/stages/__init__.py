@@ -1,0 +1,32 @@
+"""Stages: each step of the dataflow as a plain object, built from typed params, with no
+Zenoh and no Rerun (see :mod:`imuflow.stages.base` for the contract and
+:mod:`imuflow.stages.harness` to run one in-process).
+
+=====================  ==================================  ===========================
+stage                  service                             module
+=====================  ==================================  ===========================
+:class:`Prefilter`     ``prefilter``                       :mod:`.prefilter`
+:class:`Denoise`       ``wavelet_denoise``                 :mod:`.denoise`
+:class:`Spectrum`      ``spectrum``                        :mod:`.spectrum`
+:class:`AllanMonitor`  ``allan_monitor``                   :mod:`.allan_monitor`
+:class:`Fusion`        ``gnss_fusion``                     :mod:`.fusion`
+:class:`NavEval`       ``nav_eval``                        :mod:`.nav_eval`
+sources                ``source_sim``, ``source_mavlink``,  :mod:`.sources`
+                       ``source_mcap``, ``source_synth``
+=====================  ==================================  ===========================
+"""
+
+import importlib
+
+_HOME = {"AllanMonitor": "allan_monitor", "Denoise": "denoise", "Fusion": "fusion",
+         "McapReplay": "sources", "MavlinkSource": "sources", "NavEval": "nav_eval",
+         "ParamError": "base", "Prefilter": "prefilter", "Report": "base", "SimSource": "sources",
+         "Spectrum": "spectrum", "SynthSource": "sources"}
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name):
+    # imported on first use: a node process pays only for its own stage's modules
+    if name in _HOME:
+        return getattr(importlib.import_module(f"imuflow.stages.{_HOME[name]}"), name)
+    raise AttributeError(f"module 'imuflow.stages' has no attribute {name!r}")

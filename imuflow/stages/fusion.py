@@ -1,0 +1,324 @@
+"""The GNSS/INS fusion stage: strapdown INS and the loosely coupled error-state Kalman filter
+fed with IMU batches, GNSS fixes and noise models, output at a fixed rate.
+
+Ma, Zheng & Wu 2007, section 5: the (pre-processed) IMU drives the strapdown mechanization;
+GNSS corrects it through a Kalman filter whose process noise comes from the data sheet
+("direct Kalman integration") or from the Allan identification. The filter is
+:class:`imuflow.ins.ekf.Ekf`; this stage
+
+- turns a fix table (:mod:`imuflow.msg.gnss`) into the filter's measurements, giving a fix
+  that states no accuracy the ``default_h_acc_m`` (vertical: twice that; counted);
+- holds IMU samples until no GNSS fix can still precede them (see :meth:`Fusion._release`),
+  so that fixes are applied at their own time in order; a fix later still is applied by the
+  filter's roll-back (``max_delay_s``);
+- with a ``noise`` input wired, waits (``wait_for_model``) for the first model, up to 10 s of
+  IMU, and replaces the process noise at each model;
+- outputs one row at each multiple of ``1 / output_rate_hz`` (the first IMU sample at or after
+  it), each flagged :data:`NavFlag.GNSS_OUTAGE` when no accepted fix is ``outage_s`` older.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from imuflow.imu import ImuSamples
+from imuflow.ins import ekf, noise
+from imuflow.ins.rows import NavRows
+from imuflow.ins.strapdown import NavSolution
+from imuflow.msg.flags import NavFlag
+from imuflow.stages.base import Checked, ParamError, Report, stage_params
+
+__all__ = ["Fusion", "FusionParams", "NavOutput"]
+
+MODEL_WAIT_NS = 10_000_000_000
+"""Sensor time of IMU held for a first noise model before the preset is used, ns."""
+
+
+@dataclass(frozen=True)
+class FusionParams:
+    """The ``gnss_fusion`` service's params (services/gnss_fusion/service.yaml)."""
+
+    noise_preset: str
+    noise: dict
+    wait_for_model: bool
+    bias_tau_s: float
+    output_rate_hz: float
+    align: str
+    heading_deg: float
+    init_att_sigma_deg: list
+    lever_arm_m: list
+    gate_probability: float
+    default_h_acc_m: float
+    outage_s: float
+    cov_interval_s: float
+    gnss_wait_s: float
+    max_delay_s: float
+
+
+@dataclass
+class NavOutput(NavRows):
+    """Navigation rows of one call (:class:`~imuflow.ins.rows.NavRows`), and the fixes whose
+    innovation became known since the previous output: time (ns) and normalized innovation
+    squared."""
+
+    innovation_t_ns: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
+    innovation_nis: np.ndarray = field(default_factory=lambda: np.empty(0))
+
+
+class _AllInputs:
+    """Streams of a stage fed every input up front: each complete (an offline run)."""
+
+    def __init__(self, wired):
+        self._wired = set(wired)
+
+    def wired(self, name):
+        return name in self._wired
+
+    def watermark(self, name):
+        return 2 ** 63 - 1
+
+    def input_ended(self, name):
+        return True
+
+
+class Fusion(Checked):
+    """GNSS/INS fusion of an IMU stream with GNSS and noise models (module docstring).
+
+    Parameters
+    ----------
+    params : FusionParams
+    report : receives counters, facts and warnings (:class:`~imuflow.stages.base.Report`)
+    streams : tells which inputs are wired and how far each is complete
+        (``wired(name)``, ``watermark(name)`` ns, ``input_ended(name)``): the runtime's node,
+        or :class:`imuflow.stages.harness.Streams`; default: imu and gnss, both complete.
+    clock : callable returning seconds (wall time; the wait for fixes of a live receiver)
+
+    Attributes
+    ----------
+    ekf : Ekf
+    noise : ImuNoise in use
+    full_rate : NavSolution or None
+        The filter's solution at every IMU sample of the last call that fused any (for
+        diagnostics; the output holds the rows at ``output_rate_hz``).
+    """
+
+    INPUTS = ("imu", "gnss", "noise")
+    OUTPUTS = ("nav",)
+
+    def __init__(self, params: FusionParams, report=None, streams=None, clock=time.monotonic):
+        self.params = p = params
+        self.report = report if report is not None else Report()
+        self.streams = streams if streams is not None else _AllInputs(("imu", "gnss"))
+        self.clock = clock
+        base = noise.datasheet() if p.noise_preset == "datasheet" else ekf.ImuNoise()
+        names = base.__dataclass_fields__
+        unknown = sorted(set(p.noise) - set(names))
+        if unknown:
+            raise ParamError("noise", f"unknown ImuNoise field(s) {', '.join(unknown)}; accepted: "
+                                      f"{', '.join(names)}")
+        self.noise = ekf.ImuNoise(**{**{f: getattr(base, f) for f in names}, **p.noise})
+        cfg = ekf.EkfConfig(lever_arm_m=tuple(p.lever_arm_m), gate_probability=p.gate_probability,
+                            cov_interval_s=p.cov_interval_s, max_delay_s=p.max_delay_s,
+                            align=p.align, heading_rad=math.radians(p.heading_deg))
+        sigma = ekf.InitialSigma(att_rad=tuple(np.radians(p.init_att_sigma_deg)))
+        self.ekf = ekf.Ekf(self.noise, sigma=sigma, config=cfg)
+        self.period_ns = int(1e9 / p.output_rate_hz)
+        self.full_rate: NavSolution | None = None
+        self.models = 0
+        self.last_imu_ns = 0
+        self._next_out: int | None = None
+        self._held: list = []              # IMU (t, gyro, accel, wall arrival s) not yet fused
+        self._newest_fix_ns: int | None = None
+        self._fixes: dict = {}             # innovation index -> (t_ns, accepted)
+        self._fix_times = np.empty(0, np.int64)   # accepted fixes, ns
+        self._innov_seen = 0
+
+    @classmethod
+    def from_params(cls, params=None, report=None, streams=None) -> "Fusion":
+        return cls(stage_params(FusionParams, "gnss_fusion", params), report, streams)
+
+    # -- inputs ---------------------------------------------------------------------------
+    def process(self, batch, input: str = "imu") -> NavOutput | None:
+        """Take a batch of ``input``: ImuSamples (``imu``), a fix table (``gnss``) or a model
+        dict (``noise``, the form of ``AllanResult.to_dict``); returns the rows now due."""
+        if input == "imu":
+            self._take_imu(batch)
+        elif input == "gnss":
+            self._take_fixes(batch)
+        elif input == "noise":
+            self._take_model(batch)
+        else:
+            raise ValueError(f"unknown input {input!r}; inputs: {', '.join(self.INPUTS)}")
+        return self._release()
+
+    def _take_imu(self, s: ImuSamples) -> None:
+        if not len(s):
+            return
+        self.last_imu_ns = int(s.t_ns[-1])
+        self._held.append((s.t_ns, s.gyro, s.accel, np.full(len(s), self.clock())))
+
+    def _take_fixes(self, fixes: dict) -> None:
+        for m in self._measurements(fixes):
+            outcome = self.ekf.add_gnss(m)
+            self._newest_fix_ns = max(self._newest_fix_ns or m.t_ns, m.t_ns)
+            self.report.count(f"fix_{outcome}")
+            if outcome.startswith("skipped"):
+                self.report.warn(f"GNSS fix at t={m.t_ns / 1e9:.3f} s {outcome.replace('_', ' ')}",
+                                 t_ns=m.t_ns)
+
+    def _measurements(self, fixes: dict) -> list:
+        """The filter's measurements of a fix table. A receiver that does not state its
+        accuracy (absent or NaN, e.g. GPS_RAW_INT with h_acc 0) gets ``default_h_acc_m``
+        horizontal and twice that vertical, counted, so a user sees it was assumed."""
+        n = len(fixes["t_ns"])
+        h_acc = fixes.get("h_acc_m", np.full(n, np.nan))
+        v_acc = fixes.get("v_acc_m", np.full(n, np.nan))
+        vel_ned, s_acc = fixes.get("vel_ned"), fixes.get("s_acc_mps")
+        fix_type = fixes.get("fix_type")
+        out = []
+        for i in range(n):
+            h, v = float(h_acc[i]), float(v_acc[i])
+            if not math.isfinite(h):
+                h = self.params.default_h_acc_m
+                self.report.count("fix_default_h_acc")
+            if not math.isfinite(v):
+                v = 2 * h
+                self.report.count("fix_default_v_acc")
+            vel = None if vel_ned is None else np.asarray(vel_ned[i], dtype=float)
+            if vel is not None and not np.all(np.isfinite(vel)):
+                vel = None
+            s = float(s_acc[i]) if s_acc is not None and vel is not None else None
+            out.append(ekf.GnssFix(int(fixes["t_ns"][i]), math.radians(fixes["lat_deg"][i]),
+                                   math.radians(fixes["lon_deg"][i]), float(fixes["alt_m"][i]),
+                                   pos_std_m=(h, h, v), vel_ned=vel, vel_std_mps=s,
+                                   fix_type=int(fix_type[i]) if fix_type is not None else 3))
+        return out
+
+    def _take_model(self, model: dict) -> None:
+        self.noise = noise.from_allan_terms(_terms(model), self.noise, self.params.bias_tau_s)
+        self.ekf.set_noise(self.noise)
+        self.models += 1
+        text = (f"Allan model #{self.models} ({model.get('n_samples', 0)} samples): gyro ARW "
+                f"{np.mean(self.noise.gyro_arw):.3g} rad/sqrt(s), accel VRW "
+                f"{np.mean(self.noise.accel_vrw):.3g} m/s/sqrt(s)")
+        self.report.info["noise_model"] = text
+        # at the IMU time the model reached the stage (a prior's own time is on its static
+        # test's clock)
+        self.report.note(f"noise model taken: {text}", t_ns=self.last_imu_ns)
+
+    def _release(self, everything: bool = False) -> NavOutput | None:
+        """Fuse the held IMU samples that no GNSS fix can still precede.
+
+        Inputs arrive on separate keys, so a fix may come after IMU samples later than it.
+        When the GNSS sender states a watermark (a simulator, a file) IMU is held exactly
+        until the GNSS stream is complete up to its time. Otherwise (a live receiver, a log
+        file) IMU is held until a fix at most ``gnss_wait_s`` older has arrived, or until it
+        has waited ``gnss_wait_s`` of wall time since its arrival (no fix coming: an
+        outage). The second wait is in wall time, not sensor time, because a file source
+        sends IMU and GNSS in bursts that each span many seconds of sensor time: a
+        sensor-time rule would release a whole IMU burst before the GNSS burst of the same
+        span arrives. Live, the two are the same.
+        """
+        if not self._held:
+            return None
+        p, st = self.params, self.streams
+        if (not everything and p.wait_for_model and st.wired("noise") and not self.models
+                and not st.input_ended("noise")
+                and self._held[-1][0][-1] - self._held[0][0][0] < MODEL_WAIT_NS):
+            return None         # the first noise model is on its way: start with it
+        t_all = np.concatenate([h[0] for h in self._held])
+        watermark = st.watermark("gnss") if st.wired("gnss") else 2 ** 63 - 1
+        if everything:
+            cut = len(t_all)
+        elif watermark:
+            cut = int(np.searchsorted(t_all, watermark, side="right"))
+        else:
+            newest = self._newest_fix_ns if self._newest_fix_ns is not None else -(1 << 62)
+            limit = newest + int(p.gnss_wait_s * 1e9)
+            arrived = np.concatenate([h[3] for h in self._held])
+            cut = max(int(np.searchsorted(t_all, limit, side="right")),
+                      int(np.searchsorted(arrived, self.clock() - p.gnss_wait_s, side="right")))
+        if cut == 0:
+            return None
+        g = np.concatenate([h[1] for h in self._held])
+        a = np.concatenate([h[2] for h in self._held])
+        arr = np.concatenate([h[3] for h in self._held])
+        self._held = [(t_all[cut:], g[cut:], a[cut:], arr[cut:])] if cut < len(t_all) else []
+        return self._rows(self.ekf.process(t_all[:cut], g[:cut], a[:cut]))
+
+    # -- output ---------------------------------------------------------------------------
+    def _rows(self, sol: NavSolution) -> NavOutput | None:
+        if not len(sol):
+            return None
+        self.full_rate = sol
+        t = sol.t_ns
+        if self._next_out is None:
+            self._next_out = int(t[0])
+        # one row at each multiple of the output period (the first sample at or after it)
+        marks = np.arange(self._next_out, int(t[-1]) + 1, self.period_ns, dtype=np.int64)
+        if not marks.size:
+            return None
+        idx = np.unique(np.searchsorted(t, marks))
+        idx = idx[idx < len(t)]
+        self._next_out = int(marks[-1]) + self.period_ns
+        it, nis = self._new_innovations()
+        rows = sol.take(idx)
+        std = np.sqrt(np.maximum(rows.p_diag[:, :15], 0.0))
+        return NavOutput(rows, std, self._outage_flags(rows.t_ns), it, nis)
+
+    def _new_innovations(self):
+        """Innovation records since the last call (a late fix makes the filter replay, which
+        re-issues records with the same index)."""
+        new = []
+        for rec in reversed(self.ekf.innovations):
+            if rec["index"] < self._innov_seen:
+                break
+            new.append(rec)
+        new.reverse()
+        for rec in new:
+            self._fixes[rec["index"]] = (int(rec["t_ns"]), rec["accepted"] is not False)
+        if new:
+            self._innov_seen = max(r["index"] for r in new) + 1
+        self._fix_times = np.array(sorted(t for t, ok in self._fixes.values() if ok), dtype=np.int64)
+        return (np.array([int(r["t_ns"]) for r in new], dtype=np.int64),
+                np.array([float(r["nis"]) for r in new]))
+
+    def _outage_flags(self, rows_ns) -> np.ndarray:
+        ft = self._fix_times
+        if not ft.size:
+            return np.full(len(rows_ns), int(NavFlag.GNSS_OUTAGE), dtype=np.uint32)
+        j = np.searchsorted(ft, rows_ns, side="right") - 1
+        last = np.where(j >= 0, ft[np.maximum(j, 0)], -(1 << 62))
+        late = (rows_ns - last) > self.params.outage_s * 1e9
+        return late.astype(np.uint32) * np.uint32(NavFlag.GNSS_OUTAGE)
+
+    def finish(self) -> NavOutput | None:
+        """End of stream: fuse everything held; the filter's statistics to the report."""
+        out = self._release(everything=True)
+        for k, v in self.ekf.stats.items():
+            self.report.counters[f"ekf_{k}"] = int(v)
+        s = self.ekf.stats
+        skipped = (s["fixes_skipped_fix_type"] + s["fixes_skipped_accuracy"] + s["fixes_skipped_nan"]
+                   + s["fixes_skipped_too_late"])
+        self.report.info["summary"] = (f"{s['imu_samples']} IMU samples fused; fixes used "
+                                       f"{s['fixes_used']}, rejected by the gate "
+                                       f"{s['fixes_rejected_gate']}, skipped {skipped}")
+        return out
+
+
+def _terms(model: dict) -> dict:
+    """Per-axis ``{"n", "b", "k"}`` (SI, None where not identified) of a model dict."""
+    out = {}
+    for ax in model["axes"]:
+        row = {}
+        for t in ("N", "B", "K"):
+            td = ax["terms"][t]
+            v = td.get("value")
+            ok = bool(td.get("valid", True)) and v is not None and math.isfinite(v)
+            row[t.lower()] = float(v) if ok else None
+        out[ax["axis"]] = row
+    return out

@@ -1,0 +1,153 @@
+"""The prefilter stage: an optimal FIR low-pass (and optional notches) on an IMU stream,
+its delay compensated in the sample times.
+
+Ma, Zheng & Wu 2007, section 4: short-term errors above the motion band are removed before
+the strapdown mechanization by an optimal low-pass filter. The design (Parks-McClellan or
+least squares, shortest length that meets the specification) is
+:func:`imuflow.dsp.lowpass.design_lowpass`, made at the stream's nominal rate; the filter
+starts in its steady state for the first sample (no start-up transient), restarts at a gap,
+and holds a NaN/Inf at the channel's last finite value (counted as ``repaired_samples``).
+With linear phase the output sample times are the input times minus (N-1)/2 samples, so
+downstream sees true time; the FIR's last (N-1)/2 samples stay in its state at the end.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+from imuflow.dsp.lowpass import (FirDesign, StreamingFir, StreamingNotch, design_lowpass,
+                                 design_notch, herrmann_numtaps)
+from imuflow.stages.base import Checked, ParamError, stage_params
+from imuflow.stages.imu_stream import RetimedImuStage
+
+__all__ = ["Prefilter", "PrefilterParams"]
+
+
+@dataclass(frozen=True)
+class PrefilterParams:
+    """The ``prefilter`` service's params (units and help: services/prefilter/service.yaml)."""
+
+    passband_hz: float
+    stopband_hz: float
+    ripple_db: float
+    attenuation_db: float
+    method: str
+    phase: str
+    max_taps: int
+    fs_hz: float
+    notch_hz: list
+    notch_q: float
+
+
+def design(p: PrefilterParams, fs_hz: float) -> FirDesign:
+    """The low-pass of ``p`` at ``fs_hz``; :class:`ParamError` names the param that makes it
+    infeasible."""
+    nyquist = fs_hz / 2
+    if not 0 < p.passband_hz < p.stopband_hz:
+        raise ParamError("stopband_hz", f"{p.stopband_hz:g} Hz must lie above the passband edge "
+                                        f"({p.passband_hz:g} Hz), which must be above 0")
+    if not p.stopband_hz < nyquist:
+        raise ParamError("stopband_hz", f"{p.stopband_hz:g} Hz must lie below the Nyquist "
+                                        f"frequency ({nyquist:g} Hz at {fs_hz:g} Hz)")
+    if not 0 < p.ripple_db < 20:
+        raise ParamError("ripple_db", f"got {p.ripple_db!r}, expected (0, 20) dB peak-to-peak")
+    if not 0 < p.attenuation_db <= 300:
+        raise ParamError("attenuation_db", f"got {p.attenuation_db!r}, expected (0, 300] dB")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        d = design_lowpass(fs_hz, p.passband_hz, p.stopband_hz, p.ripple_db, p.attenuation_db,
+                           method=p.method, phase=p.phase, max_taps=p.max_taps, on_cap="warn")
+    if not d.meets_spec:
+        need = herrmann_numtaps(fs_hz, p.passband_hz, p.stopband_hz, p.ripple_db, p.attenuation_db)
+        why = caught[-1].message if caught else "the specification is not met"
+        raise ParamError("max_taps", f"{why} (Herrmann's estimate for this specification: "
+                                     f"{need} taps)")
+    return d
+
+
+class _Chain:
+    """FIR then notches, as one filter for TimedStream (their delays add)."""
+
+    def __init__(self, filters):
+        self.filters = filters
+        self.output_shift_ns = sum(f.delay_ns for f in filters)
+
+    def process(self, x):
+        for f in self.filters:
+            x = f.process(x)
+        return x
+
+    def reset(self):
+        for f in self.filters:
+            f.reset()
+
+    @property
+    def n_replaced(self):
+        return self.filters[0].n_replaced
+
+
+class Prefilter(Checked, RetimedImuStage):
+    """The optimal FIR low-pass of an IMU stream (see the module docstring).
+
+    Attributes
+    ----------
+    design : FirDesign or None
+        The design in use (made at the first batch and at each change of rate).
+    """
+
+    INPUTS = ("imu",)
+    OUTPUTS = ("imu",)
+
+    RESET_COUNTER = "filter_resets"
+    RESET_TEXT = "filter state reset"
+    RATE_CHANGE_TEXT = "filter redesigned, state reset"
+
+    def __init__(self, params: PrefilterParams, report=None):
+        super().__init__(report)
+        for f in params.notch_hz:
+            if not isinstance(f, (int, float)) or not 0 < f < params.fs_hz / 2:
+                raise ParamError("notch_hz", f"{f!r} is not a frequency between 0 and Nyquist "
+                                             f"({params.fs_hz / 2:g} Hz)")
+        self.params = params
+        self.design: FirDesign | None = None
+
+    @classmethod
+    def from_params(cls, params=None, report=None) -> "Prefilter":
+        return cls(stage_params(PrefilterParams, "prefilter", params), report)
+
+    @classmethod
+    def describe(cls, params=None) -> list[str]:
+        """What ``imuflow check`` prints: the design at ``fs_hz``."""
+        stage = cls.from_params(params)
+        p = stage.params
+        return [f"design at {p.fs_hz:g} Hz: {design(p, p.fs_hz).describe()}"]
+
+    @classmethod
+    def validate(cls, params=None) -> None:
+        """The params, and the design at ``fs_hz`` (a stream at another rate redesigns)."""
+        p = cls.from_params(params).params
+        design(p, p.fs_hz)
+
+    def _stream_rate(self, samples):
+        return samples.rate_hz or self.params.fs_hz
+
+    def _build(self, fs_hz):
+        p = self.params
+        d = design(p, fs_hz)
+        filters = [StreamingFir(d, n_channels=6, initial="steady")]
+        if p.notch_hz:
+            filters.append(StreamingNotch(design_notch(fs_hz, p.notch_hz, p.notch_q), fs_hz,
+                                          n_channels=6, initial="steady"))
+        self.design = d
+        self.report.info["design"] = d.describe()
+        self.report.info["delay_ms"] = f"{d.delay_s * 1e3:.2f}"
+        return _Chain(filters)
+
+    def finish(self):
+        out = super().finish()
+        if self.design is not None:
+            d, p = self.design, self.params
+            self.report.info["summary"] = (f"{d.numtaps} taps ({p.method}, {p.phase} phase), "
+                                           f"delay {d.delay_s * 1e3:.1f} ms compensated")
+        return out

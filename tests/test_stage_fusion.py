@@ -1,0 +1,125 @@
+"""The fusion stage in-process (imuflow/stages/fusion.py): the rows it outputs against the
+library's filter driven directly by the test; the hold of IMU for GNSS whatever the
+interleaving; defaults for fixes without accuracy; outage flags; the noise-model wait."""
+
+import math
+
+import numpy as np
+import pytest
+
+from imuflow.imu import ImuSamples
+from imuflow.ins import ekf, noise
+from imuflow.msg.flags import NavFlag
+from imuflow.stages import Fusion, ParamError, harness
+from imuflow.stages.harness import Streams
+
+
+@pytest.fixture(scope="module")
+def flight():
+    from imuflow.sim.scenario import Simulator
+
+    d = Simulator({"scenario": "paper", "seed": 2, "duration_s": 40.0,
+                   "gnss": {"base": "paper", "outages_s": [[20.0, 30.0]]}}).run()
+    i = d["imu"]
+    return ImuSamples(i["t_ns"], i["gyro"], i["accel"], rate_hz=100.0), d["gnss"]
+
+
+def direct(imu, gnss, params):
+    """The reference: the library's Ekf built and fed by the test (every fix, then the IMU),
+    decimated at the output rate as the stage documents."""
+    nz = noise.datasheet()
+    cfg = ekf.EkfConfig(gate_probability=params.get("gate_probability", 0.9999), cov_interval_s=0.01,
+                        max_delay_s=5.0, align="gnss_velocity", heading_rad=0.0)
+    f = ekf.Ekf(nz, sigma=ekf.InitialSigma(att_rad=tuple(np.radians([0.5, 0.5, 2.0]))), config=cfg)
+    for i in range(len(gnss["t_ns"])):
+        h, v = float(gnss["h_acc_m"][i]), float(gnss["v_acc_m"][i])
+        f.add_gnss(ekf.GnssFix(int(gnss["t_ns"][i]), math.radians(gnss["lat_deg"][i]),
+                               math.radians(gnss["lon_deg"][i]), float(gnss["alt_m"][i]), (h, h, v),
+                               gnss["vel_ned"][i], float(gnss["s_acc_mps"][i]), int(gnss["fix_type"][i])))
+    sol = f.process(imu.t_ns, imu.gyro, imu.accel)
+    marks = np.arange(sol.t_ns[0], sol.t_ns[-1] + 1, 100_000_000)
+    return sol.take(np.unique(np.searchsorted(sol.t_ns, marks)))
+
+
+def rows(run):
+    outs = run.outputs["nav"]
+    return (np.concatenate([o.solution.t_ns for o in outs]), np.concatenate([o.solution.lat_rad for o in outs]),
+            np.concatenate([o.flags for o in outs]))
+
+
+def chunks(imu, gnss, seconds):
+    """The flight as a simulator sends it: IMU and the fixes of each span interleaved."""
+    out = []
+    for k in range(0, len(imu), int(seconds * 100)):
+        s = slice(k, k + int(seconds * 100))
+        t0, t1 = imu.t_ns[s][0], imu.t_ns[s][-1]
+        sel = (gnss["t_ns"] >= t0) & (gnss["t_ns"] <= t1)
+        out.append(("gnss", {key: v[sel] for key, v in gnss.items()}))
+        out.append(("imu", imu.with_samples(imu.t_ns[s], imu.x[s])))
+    return out
+
+
+def test_rows_equal_the_filter_driven_directly_whatever_the_batches(flight):
+    imu, gnss = flight
+    ref = direct(imu, gnss, {})
+    offline = harness.run(Fusion, [("gnss", gnss), ("imu", imu)])
+    t, lat, _ = rows(offline)
+    assert np.array_equal(t, ref.t_ns)
+    np.testing.assert_array_equal(lat, ref.lat_rad)
+    # streamed with a watermark (the fixes of each span sent with it): the same rows
+    streams = Streams({"imu", "gnss"})
+    stage = Fusion.from_params(streams=streams)
+    run = harness.StageRun(stage)
+    for name, batch in chunks(imu, gnss, 0.7):
+        if name == "gnss" and len(batch["t_ns"]):
+            streams.advance("gnss", batch["t_ns"][-1])
+        run.feed(name, batch)
+    streams.end("gnss")
+    run.finish()
+    t2, lat2, _ = rows(run)
+    assert np.array_equal(t2, t)
+    np.testing.assert_allclose(lat2, lat, rtol=0, atol=1e-12)   # 1e-12 rad = 6 um
+
+
+def test_rows_are_flagged_in_the_outage(flight):
+    imu, gnss = flight
+    t, _, flags = rows(harness.run(Fusion, [("gnss", gnss), ("imu", imu)]))
+    rel = (t - imu.t_ns[0]) / 1e9
+    out = (flags & NavFlag.GNSS_OUTAGE) != 0
+    assert out[(rel > 22.0) & (rel < 29.0)].all()        # > outage_s without a fix
+    assert not out[(rel > 12.0) & (rel < 19.0)].any()
+
+
+def test_a_fix_without_accuracy_gets_the_default_and_is_counted(flight):
+    imu, gnss = flight
+    bare = {k: gnss[k] for k in ("t_ns", "lat_deg", "lon_deg", "alt_m", "vel_ned")}   # no accuracy
+    run = harness.run(Fusion, [("gnss", bare), ("imu", imu)], {"default_h_acc_m": 2.0})
+    n = len(gnss["t_ns"])
+    assert run.report.counters["fix_default_h_acc"] == n == run.report.counters["fix_default_v_acc"]
+    assert run.stage.ekf.stats["fixes_used"] > 0.8 * n - 10
+
+
+def test_imu_waits_for_the_first_noise_model_and_takes_it(flight):
+    imu, gnss = flight
+    model = {"n_samples": 10, "axes": [
+        {"axis": f"{s}_{a}", "terms": {"N": {"value": n, "valid": True}, "B": {"value": 0.0, "valid": False},
+                                        "K": {"value": 0.0, "valid": False}}}
+        for s, n in (("gyro", 2e-4), ("accel", 3e-3)) for a in "xyz"]}
+    streams = Streams({"imu", "gnss", "noise"})
+    stage = Fusion.from_params(streams=streams)
+    streams.end("gnss")
+    assert stage.process(gnss, "gnss") is None
+    assert stage.process(imu.with_samples(imu.t_ns[:500], imu.x[:500]), "imu") is None   # held
+    out = stage.process(model, "noise")
+    assert out is not None and len(out.solution) > 0                                   # released
+    np.testing.assert_allclose(stage.noise.gyro_arw, 2e-4)
+    np.testing.assert_allclose(stage.noise.accel_vrw, 3e-3)
+    # a B not identified keeps the preset's bias instability
+    np.testing.assert_allclose(stage.noise.gyro_bias_instability, noise.datasheet().gyro_bias_instability)
+    assert "Allan model #1" in stage.report.info["noise_model"]
+
+
+def test_an_unknown_noise_field_names_the_param():
+    with pytest.raises(ParamError) as e:
+        Fusion.from_params({"noise": {"gyro_arw": 1e-3, "gyro_wobble": 2.0}})
+    assert e.value.field == "noise" and "gyro_wobble" in e.value.message
