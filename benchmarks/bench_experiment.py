@@ -27,7 +27,7 @@ def main():
     args = ap.parse_args()
     logging.getLogger("imuflow.ins.ekf").setLevel(logging.ERROR)
 
-    from imuflow.experiment import report as rep
+    from imuflow.experiment import figures, paper_results, stats
     from imuflow.experiment import runner as R
 
     seeds = list(range(1, args.seeds + 1))
@@ -50,11 +50,11 @@ def main():
     if not args.no_figures:
         with tempfile.TemporaryDirectory() as d:
             t1 = time.perf_counter()
-            agg = rep.aggregate(exp["results"], exp["variants"])
-            rep.plot_fig7(exp["results"], Path(d) / "fig7.png")
-            rep.plot_variants(agg, exp["variants"], Path(d) / "variants.png")
+            agg = stats.aggregate(exp["results"], exp["variants"])
+            figures.plot_fig7(exp["results"], Path(d) / "fig7.png")
+            figures.plot_variants(agg, exp["variants"], Path(d) / "variants.png")
             t2 = time.perf_counter()
-            ex = rep.paper_figures(d, static_hours=7.0)
+            ex = paper_results.paper_figures(d, static_hours=7.0)
             t3 = time.perf_counter()
         print(f"aggregate + Fig. 7 + variants PNG: {t2 - t1:.1f} s; paper figures (7 h static record "
               f"simulated and analysed {ex['fig3']['seconds']:.1f} s, Fig. 4, Fig. 6, noise table): "

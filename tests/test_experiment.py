@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import yaml
 
-from imuflow.experiment import report as rep
+from imuflow.experiment import stats, tables
 from imuflow.experiment import runner as R
 from imuflow.sim.imu_errors import ImuErrorParams, SensorErrors
 from imuflow.units import DEG_PER_S
@@ -169,9 +169,9 @@ def test_two_seeds_structure_and_physical_sanity(two_seeds):
         fr = r["env"]["paper"]["free_inertial_ned_m"]
         assert np.hypot(*fr["raw_sensor_known"][:2]) < 5 * known_h
         assert np.hypot(*fr["raw_sensor_unknown"][:2]) > np.hypot(*fr["raw_sensor_known"][:2])
-    agg = rep.aggregate(res["results"], res["variants"])
+    agg = stats.aggregate(res["results"], res["variants"])
     assert agg["paper/A"]["hor"]["n"] == 2
-    table = rep.headline_table(res["results"], agg)
+    table = tables.headline_table(res["results"], agg)
     assert table.count("\n") == 6 and "| 361 (derived) |" in table
 
 

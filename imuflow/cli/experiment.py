@@ -38,7 +38,7 @@ def main(args):
     import logging
     import time
 
-    from imuflow.experiment import report as rep
+    from imuflow.experiment import figures, paper_results, report, stats, tables
     from imuflow.experiment import runner as R
     from imuflow.progress import Progress
 
@@ -67,28 +67,28 @@ def main(args):
     bar = Progress(len(seeds) * len(names), "flights", "experiment", args.quiet)
     exp = R.run_experiment(seeds, variants, workers=args.workers or None, progress=bar.update)
     timings["flights_s"] = bar.close()
-    agg = rep.aggregate(exp["results"], names)
-    fsum = rep.free_inertial_summary(exp["results"], list(dict.fromkeys(v.environment for v in variants)))
+    agg = stats.aggregate(exp["results"], names)
+    fsum = stats.free_inertial_summary(exp["results"], list(dict.fromkeys(v.environment for v in variants)))
 
     t0 = time.perf_counter()
     if all(v in names for v in R.HEADLINE):
-        rep.plot_fig7(exp["results"], img / "fig7_position_errors.png")
-    rep.plot_variants(agg, names, img / "variants.png")
+        figures.plot_fig7(exp["results"], img / "fig7_position_errors.png")
+    figures.plot_variants(agg, names, img / "variants.png")
     extras = {}
     if not args.no_paper_figures:
         sbar = Progress(args.static_hours * 3600 * R.FS_HZ, "samples", "static test", args.quiet)
-        extras = rep.paper_figures(img, static_hours=args.static_hours, progress=sbar.update)
+        extras = paper_results.paper_figures(img, static_hours=args.static_hours, progress=sbar.update)
         sbar.close()
     timings["figures_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    diag = {"state": rep.state_at_outage(exp["results"], [v for v in names if v.split("/")[0] in ("paper", "white")
+    diag = {"state": stats.state_at_outage(exp["results"], [v for v in names if v.split("/")[0] in ("paper", "white")
                                                           and v.split("/")[1] in ("A", "B")])}
     if "paper/A" in names:
         diag["gnss"] = R.gnss_check(seeds[:5])
         diag["heading"] = R.heading_check(seeds[:10])
     timings["diagnostics_s"] = time.perf_counter() - t0
     if args.rrd:
-        rrd = rep.write_rrd(exp["results"], out / "experiment.rrd",
+        rrd = figures.write_rrd(exp["results"], out / "experiment.rrd",
                             [v for v in R.HEADLINE if v in names] or names[:2])
         print(f"wrote {rrd}  (open with: rerun {rrd})")
     slim = {"seeds": exp["seeds"], "variants": names, "wall_s": exp["wall_s"], "workers": exp["workers"],
@@ -100,11 +100,11 @@ def main(args):
     timings["total_s"] = time.perf_counter() - t_start
     cmd = "imuflow experiment paper" + (f" --seeds {args.seeds}" if args.seeds != 20 else "") + \
         (f" --variants {' '.join(args.variants)}" if args.variants else "")
-    md = rep.write_report(out, exp, agg, fsum, extras, command=cmd, timings=timings, diag=diag)
+    md = report.write_report(out, exp, agg, fsum, extras, command=cmd, timings=timings, diag=diag)
     if all(v in names for v in R.HEADLINE):
-        print(rep.headline_table(exp["results"], agg))
+        print(tables.headline_table(exp["results"], agg))
         print()
-    print(rep.variants_table(agg, names))
+    print(tables.variants_table(agg, names))
     print()
     print(f"{len(seeds) * len(names)} flights in {exp['wall_s']:.1f} s ({exp['workers']} processes); "
           f"total {timings['total_s']:.1f} s")

@@ -1,0 +1,84 @@
+"""What the bias models predict over the paper's 30 s GNSS outage (Ma, Zheng & Wu 2007).
+
+The filter models the gyro bias instability B of an Allan identification as one first-order
+Gauss-Markov process (:func:`imuflow.ins.noise.from_allan_terms`), the data-sheet model as a
+1 h Gauss-Markov bias of the repeatability; the simulator makes flicker noise as a sum of
+Gauss-Markov processes over the cluster times where its Allan deviation is flat
+(:func:`imuflow.sim.imu_errors.fit_bias_instability`). Provides
+
+- :func:`fast_flicker`: the part of the simulated flicker with correlation times up to the
+  outage length, the bias change no estimator can carry into the outage;
+- :func:`bias_drift_over_outage`: the horizontal position drift each model predicts over the
+  outage from a known bias (g times the triple integral of the bias change, by quadrature).
+
+Units: deg/s for biases, m for drifts, s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from imuflow.experiment import runner as R
+
+
+def fast_flicker(tc_max_s=30.0):
+    """The simulator's flicker components (paper gyro) with correlation times <= ``tc_max_s``.
+
+    Returns
+    -------
+    dict
+        ``tc_max_s``; ``sigma_over_b``: their standard deviation over B; ``b_deg_s``: B of
+        the paper's gyro; ``sigma_deg_s``: their standard deviation, deg/s.
+    """
+    from imuflow.sim.imu_errors import ImuErrorParams, fit_bias_instability
+    from imuflow.units import DEG_PER_S
+
+    p = ImuErrorParams.paper().gyro
+    tc, var, _ = fit_bias_instability(*p.bias_instability_tau_s, 1.0 / R.FS_HZ)
+    fast = math.sqrt(float(np.sum(var[tc <= tc_max_s])))
+    b = float(p.bias_instability[0] / DEG_PER_S)
+    return {"tc_max_s": tc_max_s, "sigma_over_b": fast, "b_deg_s": b, "sigma_deg_s": fast * b}
+
+
+def bias_drift_over_outage(T=R.OUTAGE_S[1] - R.OUTAGE_S[0], n=600):
+    """Horizontal drift per axis over ``T`` s from a known gyro bias, for each bias model.
+
+    The variance of ``g int (T - r)^2 / 2 (b(r) - b(0)) dr`` for a Gauss-Markov process of
+    variance s^2 and time tc, whose increment covariance is
+    s^2 (e^{-|r1-r2|/tc} - e^{-r1/tc} - e^{-r2/tc} + 1), by quadrature on ``n`` points.
+
+    Returns
+    -------
+    dict
+        ``T_s``; ``b_identified_deg_s`` (gyro_y B of the Allan prior), ``gm_sigma_over_b`` and
+        ``gm_tau_s`` (the filter's mapping of B), ``filter_gm_m`` (that process),
+        ``flicker_m`` (the simulator's flicker of the paper's gyro), ``datasheet_sigma_deg_s``,
+        ``datasheet_tau_s`` and ``datasheet_gm_m`` (the data-sheet model's bias).
+    """
+    from imuflow.ins.earth import gravity
+    from imuflow.ins.ekf import ImuNoise
+    from imuflow.ins.noise import DATASHEET
+    from imuflow.sim.imu_errors import ImuErrorParams, fit_bias_instability
+    from imuflow.units import DEG_PER_S
+
+    g = float(gravity(math.radians(40.0), 5000.0))
+    r = (np.arange(n) + 0.5) * T / n
+    w = g * (T - r) ** 2 / 2 * T / n
+    r1, r2 = np.meshgrid(r, r, indexing="ij")
+
+    def var(s2, tc):
+        return w @ (s2 * (np.exp(-abs(r1 - r2) / tc) - np.exp(-r1 / tc) - np.exp(-r2 / tc) + 1)) @ w
+
+    b = R.allan_terms()["gyro_y"]["b"]
+    k = float(ImuNoise.from_allan(1.0, 1.0, 1.0, 1.0).gyro_bias_instability[0])   # sigma = k B
+    tau = R.FUSION["bias_tau_s"]
+    p = ImuErrorParams.paper().gyro
+    tc, var_k, _ = fit_bias_instability(*p.bias_instability_tau_s, 1.0 / R.FS_HZ)
+    flicker = math.sqrt(sum(var(v * p.bias_instability[1] ** 2, t) for t, v in zip(tc, var_k)))
+    ds, ds_tau = DATASHEET["gyro_bias_repeatability"], DATASHEET["bias_tau_s"]
+    return {"T_s": T, "b_identified_deg_s": b / DEG_PER_S, "gm_sigma_over_b": k, "gm_tau_s": tau,
+            "filter_gm_m": math.sqrt(var((k * b) ** 2, tau)), "flicker_m": flicker,
+            "datasheet_sigma_deg_s": ds / DEG_PER_S, "datasheet_tau_s": ds_tau,
+            "datasheet_gm_m": math.sqrt(var(ds ** 2, ds_tau))}
