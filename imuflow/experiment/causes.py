@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 
-from imuflow.experiment.findings import (CLOSE, RECEIVER_SHARE, SAME, SIGNIFICANCE, SIZE, dominant_term,
+from imuflow.experiment.findings import (CLOSE, SAME, SIGNIFICANCE, SIZE, dominant_term, follows_receiver,
                                          nearest_case, nees_word, rms_scatter, same, times_word)
 from imuflow.experiment.stats import PAPER_FIG7, pct_change
 from imuflow.experiment.tables import fmt_ned
@@ -67,7 +67,8 @@ def preprocessing_and_drift(raw, pre):
     txt = f"{fmt_ned(pre)} m on the pre-processed IMU: "
     if same(h_pre, h_raw):
         return txt + "pre-processing does not change the drift"
-    return txt + f"pre-processing {'lowers' if h_pre < h_raw else 'raises'} the drift by {abs(pct_change(h_pre, h_raw)):.0f} %"
+    verb = "lowers" if h_pre < h_raw else "raises"
+    return txt + f"pre-processing {verb} the drift by {abs(pct_change(h_pre, h_raw)):.0f} %"
 
 
 def known_drift_vs_design_note(ned):
@@ -127,14 +128,13 @@ def paper_altitude(cf_down, runs_down, T):
     ours = max(cf_down, runs_down)
     a = 2 * alt / T ** 2
     r = a / MG / DATASHEET_WORST_ACCEL_BIAS_MG
-    head = (f"Its {alt:.0f} m of altitude {'has no counterpart' if alt > SIZE * ours else 'has a counterpart'}: "
+    head = (f"Its {alt:.0f} m of altitude has {'no' if alt > SIZE * ours else 'a'} counterpart: "
             f"the vertical channel sees the accelerometer bias and scale factor ({cf_down:.0f} m closed form, "
             f"first order) and the tilt's second-order loss of gravity (the runs: {runs_down:.0f} m); ")
     need = f"{alt:.0f} m in {T:.0f} s needs a constant vertical error of {a:.2f} m/s² ({a / MG:.0f} mg), "
     if r >= SIZE:
         return head + need + f"{r:.0f} times the data sheet's worst bias figure."
     return head + need + "within the data sheet's worst bias figure."
-
 
 
 # --- 2. the fusion's state at the outage start -----------------------------------------------------
@@ -281,7 +281,8 @@ def white_noise_fusion(fused_h, free_h, est_h, nav_h, bias_deg_s):
     r = fused_h / free_h
     head = (f"Even with white noise only (`white/A`: no bias at all) the fused error, {fused_h:.0f} m, ")
     if r < SIZE:
-        return head + f"is close to the white noise's own free-inertial drift ({free_h:.0f} m): the filter adds little."
+        return head + (f"is close to the white noise's own free-inertial drift ({free_h:.0f} m): the filter "
+                       "adds little.")
     parts = []
     if est_h > (1 + CLOSE) * free_h:
         parts.append(f"its bias estimates on the true state drift {est_h:.0f} m")
@@ -341,13 +342,12 @@ def allan_model_cause(b_word, drift, estimates_as_good):
     if not short:
         return (f"{model}close to what the simulated flicker has: " + nums)
     head = "The reason is measurable: " if b_word == "over-confident" else (
-        f"Its covariance is {b_word} here, though its model is measurably short: ")
+        f"The Allan-tuned filter's covariance is {b_word} here, though its model is measurably short: ")
     txt = (head + model + "far smaller than flicker noise has (its power sits at all correlation times, "
            "down to seconds): " + nums + " Matching the identified Allan curve over the outage's time "
            f"scale (several Gauss-Markov states, or a process noise fitted at τ ≈ {T:g} s) would make B's "
            "covariance honest")
     return txt + ("; by itself it would not make its error smaller." if estimates_as_good else ".")
-
 
 
 # --- 3. the GNSS error model -----------------------------------------------------------------------
@@ -364,21 +364,24 @@ def gnss_fused_vs_fixes(fix_h, fix_d, a_gnss, b_gnss, a_nees, b_nees):
 def receiver_check(gc):
     """What the receiver's error model does (``gc``: :func:`imuflow.experiment.runner.gnss_check`).
 
-    Rules: the filter averages white receiver noise away when its fused error is below
-    :data:`RECEIVER_SHARE` of the white receiver's fixes; it cannot separate the default
-    receiver's slowly varying error when its fused error is at least that share of those
-    fixes; taking it as white makes the filter over-confident when the NEES is
-    (:func:`nees_word`) with the default receiver and not with the white one; the error with
-    GNSS is the receiver's when the white receiver of the same stated accuracy lowers the fused
-    error below that share; the outage-end error "hardly moves" within :data:`CLOSE`.
+    Rules: the filter averages white receiver noise away when its fused error does not
+    :func:`~imuflow.experiment.findings.follows_receiver` the white receiver's fixes; it
+    cannot separate the default receiver's slowly varying error when its fused error follows
+    those fixes; taking it as white makes the filter over-confident when its NEES is
+    over-confident (:func:`~imuflow.experiment.findings.nees_word`) with the default receiver
+    and consistent with the white one; the error with GNSS is the receiver's when the white
+    receiver of the same stated accuracy lowers the fused error below
+    :data:`~imuflow.experiment.findings.RECEIVER_SHARE` of the default's; the outage-end error
+    "hardly moves" within :data:`CLOSE`.
     """
     d, wh = gc["default"], gc["white"]
     txt = (f"The same flights (A, {d['seeds']} seeds) with a receiver of the same stated accuracy whose "
            f"error is all white: fixes off by {wh['fix_horizontal_rms_m']:.2f} m, fused "
            f"{wh['fused_horizontal_rms_m']:.2f} m, NEES {wh['mean_nees']:.1f}; with the default receiver "
-           f"{d['fix_horizontal_rms_m']:.2f} m, {d['fused_horizontal_rms_m']:.2f} m, NEES {d['mean_nees']:.0f}.")
-    averages = wh["fused_horizontal_rms_m"] < RECEIVER_SHARE * wh["fix_horizontal_rms_m"]
-    follows = d["fused_horizontal_rms_m"] >= RECEIVER_SHARE * d["fix_horizontal_rms_m"]
+           f"{d['fix_horizontal_rms_m']:.2f} m, {d['fused_horizontal_rms_m']:.2f} m, NEES "
+           f"{d['mean_nees']:.0f}.")
+    averages = not follows_receiver(wh["fused_horizontal_rms_m"], wh["fix_horizontal_rms_m"])
+    follows = follows_receiver(d["fused_horizontal_rms_m"], d["fix_horizontal_rms_m"])
     claims = [("The filter averages white receiver noise away" if averages else
                "The filter does not average white receiver noise away")
               + (" and cannot separate the receiver's slowly varying (300 s Gauss-Markov) error from the truth"
@@ -386,7 +389,7 @@ def receiver_check(gc):
     if nees_word(d["mean_nees"]) == "over-confident" and nees_word(wh["mean_nees"]) == "consistent":
         claims.append("taking it as white makes it over-confident")
     txt += " " + "; ".join(claims) + "."
-    if wh["fused_horizontal_rms_m"] < RECEIVER_SHARE * d["fused_horizontal_rms_m"]:
+    if not follows_receiver(wh["fused_horizontal_rms_m"], d["fused_horizontal_rms_m"]):
         txt += " The error with GNSS is the receiver's, not the IMU's; "
     else:
         txt += " The error with GNSS does not follow the receiver's error model; "
@@ -399,13 +402,14 @@ def paper_receiver(fused_m, fix_m, imu_share_m):
     """What the paper's errors with GNSS say, and what pre-processing can take off them.
 
     ``imu_share_m``: the IMU's own horizontal drift between two fixes (closed form, sensor
-    errors known). Rules: with our fused error bounded by the receiver (:func:`receiver_bound`)
+    errors known). Rules: with our fused error bounded by the receiver
+    (:func:`~imuflow.experiment.findings.follows_receiver`)
     the paper's A says its receiver's class; no pre-processing can take the paper's change off
     a receiver-bound error when the IMU's share is below that change of our fused error.
     """
     pa, pb = PAPER_FIG7["gnss_h"]
     change = abs(pct_change(pb, pa)) / 100
-    bound = fused_m >= RECEIVER_SHARE * fix_m
+    bound = follows_receiver(fused_m, fix_m)
     head = (f"The paper's ~{pa:.0f} m and ~{pb:.0f} m say its receiver was about a {pa:.0f} m one (it states "
             "none)." if bound else
             f"The paper's ~{pa:.0f} m and ~{pb:.0f} m say little of its receiver: here the fused error is "
@@ -418,17 +422,22 @@ def paper_receiver(fused_m, fix_m, imu_share_m):
     return f"{head} {share}, against a fused error of {fused_m:.2f} m."
 
 
-
 # --- 4. what the pre-processing does to the noise ---------------------------------------------------
+
+def adev_kept(r):
+    """The whole chain keeps the Allan deviation of a static record at 1 s and 10 s within
+    :data:`SAME` (``r``: one environment of :func:`imuflow.experiment.paper_results.noise_table`)."""
+    return same(r["B"]["adev_1s"], r["raw"]["adev_1s"]) and same(r["B"]["adev_10s"], r["raw"]["adev_10s"])
+
 
 def noise_std_vs_adev(r):
     """Per-sample deviation against Allan deviation on a static record (``r``: one environment
     of :func:`imuflow.experiment.paper_results.noise_table`).
 
-    Rule: the Allan deviation "stays" through the whole chain within :data:`SAME` at 1 s and
-    10 s; otherwise it "changes".
+    Rule: the Allan deviation "stays" when the whole chain keeps it (:func:`adev_kept`);
+    otherwise it "changes".
     """
-    stay = same(r["B"]["adev_1s"], r["raw"]["adev_1s"]) and same(r["B"]["adev_10s"], r["raw"]["adev_10s"])
+    stay = adev_kept(r)
     verb = "stays at" if stay else "changes from"
     return (f"the prefilter takes the per-sample standard deviation from {r['raw']['std']:.3f} to "
             f"{r['lpf']['std']:.3f} deg/s, the wavelet alone to {r['wden']['std']:.3f} deg/s and the whole "
@@ -440,11 +449,10 @@ def noise_std_vs_adev(r):
 def low_frequency_cause(r):
     """Why the Allan deviation stays (the spectral density near 0 Hz passes both stages).
 
-    Rule: stated when the whole chain keeps the Allan deviation at 1 s and 10 s within
-    :data:`SAME` (:func:`noise_std_vs_adev`); otherwise the chain changes the low-frequency
-    noise.
+    Rule: stated when the whole chain keeps the Allan deviation (:func:`adev_kept`);
+    otherwise the chain changes the low-frequency noise.
     """
-    if same(r["B"]["adev_1s"], r["raw"]["adev_1s"]) and same(r["B"]["adev_10s"], r["raw"]["adev_10s"]):
+    if adev_kept(r):
         return ("The angle random walk and the bias instability that drive the outage drift are set by the "
                 "spectral density near 0 Hz, which a low-pass filter with unit gain at DC passes by "
                 "construction and a threshold de-noiser keeps in its approximation coefficients.")

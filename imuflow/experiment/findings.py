@@ -45,7 +45,7 @@ _TERM_WORDS = {"white": "white noise", "bias_instability": "bias instability",
                "vibration_aliased": "aliased vibration"}
 
 
-# --- rules shared by the findings and the causes ---------------------------------------------------------------
+# --- rules shared by the findings and the causes ---------------------------------------
 
 def significant(pr):
     """True when the paired mean ``pr["mean"]`` exceeds :data:`SIGNIFICANCE` standard errors
@@ -85,7 +85,9 @@ def dominant_term(case, axes=(0, 1)):
 def nees_word(nees):
     """The filter's consistency from its mean NEES over :data:`NEES_DOF` states: over-confident
     above twice the dof, under-confident below half, consistent between."""
-    return "over-confident" if nees > 2 * NEES_DOF else "under-confident" if nees < NEES_DOF / 2 else "consistent"
+    if nees > 2 * NEES_DOF:
+        return "over-confident"
+    return "under-confident" if nees < NEES_DOF / 2 else "consistent"
 
 
 def times_word(k):
@@ -124,19 +126,25 @@ def gnss_valid_comparison(a, b, pr):
     if not significant(pr) or abs(rel) <= 100 * SAME:
         return f"With GNSS, A and B are both at {a['mean']:.1f} m horizontal RMS (B − A {rel:+.1f} %)"
     return (f"With GNSS, B is {'lower' if pr['mean'] < 0 else 'higher'} than A: {b['mean']:.2f} against "
-            f"{a['mean']:.2f} m horizontal RMS (B − A {rel:+.1f} %, paired {pr['mean']:+.3f} ± {pr['se']:.3f} m)")
+            f"{a['mean']:.2f} m horizontal RMS (B − A {rel:+.1f} %, paired {pr['mean']:+.3f} ± "
+            f"{pr['se']:.3f} m)")
+
+
+def follows_receiver(fused_m, fix_m):
+    """The fused error with GNSS passes the receiver's through: at least
+    :data:`RECEIVER_SHARE` of the fixes' own error (m)."""
+    return fused_m >= RECEIVER_SHARE * fix_m
 
 
 def receiver_bound(fused_m, fix_m, imu_share_m):
     """Whether the error with GNSS is the receiver's.
 
-    Rule: bounded by the receiver when the fused error is at least :data:`RECEIVER_SHARE` of
-    the fixes' own error and the IMU's drift between two fixes (``imu_share_m``) is below a
-    tenth of it.
+    Rule: bounded by the receiver when the fused error :func:`follows_receiver` and the IMU's
+    drift between two fixes (``imu_share_m``) is below a tenth of it.
     """
-    if fused_m >= RECEIVER_SHARE * fix_m and imu_share_m < 0.1 * fused_m:
+    if follows_receiver(fused_m, fix_m) and imu_share_m < 0.1 * fused_m:
         return "bounded by the simulated receiver, not by the IMU"
-    if fused_m < RECEIVER_SHARE * fix_m:
+    if not follows_receiver(fused_m, fix_m):
         return f"well below the receiver's own {fix_m:.2f} m: the filter averages the receiver's error down"
     return f"with a share of the IMU's own drift between fixes ({imu_share_m:.2f} m)"
 
@@ -268,7 +276,8 @@ def white_variants(hor, noise):
             "integrates the noise *near 0 Hz*, which both pass unchanged")
     if noise:
         falls = all(noise[c]["std"] < (1 - SAME) * noise["raw"]["std"] for c in ("lpf", "wden", "B"))
-        stays = all(same(noise[c][k], noise["raw"][k]) for c in ("lpf", "wden", "B") for k in ("adev_1s", "adev_10s"))
+        stays = all(same(noise[c][k], noise["raw"][k])
+                    for c in ("lpf", "wden", "B") for k in ("adev_1s", "adev_10s"))
         if falls and stays:
             txt += (" (the noise table below: the per-sample standard deviation falls, the Allan deviation "
                     "at 1 s and 10 s does not)")
@@ -333,7 +342,8 @@ def aliased_variants(hor, agg, noise):
     if agree and kept:
         txt += (" and no filter after the sampler can tell it from motion.")
     else:
-        txt += f"; the pre-processing changes the error by up to {pct_change(hor[f'{e}/B'], hor[f'{e}/A+allan']):+.0f} %."
+        ch = pct_change(hor[f"{e}/B"], hor[f"{e}/A+allan"])
+        txt += f"; the whole chain changes the error by {ch:+.0f} % against the raw IMU with the Allan model."
     b, w = agg.get(f"{e}/B"), agg.get("white/B")
     if b and w and nees_word(b["nees"]) == "over-confident" and b["rejected"] > w["rejected"] + 1:
         txt += (f" The filter, whose noise model comes from a quiet static test, becomes over-confident "
@@ -385,8 +395,8 @@ def vibration_on_paper(hor):
                       "Above the band the vibration changes the error against `paper/*`")
     need = [f"{e}/{c}" for e in ("paper", "white", "white+aliased", "paper+aliased") for c in "AB"]
     if all(v in hor for v in need):
-        pred = {c: math.sqrt(max(hor[f"paper/{c}"] ** 2 + hor[f"white+aliased/{c}"] ** 2 - hor[f"white/{c}"] ** 2, 0.0))
-                for c in "AB"}
+        pred = {c: math.sqrt(max(hor[f"paper/{c}"] ** 2 + hor[f"white+aliased/{c}"] ** 2
+                                 - hor[f"white/{c}"] ** 2, 0.0)) for c in "AB"}
         rel = {c: hor[f"paper+aliased/{c}"] / pred[c] - 1 for c in "AB"}
         if all(abs(x) <= CLOSE for x in rel.values()):
             s = "aliased, it adds what it adds to white noise"
@@ -430,21 +440,22 @@ def allan_recovery(ratios, bounds):
     :func:`imuflow.experiment.paper_results.fig3_and_tables`, over the paper's values).
 
     Rules: N and B "come back within" their largest relative error; an N whose bounds exclude
-    the paper's value is "just outside" when the bounds are under 1 % wide and the estimate
-    within :data:`SAME`; K's bounds are "wide" when they span more than a factor :data:`SIZE`.
+    the paper's value is "just outside" when the bounds are under 1 % of it wide and the
+    estimate within :data:`SAME`; K's bounds are "wide" when they span more than a factor
+    :data:`SIZE` (a K not identified has a lower bound of 0).
     """
     nb = [k for k in ratios if k.endswith((" N", " B"))]
     worst = max(abs(ratios[k] - 1) for k in nb)
     txt = f"N and B come back within {100 * worst:.1f} %"
     out_n = [k for k in nb if k.endswith(" N") and not bounds[k][0] <= 1 <= bounds[k][1]]
     if out_n:
-        narrow = all((bounds[k][1] - bounds[k][0]) / ratios[k] < 0.01 and same(ratios[k], 1.0) for k in out_n)
+        narrow = all(bounds[k][1] - bounds[k][0] < 0.01 and same(ratios[k], 1.0) for k in out_n)
         txt += ("; where the table says \"inside: no\" for N, the paper's value lies just outside a 68 % "
                 "bound that is a fraction of a per cent wide, not far from the estimate" if narrow else
                 "; for N the paper's value lies outside the 68 % bounds")
     k = bounds.get("gyro K")
     if k:
-        wide = k[1] / k[0] > SIZE
+        wide = k[1] > SIZE * k[0]
         txt += (". K rests on the last octaves only, where few clusters fit in the record (the paper, too, "
                 "stopped at 1000 s of an admissible 2800 s), hence its " + ("wide" if wide else "narrow")
                 + f" bounds ({k[0]:.2f}-{k[1]:.2f} of the paper's value)")

@@ -79,7 +79,7 @@ def write_report(out_dir, exp, agg, fsum, extras, *, command, timings, diag=None
       "seeds), to compare with the actual RMS (the free-inertial table below); NEES averaged "
       "over the GNSS-valid rows (6 for a consistent filter).\n")
     w("![variants](experiment/variants.png)\n")
-    w(_variant_discussion(agg, extras.get("noise"), fsum.get("paper")))
+    w(_variant_discussion(agg, extras.get("noise"), fsum.get("paper"), cf_paper))
     w("### The rules\n")
     w(_rules_text())
     w("## Why the numbers differ from the paper's\n")
@@ -113,7 +113,7 @@ def _gravity():
 
 
 def _term_phrase(name, imu, flat=False):
-    """:func:`findings.term_label` with the term's value in ``imu`` (deg/s or mg) where it has
+    """:func:`imuflow.experiment.findings.term_label` with the term's value in ``imu`` (deg/s or mg) where it has
     one; ``flat`` adds the cluster times over which a bias instability is flat."""
     from imuflow.units import DEG_PER_S, MG
 
@@ -159,7 +159,8 @@ def _verdict(results, agg, fp, cf):
     if fp:
         txt += ", " + F.receiver_bound(A["gnss_h"]["mean"], fp["gnss_fix_horizontal_rms_m"],
                                        _imu_share_between_fixes())
-    txt += ". " + F.outage_comparison(A["hor"], B["hor"], pr) + ", " + F.versus_paper_change(pr, A["hor"]["mean"])
+    txt += ". " + F.outage_comparison(A["hor"], B["hor"], pr)
+    txt += ", " + F.versus_paper_change(pr, A["hor"]["mean"])
     txt += ". " + F.ratio_to_paper(A["hor"]["mean"], PAPER_FIG7["hor"][0], "A")
     if not fp:
         return txt + "."
@@ -175,7 +176,7 @@ def _verdict(results, agg, fp, cf):
 
 # --- the variants --------------------------------------------------------------------------------
 
-def _variant_discussion(agg, noise, fp):
+def _variant_discussion(agg, noise, fp, cf):
     hor = _hor_means(agg)
 
     def have(*vs):
@@ -189,7 +190,6 @@ def _variant_discussion(agg, noise, fp):
     if have(*(f"white+aliased/{c}" for c in R.CHAINS)):
         lines.append(F.aliased_variants(hor, agg, noise))
     if have("paper/A", "paper/B"):
-        cf = R.free_inertial_closed_form()
         name, share = F.dominant_term(cf["sensor_known"])
         pre = _pre_known_h(fp)
         pre_same = pre is not None and F.same(pre, _hypot2(fp["runs"]["raw_sensor_known"]))
@@ -252,9 +252,9 @@ def _rules_text():
 
 def _why_text(agg, fsum, cf, extras, diag):
     fp = fsum.get("paper")
+    noise = extras.get("noise") if extras else None
     parts = [_free_inertial_section(agg, fsum, cf), _fusion_state_section(agg, fsum, diag),
-             _gnss_section(agg, fp, diag.get("gnss")), _noise_section(extras.get("noise") if extras else None, fp),
-             _where_it_matters(agg)]
+             _gnss_section(agg, fp, diag.get("gnss")), _noise_section(noise, fp), _where_it_matters(agg)]
     return "\n".join(parts) + "\n"
 
 
