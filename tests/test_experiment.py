@@ -96,33 +96,30 @@ def test_vibration_rule_gives_the_stated_rms():
         assert line ** 2 / 2 + p1 * (f2 - f1) == pytest.approx(R.ACCEL_VIB_RMS_G ** 2)
 
 
-def test_runner_uses_the_pipelines_parameters():
-    """The in-process stages must be the services with the A/B graph's parameters."""
+def test_runner_runs_the_pipelines_nodes_with_their_parameters():
+    """The in-process stages take the A/B graph's params (read here from the YAML over the
+    manifests' defaults), and the chains are wirings of its nodes."""
     graph = yaml.safe_load((ROOT / "pipelines" / "paper-ab.yaml").read_text())
     nodes = {n["id"]: n for n in graph["nodes"]}
 
-    def params(service, node):
+    def params(node):
+        service = nodes[node]["service"]
         man = yaml.safe_load((ROOT / "services" / service / "service.yaml").read_text())
         d = {k: v["default"] for k, v in man["params"].items()}
         d.update(nodes[node].get("params", {}))
         return d
 
-    lpf = params("prefilter", "lpf")
-    for k, v in R.PREFILTER.items():
-        assert lpf[k] == v, k
-    wden = params("wavelet_denoise", "wden")
-    for k, v in R.WAVELET.items():
-        assert wden[k] == v, k
-    for node in ("ins_direct", "ins_pre"):
-        fus = params("gnss_fusion", node)
-        for k, v in R.FUSION.items():
-            assert fus[k] == v, (node, k)
-        assert fus["noise_preset"] == "datasheet"
+    for node in ("lpf", "wden", "ins_direct", "ins_pre", "eval_pre", "allan"):
+        assert R.node_params(node) == params(node), node
+    assert R.PREFILTER == params("lpf") and R.WAVELET == params("wden")
     assert nodes["ins_pre"]["inputs"] == {"imu": "wden/imu", "gnss": "sim/gnss", "noise": "allan/model"}
-    assert nodes["ins_direct"]["inputs"]["imu"] == "sim/imu" and "noise" not in nodes["ins_direct"]["inputs"]
+    assert R.CHAINS["B"].fusion == "ins_pre" and R.CHAINS["B"].noise == "allan"
+    assert R.CHAINS["A"].fusion == "ins_direct" and R.CHAINS["A"].noise == "datasheet"
     assert Path(ROOT / nodes["allan"]["params"]["prior"]).resolve() == R.PRIOR_MODEL.resolve()
-    sim = params("source_sim", "sim")
-    assert sim["scenario"] == "paper"
+    # the prior the allan node publishes is the model file's, marked as the prior
+    prior = R.prior_model()
+    assert prior["origin"] == "prior"
+    assert prior["n_samples"] == json.loads(R.PRIOR_MODEL.read_text())["n_samples"]
 
 
 def test_parse_variants_patterns_and_errors():

@@ -1,0 +1,79 @@
+"""The message adapters (imuflow/msg): library values to wire bytes and back, checked with the
+protobuf library itself; the flags are the schema's."""
+
+import numpy as np
+
+from imuflow.imu import ImuSamples
+from imuflow.ins.strapdown import NavSolution
+from imuflow.msg import allan as allan_msg
+from imuflow.msg import gnss as gnss_msg
+from imuflow.msg import imu as imu_msg
+from imuflow.msg import nav as nav_msg
+from imuflow.msg.codec import Header, codec
+from imuflow.msg.flags import NavFlag, SampleFlag
+from imuflow.v1 import allan_pb2, gnss_pb2, imu_pb2, nav_pb2
+
+
+def test_flags_are_the_schemas_enums():
+    assert int(SampleFlag.CLIPPED) == imu_pb2.SAMPLE_CLIPPED
+    assert int(SampleFlag.AFTER_GAP) == imu_pb2.SAMPLE_AFTER_GAP
+    assert int(NavFlag.GNSS_OUTAGE) == nav_pb2.NAV_GNSS_OUTAGE
+
+
+def test_imu_samples_survive_the_wire():
+    rng = np.random.default_rng(0)
+    t = np.arange(7, dtype=np.int64) * 5_000_000
+    s = ImuSamples(t, rng.normal(size=(7, 3)), rng.normal(size=(7, 3)), 200.0, "mav:1", "FRD",
+                   arrival_ns=t + 9, flags=np.arange(7, dtype=np.uint32))
+    fields, arrays = imu_msg.message_parts(s)
+    data = codec("ImuBatch").encode(Header(seq=1), fields, arrays)
+    ref = imu_pb2.ImuBatch.FromString(data)
+    assert ref.sensor_id == "mav:1" and ref.nominal_rate_hz == 200.0 and list(ref.gyro_z) == s.gyro[:, 2].tolist()
+    back = imu_msg.samples_from_message(codec("ImuBatch").decode(data))
+    for name in ("t_ns", "gyro", "accel", "arrival_ns", "flags"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(s, name))
+    assert back.temperature_c is None and back.rate_hz == 200.0
+
+
+def test_a_fix_table_without_velocity_or_accuracy_stays_without():
+    fixes = {"t_ns": np.array([1, 2], np.int64), "lat_deg": np.array([40.0, 40.1]),
+             "lon_deg": np.array([120.0, 120.1]), "alt_m": np.array([5.0, 6.0]), "sensor_id": "gps",
+             "fallback": True}
+    fields, arrays = gnss_msg.message_parts(fixes)
+    ref = gnss_pb2.GnssFix.FromString(codec("GnssFix").encode(Header(), fields, arrays))
+    assert ref.fallback and ref.sensor_id == "gps" and not ref.vel_n and not ref.h_acc_m
+    back = gnss_msg.fixes_from_message(codec("GnssFix").decode(ref.SerializeToString()))
+    assert "vel_ned" not in back and "h_acc_m" not in back
+    np.testing.assert_array_equal(back["lat_deg"], fixes["lat_deg"])
+    assert gnss_msg.message_parts({**fixes, "t_ns": fixes["t_ns"][:0]})[1] is None
+
+
+def test_navigation_rows_travel_in_degrees():
+    n = 3
+    sol = NavSolution(np.arange(n, dtype=np.int64), np.radians([40.0, 40.5, 41.0]),
+                      np.radians([120.0] * n), np.full(n, 100.0), np.ones((n, 3)),
+                      np.tile([1.0, 0, 0, 0], (n, 1)), np.full((n, 3), 1e-4), np.zeros((n, 3)))
+    std = np.arange(n * 15, dtype=float).reshape(n, 15)
+    arrays = nav_msg.nav_arrays(sol, std, np.array([0, 1, 0], np.uint32))
+    ref = nav_pb2.NavState.FromString(codec("NavState").encode(Header(), {"kind": "estimate"}, arrays))
+    np.testing.assert_allclose(ref.lat_deg, [40.0, 40.5, 41.0])
+    msg = codec("NavState").decode(ref.SerializeToString())
+    back = nav_msg.solution_from_arrays(msg.arrays)
+    np.testing.assert_allclose(back.lat_rad, sol.lat_rad, rtol=1e-15)
+    np.testing.assert_array_equal(nav_msg.std_from_arrays(msg.arrays, n), std)
+    np.testing.assert_array_equal(back.gyro_bias, sol.gyro_bias)
+
+
+def test_an_allan_model_survives_the_wire():
+    d = {"n_samples": 1000, "fs_hz": 100.0, "static": True, "confidence": 0.6827, "sensor_time_ns": 5,
+         "axes": [{"axis": "gyro_x", "tau_s": [0.01, 0.1], "adev": [1e-3, 3e-4], "adev_lo": [9e-4, 2e-4],
+                   "adev_hi": [1.1e-3, 4e-4],
+                   "terms": {t: {"value": v, "lo": v * 0.9, "hi": v * 1.1, "unit": "", "valid": v > 0}
+                             for t, v in (("Q", 0.0), ("N", 1e-4), ("B", 2e-5), ("K", 0.0), ("R", 0.0))}}]}
+    data = codec("AllanModel").encode(Header(), allan_msg.model_fields(d, "prior"))
+    ref = allan_pb2.AllanModel.FromString(data)
+    assert ref.sensor_id == "prior" and ref.axes[0].n.value == 1e-4 and not ref.axes[0].k.valid
+    back = allan_msg.model_dict(codec("AllanModel").decode(data))
+    ax = back["axes"][0]
+    assert back["n_samples"] == 1000 and ax["terms"]["B"]["value"] == 2e-5 and ax["terms"]["B"]["valid"]
+    assert not ax["terms"]["Q"]["valid"]

@@ -1,0 +1,94 @@
+"""The sources as stages in-process (imuflow/stages/sources.py): the simulator's batches
+against its offline run, a real ArduPilot SITL log, a ROS 2 bag read with mcap-ros2 in the
+test, the synthetic source's noise, and the pacing."""
+
+import numpy as np
+import pytest
+
+from conftest import REPO, SHARED_DATA
+from imuflow.stages import McapReplay, MavlinkSource, SimSource, SynthSource, harness
+from imuflow.stages.sources import Pacer
+
+TLOG = SHARED_DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
+ROS_BAG = REPO / "recordings" / "paper-flight-ros2" / "imu_gnss_60s.mcap"
+
+
+def test_the_simulator_sends_its_offline_run_batch_by_batch_with_watermarks():
+    from imuflow.sim.scenario import Simulator
+
+    cfg = {"scenario": "paper", "seed": 4, "duration_s": 12.0}
+    run = harness.run_source(SimSource, {**{k: v for k, v in cfg.items() if k != "scenario"},
+                                         "scenario": "paper", "batch": 250})
+    ref = Simulator({**cfg, "truth_decimation": 1}).run()
+    imu = run.outputs["imu"]
+    assert {len(b) for b in imu[:-1]} == {250}
+    np.testing.assert_array_equal(np.concatenate([b.t_ns for b in imu]), ref["imu"]["t_ns"])
+    np.testing.assert_array_equal(np.concatenate([b.gyro for b in imu]), ref["imu"]["gyro"])
+    fixes = np.concatenate([g["t_ns"] for g in run.outputs["gnss"]])
+    np.testing.assert_array_equal(fixes, ref["gnss"]["t_ns"])
+    w = np.array(run.watermarks)
+    assert np.all(np.diff(w) > 0) and all(b.t_ns[-1] <= m for b, m in zip(imu, w))
+    truth = run.outputs["truth"]
+    np.testing.assert_array_equal(np.concatenate([s.lat_rad for s in truth]), ref["truth"]["lat_rad"])
+    assert f"simulated {len(ref['imu']['t_ns'])} samples" in run.report.info["summary"]
+
+
+@pytest.mark.skipif(not TLOG.exists(), reason="needs ../shared/data (the SITL tlog)")
+def test_a_real_sitl_tlog_gives_imu_gnss_and_the_simulator_reference():
+    run = harness.run_source(MavlinkSource, {"url": str(TLOG)})
+    imu = [b for b in run.outputs["imu"] if len(b)]
+    assert imu and imu[0].rate_hz > 0
+    n = sum(len(b) for b in imu)
+    t = np.concatenate([b.t_ns for b in imu])
+    assert n > 500 and np.all(np.diff(t) > 0)      # telemetry-rate IMU over the log
+    a = np.concatenate([b.accel for b in imu])
+    # a vehicle on the ground or hovering: specific force about g, up (FRD: -z)
+    assert np.median(np.linalg.norm(a, axis=1)) == pytest.approx(9.8, abs=0.5)
+    assert sum(len(g["t_ns"]) for g in run.outputs["gnss"]) > 10
+    assert run.outputs["reference"]
+    assert run.report.counters["mav_decoded"] > 1000
+
+
+def test_a_ros2_bag_is_batched_and_turned_from_flu_to_frd():
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    run = harness.run_source(McapReplay, {"path": str(ROS_BAG), "batch": 100})
+    imu = run.outputs["imu"]
+    gyro = np.concatenate([b.gyro for b in imu])
+    # the reference: the bag read here with mcap-ros2 (FLU), rotated to FRD (y and z negated)
+    with open(ROS_BAG, "rb") as f:
+        ref = np.array([[m.angular_velocity.x, -m.angular_velocity.y, -m.angular_velocity.z]
+                        for _, _, _, m in make_reader(f, decoder_factories=[DecoderFactory()])
+                        .iter_decoded_messages(topics=[imu[0].sensor_id.split(":", 1)[1]])])
+    np.testing.assert_array_equal(gyro, ref)
+    assert imu[0].rate_hz == pytest.approx(100.0, rel=0.01)
+    assert len(run.outputs["gnss"]) > 10
+
+
+def test_an_imuflow_recording_is_passed_on_as_recorded():
+    rec = REPO / "recordings" / "paper-flight" / "topics.mcap"
+    run = harness.run_source(McapReplay, {"path": str(rec)})
+    msgs = run.outputs["imu"]
+    assert msgs and all(m.schema == "ImuBatch" for m in msgs)
+
+
+def test_synthetic_noise_has_the_stated_deviation():
+    run = harness.run_source(SynthSource, {"duration_s": 20.0, "batch": 100, "realtime": False,
+                                           "gyro_noise": 0.002})
+    g = np.concatenate([b.gyro for b in run.outputs["imu"]])
+    assert len(g) == 2000 and np.std(g) == pytest.approx(0.002, rel=0.05)
+
+
+def test_the_pacer_keeps_sensor_time_to_the_wall_clock():
+    now = [0.0]
+    slept = []
+
+    def sleep(s):
+        slept.append(s)
+        now[0] += s
+
+    p = Pacer(2.0, clock=lambda: now[0], sleep=sleep)
+    p.wait_until(10_000_000_000, start_ns=9_000_000_000)     # 1 s of sensor time at 2x: 0.5 s
+    p.wait_until(11_000_000_000)
+    assert slept == pytest.approx([0.5, 0.5])                  # due at 0.5 s, then at 1.0 s
