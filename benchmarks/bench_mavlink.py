@@ -28,6 +28,7 @@ import psutil  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 from imuflow.io import mavlink as mv  # noqa: E402
+from imuflow.io.mavlink.dialect import mavlink2  # noqa: E402
 
 TLOG = REPO.parent / "shared" / "data" / "mavlink" / "vtol-quadplane-sitl.tlog"
 
@@ -77,7 +78,7 @@ def bench_tlog(path: Path, runs: int) -> None:
           f"(reading only, for comparison)")
 
     frames = [fr for _, fr in mv.iter_tlog_frames(TLOG)]
-    parser = mv.mavlink2.MAVLink(None)
+    parser = mavlink2.MAVLink(None)
 
     def decode_only():
         return [parser.decode(bytearray(f)) for f in frames]

@@ -44,6 +44,19 @@ def test_euler_zyx_matches_scipy_intrinsic_ZYX(rot):
     np.testing.assert_allclose(at.dcm_to_euler(rot.as_matrix()), e, atol=1e-12)
 
 
+def test_euler_to_quat_sign_choice_matches_scipy(rot):
+    ypr = rot.as_euler("ZYX")
+    roll, pitch, yaw = ypr[:, 2], ypr[:, 1], ypr[:, 0]
+    q = at.euler_to_quat(roll, pitch, yaw, nonnegative_w=False)
+    # scipy composes the same elementary half-angle quaternions and keeps their product's sign
+    ref = Rotation.from_euler("ZYX", ypr).as_quat(canonical=False, scalar_first=True)
+    np.testing.assert_allclose(q, ref, atol=1e-15)
+    assert np.any(q[:, 0] < 0)          # the random set reaches both signs of w
+    q_pos = at.euler_to_quat(roll, pitch, yaw)
+    assert np.all(q_pos[:, 0] >= 0)
+    np.testing.assert_allclose(q_pos, np.where(ref[:, :1] < 0, -ref, ref), atol=1e-15)
+
+
 def test_rotvec_exp_log_match_scipy(rot):
     rv = rot.as_rotvec()
     q = at.rotvec_to_quat(rv)

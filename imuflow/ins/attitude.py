@@ -159,8 +159,15 @@ def dcm_to_quat(dcm):
     return quat_normalize(q)
 
 
-def euler_to_quat(roll, pitch, yaw):
-    """Quaternion (..., 4) from Z-Y-X Euler angles (rad), broadcast together."""
+def euler_to_quat(roll, pitch, yaw, *, nonnegative_w=True):
+    """Quaternion (..., 4) from Z-Y-X Euler angles (rad), broadcast together.
+
+    ``q = q_z(yaw) * q_y(pitch) * q_x(roll)`` with ``q_a(angle) = [cos(angle/2), sin(angle/2) a]``.
+    ``nonnegative_w`` picks ``q`` or ``-q`` (the same rotation) so that ``w >= 0``; False keeps
+    the sign of that half-angle product, which is continuous in the angles (it flips only
+    where yaw or roll wraps at +-pi) and is what ``scipy``'s ``Rotation.from_euler("ZYX", ...)``
+    gives with ``as_quat(canonical=False)``.
+    """
     roll, pitch, yaw = np.broadcast_arrays(
         np.asarray(roll, float), np.asarray(pitch, float), np.asarray(yaw, float)
     )
@@ -176,7 +183,7 @@ def euler_to_quat(roll, pitch, yaw):
         ],
         -1,
     )
-    return np.where(q[..., :1] < 0, -q, q)
+    return np.where(q[..., :1] < 0, -q, q) if nonnegative_w else q
 
 
 def quat_to_euler(q):

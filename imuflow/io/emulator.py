@@ -45,8 +45,10 @@ from pathlib import Path
 import numpy as np
 
 from imuflow import units
-from imuflow.io.mavlink import (DIALECT, _check_hostport, iter_tlog_frames, mavlink2,
-                                quat_to_euler, signing_key)
+from imuflow.ins.attitude import quat_to_euler
+from imuflow.io.mavlink import iter_tlog_frames, signing_key
+from imuflow.io.mavlink.dialect import DIALECT, mavlink2
+from imuflow.io.mavlink.endpoint import host_port, parse_endpoint
 
 EARTH_RATE = 7.292115e-5    # rad/s, WGS-84
 EARTH_RADIUS = 6378137.0    # m, WGS-84 equatorial (enough for a few km of test flight)
@@ -254,14 +256,9 @@ class VehicleEmulator:
             raise ValueError("imu_message must be HIGHRES_IMU, RAW_IMU or SCALED_IMU")
         if autopilot not in AUTOPILOT_CHOICES:
             raise ValueError(f"autopilot must be one of {sorted(AUTOPILOT_CHOICES)}")
-        if link.startswith("udpout:"):
-            _check_hostport(link, "udpout:")
-            self.kind = "udp"
-        elif link.startswith("tcpin:"):
-            _check_hostport(link, "tcpin:")
-            self.kind = "tcp"
-        else:
+        if not link.startswith(("udpout:", "tcpin:")):
             raise ValueError(f"link must be udpout:HOST:PORT or tcpin:HOST:PORT, got {link!r}")
+        self.kind = "udp" if parse_endpoint(link).scheme == "udpout" else "tcp"
         self.scenario = check_scenario(scenario) if scenario is not None else None
         self.tlog = Path(tlog) if tlog is not None else None
         if self.tlog is not None and not self.tlog.is_file():
@@ -653,13 +650,11 @@ def _key(value) -> bytes:
 
 # ====================================================================== command line
 def _hostport(value: str, default_host: str | None = None) -> tuple[str, int]:
-    host, sep, port = value.rpartition(":")
-    if not sep:
-        host, port = default_host, value
-    if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+    hp = host_port(value, default_host)
+    if hp is None:
         raise argparse.ArgumentTypeError(f"expected HOST:PORT{' or PORT' if default_host else ''}, "
                                          f"got {value!r}")
-    return host, int(port)
+    return hp
 
 
 def build_parser(prog: str = "imuflow mavlink-emulate") -> argparse.ArgumentParser:

@@ -1,0 +1,79 @@
+"""Shared pieces of the imuflow.io.mavlink tests: the real SITL log, and a MAVLink sender.
+
+References are independent of the code under test: pymavlink's own readers (mavutil for the
+tlog), and messages packed with pymavlink's encoder as a vehicle would send them.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
+
+from conftest import SHARED_DATA  # noqa: E402
+from imuflow.io import mavlink as mv  # noqa: E402
+
+TLOG = SHARED_DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
+needs_tlog = pytest.mark.skipif(not TLOG.is_file(), reason=f"shared SITL log absent: {TLOG} "
+                                "(a fresh clone has no ../shared/data)")
+S = 1_000_000_000
+
+
+def first_message(mtype: str):
+    """The first message of type ``mtype`` in the SITL log, as pymavlink reads it."""
+    m = mavutil.mavlink_connection(str(TLOG), dialect="ardupilotmega")
+    try:
+        return m.recv_match(type=mtype)
+    finally:
+        m.close()
+
+
+@pytest.fixture(scope="module")
+def tlog_counts():
+    """Message counts as pymavlink reads the file itself."""
+    counts = {}
+    m = mavutil.mavlink_connection(str(TLOG), dialect="ardupilotmega")
+    try:
+        while True:
+            msg = m.recv_match()
+            if msg is None:
+                break
+            counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
+    finally:
+        m.close()
+    return counts
+
+
+@pytest.fixture(scope="module")
+def tlog_batches():
+    """(decoder, the batches read_tlog yielded, those batches joined) of the SITL log."""
+    dec = mv.MavlinkDecoder(reorder_window_s=5.0)
+    parts = list(mv.read_tlog(TLOG, decoder=dec))
+    return dec, parts, mv.concat_batches(parts)
+
+
+class Sender:
+    """Packs messages as a vehicle would (pymavlink's encoder), with sequence numbers."""
+
+    def __init__(self, sysid=1, compid=1):
+        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+
+    def pack(self, msg) -> bytes:
+        buf = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return buf
+
+    def heartbeat(self, autopilot=mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA):
+        return self.pack(self.mav.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR, autopilot, 0, 0, 4))
+
+
+def scaled_imu2(snd: Sender, ms: int, z: int = -1000) -> bytes:
+    return snd.pack(snd.mav.scaled_imu2_encode(ms, 0, 0, z, 0, 0, 0, 0, 0, 0, 0))
+
+
+def raw_imu(snd: Sender, us: int, z: int = -1000) -> bytes:
+    return snd.pack(snd.mav.raw_imu_encode(us, 0, 0, z, 0, 0, 0, 0, 0, 0, 0, 0))
