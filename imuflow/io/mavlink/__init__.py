@@ -119,7 +119,7 @@ one already feeds: HIGHRES_IMU > SCALED_IMU* > RAW_IMU), ``unconvertible``, ``no
 
 from imuflow.io.mavlink.decoder import MavlinkDecoder
 from imuflow.io.mavlink.dialect import DIALECT
-from imuflow.io.mavlink.endpoint import Endpoint, LinkError, parse_endpoint
+from imuflow.io.mavlink.endpoint import LinkError
 from imuflow.io.mavlink.files import (DATAFLASH_TYPES, MissingFileError, concat_batches,
                                       iter_dataflash, iter_tlog_frames, read_dataflash, read_tlog)
 from imuflow.io.mavlink.link import (DEFAULT_MESSAGES, GNSS_MESSAGES, IMU_MESSAGES,
@@ -137,5 +137,5 @@ __all__ = [
     "read_tlog", "read_dataflash", "iter_tlog_frames", "iter_dataflash", "concat_batches",
     "DATAFLASH_TYPES", "MissingFileError",
     "MavlinkLink", "LinkError", "signing_key", "DEFAULT_MESSAGES", "IMU_MESSAGES",
-    "GNSS_MESSAGES", "REFERENCE_MESSAGES", "Endpoint", "parse_endpoint", "DIALECT",
+    "GNSS_MESSAGES", "REFERENCE_MESSAGES", "DIALECT",
 ]

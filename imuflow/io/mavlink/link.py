@@ -7,8 +7,8 @@ requests the streams (MAV_CMD_SET_MESSAGE_INTERVAL, falling back to REQUEST_DATA
 the vehicle does not acknowledge it), reports link loss and recovery, reconnects a TCP link
 the vehicle closed, and optionally signs and verifies MAVLink 2 packets.
 
-References: MAVLink's message-interval and command protocols
-(mavlink.io/en/services/command.html), MAVLink 2 packet signing
+References: MAV_CMD_SET_MESSAGE_INTERVAL, COMMAND_ACK and REQUEST_DATA_STREAM in the MAVLink
+common message set (mavlink.io/en/messages/common.html), MAVLink 2 packet signing
 (mavlink.io/en/guide/message_signing.html), ArduPilot's GCS_MAVLink stream groups for
 REQUEST_DATA_STREAM.
 """
@@ -49,7 +49,6 @@ _DATA_STREAMS = (
 )
 
 
-
 def signing_key(value: bytes | str) -> bytes:
     """The 32-byte MAVLink 2 signing key from bytes, 64 hex digits, or a passphrase.
 
@@ -67,7 +66,6 @@ def signing_key(value: bytes | str) -> bytes:
         except ValueError:
             pass
     return hashlib.sha256(value.encode("utf-8")).digest()
-
 
 
 class MavlinkLink:
