@@ -9,9 +9,12 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
-# --- per-sample flags (uint32). The low bits match schemas/imuflow/v1/imu.proto SampleFlag.
-FLAG_CLIPPED = 1            #: a value at the sensor's range limit (SAMPLE_CLIPPED)
-FLAG_AFTER_GAP = 4          #: first sample after a gap or a reboot (SAMPLE_AFTER_GAP)
+from imuflow.msg.flags import SampleFlag
+
+# --- per-sample flags (uint32): the low bits are the schema's SampleFlag (imu.proto), the
+# decoder's own start at bit 8
+FLAG_CLIPPED = int(SampleFlag.CLIPPED)      #: a value at the sensor's range limit
+FLAG_AFTER_GAP = int(SampleFlag.AFTER_GAP)  #: first sample after a gap or a reboot
 FLAG_CLIPPED_GYRO = 1 << 8  #: a gyro axis at its range limit
 FLAG_CLIPPED_ACCEL = 1 << 9  #: an accelerometer axis at its range limit
 FLAG_TIME_INFERRED = 1 << 10  #: message without a time field: time inferred (AHRS2, SIMSTATE)
