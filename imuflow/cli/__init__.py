@@ -12,6 +12,8 @@ import argparse
 import importlib
 import sys
 
+from imuflow.errors import UserInputError
+
 VERBS = ["run", "check", "graph", "services", "status", "topic", "simulate", "replay", "record",
          "allan", "spectrum", "filter", "denoise", "export", "mavlink_emulate", "experiment"]
 
@@ -54,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
-    except UserError as e:
+    except (UserError, UserInputError) as e:
         print(f"imuflow: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -1,9 +1,5 @@
 """``imuflow simulate``: write a simulated flight or static record straight to MCAP."""
 
-from pathlib import Path
-
-from imuflow.cli import UserError
-
 
 def register(sub):
     p = sub.add_parser("simulate", help="simulate a scenario into an MCAP recording (no pipeline)",
@@ -27,61 +23,47 @@ def register(sub):
 
 
 def main(args):
-    import yaml
-
     from imuflow.io.mcap_io import McapRecorder
-    from imuflow.progress import Progress
+    from imuflow.msg import gnss as gnss_msg
+    from imuflow.msg import imu as imu_msg
+    from imuflow.msg import nav as nav_msg
     from imuflow.msg.codec import SCHEMA_VERSION, Header, codec
-    from imuflow.msg.gnss import gnss_arrays
-    from imuflow.msg.imu import imu_arrays
-    from imuflow.msg.nav import truth_arrays
-    from imuflow.sim.scenario import Simulator
+    from imuflow.progress import Progress
+    from imuflow.runtime.transport import data_key
+    from imuflow.stages import SimSource
 
-    if args.scenario.endswith((".yaml", ".yml")):
-        if not Path(args.scenario).exists():
-            raise UserError(f"{args.scenario}: no such scenario file")
-        cfg = yaml.safe_load(Path(args.scenario).read_text()) or {}
-    else:
-        cfg = {"scenario": args.scenario}
-    cfg["seed"] = args.seed
-    if args.rate:
-        cfg["rate_hz"] = args.rate
-    if args.duration:
-        cfg["duration_s"] = args.duration
+    overrides = {}
     if args.imu:
-        cfg["imu"] = args.imu
+        overrides["imu"] = args.imu
     if args.no_gnss:
-        cfg["gnss"] = None
-    cfg["truth_decimation"] = args.truth_decimation
-    try:
-        sim = Simulator(cfg)
-    except ValueError as e:
-        raise UserError(f"scenario: {e}") from None
-    rate = sim.config.rate_hz
+        overrides["gnss"] = None
+    # the source_sim service's own stage: the same batches a pipeline would record
+    source = SimSource.from_params({"scenario": args.scenario, "overrides": overrides, "seed": args.seed,
+                                    "rate_hz": float(args.rate), "duration_s": float(args.duration),
+                                    "batch": args.batch, "truth_decimation": args.truth_decimation})
     rec = McapRecorder(args.output)
     seq = {"imu": 0, "gnss": 0, "truth": 0}
     schema = {"imu": "ImuBatch", "gnss": "GnssFix", "truth": "NavState"}
-    bar = Progress(sim.n_samples, "samples", "simulate", args.quiet)
+    bar = Progress(source.sim.n_samples, "samples", "simulate", args.quiet)
 
-    def put(out, arrays, fields, t0):
+    def put(out, fields, arrays, t0):
         h = Header(schema_version=SCHEMA_VERSION, seq=seq[out], node="sim", publish_time_ns=t0)
-        rec.write(f"imuflow/{args.pipeline}/sim/{out}", schema[out],
+        rec.write(data_key(args.pipeline, "sim", out), schema[out],
                   codec(schema[out]).encode(h, fields, arrays), log_time_ns=t0, publish_time_ns=t0,
                   sequence=seq[out])
         seq[out] += 1
 
-    for chunk in sim.chunks(args.batch / rate):
-        imu = chunk["imu"]
-        t0 = int(imu["t_ns"][0])
-        put("imu", imu_arrays(imu["t_ns"], imu["gyro"], imu["accel"], flags=imu["flags"]),
-            {"sensor_id": "sim", "frame": "FRD", "nominal_rate_hz": rate}, t0)
-        if len(chunk["gnss"]["t_ns"]):
-            put("gnss", gnss_arrays(chunk["gnss"]), {"sensor_id": "sim"}, t0)
-        if len(chunk["truth"]["t_ns"]):
-            put("truth", truth_arrays(chunk["truth"]), {"kind": "truth"}, t0)
-        bar.update(len(imu["t_ns"]))
+    for b in source.batches():
+        imu = b.outputs["imu"]
+        t0 = int(imu.t_ns[0])
+        put("imu", *imu_msg.message_parts(imu), t0)
+        if len(b.outputs["gnss"]["t_ns"]):
+            put("gnss", *gnss_msg.message_parts(b.outputs["gnss"]), t0)
+        if "truth" in b.outputs:
+            put("truth", {"kind": "truth"}, nav_msg.nav_arrays(b.outputs["truth"]), t0)
+        bar.update(len(imu))
     rec.close()
     bar.close()
-    print(f"wrote {args.output}: {sim.n_samples} IMU samples at {rate:g} Hz, "
+    print(f"wrote {args.output}: {source.sim.n_samples} IMU samples at {source.rate:g} Hz, "
           f"{seq['gnss']} GNSS messages, {seq['truth']} truth messages")
     return 0

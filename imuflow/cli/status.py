@@ -36,7 +36,7 @@ def main(args):
     session = transport.open_session("client", [endpoint])
     try:
         live = []
-        for reply in session.liveliness().get(f"imuflow/@lv/{args.pipeline}/*", timeout=args.timeout):
+        for reply in session.liveliness().get(transport.liveliness_key(args.pipeline), timeout=args.timeout):
             if reply.ok:
                 live.append(str(reply.ok.key_expr))
         if not live:

@@ -34,7 +34,7 @@ def main(args):
     from imuflow.msg.codec import CodecError, codec
 
     key = args.key if args.key.startswith("imuflow/") or not args.pipeline else \
-        f"imuflow/{args.pipeline}/{args.key}"
+        transport.pipeline_prefix(args.pipeline) + args.key
     schema = args.schema or GUESS.get(key.rsplit("/", 1)[-1].rstrip("0123456789"))
     if schema is None:
         raise UserError(f"cannot guess the schema of {key}; give --schema")

@@ -280,7 +280,7 @@ class Runner:
         want = set(ids)
         seen: set[str] = set()
         ev = threading.Event()
-        prefix = f"imuflow/@lv/{self.pipe.name}/"
+        prefix = transport.liveliness_key(self.pipe.name, "")
         import zenoh
 
         def on_token(sample):

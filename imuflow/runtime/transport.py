@@ -1,6 +1,6 @@
 """Zenoh sessions and key names of imuflow.
 
-Keys (DESIGN section 5):
+Keys (every one built here; ARCHITECTURE.md):
 
 - data:       ``imuflow/<pipeline>/<node>/<output>``
 - liveliness: ``imuflow/@lv/<pipeline>/<node>``
@@ -19,7 +19,12 @@ import socket
 
 
 def data_key(pipeline: str, node: str, output: str) -> str:
-    return f"imuflow/{pipeline}/{node}/{output}"
+    return f"{pipeline_prefix(pipeline)}{node}/{output}"
+
+
+def pipeline_prefix(pipeline: str) -> str:
+    """The prefix of a pipeline's data keys, ``imuflow/<pipeline>/``."""
+    return f"imuflow/{pipeline}/"
 
 
 def liveliness_key(pipeline: str, node: str = "*") -> str:
