@@ -1,4 +1,5 @@
-"""Shared helpers of the multi-process tests: real `imuflow run` processes, real Zenoh.
+"""Shared helpers of the tests: batch cuts for the streaming stages, and, for the
+multi-process tests, real `imuflow run` processes over real Zenoh.
 
 Synchronisation is on conditions (a file the runner writes, a node's published status), each
 with a generous timeout for a busy 2-core machine; every process is reaped at the end.
@@ -21,6 +22,17 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"
 START_TIMEOUT_S = 120.0
+
+
+def batch_bounds(n, sizes):
+    """Cut range(n) into batches of the drawn sizes (0 and 1 included), the rest last: a list
+    of (start, stop)."""
+    out, i = [], 0
+    for s in sizes:
+        out.append((i, min(n, i + s)))
+        i = min(n, i + s)
+    out.append((i, n))
+    return out
 
 
 def wait_for(predicate, timeout=START_TIMEOUT_S, what="condition", poll=0.02):

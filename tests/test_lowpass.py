@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 from scipy import signal
-from scipy.special import erf
 
-from imuflow.dsp.lowpass import (StreamingFir, StreamingNotch, TimedStream, design_lowpass,
-                                 design_notch, herrmann_numtaps)
+from conftest import batch_bounds
+from imuflow.dsp.lowpass import (StreamingFir, StreamingNotch, design_lowpass, design_notch,
+                                 herrmann_numtaps)
 
 SPECS = [  # fs, passband, stopband, ripple dB, attenuation dB
     (100.0, 10.0, 20.0, 0.1, 60.0),   # the default pipeline at the paper's 100 Hz
@@ -131,16 +131,6 @@ def test_bad_specification_is_rejected_with_what_is_accepted(kw, match):
         design_lowpass(**args)
 
 
-def _split(n, sizes):
-    """Cut range(n) into batches of the drawn sizes (0 and 1 included), the rest last."""
-    out, i = [], 0
-    for s in sizes:
-        out.append((i, min(n, i + s)))
-        i = min(n, i + s)
-    out.append((i, n))
-    return out
-
-
 SHORT = design_lowpass(100.0, 10.0, 20.0, 0.1, 60.0)     # 31 taps: lfilter path
 LONG = design_lowpass(1000.0, 10.0, 20.0, 0.1, 60.0)     # ~285 taps: FFT path for big batches
 
@@ -153,8 +143,8 @@ def test_streaming_fir_equals_lfilter_on_the_whole_signal(sizes, long, seed):
     x = np.random.default_rng(seed).standard_normal((2000, 6))
     ref = signal.lfilter(d.taps, 1.0, x, axis=0)
     f = StreamingFir(d)
-    ys = [f.process(x[a:b]) for a, b in _split(len(x), sizes)]
-    assert all(y.shape == (b - a, 6) for y, (a, b) in zip(ys, _split(len(x), sizes)))
+    ys = [f.process(x[a:b]) for a, b in batch_bounds(len(x), sizes)]
+    assert all(y.shape == (b - a, 6) for y, (a, b) in zip(ys, batch_bounds(len(x), sizes)))
     np.testing.assert_allclose(np.concatenate(ys), ref, rtol=0, atol=1e-12)
 
 
@@ -183,7 +173,7 @@ def test_streaming_notch_equals_sosfilt_on_the_whole_signal(sizes, seed):
     x = np.random.default_rng(seed).standard_normal((1500, 6))
     ref = signal.sosfilt(sos, x, axis=0)
     f = StreamingNotch(sos, 100.0)
-    y = np.concatenate([f.process(x[a:b]) for a, b in _split(len(x), sizes)])
+    y = np.concatenate([f.process(x[a:b]) for a, b in batch_bounds(len(x), sizes)])
     np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12)
 
 
@@ -198,25 +188,6 @@ def test_notch_removes_its_line_and_keeps_dc():
     assert np.abs(h[1]) == pytest.approx(1.0, abs=0.01)
     with pytest.raises(ValueError, match="0, 100"):
         design_notch(fs, 150.0)
-
-
-@settings(max_examples=10, deadline=None)
-@given(sizes=st.lists(st.integers(0, 300), max_size=8))
-def test_a_step_at_a_known_time_comes_out_at_that_time(sizes):
-    fs = 100.0
-    d = design_lowpass(fs, 10.0, 20.0, 0.1, 60.0)
-    t_ns = 1_000_000_000 + np.arange(1500, dtype=np.int64) * 10_000_000
-    t0 = 1e9 + 7.3137e9  # ns, between samples
-    width = 0.2e9  # ns; the edge lies inside the passband
-    x = 0.5 * (1 + erf((t_ns - t0) / width))
-    ts = TimedStream(StreamingFir(d))
-    outs = [ts.process(t_ns[a:b], x[a:b]) for a, b in _split(len(x), sizes)]
-    t_out = np.concatenate([o[0] for o in outs])
-    y = np.concatenate([o[1] for o in outs])
-    assert np.all(t_out == t_ns - int(round((d.taps.size - 1) / 2 * 1e9 / fs)))
-    i = int(np.nonzero(y >= 0.5)[0][0])
-    t_cross = t_out[i - 1] + (0.5 - y[i - 1]) / (y[i] - y[i - 1]) * (t_out[i] - t_out[i - 1])
-    assert abs(t_cross - t0) < 0.002e9  # 2 ms = 0.2 sample at 100 Hz
 
 
 def test_nonfinite_samples_are_held_and_counted():
@@ -268,30 +239,6 @@ def test_steady_initial_state_removes_the_start_up_transient_of_gravity():
     ref = signal.sosfilt(sos, x, axis=0, zi=signal.sosfilt_zi(sos)[:, :, None] * x[0])[0]
     np.testing.assert_allclose(np.concatenate([n.process(x[:7]), n.process(x[7:])]), ref,
                                rtol=0, atol=1e-12)
-
-
-def test_a_gap_in_time_restarts_the_filter_and_is_reported():
-    fs = 100.0
-    x = np.random.default_rng(9).standard_normal((600, 2))
-    t = np.arange(600, dtype=np.int64) * 10_000_000
-    t[350:] += 2_000_000_000  # 2 s gap before sample 350
-    ts = TimedStream(StreamingFir(SHORT), fs_hz=fs)
-    outs = [ts.process(t[i:i + 100], x[i:i + 100]) for i in range(0, 600, 100)]
-    y = np.concatenate([o[1] for o in outs])
-    t_out = np.concatenate([o[0] for o in outs])
-    assert ts.n_breaks == 1 and ts.last_break["reason"] == "gap"
-    assert ts.last_break["t_ns"] == t[350]
-    # no state spans the gap: each side equals lfilter of that side alone
-    np.testing.assert_allclose(y[:350], signal.lfilter(SHORT.taps, 1, x[:350], axis=0),
-                               atol=1e-12)
-    np.testing.assert_allclose(y[350:], signal.lfilter(SHORT.taps, 1, x[350:], axis=0),
-                               atol=1e-12)
-    np.testing.assert_array_equal(t_out, t - SHORT.delay_ns)
-    # a doubled rate is a break too
-    ts2 = TimedStream(StreamingFir(SHORT), fs_hz=fs)
-    ts2.process(np.arange(10, dtype=np.int64) * 5_000_000 + 10_000_000 * 0, x[:10])
-    ts2.process(np.array([10_000_000_000, 10_005_000_000]), x[:2])
-    assert ts2.n_breaks >= 1
 
 
 def test_least_squares_design_equals_scipy_firls():

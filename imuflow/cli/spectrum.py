@@ -100,7 +100,7 @@ def welch_stream(chunks, rate_hz, nperseg, overlap, window, progress=None):
     """
     import numpy as np
 
-    from imuflow.dsp.lowpass import hold_nonfinite
+    from imuflow.dsp.repair import hold_nonfinite
     from imuflow.dsp.spectrum import StreamingSpectrum
 
     first = None

@@ -46,7 +46,9 @@ Phase:
 Streaming: :class:`StreamingFir` and :class:`StreamingNotch` keep explicit state (scipy's
 ``zi``); a stream of batches gives the result of filtering the whole signal at once.
 Non-finite samples (NaN, +-Inf) are replaced by the last finite value of the same channel
-(0.0 before the first one) and counted in ``n_replaced``; see :func:`hold_nonfinite`.
+(0.0 before the first one) and counted in ``n_replaced``; see
+:func:`imuflow.dsp.repair.hold_nonfinite`. :class:`imuflow.dsp.timing.TimedStream` pairs their
+output with sensor time (minus ``output_shift_ns``) and restarts them at gaps.
 """
 
 from __future__ import annotations
@@ -58,6 +60,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import signal
 
+from imuflow.dsp.repair import hold_nonfinite
+
 __all__ = [
     "FirDesign",
     "design_lowpass",
@@ -68,8 +72,6 @@ __all__ = [
     "sos_dc_delay_samples",
     "StreamingFir",
     "StreamingNotch",
-    "hold_nonfinite",
-    "TimedStream",
 ]
 
 METHODS = ("remez", "firls")
@@ -509,39 +511,6 @@ def sos_dc_delay_samples(sos) -> float:
     return float(np.sum((b @ k) / b.sum(1) - (a @ k) / a.sum(1)))
 
 
-def hold_nonfinite(x: np.ndarray, last: np.ndarray):
-    """Replace non-finite values by the last finite value of the same channel.
-
-    Parameters
-    ----------
-    x : ndarray (n, k)
-        Batch.
-    last : ndarray (k,)
-        Last finite value of each channel before this batch (0.0 if none yet).
-
-    Returns
-    -------
-    y : ndarray (n, k)
-        ``x`` with non-finite values held (a new array only if something was replaced).
-    last : ndarray (k,)
-        Last finite value of each channel after this batch.
-    n_replaced : int
-        Number of values replaced.
-    """
-    if x.shape[0] == 0:
-        return x, last, 0
-    good = np.isfinite(x)
-    if good.all():
-        return x, x[-1].copy(), 0
-    bad = ~good
-    n = x.shape[0]
-    idx = np.where(bad, -1, np.arange(n)[:, None])
-    np.maximum.accumulate(idx, axis=0, out=idx)
-    ext = np.concatenate([last[None, :], x], axis=0)
-    y = np.take_along_axis(ext, idx + 1, axis=0)
-    return y, y[-1].copy(), int(bad.sum())
-
-
 def _as_2d(x, k):
     x = np.asarray(x, dtype=float)
     if x.ndim == 1:
@@ -607,7 +576,7 @@ class StreamingFir(_ChannelStream):
         Delay of the output content, samples.
     delay_ns : int
         The same in ns: the output sample at index i shows the input at time ``t[i] - delay_ns``
-        (subtract it from the timestamps; :class:`imuflow.dsp.TimedStream` does).
+        (subtract it from the timestamps; :class:`imuflow.dsp.timing.TimedStream` does).
     n_replaced : int
         Non-finite input values replaced by the last finite value of their channel so far.
     """
@@ -697,7 +666,7 @@ class StreamingNotch(_ChannelStream):
     delay_samples : float
         Group delay at DC, samples (:func:`sos_dc_delay_samples`).
     delay_ns, output_shift_ns : int
-        The same in ns (the timestamp shift that :class:`imuflow.dsp.TimedStream` applies).
+        The same in ns (the timestamp shift that :class:`imuflow.dsp.timing.TimedStream` applies).
     n_replaced : int
         Non-finite input values held (last finite value of the channel).
     """
@@ -748,129 +717,3 @@ class StreamingNotch(_ChannelStream):
             self._zi = signal.sosfilt_zi(self.sos)[:, :, None] * x2[0][None, None, :]
         y, self._zi = signal.sosfilt(self.sos, x2, axis=0, zi=self._zi)
         return y.reshape(x_in.shape) if x_in.ndim == 1 else y
-
-
-class TimedStream:
-    """Pairs the output of a streaming stage with true sensor time, and restarts the stage at
-    a gap or a change of sample rate.
-
-    Keeps the timestamps of the samples the stage has taken but not yet emitted, and gives
-    each emitted sample the timestamp of the input sample it corresponds to, minus the stage's
-    ``output_shift_ns`` (the content delay: the FIR group delay; 0 for the wavelet
-    de-noiser, whose output is late but not shifted). Downstream thus sees true time.
-
-    With ``fs_hz`` given, every sample interval is checked against ``1e9 / fs_hz`` ns: an
-    interval outside ``(1 +- tolerance)`` of it (a gap, a rate change, time going backwards)
-    is a break. At a break the stage is flushed (a de-noiser emits its pending samples) and
-    reset, so no filter state spans the break; ``n_breaks`` counts them and ``last_break``
-    describes the latest, for the service to log.
-
-    Parameters
-    ----------
-    stage : StreamingFir, StreamingNotch, StreamingDenoiser or alike
-        Anything with ``process(x) -> y`` (emitting samples in order, each input sample once
-        over the stream), an ``output_shift_ns`` attribute, and optionally ``flush()`` and
-        ``reset()``.
-    fs_hz : float, optional
-        Nominal sample rate, Hz; enables the break check.
-    tolerance : float
-        Accepted relative deviation of a sample interval, in (0, 1).
-    """
-
-    def __init__(self, stage, fs_hz: float | None = None, tolerance: float = 0.5):
-        if fs_hz is not None and not (np.isfinite(fs_hz) and fs_hz > 0):
-            raise ValueError(f"fs_hz must be a positive number of Hz or None, got {fs_hz!r}")
-        if not (0 < tolerance < 1):
-            raise ValueError(f"tolerance must be in (0, 1), got {tolerance!r}")
-        self.stage = stage
-        self.fs_hz = fs_hz
-        self.tolerance = float(tolerance)
-        self._t = np.empty(0, dtype=np.int64)
-        self._t_last = None
-        self.n_breaks = 0
-        self.last_break: dict | None = None
-
-    def _pair(self, y):
-        m = y.shape[0]
-        if m > self._t.size:
-            raise RuntimeError("the stage emitted more samples than it was given")
-        t = self._t[:m] - np.int64(self.stage.output_shift_ns)
-        self._t = self._t[m:]
-        return t, y
-
-    def _one(self, t_ns, x):
-        self._t = np.concatenate([self._t, t_ns])
-        return self._pair(self.stage.process(x))
-
-    def process(self, t_ns, x):
-        """Process a batch with its sensor times.
-
-        Parameters
-        ----------
-        t_ns : array_like (n,) int64
-            Sensor time of each sample, ns.
-        x : array_like (n, k) or (n,)
-
-        Returns
-        -------
-        t_ns_out : ndarray (m,) int64
-            True sensor time of each output sample, ns.
-        y : ndarray (m, k) or (m,)
-        """
-        t_ns = np.asarray(t_ns)
-        x = np.asarray(x, dtype=float)
-        if t_ns.ndim != 1 or t_ns.shape[0] != x.shape[0]:
-            raise ValueError(f"t_ns must be (n,) with one time per sample; got {t_ns.shape} "
-                             f"for a batch of shape {x.shape}")
-        if t_ns.size and t_ns.dtype.kind not in "iu":
-            raise ValueError(f"t_ns must be integer nanoseconds, got dtype {t_ns.dtype}")
-        t_ns = t_ns.astype(np.int64, copy=False)
-        if self.fs_hz is None or t_ns.size == 0:
-            return self._one(t_ns, x)
-        expected = 1e9 / self.fs_hz
-        prev = t_ns[0] - int(round(expected)) if self._t_last is None else self._t_last
-        dt = np.diff(t_ns, prepend=prev)
-        brk = np.nonzero((dt < (1 - self.tolerance) * expected)
-                         | (dt > (1 + self.tolerance) * expected))[0]
-        self._t_last = int(t_ns[-1])
-        if brk.size == 0:
-            return self._one(t_ns, x)
-        outs = []
-        edges = np.concatenate([[0], brk, [t_ns.size]])
-        for a, b in zip(edges[:-1], edges[1:]):
-            if a == b:
-                continue
-            if a in brk:
-                d = int(dt[a])
-                reason = ("backwards" if d <= 0 else "gap" if d > expected else "rate")
-                self.last_break = {"t_ns": int(t_ns[a]), "interval_ns": d,
-                                   "expected_ns": expected, "reason": reason}
-                self.n_breaks += 1
-                outs.append(self.flush())
-            outs.append(self._one(t_ns[a:b], x[a:b]))
-        outs = [o for o in outs if o[0].size] or outs[:1]
-        return (np.concatenate([o[0] for o in outs]),
-                np.concatenate([o[1].reshape((o[1].shape[0],) + x.shape[1:]) for o in outs]))
-
-    def flush(self):
-        """End of stream (or a break): the stage's remaining samples with their times, then
-        the stage is reset."""
-        if hasattr(self.stage, "flush"):
-            out = self._pair(self.stage.flush())
-        else:
-            out = (np.empty(0, dtype=np.int64), np.empty((0,) + self._shape_tail()))
-        if hasattr(self.stage, "reset"):
-            self.stage.reset()
-        self._t = np.empty(0, dtype=np.int64)
-        return out
-
-    def _shape_tail(self):
-        k = getattr(self.stage, "_k", None)
-        return () if k is None else (k,)
-
-    def reset(self) -> None:
-        """Reset the stage and forget pending timestamps."""
-        if hasattr(self.stage, "reset"):
-            self.stage.reset()
-        self._t = np.empty(0, dtype=np.int64)
-        self._t_last = None

@@ -55,7 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 import pywt
 
-from imuflow.dsp.lowpass import hold_nonfinite
+from imuflow.dsp.repair import hold_nonfinite
 
 __all__ = [
     "RULES",
@@ -447,7 +447,7 @@ class StreamingDenoiser:
     ``process`` returns the samples that became final, time first: 0 rows until the first
     block is complete, then ``E + H`` rows, then H rows each time a block completes (several
     blocks at once for a long batch); ``flush`` returns the rest. Over the stream the output
-    has exactly as many rows as the input, in order. :class:`imuflow.dsp.TimedStream` pairs
+    has exactly as many rows as the input, in order. :class:`imuflow.dsp.timing.TimedStream` pairs
     them with their input timestamps.
     """
 

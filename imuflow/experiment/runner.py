@@ -202,7 +202,8 @@ def prefilter(t_ns, x, fs_hz=FS_HZ, params=PREFILTER):
     Returns (t_ns, x) with the samples the service emits (the last ``delay`` samples stay in
     the filter, as in the service, which does not flush a FIR).
     """
-    from imuflow.dsp.lowpass import StreamingFir, TimedStream, design_lowpass
+    from imuflow.dsp.lowpass import StreamingFir, design_lowpass
+    from imuflow.dsp.timing import TimedStream
 
     d = design_lowpass(fs_hz, params["passband_hz"], params["stopband_hz"], params["ripple_db"],
                        params["attenuation_db"], method=params["method"], phase=params["phase"],
@@ -231,7 +232,7 @@ def denoiser(params=WAVELET, n_channels=6):
 
 def wavelet(t_ns, x, fs_hz=FS_HZ, params=WAVELET):
     """The ``wavelet_denoise`` service on a whole record (process, then flush at the end)."""
-    from imuflow.dsp.lowpass import TimedStream
+    from imuflow.dsp.timing import TimedStream
 
     stream = TimedStream(denoiser(params, x.shape[1]), fs_hz)
     t, y = stream.process(t_ns, x)

@@ -70,7 +70,8 @@ class Prefilter:
         self.out = ImuStageOutput(node)
 
     def build(self, fs_hz):
-        from imuflow.dsp.lowpass import StreamingFir, StreamingNotch, TimedStream, design_notch
+        from imuflow.dsp.lowpass import StreamingFir, StreamingNotch, design_notch
+        from imuflow.dsp.timing import TimedStream
 
         p = self.node.params
         d = design(p, fs_hz)

@@ -38,7 +38,7 @@ def describe(params, fs_hz=100.0):
 
 class WaveletDenoise:
     def __init__(self, node):
-        from imuflow.dsp.lowpass import TimedStream
+        from imuflow.dsp.timing import TimedStream
 
         self.node = node
         self.den = denoiser(node.params)

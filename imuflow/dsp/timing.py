@@ -1,0 +1,281 @@
+"""Sensor time of a sample stream: breaks in the sample clock, and stages kept on true time.
+
+imuflow stamps every sample with its sensor time, integer nanoseconds (``sensor_time_ns``,
+int64), and every stream has a nominal rate ``fs_hz``, so a nominal sample interval of
+``1e9 / fs_hz`` ns. Streaming stages (FIR, notches, wavelet de-noiser) assume uniform sampling;
+a filter state must not span a gap, a change of rate or time going backwards.
+
+- :func:`find_breaks`: the samples whose interval from the previous one is outside
+  ``(1 +- tolerance)`` nominal periods -- the one break rule of the signal stages, the
+  spectrum's segmentation and the node runtime's gap count;
+- :func:`break_reason`: what a break is (``"gap"``, ``"backwards"``, ``"rate"``);
+- :func:`missing_samples`: how many samples a gap lost at the nominal rate;
+- :class:`TimedStream`: pairs a streaming stage's output with the sensor time of the input
+  it shows (minus the stage's content delay) and restarts the stage at every break.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["find_breaks", "break_reason", "missing_samples", "TimedStream"]
+
+
+def _int_ns(t_ns: np.ndarray) -> np.ndarray:
+    """``t_ns`` as int64, refusing non-integer times (a float ns loses precision past 104 days
+    and hides unit mistakes)."""
+    if t_ns.size and t_ns.dtype.kind not in "iu":
+        raise ValueError(f"t_ns must be integer nanoseconds, got dtype {t_ns.dtype}")
+    return t_ns.astype(np.int64, copy=False)
+
+
+def find_breaks(t_ns, fs_hz: float | None, t_prev_ns: int | None = None,
+                tolerance: float = 0.5):
+    """Samples at which the sample clock breaks: a gap, a change of rate, time going backwards.
+
+    The interval of sample i is ``t_ns[i] - t_ns[i - 1]`` (for i = 0, ``t_ns[0] - t_prev_ns``).
+    It is a break if it lies outside ``((1 - tolerance) T, (1 + tolerance) T)`` with the
+    nominal period ``T = 1e9 / fs_hz`` ns. An interval of 0 or less (time standing still or
+    going backwards) is always a break.
+
+    Parameters
+    ----------
+    t_ns : array_like (n,) of int
+        Sensor time of each sample, ns.
+    fs_hz : float or None
+        Nominal sample rate, Hz. None (rate unknown): only intervals <= 0 are breaks.
+    t_prev_ns : int, optional
+        Sensor time of the sample before ``t_ns[0]`` (the last of the previous batch), ns.
+        Without it the first sample starts the stream and is never a break.
+    tolerance : float
+        Accepted relative deviation of an interval from ``T``, in (0, 1); the default 0.5
+        breaks below half and above one and a half periods.
+
+    Returns
+    -------
+    indices : ndarray (m,) int
+        Index in ``t_ns`` of each sample that follows a break, increasing.
+    intervals_ns : ndarray (m,) int64
+        The interval before each of them, ns.
+
+    Examples
+    --------
+    At 100 Hz (T = 10 ms), a 30 ms gap before sample 3 and a step back before sample 5:
+
+    >>> t = [0, 10_000_000, 20_000_000, 50_000_000, 60_000_000, 55_000_000]
+    >>> idx, dt = find_breaks(t, 100.0)
+    >>> idx.tolist(), dt.tolist()
+    ([3, 5], [30000000, -5000000])
+
+    Across batches, the last time of the previous batch checks the first interval:
+
+    >>> find_breaks([80_000_000, 90_000_000], 100.0, t_prev_ns=60_000_000)[0].tolist()
+    [0]
+    """
+    t = np.asarray(t_ns)
+    if t.ndim != 1:
+        raise ValueError(f"t_ns must be a 1-D array of times, ns; got shape {t.shape}")
+    if fs_hz is not None and not (math.isfinite(fs_hz) and fs_hz > 0):
+        raise ValueError(f"fs_hz must be a positive number of Hz or None, got {fs_hz!r}")
+    if not (0 < tolerance < 1):
+        raise ValueError(f"tolerance must be in (0, 1), got {tolerance!r}")
+    t = _int_ns(t)
+    if t_prev_ns is None or t.size == 0:
+        dt, first = t[1:] - t[:-1], 1
+    else:  # as np.diff(t, prepend=t_prev_ns), in a sixth of its time on a short batch
+        dt, first = np.empty(t.size, dtype=np.int64), 0
+        dt[0] = t[0] - np.int64(t_prev_ns)
+        np.subtract(t[1:], t[:-1], out=dt[1:])
+    if fs_hz is None:
+        off = dt <= 0
+    else:
+        expected = 1e9 / fs_hz
+        off = (dt < (1 - tolerance) * expected) | (dt > (1 + tolerance) * expected)
+    idx = np.nonzero(off)[0]
+    return idx + first, dt[idx]
+
+
+def break_reason(interval_ns: float, expected_ns: float) -> str:
+    """What a break in the sample clock is, from its interval.
+
+    Parameters
+    ----------
+    interval_ns : float
+        Interval before the sample that follows the break, ns (from :func:`find_breaks`).
+    expected_ns : float
+        Nominal period ``1e9 / fs_hz``, ns.
+
+    Returns
+    -------
+    str
+        ``"backwards"`` if time did not advance (interval <= 0), ``"gap"`` if the interval is
+        longer than the period (samples were lost), else ``"rate"`` (shorter: the rate went up).
+
+    Examples
+    --------
+    >>> [break_reason(d, 10e6) for d in (30_000_000, -5_000_000, 0, 5_000_000)]
+    ['gap', 'backwards', 'backwards', 'rate']
+    """
+    if interval_ns <= 0:
+        return "backwards"
+    return "gap" if interval_ns > expected_ns else "rate"
+
+
+def missing_samples(interval_ns, fs_hz: float):
+    """Samples lost in an interval at the nominal rate: ``round(interval_ns * fs_hz / 1e9) - 1``.
+
+    Parameters
+    ----------
+    interval_ns : int or array_like of int
+        Interval between two consecutive samples received, ns.
+    fs_hz : float
+        Nominal sample rate, Hz.
+
+    Returns
+    -------
+    int or ndarray of int64
+        Count (of the shape of ``interval_ns``); 0 for one nominal period.
+
+    Examples
+    --------
+    >>> missing_samples(30_000_000, 100.0)
+    2
+    >>> missing_samples([10_000_000, 2_010_000_000], 100.0).tolist()
+    [0, 200]
+    """
+    n = np.rint(np.asarray(interval_ns) * fs_hz / 1e9).astype(np.int64) - 1
+    return int(n) if n.ndim == 0 else n
+
+
+class TimedStream:
+    """Pairs the output of a streaming stage with true sensor time, and restarts the stage at
+    a gap or a change of sample rate.
+
+    Keeps the timestamps of the samples the stage has taken but not yet emitted, and gives
+    each emitted sample the timestamp of the input sample it corresponds to, minus the stage's
+    ``output_shift_ns`` (the content delay: the FIR group delay; 0 for the wavelet
+    de-noiser, whose output is late but not shifted). Downstream thus sees true time.
+
+    With ``fs_hz`` given, every sample interval is checked by :func:`find_breaks`: an
+    interval outside ``(1 +- tolerance)`` of ``1e9 / fs_hz`` ns (a gap, a rate change, time
+    going backwards) is a break. At a break the stage is flushed (a de-noiser emits its
+    pending samples) and reset, so no filter state spans the break; ``n_breaks`` counts them
+    and ``last_break`` describes the latest (``t_ns``, ``interval_ns``, ``expected_ns`` and
+    the :func:`break_reason`), for the service to log.
+
+    Parameters
+    ----------
+    stage : StreamingFir, StreamingNotch, StreamingDenoiser or alike
+        Anything with ``process(x) -> y`` (emitting samples in order, each input sample once
+        over the stream), an ``output_shift_ns`` attribute, and optionally ``flush()`` and
+        ``reset()``.
+    fs_hz : float, optional
+        Nominal sample rate, Hz; enables the break check.
+    tolerance : float
+        Accepted relative deviation of a sample interval, in (0, 1).
+
+    Examples
+    --------
+    A stage that delays its content by one 10 ms sample (and emits at once) at 100 Hz, with
+    a 20 ms gap before the fourth sample:
+
+    >>> class Delay:
+    ...     output_shift_ns = 10_000_000
+    ...     def process(self, x):
+    ...         return x
+    >>> ts = TimedStream(Delay(), fs_hz=100.0)
+    >>> t, y = ts.process([0, 10_000_000, 20_000_000, 40_000_000], [1.0, 2.0, 3.0, 4.0])
+    >>> t.tolist()
+    [-10000000, 0, 10000000, 30000000]
+    >>> ts.n_breaks, ts.last_break["reason"]
+    (1, 'gap')
+    """
+
+    def __init__(self, stage, fs_hz: float | None = None, tolerance: float = 0.5):
+        if fs_hz is not None and not (np.isfinite(fs_hz) and fs_hz > 0):
+            raise ValueError(f"fs_hz must be a positive number of Hz or None, got {fs_hz!r}")
+        if not (0 < tolerance < 1):
+            raise ValueError(f"tolerance must be in (0, 1), got {tolerance!r}")
+        self.stage = stage
+        self.fs_hz = fs_hz
+        self.tolerance = float(tolerance)
+        self._t = np.empty(0, dtype=np.int64)
+        self._t_last = None
+        self.n_breaks = 0
+        self.last_break: dict | None = None
+
+    def _pair(self, y):
+        m = y.shape[0]
+        if m > self._t.size:
+            raise RuntimeError("the stage emitted more samples than it was given")
+        t = self._t[:m] - np.int64(self.stage.output_shift_ns)
+        self._t = self._t[m:]
+        return t, y
+
+    def _one(self, t_ns, x):
+        self._t = np.concatenate([self._t, t_ns])
+        return self._pair(self.stage.process(x))
+
+    def process(self, t_ns, x):
+        """Process a batch with its sensor times.
+
+        Parameters
+        ----------
+        t_ns : array_like (n,) int64
+            Sensor time of each sample, ns.
+        x : array_like (n, k) or (n,)
+
+        Returns
+        -------
+        t_ns_out : ndarray (m,) int64
+            True sensor time of each output sample, ns.
+        y : ndarray (m, k) or (m,)
+        """
+        t_ns = np.asarray(t_ns)
+        x = np.asarray(x, dtype=float)
+        if t_ns.ndim != 1 or t_ns.shape[0] != x.shape[0]:
+            raise ValueError(f"t_ns must be (n,) with one time per sample; got {t_ns.shape} "
+                             f"for a batch of shape {x.shape}")
+        t_ns = _int_ns(t_ns)
+        if self.fs_hz is None or t_ns.size == 0:
+            return self._one(t_ns, x)
+        brk, intervals = find_breaks(t_ns, self.fs_hz, self._t_last, self.tolerance)
+        self._t_last = int(t_ns[-1])
+        if brk.size == 0:
+            return self._one(t_ns, x)
+        expected = 1e9 / self.fs_hz
+        outs = [self._one(t_ns[:brk[0]], x[:brk[0]])] if brk[0] > 0 else []
+        for a, b, d in zip(brk, np.append(brk[1:], t_ns.size), intervals):
+            self.last_break = {"t_ns": int(t_ns[a]), "interval_ns": int(d),
+                               "expected_ns": expected, "reason": break_reason(d, expected)}
+            self.n_breaks += 1
+            outs.append(self.flush())
+            outs.append(self._one(t_ns[a:b], x[a:b]))
+        outs = [o for o in outs if o[0].size] or outs[:1]
+        return (np.concatenate([o[0] for o in outs]),
+                np.concatenate([o[1].reshape((o[1].shape[0],) + x.shape[1:]) for o in outs]))
+
+    def flush(self):
+        """End of stream (or a break): the stage's remaining samples with their times, then
+        the stage is reset."""
+        if hasattr(self.stage, "flush"):
+            out = self._pair(self.stage.flush())
+        else:
+            out = (np.empty(0, dtype=np.int64), np.empty((0,) + self._shape_tail()))
+        if hasattr(self.stage, "reset"):
+            self.stage.reset()
+        self._t = np.empty(0, dtype=np.int64)
+        return out
+
+    def _shape_tail(self):
+        k = getattr(self.stage, "_k", None)
+        return () if k is None else (k,)
+
+    def reset(self) -> None:
+        """Reset the stage and forget pending timestamps."""
+        if hasattr(self.stage, "reset"):
+            self.stage.reset()
+        self._t = np.empty(0, dtype=np.int64)
+        self._t_last = None
