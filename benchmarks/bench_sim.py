@@ -22,8 +22,10 @@ import tracemalloc
 
 import numpy as np
 
-from imuflow.sim.imu_errors import ImuErrorModel, ImuErrorParams, RandomVibration, Vibration, VibrationLine
+from imuflow.sim.imu_errors import ImuErrorModel
+from imuflow.sim.imu_params import ImuErrorParams
 from imuflow.sim.scenario import Simulator
+from imuflow.sim.vibration import RandomVibration, Vibration, VibrationLine
 
 
 def static_arrays(n, rate):

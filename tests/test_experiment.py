@@ -20,7 +20,7 @@ import yaml
 
 from imuflow.experiment import report as rep
 from imuflow.experiment import runner as R
-from imuflow.sim.imu_errors import ImuErrorParams, SensorErrors
+from imuflow.sim.imu_params import ImuErrorParams, SensorErrors
 from imuflow.units import DEG_PER_S
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -4,7 +4,7 @@ fixes injected through the service; allan_monitor identifying the simulated IMU,
 prior first, warning when the angle random walk doubles, and gnss_fusion taking its model.
 
 References are independent of the services under test: the simulator's error parameters
-(imuflow/sim/gnss.py GnssParams.paper(), imuflow/sim/imu_errors.py ImuErrorParams.paper()), and
+(imuflow/sim/gnss.py GnssParams.paper(), imuflow/sim/imu_params.py ImuErrorParams.paper()), and
 errors recomputed here from the recorded topics (truth against fixes and against the fused
 track), not nav_eval's own numbers.
 """
@@ -21,7 +21,7 @@ from conftest import REPO, PipelineRun
 from imuflow.io.mcap_io import iter_messages
 from imuflow.runtime.codec import codec
 from imuflow.sim.gnss import GnssParams
-from imuflow.sim.imu_errors import ImuErrorParams
+from imuflow.sim.imu_params import ImuErrorParams
 
 R_EARTH = 6_371_000.0   # m: a spherical Earth is ample for errors of metres
 PRIOR = REPO / "recordings" / "paper-static" / "allan_model.json"

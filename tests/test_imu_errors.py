@@ -1,4 +1,5 @@
-"""Tests of imuflow.sim.imu_errors against closed forms and references written here.
+"""Tests of the streaming IMU error model (imuflow.sim.imu_errors) against closed forms and
+references written here.
 
 The Allan deviation reference (overlapping, from the cumulative sum) and the five-term fit are
 written in this file, independent of imuflow.allan. Closed forms (IEEE Std 952-1997 Annex C;
@@ -12,18 +13,9 @@ import numpy as np
 import pytest
 from scipy.optimize import nnls
 
-from imuflow.sim.imu_errors import (
-    BLOCK_LEN,
-    FLAG_CLIPPED,
-    ImuErrorModel,
-    ImuErrorParams,
-    RandomVibration,
-    SensorErrors,
-    Vibration,
-    VibrationLine,
-    _avar_ar1,
-    fit_bias_instability,
-)
+from imuflow.sim.imu_errors import BLOCK_LEN, FLAG_CLIPPED, ImuErrorModel
+from imuflow.sim.imu_params import ImuErrorParams, SensorErrors
+from imuflow.sim.vibration import RandomVibration, Vibration, VibrationLine
 
 DEG = math.pi / 180.0
 G = 9.80665
@@ -110,27 +102,6 @@ def test_allan_identifies_q_n_b_k_from_7h_static_run():
                 se_p = true[i] / math.sqrt(2.0 * (3 * n / ms[-1] - 1.0))
             tol = 3.0 * se_p + (ripple * true[i] if name == "B" else 0.0)
             assert abs(est[i] - true[i]) <= tol, (name, est[i] / true[i], se_p / true[i])
-
-
-def test_gauss_markov_allan_closed_form_matches_direct_sum():
-    # AVAR(m) = (1/(2 m^2)) E[(S2 - S1)^2] from the autocovariance phi^|k| summed directly
-    dt, tau_c = 0.01, 0.37
-    phi = math.exp(-dt / tau_c)
-    for m in (1, 2, 5, 40, 300):
-        k = np.arange(2 * m)
-        w = np.where(k < m, -1.0, 1.0) / m           # (mean of 2nd cluster - mean of 1st)
-        cov = phi ** np.abs(k[:, None] - k[None, :])
-        direct = 0.5 * w @ cov @ w
-        assert _avar_ar1(m, dt, tau_c) == pytest.approx(direct, rel=1e-9)
-
-
-def test_bias_instability_design_is_flat_within_half_percent():
-    for tau_range, dt in (((1.0, 1000.0), 0.01), ((0.1, 100.0), 0.001), ((10.0, 10000.0), 0.01)):
-        tau_c, var, ripple = fit_bias_instability(*tau_range, dt)
-        m = np.round(np.logspace(math.log10(tau_range[0]), math.log10(tau_range[1]), 57) / dt)
-        adev = np.sqrt(sum(v * _avar_ar1(m, dt, tc) for tc, v in zip(tau_c, var)))
-        assert np.max(np.abs(adev / FLICKER - 1.0)) < 0.005
-        assert ripple < 0.005
 
 
 def test_bias_instability_adev_is_flat_over_its_range_in_simulation():
@@ -315,108 +286,7 @@ def test_quantized_output_is_whole_lsb_increments_of_the_integral():
     assert gyro[:, 0].mean() == pytest.approx(0.3, abs=0.001)
 
 
-# ---------------------------------------------------------------------------- vibration and aliasing
-
-def test_vibration_line_above_nyquist_appears_at_the_aliased_frequency():
-    # 70 Hz (harmonic 140 Hz) sampled at 100 Hz: peaks at 30 Hz and 40 Hz, no anti-alias filter
-    amp = 0.2
-    params = ImuErrorParams(SensorErrors(vibration=Vibration(lines=(VibrationLine(70.0, [amp, 0, 0], 0.0, (0.5,)),))),
-                            SensorErrors())
-    n = 1000                         # 10 s: 0.1 Hz bins, both lines on a bin
-    gyro, _, _ = ImuErrorModel(params, 100.0, seed=0).apply(*static_input(n))
-    spec = np.abs(np.fft.rfft(gyro[:, 0])) * 2.0 / n
-    f = np.fft.rfftfreq(n, 0.01)
-    top = np.argsort(spec)[::-1][:2]
-    assert sorted(f[top].round(6)) == [30.0, 40.0]
-    assert spec[np.isclose(f, 30.0)][0] == pytest.approx(amp, rel=1e-9)
-    assert spec[np.isclose(f, 40.0)][0] == pytest.approx(0.5 * amp, rel=1e-9)
-    assert np.abs(gyro[:, 1:]).max() == 0.0
-
-
-def test_random_vibration_above_nyquist_folds_into_the_band_with_its_variance():
-    # flat PSD P over 60..80 Hz, sampled at 100 Hz: all of it folds into 20..40 Hz
-    p = 0.01                         # (m/s^2)^2/Hz
-    params = ImuErrorParams(SensorErrors(),
-                            SensorErrors(vibration=Vibration(random=RandomVibration(((60.0, p), (80.0, p)))))
-                            )
-    n = 200_000
-    _, accel, _ = ImuErrorModel(params, 100.0, seed=1).apply(*static_input(n))
-    x = accel - accel.mean(axis=0)
-    assert x.var(axis=0) == pytest.approx(np.full(3, p * 20.0), rel=0.05)
-    from scipy.signal import welch
-    f, s = welch(x[:, 0], fs=100.0, nperseg=1000)
-    df = f[1] - f[0]
-    inband = s[(f >= 19.0) & (f <= 41.0)].sum() * df
-    assert inband / (s.sum() * df) > 0.97
-    mid = s[(f >= 22.0) & (f <= 38.0)].mean()
-    assert mid == pytest.approx(p, rel=0.1)          # folded at the same density
-
-
-# ---------------------------------------------------------------------------- parameters and YAML
-
-def test_paper_preset_holds_the_papers_numbers_in_si():
-    p = ImuErrorParams.paper()
-    np.testing.assert_allclose(p.gyro.white_noise, 0.0325 * DEG)
-    np.testing.assert_allclose(p.gyro.bias_instability, 0.024 * DEG)
-    np.testing.assert_allclose(p.gyro.random_walk, 0.0015 * DEG)
-    np.testing.assert_allclose(p.accel.white_noise, 0.0076)
-    np.testing.assert_allclose(p.accel.bias_instability, 0.00354)
-    np.testing.assert_allclose(p.gyro.range, 200 * DEG)
-    np.testing.assert_allclose(p.accel.range, 5 * G)
-    np.testing.assert_allclose(p.gyro.turn_on_bias_sigma, 0.3 * DEG)
-    np.testing.assert_allclose(p.accel.turn_on_bias_sigma, 2e-3 * G)
-    np.testing.assert_allclose(p.gyro.scale_factor_sigma, 0.005)
-    np.testing.assert_allclose(p.accel.scale_factor_sigma, 0.002)
-
-
-def test_yaml_in_user_units_gives_the_si_parameters():
-    d = {"gyro": {"arw_deg_per_sqrt_h": 0.0325 * 60, "bias_instability_deg_per_h": 0.024 * 3600,
-                  "rrw_deg_per_s_per_sqrt_s": 0.0015, "range_deg_per_s": 200, "turn_on_bias_sigma_deg_per_s": 0.3,
-                  "scale_factor_sigma_percent": 0.5, "misalignment_sigma_mrad": [1, 2, 3],
-                  "vibration": {"lines": [{"freq_hz": 70, "amplitude_deg_per_s": 1.0, "phase_deg": 90,
-                                           "harmonics": [0.5]}]}},
-         "accel": {"vrw_m_per_s_per_sqrt_s": 0.0076, "bias_instability_mg": 0.00354 / G * 1000,
-                   "range_g": 5, "turn_on_bias_sigma_mg": 2, "scale_factor_sigma_ppm": 2000,
-                   "vibration": {"random": {"psd_g2_per_hz": [[20, 0.01], [200, 0.01]], "axes": [1, 1, 0.5]}}}}
-    p = ImuErrorParams.from_dict(d)
-    ref = ImuErrorParams.paper()
-    for f in ("white_noise", "bias_instability", "random_walk", "range", "turn_on_bias_sigma", "scale_factor_sigma"):
-        np.testing.assert_allclose(getattr(p.gyro, f), getattr(ref.gyro, f), rtol=1e-12, err_msg=f)
-        np.testing.assert_allclose(getattr(p.accel, f), getattr(ref.accel, f), rtol=1e-12, err_msg=f)
-    np.testing.assert_allclose(p.gyro.misalignment_sigma, [1e-3, 2e-3, 3e-3])
-    line = p.gyro.vibration.lines[0]
-    assert line.freq_hz == 70 and line.phase_rad == pytest.approx(math.pi / 2) and line.harmonics == (0.5,)
-    np.testing.assert_allclose(line.amplitude, DEG)
-    assert p.accel.vibration.random.psd[0][1] == pytest.approx(0.01 * G * G)
-    # round trip through the canonical user-unit keys
-    back = ImuErrorParams.from_dict(p.to_dict())
-    np.testing.assert_allclose(back.gyro.white_noise, p.gyro.white_noise, rtol=1e-12)
-    np.testing.assert_allclose(back.accel.vibration.random.axes, [1, 1, 0.5])
-    # a base preset with overrides
-    q = ImuErrorParams.from_dict({"base": "paper", "gyro": {"range_deg_per_s": 2000}})
-    np.testing.assert_allclose(q.gyro.range, 2000 * DEG)
-    np.testing.assert_allclose(q.gyro.white_noise, ref.gyro.white_noise)
-
-
-def test_unknown_yaml_key_is_rejected_with_the_accepted_list():
-    with pytest.raises(ValueError) as e:
-        ImuErrorParams.from_dict({"gyro": {"arw_deg_per_sqrt_hr": 0.1}})
-    msg = str(e.value)
-    assert "arw_deg_per_sqrt_hr" in msg and "accepted keys" in msg
-    assert "arw_deg_per_sqrt_h" in msg and "bias_instability_deg_per_h" in msg and "range_deg_per_s" in msg
-    with pytest.raises(ValueError, match="accepted keys: base, gyro, accel"):
-        ImuErrorParams.from_dict({"gyros": {}})
-    with pytest.raises(ValueError, match="amplitude_g"):
-        ImuErrorParams.from_dict({"accel": {"vibration": {"lines": [{"freq_hz": 5, "amp": 1}]}}})
-    with pytest.raises(ValueError, match="only one of"):
-        ImuErrorParams.from_dict({"gyro": {"arw_deg_per_sqrt_h": 0.1, "arw_deg_per_sqrt_s": 0.1}})
-
-
 def test_bad_inputs_are_refused_at_the_door():
-    with pytest.raises(ValueError, match="3 numbers"):
-        SensorErrors(white_noise=[1, 2])
-    with pytest.raises(ValueError, match="zero diagonal"):
-        SensorErrors(misalignment=np.eye(3))
     with pytest.raises(ValueError, match="tau_min"):
         ImuErrorModel(ImuErrorParams(SensorErrors(bias_instability=1.0, bias_instability_tau_s=(0.001, 10.0)),
                                      SensorErrors()), 100.0, 0)

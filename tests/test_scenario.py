@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from imuflow.sim.gnss import FIX_KEYS, GnssParams, simulate_gnss
-from imuflow.sim.imu_errors import ImuErrorModel, ImuErrorParams
+from imuflow.sim.imu_errors import ImuErrorModel
+from imuflow.sim.imu_params import ImuErrorParams
 from imuflow.sim.scenario import BUILTIN_SCENARIOS, CONFIG_KEYS, ScenarioConfig, Simulator
 
 OMEGA_E = 7.292115e-5          # rad/s, WGS-84

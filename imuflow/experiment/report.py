@@ -161,7 +161,7 @@ def variants_table(agg, variants):
 def free_inertial_summary(results, envs):
     """Per environment: RMS over seeds (N, E, D) of the free-inertial runs and the closed
     forms for the environment's IMU model."""
-    from imuflow.sim.imu_errors import ImuErrorParams
+    from imuflow.sim.imu_params import ImuErrorParams
 
     out = {}
     for env in envs:
@@ -961,7 +961,8 @@ def _why_text(agg, fsum, cf, extras, diag):
 def _fast_flicker(tc_max_s=30.0):
     """Sentence: the share of the simulator's bias instability in Gauss-Markov components
     with correlation times up to ``tc_max_s``."""
-    from imuflow.sim.imu_errors import ImuErrorParams, fit_bias_instability
+    from imuflow.sim.bias_instability import fit_bias_instability
+    from imuflow.sim.imu_params import ImuErrorParams
     from imuflow.units import DEG_PER_S
 
     p = ImuErrorParams.paper().gyro
@@ -976,7 +977,8 @@ def _gm_vs_flicker():
     """Sentence with the 30 s bias-change drift of the Allan-model GM and of the simulator's
     flicker (quadrature, as in the closed form)."""
     from imuflow.ins.earth import gravity
-    from imuflow.sim.imu_errors import ImuErrorParams, fit_bias_instability
+    from imuflow.sim.bias_instability import fit_bias_instability
+    from imuflow.sim.imu_params import ImuErrorParams
     from imuflow.units import DEG_PER_S
 
     T, n = 30.0, 600

@@ -136,7 +136,7 @@ ENVIRONMENTS = {
     "paper+aliased": {"imu": _environment("paper", "aliased"),
                       "label": "the paper's IMU + vibration aliased into the band"},
 }
-"""IMU environments: ``imu`` is the simulator's ``imu`` section (see imuflow/sim/imu_errors.py)."""
+"""IMU environments: ``imu`` is the simulator's ``imu`` section (see imuflow/sim/imu_params.py)."""
 
 
 @dataclass(frozen=True)
@@ -487,7 +487,7 @@ def free_inertial_closed_form(imu_params=None, T=OUTAGE_S[1] - OUTAGE_S[0], t_be
     ``int w e`` is ``w^T C w`` for the error's covariance ``C``; closed forms (g^2 N^2 T^5/20,
     N^2 T^3/3, g b T^3/6, g^2 K^2 T^7/252, ...) hold for the white, constant and random-walk
     parts, and the bias instability uses the simulator's definition (a sum of Gauss-Markov
-    processes, :func:`imuflow.sim.imu_errors.fit_bias_instability`) by quadrature on ``n``
+    processes, :func:`imuflow.sim.bias_instability.fit_bias_instability`) by quadrature on ``n``
     points.
 
     Two cases:
@@ -505,7 +505,8 @@ def free_inertial_closed_form(imu_params=None, T=OUTAGE_S[1] - OUTAGE_S[0], t_be
         {name: [sN, sE, sD]}}}``.
     """
     from imuflow.ins.earth import gravity
-    from imuflow.sim.imu_errors import ImuErrorParams, fit_bias_instability
+    from imuflow.sim.bias_instability import fit_bias_instability
+    from imuflow.sim.imu_params import ImuErrorParams
 
     p = imu_params if imu_params is not None else ImuErrorParams.paper()
     g = float(gravity(math.radians(lat_deg), alt_m))

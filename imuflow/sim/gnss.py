@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
-from imuflow.sim.imu_errors import _axis3, _check_keys
+from imuflow.sim.checks import axis3, check_keys
 
 WGS84_A = 6378137.0                 # m, semi-major axis
 WGS84_F = 1.0 / 298.257223563       # flattening
@@ -97,7 +97,7 @@ class GnssParams:
         if not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
             raise ValueError(f"gnss rate_hz must be > 0, got {self.rate_hz!r}")
         for name in ("white_sigma_ned_m", "gm_sigma_ned_m", "vel_sigma_ned_mps"):
-            object.__setattr__(self, name, _axis3(getattr(self, name), f"gnss {name}"))
+            object.__setattr__(self, name, axis3(getattr(self, name), f"gnss {name}"))
         if not (np.isfinite(self.gm_tau_s) and self.gm_tau_s > 0):
             raise ValueError(f"gnss gm_tau_s must be > 0, got {self.gm_tau_s!r}")
         if not (np.isfinite(self.latency_s) and self.latency_s >= 0):
@@ -129,7 +129,7 @@ class GnssParams:
             return cls()
         if isinstance(d, str):
             d = {"base": d}
-        _check_keys(d, YAML_KEYS, "gnss")
+        check_keys(d, YAML_KEYS, "gnss")
         base = d.get("base", "default")
         presets = {"default": cls, "paper": cls.paper}
         if base not in presets:

@@ -40,7 +40,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from imuflow.sim.gnss import GnssParams, GnssSimulator, _empty_fixes, concat_fixes, FIX_KEYS
-from imuflow.sim.imu_errors import ImuErrorModel, ImuErrorParams, _check_keys
+from imuflow.sim.checks import check_keys
+from imuflow.sim.imu_errors import ImuErrorModel
+from imuflow.sim.imu_params import ImuErrorParams
 
 _PAPER_START = {"lat_deg": 40.0, "lon_deg": 120.0, "alt_m": 5000.0, "speed_mps": 300.0, "heading_deg": 0.0}
 
@@ -123,7 +125,7 @@ class ScenarioConfig:
             d = {}
         if isinstance(d, str):
             d = {"scenario": d}
-        _check_keys(d, CONFIG_KEYS, "scenario configuration")
+        check_keys(d, CONFIG_KEYS, "scenario configuration")
         name = d.get("scenario", "paper")
         if name not in BUILTIN_SCENARIOS:
             raise ValueError(f"scenario must be one of {', '.join(BUILTIN_SCENARIOS)}, got {name!r}")
@@ -142,7 +144,7 @@ class ScenarioConfig:
                 raise ValueError(f"start must be a mapping, got {d['start']!r}")
             start.update(d["start"])
         if kind == "static":
-            _check_keys(start, _STATIC_START_KEYS, "start (static scenario)")
+            check_keys(start, _STATIC_START_KEYS, "start (static scenario)")
         duration = d.get("duration_s", base.get("duration_s"))
         if kind == "segments":
             if "duration_s" in d:
