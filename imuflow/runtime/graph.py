@@ -182,16 +182,65 @@ def load(path: str | Path, overrides: dict | None = None, only: list[str] | None
     return check(raw, loader, file, path.parent, overrides or {}, only)
 
 
+class _Errors:
+    """The problems found so far, each located by its YAML path (file, line, node, field)."""
+
+    def __init__(self, file: str, loader: _Loader):
+        self.file = file
+        self.loader = loader
+        self.errors: list[GraphError] = []
+
+    def __call__(self, message, *path, node=None, fld=None):
+        self.errors.append(GraphError(self.file, self.loader.line(*path), node, fld, message))
+
+
 def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
           only: list[str] | None) -> Pipeline:
-    errors: list[GraphError] = []
+    """Check a parsed pipeline file against the service manifests.
 
-    def err(message, *path, node=None, fld=None):
-        errors.append(GraphError(file, loader.line(*path), node, fld, message))
+    Every problem is collected (top-level fields, each node, the wiring, cycles) and raised
+    together as one :class:`PipelineError`, in that order; only a file that is not a mapping
+    or has no nodes stops the check early.
 
+    Parameters
+    ----------
+    raw : the YAML document as Python objects
+    loader : the :class:`_Loader` that built ``raw`` (for line numbers)
+    file : the file name in the messages
+    base_dir : folder that relative service paths are resolved against
+    overrides, only : as :func:`load`
+    """
+    err = _Errors(file, loader)
     if not isinstance(raw, dict):
         raise PipelineError([GraphError(file, 1, None, None, "a pipeline file is a mapping with "
                                         "'name' and 'nodes'")])
+    name = _check_top_level(raw, file, err)
+    defaults = raw.get("defaults") or {}
+    nodes_raw = raw.get("nodes")
+    if not isinstance(nodes_raw, list) or not nodes_raw:
+        err("'nodes' must be a non-empty list of nodes", "nodes", fld="nodes")
+        raise PipelineError(err.errors)
+    nodes: dict[str, NodeSpec] = {}
+    for i, nraw in enumerate(nodes_raw):
+        spec = _check_node(nraw, ("nodes", i), nodes, defaults, base_dir, overrides, err)
+        if spec is not None:
+            nodes[spec.id] = spec
+    _check_wiring(nodes, nodes_raw, only, err)
+    cycle = _find_cycle(nodes)
+    if cycle:
+        err("the graph has a cycle: " + " -> ".join(cycle), "nodes", fld="inputs")
+    if err.errors:
+        raise PipelineError(err.errors)
+    pipe = Pipeline(name, Path(file), nodes, raw.get("zenoh") or {}, raw.get("rerun") or {},
+                    raw.get("record"), raw.get("description", ""))
+    if only:
+        pipe.nodes = _only(nodes, only, file)
+    return pipe
+
+
+def _check_top_level(raw: dict, file: str, err: _Errors) -> str:
+    """The top-level fields, the name and the zenoh, rerun and record sections; returns the
+    pipeline name ("pipeline" if it is not valid, the file's stem if not given)."""
     for key in raw:
         if key not in TOP_LEVEL_KEYS:
             err(f"unknown top-level field; accepted: {', '.join(TOP_LEVEL_KEYS)}", key, fld=key)
@@ -210,89 +259,113 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
         for k in value:
             if k not in keys:
                 err(f"unknown key; accepted: {', '.join(keys)}", section, k, fld=f"{section}.{k}")
-    defaults = raw.get("defaults") or {}
-    nodes_raw = raw.get("nodes")
-    if not isinstance(nodes_raw, list) or not nodes_raw:
-        err("'nodes' must be a non-empty list of nodes", "nodes", fld="nodes")
-        raise PipelineError(errors)
+    return name
 
-    nodes: dict[str, NodeSpec] = {}
-    for i, nraw in enumerate(nodes_raw):
-        p = ("nodes", i)
-        if not isinstance(nraw, dict):
-            err("each node is a mapping with at least 'id' and 'service'", *p)
+
+def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base_dir: Path,
+                overrides: dict, err: _Errors) -> NodeSpec | None:
+    """One entry of ``nodes`` at YAML path ``p``: id, fields, service, params (file, then
+    ``overrides``), inputs, restart policy, required inputs and the service's own check.
+    Returns None if the node cannot be built (bad id, duplicate id, unknown service)."""
+    if not isinstance(nraw, dict):
+        err("each node is a mapping with at least 'id' and 'service'", *p)
+        return None
+    nid = nraw.get("id")
+    if not isinstance(nid, str) or not _ID.match(nid):
+        err("a node needs an 'id' that starts with a letter and holds only letters, digits, "
+            "- and _", *p, "id", fld="id")
+        return None
+    if nid in nodes:
+        err(f"duplicate id: {nid!r} is already the id of the node on line {nodes[nid].line}",
+            *p, "id", node=nid, fld="id")
+        return None
+    for k in nraw:
+        if k not in NODE_KEYS:
+            err(f"unknown field; accepted: {', '.join(NODE_KEYS)}", *p, k, node=nid, fld=k)
+    service = nraw.get("service")
+    try:
+        manifest = mf.resolve(service, base_dir)
+    except mf.ManifestError as e:
+        err(str(e), *p, "service", node=nid, fld="service")
+        return None
+    given = dict(nraw.get("params") or {})
+    given.update(overrides.get(nid, {}))
+    params = _check_params(manifest, given, p, nid, err)
+    inputs = _check_inputs(manifest, nraw.get("inputs") or {}, p, nid, err)
+    restart = nraw.get("restart", defaults.get("restart", "on-failure"))
+    if restart not in RESTART_POLICIES:
+        err(f"got {restart!r}; accepted: {', '.join(RESTART_POLICIES)}", *p, "restart",
+            node=nid, fld="restart")
+    spec = NodeSpec(nid, service, manifest, params, inputs, restart,
+                    int(nraw.get("max_restarts", defaults.get("max_restarts", 3))),
+                    float(nraw.get("backoff_s", defaults.get("backoff_s", 0.5))),
+                    err.loader.line(*p))
+    for iname, port in manifest.inputs.items():
+        if port.required and iname not in inputs:
+            err(f"required input {iname!r} ({port.schema}) is not wired", *p, node=nid,
+                fld=f"inputs.{iname}")
+    _run_service_check(manifest, params, p, nid, err)
+    return spec
+
+
+def _check_params(manifest: mf.Manifest, given: dict, p: tuple, nid: str, err: _Errors) -> dict:
+    """The manifest's defaults with the ``given`` params over them, each checked against its
+    spec (an int given for a float param becomes a float); required params must be there."""
+    params = manifest.defaults()
+    for pname, value in given.items():
+        spec = manifest.params.get(pname)
+        if spec is None:
+            err(f"unknown param for service {manifest.name!r}; accepted: "
+                f"{', '.join(manifest.params) or 'none'}", *p, "params", pname, node=nid,
+                fld=f"params.{pname}")
             continue
-        nid = nraw.get("id")
-        if not isinstance(nid, str) or not _ID.match(nid):
-            err("a node needs an 'id' that starts with a letter and holds only letters, digits, "
-                "- and _", *p, "id", fld="id")
+        problem = spec.check(value)
+        if problem:
+            err(problem, *p, "params", pname, node=nid, fld=f"params.{pname}")
+        params[pname] = float(value) if spec.type == "float" and isinstance(value, int) else value
+    for pname, spec in manifest.params.items():
+        if spec.required and params.get(pname) is None:
+            err(f"required param missing: {spec.accepted()} — {spec.help}", *p, node=nid,
+                fld=f"params.{pname}")
+    return params
+
+
+def _check_inputs(manifest: mf.Manifest, given: dict, p: tuple, nid: str,
+                  err: _Errors) -> dict[str, tuple[str, str]]:
+    """The node's ``inputs``: names the service has (any, for dynamic inputs), each wired as
+    ``node/output``; returns {input: (node id, output)} of the well-formed ones."""
+    inputs = {}
+    for iname, src in given.items():
+        if iname not in manifest.inputs and not manifest.dynamic_inputs:
+            err(f"service {manifest.name!r} has no input {iname!r}; inputs: "
+                f"{', '.join(manifest.inputs) or 'none'}", *p, "inputs", iname, node=nid,
+                fld=f"inputs.{iname}")
             continue
-        if nid in nodes:
-            err(f"duplicate id: {nid!r} is already the id of the node on line {nodes[nid].line}",
-                *p, "id", node=nid, fld="id")
+        if not isinstance(src, str) or src.count("/") != 1:
+            err(f"an input is wired as 'node/output', got {src!r}", *p, "inputs", iname,
+                node=nid, fld=f"inputs.{iname}")
             continue
-        for k in nraw:
-            if k not in NODE_KEYS:
-                err(f"unknown field; accepted: {', '.join(NODE_KEYS)}", *p, k, node=nid, fld=k)
-        service = nraw.get("service")
+        inputs[iname] = tuple(src.split("/"))
+    return inputs
+
+
+def _run_service_check(manifest: mf.Manifest, params: dict, p: tuple, nid: str,
+                       err: _Errors) -> None:
+    """The service's own parameter check (``check`` in its manifest), if it has one."""
+    checker = mf.load_callable(manifest, manifest.check) if manifest.check else None
+    if checker is not None:
         try:
-            manifest = mf.resolve(service, base_dir)
-        except mf.ManifestError as e:
-            err(str(e), *p, "service", node=nid, fld="service")
-            continue
-        params = manifest.defaults()
-        given = dict(nraw.get("params") or {})
-        given.update(overrides.get(nid, {}))
-        for pname, value in given.items():
-            spec = manifest.params.get(pname)
-            if spec is None:
-                err(f"unknown param for service {manifest.name!r}; accepted: "
-                    f"{', '.join(manifest.params) or 'none'}", *p, "params", pname, node=nid,
-                    fld=f"params.{pname}")
-                continue
-            problem = spec.check(value)
-            if problem:
-                err(problem, *p, "params", pname, node=nid, fld=f"params.{pname}")
-            params[pname] = float(value) if spec.type == "float" and isinstance(value, int) else value
-        for pname, spec in manifest.params.items():
-            if spec.required and params.get(pname) is None:
-                err(f"required param missing: {spec.accepted()} — {spec.help}", *p, node=nid,
-                    fld=f"params.{pname}")
-        inputs = {}
-        for iname, src in (nraw.get("inputs") or {}).items():
-            if iname not in manifest.inputs and not manifest.dynamic_inputs:
-                err(f"service {manifest.name!r} has no input {iname!r}; inputs: "
-                    f"{', '.join(manifest.inputs) or 'none'}", *p, "inputs", iname, node=nid,
-                    fld=f"inputs.{iname}")
-                continue
-            if not isinstance(src, str) or src.count("/") != 1:
-                err(f"an input is wired as 'node/output', got {src!r}", *p, "inputs", iname,
-                    node=nid, fld=f"inputs.{iname}")
-                continue
-            inputs[iname] = tuple(src.split("/"))
-        restart = nraw.get("restart", defaults.get("restart", "on-failure"))
-        if restart not in RESTART_POLICIES:
-            err(f"got {restart!r}; accepted: {', '.join(RESTART_POLICIES)}", *p, "restart",
-                node=nid, fld="restart")
-        spec = NodeSpec(nid, service, manifest, params, inputs, restart,
-                        int(nraw.get("max_restarts", defaults.get("max_restarts", 3))),
-                        float(nraw.get("backoff_s", defaults.get("backoff_s", 0.5))),
-                        loader.line(*p))
-        nodes[nid] = spec
-        for iname, port in manifest.inputs.items():
-            if port.required and iname not in inputs:
-                err(f"required input {iname!r} ({port.schema}) is not wired", *p, node=nid,
-                    fld=f"inputs.{iname}")
-        checker = mf.load_callable(manifest, manifest.check) if manifest.check else None
-        if checker is not None:
-            try:
-                for fld, message in checker(params):
-                    err(message, *p, "params", fld, node=nid, fld=f"params.{fld}")
-            except Exception as e:  # a service's checker must not crash the check
-                err(f"the service's parameter check failed: {e}", *p, node=nid)
+            for fld, message in checker(params):
+                err(message, *p, "params", fld, node=nid, fld=f"params.{fld}")
+        except Exception as e:  # a service's checker must not crash the check
+            err(f"the service's parameter check failed: {e}", *p, node=nid)
 
-    # wiring: sources exist, schemas agree
-    for i, spec in enumerate(nodes.values()):
+
+def _check_wiring(nodes: dict[str, NodeSpec], nodes_raw: list, only: list[str] | None,
+                  err: _Errors) -> None:
+    """Every wired input names an existing node (unless ``--only``: then inputs from other
+    nodes come over the network), an output it has, and the schema the input takes."""
+    for spec in nodes.values():
         idx = next(j for j, n in enumerate(nodes_raw) if isinstance(n, dict) and n.get("id") == spec.id)
         for iname, (src_node, src_out) in spec.inputs.items():
             path = ("nodes", idx, "inputs", iname)
@@ -311,20 +384,15 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
             if want is not None and outs[src_out].schema != want.schema:
                 err(f"input {iname!r} takes {want.schema}, but {src_node}/{src_out} is "
                     f"{outs[src_out].schema}", *path, node=spec.id, fld=f"inputs.{iname}")
-    cycle = _find_cycle(nodes)
-    if cycle:
-        err("the graph has a cycle: " + " -> ".join(cycle), "nodes", fld="inputs")
-    if errors:
-        raise PipelineError(errors)
-    pipe = Pipeline(name, Path(file), nodes, raw.get("zenoh") or {}, raw.get("rerun") or {},
-                    raw.get("record"), raw.get("description", ""))
-    if only:
-        missing = [n for n in only if n not in nodes]
-        if missing:
-            raise PipelineError([GraphError(file, None, n, None, f"--only names an unknown node; "
-                                            f"nodes: {', '.join(nodes)}") for n in missing])
-        pipe.nodes = {k: v for k, v in nodes.items() if k in only}
-    return pipe
+
+
+def _only(nodes: dict[str, NodeSpec], only: list[str], file: str) -> dict[str, NodeSpec]:
+    """The nodes that ``--only`` names; every name must be a node of the file."""
+    missing = [n for n in only if n not in nodes]
+    if missing:
+        raise PipelineError([GraphError(file, None, n, None, f"--only names an unknown node; "
+                                        f"nodes: {', '.join(nodes)}") for n in missing])
+    return {k: v for k, v in nodes.items() if k in only}
 
 
 def _find_cycle(nodes: dict[str, NodeSpec]) -> list[str] | None:
