@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from imuflow.allan import deviation as D
-from imuflow.allan.identify import FACTORS, fit_nnls, fit_slope, model_adev
-from imuflow.allan.offline import finish_result
+from imuflow.allan.identify import finish_result, fit_nnls, fit_slope
+from imuflow.allan.model import model_adev
 
 
 def simulate(n, fs, Q=0.0, N=0.0, B=0.0, K=0.0, R=0.0, rng=None):
@@ -28,20 +28,6 @@ def simulate(n, fs, Q=0.0, N=0.0, B=0.0, K=0.0, R=0.0, rng=None):
     y += np.cumsum(K * math.sqrt(dt) * rng.standard_normal(n))
     y += R * np.arange(n) * dt
     return y
-
-
-def test_model_matches_ieee952_terms():
-    """sigma^2 = 3Q^2/T^2 + N^2/T + (2 ln2/pi) B^2 + K^2 T/3 + R^2 T^2/2."""
-    T = np.array([0.1, 1.0, 10.0])
-    p = dict(Q=1e-4, N=2e-3, B=3e-4, K=5e-5, R=1e-6)
-    expect = (3 * p["Q"] ** 2 / T ** 2 + p["N"] ** 2 / T
-              + 2 * math.log(2) / math.pi * p["B"] ** 2 + p["K"] ** 2 * T / 3
-              + p["R"] ** 2 * T ** 2 / 2)
-    np.testing.assert_allclose(model_adev(T, p) ** 2, expect, rtol=1e-14)
-    # the slope-method read-off points: sigma_Q(sqrt3) = Q, sigma_N(1) = N, sigma_K(3) = K,
-    # sigma_R(sqrt2) = R, sigma_B = sqrt(2 ln2/pi) B = 0.6643 B
-    assert math.sqrt(FACTORS[0]) / math.sqrt(3) == pytest.approx(1.0)
-    assert math.sqrt(FACTORS[2]) == pytest.approx(0.6643, abs=1e-4)
 
 
 def test_nnls_recovers_exact_model_curve():

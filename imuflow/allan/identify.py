@@ -1,9 +1,14 @@
 """Identification of the five IEEE 952 noise terms Q, N, B, K, R from an Allan deviation.
 
-Model (IEEE Std 952-1997 Annex C; Ma, Zheng & Wu 2007 eq. 7):
+Model (IEEE Std 952-1997 Annex C; Ma, Zheng & Wu 2007 eq. 7; :mod:`imuflow.allan.model`):
 
     sigma^2(tau) = 3 Q^2 / tau^2 + N^2 / tau + (2 ln 2 / pi) B^2 + K^2 tau / 3 + R^2 tau^2 / 2
                  = sum_{n=-2..2} C_n tau^n.
+
+:func:`finish_result` applies both methods below to every axis of a
+:class:`~imuflow.allan.deviation.Deviation`, with Greenhall EDFs and chi-square bounds, and
+returns the :class:`~imuflow.allan.result.AllanResult` that the offline analysis
+(:mod:`imuflow.allan.offline`) and the live monitor (:mod:`imuflow.allan.streaming`) report.
 
 Two methods:
 
@@ -42,63 +47,19 @@ import math
 import numpy as np
 from scipy import optimize, stats
 
-from imuflow.allan.confidence import ONE_SIGMA, alpha_from_model
-from imuflow.allan.result import TERMS, TERM_UNITS, NoiseTerm
+from imuflow.allan.confidence import (ONE_SIGMA, alpha_from_model, chi2_interval, edf_for,
+                                      edf_greenhall, noise_alpha_from_slope)
+from imuflow.allan.guards import check_taus
+from imuflow.allan.model import FACTORS, POWERS, TERMS
+from imuflow.allan.result import AXES, TERM_UNITS, AllanResult, AxisResult, NoiseTerm, sensor_of
 
-__all__ = ["POWERS", "FACTORS", "B_FACTOR_SLOPE", "model_avar", "model_adev",
-           "coeffs_from_params", "params_from_coeffs", "fit_slope", "fit_nnls",
-           "avar_correlation"]
-
-POWERS = np.arange(-2, 3)
-"""Power n of tau for Q, N, B, K, R in sigma^2 = sum C_n tau^n."""
-
-FACTORS = np.array([3.0, 1.0, 2.0 * math.log(2.0) / math.pi, 1.0 / 3.0, 0.5])
-"""C_n = FACTORS[n] * param^2 (IEEE 952)."""
+__all__ = ["B_FACTOR_SLOPE", "fit_slope", "fit_nnls", "avar_correlation", "finish_result"]
 
 B_FACTOR_SLOPE = 0.6648
 """Flat-level factor of the slope method (the paper's Table 1)."""
 
 _SLOPES = {"Q": -1.0, "N": -0.5, "B": 0.0, "K": 0.5, "R": 1.0}
 _READ_AT = {"Q": math.sqrt(3.0), "N": 1.0, "K": 3.0, "R": math.sqrt(2.0)}
-
-
-def _params_array(params):
-    if isinstance(params, dict):
-        return np.array([float(params.get(t, 0.0) or 0.0) for t in TERMS])
-    p = np.asarray(params, dtype=np.float64)
-    if p.shape != (5,):
-        raise ValueError("params must be a dict with keys Q, N, B, K, R or 5 values")
-    return p
-
-
-def coeffs_from_params(params):
-    """C_n (n = -2..2) from the parameters Q, N, B, K, R (dict or 5 values, SI)."""
-    return FACTORS * _params_array(params) ** 2
-
-
-def params_from_coeffs(c):
-    """Q, N, B, K, R from the coefficients C_n (non-negative)."""
-    return np.sqrt(np.maximum(np.asarray(c, dtype=np.float64), 0.0) / FACTORS)
-
-
-def model_avar(taus, params):
-    """Allan variance of the five-term model, (signal unit)^2.
-
-    Parameters
-    ----------
-    taus : array_like
-        Cluster times, s.
-    params : dict or sequence
-        Q, N, B, K, R in SI.
-    """
-    t = np.asarray(taus, dtype=np.float64)
-    c = coeffs_from_params(params)
-    return np.sum(c[None, :] * t[..., None] ** POWERS, axis=-1)
-
-
-def model_adev(taus, params):
-    """Allan deviation of the five-term model (rad/s or m/s^2)."""
-    return np.sqrt(model_avar(taus, params))
 
 
 # ---------------------------------------------------------------------------------------
@@ -435,3 +396,108 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
     info = {"coeffs": c, "edf": full_edf, "alpha": alpha, "used": use, "cov": cov,
             "birge": birge, "tau_range": (float(tu[0]), float(tu[-1]))}
     return out, info
+
+
+# ---------------------------------------------------------------------------------------
+# every axis of a deviation: bounds, the model and the slope read-offs
+
+
+def _edf_segmented(dev, alpha):
+    """EDF per tau with the record length implied by the terms actually summed."""
+    if dev.kind == "totdev":
+        return edf_for(dev, alpha)
+    d = dev.order
+    m = dev.m.astype(np.int64)
+    s = np.maximum(1, dev.stride.astype(np.int64))
+    cnt = dev.n_terms.astype(np.int64)
+    if dev.kind == "mdev":
+        n_eq = cnt + 3 * m - 1
+    else:
+        n_eq = (cnt - 1) * s + d * m + 1
+    out = np.full(m.shape, np.nan)
+    alpha = np.broadcast_to(np.asarray(alpha), m.shape)
+    for i in range(m.size):
+        if cnt[i] < 1:
+            continue
+        out[i] = edf_greenhall(int(alpha[i]), d, int(m[i]), int(n_eq[i]), stride=int(s[i]),
+                               modified=dev.kind == "mdev")[0]
+    return out
+
+
+def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
+                  fit_tau_range=None, terms=TERMS, warnings=None, static=None,
+                  sensor_time_ns=None):
+    """Bounds and identification for every axis of a deviation.
+
+    Parameters
+    ----------
+    dev : Deviation
+        ADEV (``oadev`` or ``adev``) with ``dev`` of shape (k, n_axes).
+    axes : sequence of str
+        Axis names (their prefix "gyro"/"accel" sets the units).
+    confidence : float
+        Two-sided level of all bounds.
+    max_rel_error : float
+        Taus whose IEEE relative error 1/sqrt(2(N/m-1)) exceeds this are not fitted.
+    fit_tau_range : (float, float), optional
+        Explicit fit range, s (overrides ``max_rel_error``).
+    terms : sequence of str
+        Terms in the model.
+    warnings : list, optional
+        Findings to carry into the result.
+    static : bool, optional
+    sensor_time_ns : int, optional
+
+    Returns
+    -------
+    AllanResult
+    """
+    findings = list(warnings or [])
+    d2 = dev.dev if dev.dev.ndim == 2 else dev.dev[:, None]
+    if len(axes) != d2.shape[1]:
+        raise ValueError(f"{len(axes)} axis names for {d2.shape[1]} channels")
+    tf, reliable = check_taus(dev.n_samples, dev.fs_hz, dev.m, max_rel_error=max_rel_error)
+    findings.extend(tf)
+    if fit_tau_range is None:
+        fit_mask = reliable
+    else:
+        fit_mask = (dev.taus >= fit_tau_range[0]) & (dev.taus <= fit_tau_range[1])
+    rng = (float(dev.taus[fit_mask][0]), float(dev.taus[fit_mask][-1])) if fit_mask.any() \
+        else (math.nan, math.nan)
+    constant = {w.get("axis") for w in findings if w.get("code") == "constant_signal"}
+    results = []
+    for j, name in enumerate(axes):
+        sensor = sensor_of(name)
+        y = d2[:, j]
+        ax_warn = []
+        alpha0 = noise_alpha_from_slope(dev.taus, y, dev.order)
+        edf0 = _edf_segmented(dev, alpha0)
+        good = np.isfinite(y) & (y > 0)
+        if good.sum() < 2 or not fit_mask.any():
+            ax_warn.append("fewer than two usable cluster times: no model")
+        if name in constant:
+            # a constant channel leaves only rounding in the deviation: nothing to fit
+            good[:] = False
+            ax_warn.append("constant signal: no model")
+        use = fit_mask & good
+        terms_out, info = fit_nnls(
+            np.where(use, dev.taus, np.nan), np.where(use, y, np.nan), edf0, m=dev.m,
+            fs_hz=dev.fs_hz, n_samples=dev.n_samples, order=dev.order, sensor=sensor,
+            confidence=confidence, terms=terms,
+            edf_func=lambda a: _edf_segmented(dev, a))
+        coeffs = info["coeffs"]
+        if np.any(coeffs > 0):
+            alpha = alpha_from_model(dev.taus, coeffs)
+            edf = _edf_segmented(dev, alpha)
+        else:
+            edf = edf0
+        lo, hi = chi2_interval(y, edf, confidence)
+        slope = fit_slope(dev.taus[use], y[use], lo[use], hi[use], sensor=sensor)
+        results.append(AxisResult(axis=name, sensor=sensor, taus=dev.taus.copy(), adev=y.copy(),
+                                  lo=lo, hi=hi, edf=edf, n_terms=dev.n_terms.copy(),
+                                  terms=terms_out, slope=slope, confidence=confidence,
+                                  fit_tau_range=rng, warnings=ax_warn))
+    return AllanResult(axes=results, fs_hz=dev.fs_hz, n_samples=dev.n_samples, kind=dev.kind,
+                       max_overlap=dev.meta.get("max_overlap"), confidence=confidence,
+                       static=static, warnings=findings, sensor_time_ns=sensor_time_ns,
+                       segments=int(dev.meta.get("segments", 1)))

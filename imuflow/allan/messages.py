@@ -12,14 +12,13 @@ import math
 from pathlib import Path
 
 from imuflow.errors import UserInputError
+from imuflow.v1 import allan_pb2
 
 TERMS = ("Q", "N", "B", "K", "R")
 
 
 def model_fields(d: dict, sensor_id: str = "") -> dict:
     """AllanModel fields (for ``Codec.encode``) from an ``AllanResult.to_dict()`` dict."""
-    from imuflow.v1 import allan_pb2
-
     axes = []
     for ad in d["axes"]:
         ax = allan_pb2.AxisNoise(axis=ad["axis"], tau_s=_nums(ad["tau_s"]), adev=_nums(ad["adev"]),

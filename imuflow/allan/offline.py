@@ -17,14 +17,14 @@ import math
 import numpy as np
 
 from imuflow.allan import deviation as _dev
-from imuflow.allan.confidence import (ONE_SIGMA, alpha_from_model, chi2_interval, edf_for,
-                                      noise_alpha_from_slope)
-from imuflow.allan.guards import RecordChecker, check_taus, estimate_rate, finding
-from imuflow.allan.identify import fit_nnls, fit_slope
-from imuflow.allan.result import AXES, TERMS, AllanResult, AxisResult, sensor_of
+from imuflow.allan.confidence import ONE_SIGMA
+from imuflow.allan.guards import RecordChecker, estimate_rate, finding
+from imuflow.allan.identify import finish_result
+from imuflow.allan.model import TERMS
+from imuflow.allan.result import AXES
 from imuflow.allan.streaming import StreamingAllan
 
-__all__ = ["analyse_arrays", "analyse_stream", "finish_result", "segmented_deviation"]
+__all__ = ["analyse_arrays", "analyse_stream", "segmented_deviation"]
 
 
 def _segments(valid, breaks):
@@ -99,108 +99,6 @@ def segmented_deviation(kind, data, fs_hz, taus="octave", *, valid=None, breaks=
     return _dev.Deviation(kind=kind, taus=tau, m=m, dev=np.sqrt(var), n_terms=counts,
                           stride=strides, n_samples=int(valid.sum()), fs_hz=float(fs_hz),
                           meta={"segments": len(segs), "max_overlap": max_overlap})
-
-
-def _edf_segmented(dev, alpha):
-    """EDF per tau with the record length implied by the terms actually summed."""
-    if dev.kind == "totdev":
-        return edf_for(dev, alpha)
-    d = dev.order
-    m = dev.m.astype(np.int64)
-    s = np.maximum(1, dev.stride.astype(np.int64))
-    cnt = dev.n_terms.astype(np.int64)
-    if dev.kind == "mdev":
-        n_eq = cnt + 3 * m - 1
-    else:
-        n_eq = (cnt - 1) * s + d * m + 1
-    out = np.full(m.shape, np.nan)
-    alpha = np.broadcast_to(np.asarray(alpha), m.shape)
-    from imuflow.allan.confidence import edf_greenhall
-    for i in range(m.size):
-        if cnt[i] < 1:
-            continue
-        out[i] = edf_greenhall(int(alpha[i]), d, int(m[i]), int(n_eq[i]), stride=int(s[i]),
-                               modified=dev.kind == "mdev")[0]
-    return out
-
-
-def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
-                  fit_tau_range=None, terms=TERMS, warnings=None, static=None,
-                  sensor_time_ns=None):
-    """Bounds and identification for every axis of a deviation.
-
-    Parameters
-    ----------
-    dev : Deviation
-        ADEV (``oadev`` or ``adev``) with ``dev`` of shape (k, n_axes).
-    axes : sequence of str
-        Axis names (their prefix "gyro"/"accel" sets the units).
-    confidence : float
-        Two-sided level of all bounds.
-    max_rel_error : float
-        Taus whose IEEE relative error 1/sqrt(2(N/m-1)) exceeds this are not fitted.
-    fit_tau_range : (float, float), optional
-        Explicit fit range, s (overrides ``max_rel_error``).
-    terms : sequence of str
-        Terms in the model.
-    warnings : list, optional
-        Findings to carry into the result.
-    static : bool, optional
-    sensor_time_ns : int, optional
-
-    Returns
-    -------
-    AllanResult
-    """
-    findings = list(warnings or [])
-    d2 = dev.dev if dev.dev.ndim == 2 else dev.dev[:, None]
-    if len(axes) != d2.shape[1]:
-        raise ValueError(f"{len(axes)} axis names for {d2.shape[1]} channels")
-    tf, reliable = check_taus(dev.n_samples, dev.fs_hz, dev.m, max_rel_error=max_rel_error)
-    findings.extend(tf)
-    if fit_tau_range is None:
-        fit_mask = reliable
-    else:
-        fit_mask = (dev.taus >= fit_tau_range[0]) & (dev.taus <= fit_tau_range[1])
-    rng = (float(dev.taus[fit_mask][0]), float(dev.taus[fit_mask][-1])) if fit_mask.any() \
-        else (math.nan, math.nan)
-    constant = {w.get("axis") for w in findings if w.get("code") == "constant_signal"}
-    results = []
-    for j, name in enumerate(axes):
-        sensor = sensor_of(name)
-        y = d2[:, j]
-        ax_warn = []
-        alpha0 = noise_alpha_from_slope(dev.taus, y, dev.order)
-        edf0 = _edf_segmented(dev, alpha0)
-        good = np.isfinite(y) & (y > 0)
-        if good.sum() < 2 or not fit_mask.any():
-            ax_warn.append("fewer than two usable cluster times: no model")
-        if name in constant:
-            # a constant channel leaves only rounding in the deviation: nothing to fit
-            good[:] = False
-            ax_warn.append("constant signal: no model")
-        use = fit_mask & good
-        terms_out, info = fit_nnls(
-            np.where(use, dev.taus, np.nan), np.where(use, y, np.nan), edf0, m=dev.m,
-            fs_hz=dev.fs_hz, n_samples=dev.n_samples, order=dev.order, sensor=sensor,
-            confidence=confidence, terms=terms,
-            edf_func=lambda a: _edf_segmented(dev, a))
-        coeffs = info["coeffs"]
-        if np.any(coeffs > 0):
-            alpha = alpha_from_model(dev.taus, coeffs)
-            edf = _edf_segmented(dev, alpha)
-        else:
-            edf = edf0
-        lo, hi = chi2_interval(y, edf, confidence)
-        slope = fit_slope(dev.taus[use], y[use], lo[use], hi[use], sensor=sensor)
-        results.append(AxisResult(axis=name, sensor=sensor, taus=dev.taus.copy(), adev=y.copy(),
-                                  lo=lo, hi=hi, edf=edf, n_terms=dev.n_terms.copy(),
-                                  terms=terms_out, slope=slope, confidence=confidence,
-                                  fit_tau_range=rng, warnings=ax_warn))
-    return AllanResult(axes=results, fs_hz=dev.fs_hz, n_samples=dev.n_samples, kind=dev.kind,
-                       max_overlap=dev.meta.get("max_overlap"), confidence=confidence,
-                       static=static, warnings=findings, sensor_time_ns=sensor_time_ns,
-                       segments=int(dev.meta.get("segments", 1)))
 
 
 def _check_inputs(gyro, accel):

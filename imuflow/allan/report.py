@@ -45,7 +45,8 @@ import math
 import numpy as np
 
 from imuflow import units as U
-from imuflow.allan.result import SIGNAL_UNITS, TERMS
+from imuflow.allan.model import FACTORS, POWERS, TERMS
+from imuflow.allan.result import SIGNAL_UNITS
 
 __all__ = ["PEOPLE_UNITS", "DATASHEET_N", "convert", "table", "kalibr_yaml", "ekf_params",
            "report_dict", "plot", "paper_tables", "PAPER"]
@@ -287,17 +288,16 @@ def plot(result, path, *, title=None, dpi=110):
     -------
     path
     """
+    # matplotlib here, not at the top: it takes about 0.5 s to import and only plot() needs it
     import matplotlib
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
-
-    from imuflow.allan.identify import FACTORS, POWERS
+    from matplotlib.lines import Line2D
 
     sensors = [s for s in ("gyro", "accel") if _axes_of(result, s)]
     fig = Figure(figsize=(7.5 * len(sensors), 5.6))
     colours = ["tab:blue", "tab:orange", "tab:green"]
     styles = {"Q": ":", "N": "--", "B": "-.", "K": (0, (5, 2, 1, 2)), "R": (0, (1, 3))}
-    from matplotlib.lines import Line2D
     for p, sensor in enumerate(sensors):
         axp = fig.add_subplot(1, len(sensors), p + 1)
         ymin, ymax = np.inf, 0.0

@@ -14,12 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["TERMS", "TERM_UNITS", "SIGNAL_UNITS", "AXES", "NoiseTerm", "AxisResult",
-           "AllanResult", "sensor_of"]
+from imuflow.allan.model import model_adev
 
-TERMS = ("Q", "N", "B", "K", "R")
-"""IEEE Std 952 noise terms: quantization, angle/velocity random walk, bias instability,
-rate random walk, rate ramp."""
+__all__ = ["TERM_UNITS", "SIGNAL_UNITS", "AXES", "NoiseTerm", "AxisResult",
+           "AllanResult", "sensor_of"]
 
 TERM_UNITS = {
     "gyro": {"Q": "rad", "N": "rad/sqrt(s)", "B": "rad/s", "K": "rad/s/sqrt(s)",
@@ -155,7 +153,6 @@ class AxisResult:
 
     def model_adev(self, taus=None):
         """ADEV of the identified model at ``taus`` (default: the analysed taus)."""
-        from imuflow.allan.identify import model_adev
         t = self.taus if taus is None else np.asarray(taus, dtype=np.float64)
         return model_adev(t, {k: v.value for k, v in self.terms.items()})
 

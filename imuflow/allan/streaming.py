@@ -35,7 +35,10 @@ import math
 import numba
 import numpy as np
 
+from imuflow.allan.confidence import chi2_interval, edf_for, noise_alpha_from_slope
 from imuflow.allan.deviation import Deviation
+from imuflow.allan.identify import finish_result
+from imuflow.allan.result import AXES
 from imuflow.units import STANDARD_GRAVITY
 
 __all__ = ["StreamingAllan", "StaticDetector", "AllanMonitor"]
@@ -390,7 +393,6 @@ class AllanMonitor:
     def __init__(self, fs_hz, *, update_interval_s=10.0, assume_static=False, max_overlap=256,
                  baseline=None, baseline_s=600.0, recent_s=60.0, departure_factor=2.0,
                  ref_tau_s=None, confidence=0.6827, detector=None, axes=None):
-        from imuflow.allan.result import AXES
         self.fs_hz = float(fs_hz)
         self.axes = tuple(axes) if axes is not None else AXES
         self.update_interval_ns = int(update_interval_s * 1e9)
@@ -481,7 +483,6 @@ class AllanMonitor:
 
     def snapshot(self, sensor_time_ns=None):
         """The model from all static data so far, with departure warnings."""
-        from imuflow.allan.offline import finish_result
         dev = self.estimator.deviation()
         warns = []
         if self._static_samples == 0:
@@ -499,7 +500,6 @@ class AllanMonitor:
         return res
 
     def _departures(self):
-        from imuflow.allan.confidence import chi2_interval, edf_for, noise_alpha_from_slope
         out = []
         if self.baseline is None or self._recent_last is None:
             return out

@@ -136,7 +136,7 @@ def chunks(n_total, fs_hz, gyro_params, accel_params, *, chunk=1_000_000, seed=0
             banks.append(None)
     rw = np.zeros(6)
     th_prev = np.array([float(p.get("Q", 0.0) or 0.0) for p in params]) * rng.standard_normal(6)
-    from scipy.signal import lfilter
+    from scipy.signal import lfilter  # here, not at the top: scipy.signal takes ~1 s to import
     done = 0
     while done < n_total:
         n = min(chunk, n_total - done)

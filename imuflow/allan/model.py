@@ -1,0 +1,68 @@
+"""The five-term Allan variance model of IEEE Std 952-1997 Annex C (Ma, Zheng & Wu 2007, eq. 7):
+
+    sigma^2(tau) = 3 Q^2 / tau^2 + N^2 / tau + (2 ln 2 / pi) B^2 + K^2 tau / 3 + R^2 tau^2 / 2
+                 = sum_{n=-2..2} C_n tau^n,
+
+with C_n = FACTORS[n] * param^2 for the terms Q, N, B, K, R (:data:`TERMS`), SI: gyro Q rad,
+N rad/sqrt(s), B rad/s, K rad/s/sqrt(s), R rad/s^2; accelerometer Q m/s, N m/s/sqrt(s),
+B m/s^2, K m/s^2/sqrt(s), R m/s^3. Identification from a measured deviation is
+:mod:`imuflow.allan.identify`'s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["TERMS", "POWERS", "FACTORS", "model_avar", "model_adev", "coeffs_from_params",
+           "params_from_coeffs"]
+
+TERMS = ("Q", "N", "B", "K", "R")
+"""IEEE Std 952 noise terms: quantization, angle/velocity random walk, bias instability,
+rate random walk, rate ramp."""
+
+POWERS = np.arange(-2, 3)
+"""Power n of tau for Q, N, B, K, R in sigma^2 = sum C_n tau^n."""
+
+FACTORS = np.array([3.0, 1.0, 2.0 * math.log(2.0) / math.pi, 1.0 / 3.0, 0.5])
+"""C_n = FACTORS[n] * param^2 (IEEE 952)."""
+
+
+def _params_array(params):
+    if isinstance(params, dict):
+        return np.array([float(params.get(t, 0.0) or 0.0) for t in TERMS])
+    p = np.asarray(params, dtype=np.float64)
+    if p.shape != (5,):
+        raise ValueError("params must be a dict with keys Q, N, B, K, R or 5 values")
+    return p
+
+
+def coeffs_from_params(params):
+    """C_n (n = -2..2) from the parameters Q, N, B, K, R (dict or 5 values, SI)."""
+    return FACTORS * _params_array(params) ** 2
+
+
+def params_from_coeffs(c):
+    """Q, N, B, K, R from the coefficients C_n (non-negative)."""
+    return np.sqrt(np.maximum(np.asarray(c, dtype=np.float64), 0.0) / FACTORS)
+
+
+def model_avar(taus, params):
+    """Allan variance of the five-term model, (signal unit)^2.
+
+    Parameters
+    ----------
+    taus : array_like
+        Cluster times, s.
+    params : dict or sequence
+        Q, N, B, K, R in SI.
+    """
+    t = np.asarray(taus, dtype=np.float64)
+    c = coeffs_from_params(params)
+    return np.sum(c[None, :] * t[..., None] ** POWERS, axis=-1)
+
+
+def model_adev(taus, params):
+    """Allan deviation of the five-term model (rad/s or m/s^2)."""
+    return np.sqrt(model_avar(taus, params))
