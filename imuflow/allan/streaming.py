@@ -35,7 +35,11 @@ import math
 import numba
 import numpy as np
 
+from imuflow.allan.confidence import chi2_interval, edf_for, noise_alpha_from_slope
 from imuflow.allan.deviation import Deviation
+from imuflow.dsp.timing import find_breaks
+from imuflow.allan.identify import finish_result
+from imuflow.allan.result import AXES
 from imuflow.units import STANDARD_GRAVITY
 
 __all__ = ["StreamingAllan", "StaticDetector", "AllanMonitor"]
@@ -390,7 +394,6 @@ class AllanMonitor:
     def __init__(self, fs_hz, *, update_interval_s=10.0, assume_static=False, max_overlap=256,
                  baseline=None, baseline_s=600.0, recent_s=60.0, departure_factor=2.0,
                  ref_tau_s=None, confidence=0.6827, detector=None, axes=None):
-        from imuflow.allan.result import AXES
         self.fs_hz = float(fs_hz)
         self.axes = tuple(axes) if axes is not None else AXES
         self.update_interval_ns = int(update_interval_s * 1e9)
@@ -456,10 +459,10 @@ class AllanMonitor:
             raise ValueError("t_ns (n,), gyro (n, 3) rad/s and accel (n, 3) m/s^2 must match")
         if n == 0:
             return None
-        dt_nom = 1e9 / self.fs_hz
-        prev = self._last_ns if self._last_ns is not None else int(t_ns[0]) - int(dt_nom)
-        d = np.diff(np.concatenate([[prev], t_ns]))
-        brk = (d > 1.5 * dt_nom) | (d <= 0)        # a gap or a time reversal before a sample
+        # a gap or a time reversal before a sample ends the segment (a faster clock does not)
+        idx, d = find_breaks(t_ns, self.fs_hz, self._last_ns)
+        brk = np.zeros(n, dtype=bool)
+        brk[idx[(d <= 0) | (d > 1e9 / self.fs_hz)]] = True
         self._last_ns = int(t_ns[-1])
         self._seen += n
         if self.assume_static:
@@ -491,7 +494,6 @@ class AllanMonitor:
 
     def snapshot(self, sensor_time_ns=None):
         """The model from all static data so far, with departure warnings."""
-        from imuflow.allan.offline import finish_result
         dev = self.estimator.deviation()
         warns = []
         if self._static_samples == 0:
@@ -509,7 +511,6 @@ class AllanMonitor:
         return res
 
     def _departures(self):
-        from imuflow.allan.confidence import chi2_interval, edf_for, noise_alpha_from_slope
         out = []
         if self.baseline is None or self._recent_last is None:
             return out

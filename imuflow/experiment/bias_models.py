@@ -32,7 +32,8 @@ def fast_flicker(tc_max_s=30.0):
         ``tc_max_s``; ``sigma_over_b``: their standard deviation over B; ``b_deg_s``: B of
         the paper's gyro; ``sigma_deg_s``: their standard deviation, deg/s.
     """
-    from imuflow.sim.imu_errors import ImuErrorParams, fit_bias_instability
+    from imuflow.sim.bias_instability import fit_bias_instability
+    from imuflow.sim.imu_params import ImuErrorParams
     from imuflow.units import DEG_PER_S
 
     p = ImuErrorParams.paper().gyro
@@ -60,7 +61,8 @@ def bias_drift_over_outage(T=R.OUTAGE_S[1] - R.OUTAGE_S[0], n=600):
     from imuflow.ins.earth import gravity
     from imuflow.ins.ekf import ImuNoise
     from imuflow.ins.noise import DATASHEET
-    from imuflow.sim.imu_errors import ImuErrorParams, fit_bias_instability
+    from imuflow.sim.bias_instability import fit_bias_instability
+    from imuflow.sim.imu_params import ImuErrorParams
     from imuflow.units import DEG_PER_S
 
     g = float(gravity(math.radians(40.0), 5000.0))

@@ -101,7 +101,7 @@ def write_report(out_dir, exp, agg, fsum, extras, *, command, timings, diag=None
 # --- shared numbers ------------------------------------------------------------------------------
 
 def _paper_imu():
-    from imuflow.sim.imu_errors import ImuErrorParams
+    from imuflow.sim.imu_params import ImuErrorParams
 
     return ImuErrorParams.paper()
 

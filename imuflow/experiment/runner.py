@@ -484,7 +484,8 @@ def free_inertial_closed_form(imu_params=None, T=OUTAGE_S[1] - OUTAGE_S[0], t_be
         {name: [sN, sE, sD]}}}``.
     """
     from imuflow.ins.earth import gravity
-    from imuflow.sim.imu_errors import ImuErrorParams, fit_bias_instability
+    from imuflow.sim.bias_instability import fit_bias_instability
+    from imuflow.sim.imu_params import ImuErrorParams
 
     p = imu_params if imu_params is not None else ImuErrorParams.paper()
     g = float(gravity(math.radians(lat_deg), alt_m))

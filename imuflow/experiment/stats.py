@@ -100,7 +100,7 @@ def paired(results, va, vb, metric):
 def free_inertial_summary(results, envs):
     """Per environment: RMS over seeds (N, E, D) of the free-inertial runs and the closed
     forms for the environment's IMU model."""
-    from imuflow.sim.imu_errors import ImuErrorParams
+    from imuflow.sim.imu_params import ImuErrorParams
 
     out = {}
     for env in envs:

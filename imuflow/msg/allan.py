@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import math
 
-TERMS = ("Q", "N", "B", "K", "R")
-
+from imuflow.allan.model import TERMS
+from imuflow.v1 import allan_pb2
 
 def model_fields(d: dict, sensor_id: str = "") -> dict:
     """AllanModel fields (for ``Codec.encode``) from an ``AllanResult.to_dict()`` dict."""
-    from imuflow.v1 import allan_pb2
-
     axes = []
     for ad in d["axes"]:
         ax = allan_pb2.AxisNoise(axis=ad["axis"], tau_s=_nums(ad["tau_s"]), adev=_nums(ad["adev"]),

@@ -356,17 +356,21 @@ class Node:
         return msg
 
     def _check_time(self, st: _InputState, msg: Message) -> None:
+        """Between batches: a sensor-time gap (more than 1.5 nominal periods: samples lost,
+        counted) or time going backwards; changes of rate are the stages' business."""
+        from imuflow.dsp.timing import find_breaks, missing_samples
+
         t = msg.arrays["sensor_time_ns"]
         rate = getattr(msg.fields, "nominal_rate_hz", 0.0)
         if st.last_t_ns is not None:
-            dt = int(t[0]) - st.last_t_ns
-            if dt <= 0:
+            brk, dt = find_breaks(t[:1], rate or None, st.last_t_ns)
+            if brk.size and dt[0] <= 0:
                 self.count("time_backwards")
-            elif rate > 0 and dt * rate > 1.5e9:
-                lost = int(round(dt * rate / 1e9)) - 1
+            elif brk.size and dt[0] > 1e9 / rate:
+                lost = int(missing_samples(int(dt[0]), rate))
                 self.count("time_gaps")
                 self.count("gap_samples", lost)
-                self.warn(f"input {st.name!r}: sensor-time gap of {dt / 1e6:.1f} ms "
+                self.warn(f"input {st.name!r}: sensor-time gap of {dt[0] / 1e6:.1f} ms "
                           f"(~{lost} samples at {rate:g} Hz) before t={int(t[0]) / 1e9:.3f} s")
         st.last_t_ns = int(t[-1])
 

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from imuflow.dsp.lowpass import TimedStream
+from imuflow.dsp.timing import TimedStream
 from imuflow.imu import ImuSamples
 from imuflow.stages.base import Report
 
 
 class RetimedImuStage:
-    """Base of a six-channel IMU stage around :class:`~imuflow.dsp.lowpass.TimedStream`.
+    """Base of a six-channel IMU stage around :class:`~imuflow.dsp.timing.TimedStream`.
 
     Subclasses provide ``_build(rate_hz) -> filter`` (the object TimedStream wraps),
     ``_stream_rate(samples)`` (the rate to run at, or None: no gap check), the counter and

@@ -25,8 +25,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import signal
 
-from imuflow.dsp.lowpass import hold_nonfinite
+from imuflow.dsp.repair import hold_nonfinite
 from imuflow.dsp.spectrum import StreamingSpectrum, motion_band_edge, vibration_peaks
+from imuflow.dsp.timing import break_reason, find_breaks
 from imuflow.imu import ImuSamples
 from imuflow.stages.base import Checked, ParamError, Report, stage_params
 
@@ -180,19 +181,18 @@ class Spectrum(Checked):
             x, self.last, nbad = hold_nonfinite(samples.x, self.last)
             if nbad:
                 self.report.count("repaired_samples", nbad)
-            # a segment must not span a gap: split the batch where the interval is off by 50 %
-            expected = 1e9 / rate
-            prev = int(t[0]) - expected if self.t_last is None else self.t_last
-            dt = np.diff(t, prepend=prev)
-            brk = np.nonzero((dt < 0.5 * expected) | (dt > 1.5 * expected))[0]
+            # a segment must not span a gap: split the batch where the clock breaks
+            brk, dts = find_breaks(t, rate, self.t_last)
             self.t_last = int(t[-1])
             edges = np.concatenate([[0], brk, [len(t)]]).astype(int)
             for a, b in zip(edges[:-1], edges[1:]):
                 if a == b:
                     continue
                 if a in brk:
-                    kind = "time going backwards" if dt[a] <= 0 else "a gap" if dt[a] > expected else "a rate jump"
-                    self._restart(f"{kind} of {dt[a] / 1e6:.1f} ms at t={int(t[a]) / 1e9:.3f} s", int(t[a]))
+                    dt = int(dts[np.searchsorted(brk, a)])
+                    kind = {"backwards": "time going backwards", "gap": "a gap",
+                            "rate": "a rate jump"}[break_reason(dt, 1e9 / rate)]
+                    self._restart(f"{kind} of {dt / 1e6:.1f} ms at t={int(t[a]) / 1e9:.3f} s", int(t[a]))
                 t_mid, r = self.spec.process(x[a:b], t[a:b])
                 if len(r):
                     rows_t.append(t_mid)
