@@ -10,8 +10,9 @@ Prints
   paper's 300 s flight at 100 Hz and at 1 kHz, for several covariance intervals, against a
   straightforward per-sample numpy implementation (written below) in the same run;
 - the paper's flight fused with the paper's error figures (GNSS 1 Hz, lost 120-150 s):
-  RMS error while GNSS is valid and the error at the end of the outage, next to the DESIGN
-  caution: free-inertial propagation of the same figures over 30 s from a perfect state;
+  RMS error while GNSS is valid and the error at the end of the outage, next to a
+  free-inertial propagation of the same figures over 30 s from a perfect state (the
+  project's brief cautions: about 20 m horizontal and 2 m vertical);
 - the real SITL log (../shared/data/mavlink/vtol-quadplane-sitl.tlog) against SIMSTATE;
 - with --mc N: the Monte Carlo consistency check of tests/test_ekf.py with N runs.
 """
@@ -40,7 +41,7 @@ from imuflow.sim.trajectory import from_segments, paper_flight  # noqa: E402
 
 D2R = math.pi / 180
 
-# the paper's Allan figures (DESIGN section 2)
+# the paper's Allan figures (Ma, Zheng & Wu 2007, Tables 3 and 4)
 PAPER_NOISE = dict(gyro_n=0.0325 * D2R, gyro_b=0.024 * D2R, gyro_k=0.0015 * D2R,
                    accel_n=0.0076, accel_b=0.00354)
 GNSS_STD = np.array([3.0, 3.0, 5.0])  # m; the paper does not say
@@ -261,7 +262,7 @@ def bench_speed(repeat):
 
 
 def bench_paper(runs=20):
-    """The paper's flight with its error figures, and the DESIGN caution."""
+    """The paper's flight with its error figures, and the free-inertial caution (module docstring)."""
     tr = paper_flight(100.0)
     noise = ImuNoise.from_allan(PAPER_NOISE["gyro_n"], PAPER_NOISE["accel_n"],
                                 gyro_k=PAPER_NOISE["gyro_k"], gyro_tau_s=math.inf,

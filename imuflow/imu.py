@@ -4,7 +4,7 @@
 spectrum, the Allan monitor and the fusion consume. It is the library's side of the
 ``ImuBatch`` message (``schemas/imuflow/v1/imu.proto``); :mod:`imuflow.msg.imu` converts
 between the two. Conventions: sensor time int64 ns, body frame FRD, gyro in rad/s, specific
-force in m/s^2 (docs/CONVENTIONS.md).
+force in m/s^2 (CONTRIBUTING.md, style).
 """
 
 from __future__ import annotations

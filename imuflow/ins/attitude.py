@@ -1,6 +1,6 @@
 """Attitude representations: quaternion, direction cosine matrix, Euler angles, rotation vector.
 
-Conventions (imuflow, see ``docs/CONVENTIONS.md``):
+Conventions (imuflow, see CONTRIBUTING.md):
 
 - A quaternion is ``[w, x, y, z]`` (scalar first, Hamilton product) and rotates body (FRD)
   vectors into the navigation frame (NED): ``v_n = q * v_b * conj(q)``.

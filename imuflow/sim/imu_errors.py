@@ -55,14 +55,15 @@ import math
 import numpy as np
 from scipy.signal import lfilter, oaconvolve
 
+from imuflow.msg.flags import SampleFlag
 from imuflow.sim.bias_instability import fit_bias_instability
 from imuflow.sim.imu_params import ImuErrorParams, SensorErrors
 from imuflow.sim.vibration import random_vibration_fir
 
 __all__ = ["ImuErrorModel", "FLAG_CLIPPED", "BLOCK_LEN"]
 
-FLAG_CLIPPED = 1
-"""Bit of the per-sample flags: a value at the sensor's range limit (``SampleFlag.SAMPLE_CLIPPED``)."""
+FLAG_CLIPPED = int(SampleFlag.CLIPPED)
+"""Bit of the per-sample flags: a value at the sensor's range limit (the schema's SampleFlag)."""
 
 BLOCK_LEN = 1 << 16
 """Samples per random block. Part of the definition of a seed's output: do not change lightly."""
