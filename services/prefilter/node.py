@@ -1,29 +1,11 @@
 """Prefilter service: IMU batches through the prefilter stage (imuflow/stages/prefilter.py)."""
 
-import time
-
-from imuflow.msg import imu as imu_msg
+from imuflow.runtime.adapters import ImuFilterService
 from imuflow.stages.prefilter import Prefilter as Stage
 
 from .views import PrefilterViews
 
 
-class Prefilter:
-    def __init__(self, node):
-        self.node = node
-        self.stage = Stage.from_params(node.params, report=node)
-        self.views = PrefilterViews(node)
-
-    def on_message(self, name, msg):
-        t0 = time.perf_counter()
-        self.send(self.stage.process(imu_msg.samples_from_message(msg)))
-        self.node.processing_time(time.perf_counter() - t0)
-
-    def send(self, out):
-        if out is not None and len(out):
-            fields, arrays = imu_msg.message_parts(out)
-            self.node.send("imu", arrays, fields)
-        self.views.draw(self.stage, out)
-
-    def on_end(self):
-        self.send(self.stage.finish())
+class Prefilter(ImuFilterService):
+    STAGE = Stage
+    VIEWS = PrefilterViews

@@ -9,8 +9,10 @@ class DenoiseViews:
         self.every = node.params["log_every"]
         self.batches = 0
 
-    def draw(self, out, removed):
+    def draw(self, stage, out):
+        if out is None or not len(out):
+            return
         self.batches += 1
         if self.every and self.batches % self.every == 0:
             self.node.plot_imu(out)
-            self.node.plot("removed", out.t_ns, removed, names=[f"{n} removed" for n in AXES])
+            self.node.plot("removed", out.t_ns, stage.removed, names=[f"{n} removed" for n in AXES])
