@@ -9,7 +9,7 @@ force in m/s^2 (CONTRIBUTING.md, style).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -73,5 +73,5 @@ class ImuSamples:
         the input sample they described).
         """
         x = np.asarray(x, dtype=np.float64).reshape(-1, 6)
-        return replace(self, t_ns=t_ns, gyro=x[:, :3], accel=x[:, 3:], arrival_ns=arrival_ns,
-                       flags=None, temperature_c=None)
+        return ImuSamples(t_ns, x[:, :3], x[:, 3:], self.rate_hz, self.sensor_id, self.frame,
+                          arrival_ns)
