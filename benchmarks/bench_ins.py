@@ -34,7 +34,9 @@ sys.path.insert(0, str(REPO))
 
 from imuflow.ins import earth, evaluate  # noqa: E402
 from imuflow.ins.attitude import quat_to_dcm, rotvec_to_quat, quat_multiply  # noqa: E402
-from imuflow.ins.ekf import Ekf, EkfConfig, GnssFix, ImuNoise, InitialSigma  # noqa: E402
+from imuflow.ins.ekf import Ekf, EkfConfig, InitialSigma  # noqa: E402
+from imuflow.ins.imu_noise import ImuNoise  # noqa: E402
+from imuflow.ins.measurements import GnssMeasurement  # noqa: E402
 from imuflow.ins.strapdown import Strapdown  # noqa: E402
 from imuflow.sim.trajectory import from_segments, paper_flight  # noqa: E402
 
@@ -43,6 +45,11 @@ D2R = math.pi / 180
 # the paper's Allan figures (DESIGN section 2)
 PAPER_NOISE = dict(gyro_n=0.0325 * D2R, gyro_b=0.024 * D2R, gyro_k=0.0015 * D2R,
                    accel_n=0.0076, accel_b=0.00354)
+# the filter's model of them: bias B as a random constant of 1-sigma B (turn-on), ARW N, RRW K
+FILTER_NOISE = ImuNoise(gyro_arw=PAPER_NOISE["gyro_n"], accel_vrw=PAPER_NOISE["accel_n"],
+                        gyro_rrw=PAPER_NOISE["gyro_k"], gyro_bias_tau_s=math.inf,
+                        accel_bias_tau_s=math.inf, gyro_bias_init=PAPER_NOISE["gyro_b"],
+                        accel_bias_init=PAPER_NOISE["accel_b"])
 GNSS_STD = np.array([3.0, 3.0, 5.0])  # m; the paper does not say
 GNSS_VSTD = 0.1  # m/s
 
@@ -81,9 +88,10 @@ def gnss(tr, outage=(120.0, 150.0), seed=1, std=GNSS_STD, vstd=GNSS_VSTD):
         lat, alt = tr.lat_rad[i], tr.alt_m[i]
         rm, rn = earth.radii(lat)
         e = rng.normal(0, 1, 3) * std
-        out.append(GnssFix(int(tr.t_ns[i]), lat + e[0] / (rm + alt),
-                           tr.lon_rad[i] + e[1] / ((rn + alt) * math.cos(lat)), alt - e[2], std,
-                           tr.vel_ned[i] + rng.normal(0, vstd, 3), vstd, 3))
+        out.append(GnssMeasurement(int(tr.t_ns[i]), lat + e[0] / (rm + alt),
+                                   tr.lon_rad[i] + e[1] / ((rn + alt) * math.cos(lat)),
+                                   alt - e[2], std, tr.vel_ned[i] + rng.normal(0, vstd, 3),
+                                   vstd, 3))
     return out
 
 
@@ -180,15 +188,16 @@ def compile_times():
         "import time; t0 = time.perf_counter()\n"
         "import numpy as np\n"
         "from imuflow.sim.trajectory import paper_flight\n"
-        "from imuflow.ins.ekf import Ekf, ImuNoise\n"
+        "from imuflow.ins.ekf import Ekf\n"
+        "from imuflow.ins.imu_noise import ImuNoise\n"
         "from imuflow.ins.strapdown import Strapdown\n"
         "t1 = time.perf_counter()\n"
         "tr = paper_flight(100.0, 2.0)\n"
         "Strapdown(tr.state(0)).process(tr.t_ns, tr.gyro, tr.accel)\n"
         "e = Ekf(ImuNoise(gyro_arw=1e-4), initial=tr.state(0))\n"
         "e.process(tr.t_ns, tr.gyro, tr.accel)\n"
-        "from imuflow.ins.ekf import GnssFix\n"
-        "s = e.state; e.add_gnss(GnssFix(s.t_ns, s.lat_rad, s.lon_rad, s.alt_m, 1.0))\n"
+        "from imuflow.ins.measurements import GnssMeasurement\n"
+        "s = e.state; e.add_gnss(GnssMeasurement(s.t_ns, s.lat_rad, s.lon_rad, s.alt_m, 1.0))\n"
         "print(f'{t1 - t0:.3f} {time.perf_counter() - t1:.3f}')\n"
     )
     with tempfile.TemporaryDirectory() as d:
@@ -222,10 +231,7 @@ def bench_speed(repeat):
     print(f"\n# strapdown mechanization alone: paper flight 100 Hz  {t * 1e3:7.1f} ms  "
           f"{len(tr) / t / 1e6:6.2f} M samples/s")
 
-    noise = ImuNoise.from_allan(PAPER_NOISE["gyro_n"], PAPER_NOISE["accel_n"],
-                                gyro_k=PAPER_NOISE["gyro_k"], gyro_tau_s=math.inf,
-                                accel_tau_s=math.inf, gyro_bias_init=PAPER_NOISE["gyro_b"],
-                                accel_bias_init=PAPER_NOISE["accel_b"])
+    noise = FILTER_NOISE
     sigma = InitialSigma(pos_m=3.0, vel_mps=0.1, att_rad=(0.01, 0.01, 0.02))
     print("\n# full filter: mechanization + covariance propagation + GNSS updates at 1 Hz")
     print(f"{'case':40s} {'samples':>8s} {'time':>9s} {'samples/s':>11s}  x real time")
@@ -263,10 +269,7 @@ def bench_speed(repeat):
 def bench_paper(runs=20):
     """The paper's flight with its error figures, and the DESIGN caution."""
     tr = paper_flight(100.0)
-    noise = ImuNoise.from_allan(PAPER_NOISE["gyro_n"], PAPER_NOISE["accel_n"],
-                                gyro_k=PAPER_NOISE["gyro_k"], gyro_tau_s=math.inf,
-                                accel_tau_s=math.inf, gyro_bias_init=PAPER_NOISE["gyro_b"],
-                                accel_bias_init=PAPER_NOISE["accel_b"])
+    noise = FILTER_NOISE
     sigma = InitialSigma(pos_m=3.0, vel_mps=0.1, att_rad=(0.01, 0.01, 0.02))
     print("\n# the paper's flight with its error figures (bias B taken as a random constant "
           "of 1-sigma B, ARW N, RRW K; accel N, B)")

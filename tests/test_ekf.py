@@ -1,7 +1,7 @@
-"""GNSS/INS error-state Kalman filter: closed forms, consistency, bad input, timing.
+"""GNSS/INS error-state Kalman filter: closed forms, consistency, bad input, timing, alignment.
 
-The IMU and GNSS errors come from a small generator written here (white noise, constant
-bias, random walk; white GNSS noise), independent of imuflow.sim's error models.
+The IMU and GNSS errors come from the small generator of ``ins_reference`` (white noise,
+constant bias, random walk; white GNSS noise), independent of imuflow.sim's error models.
 
 Monte Carlo consistency runs ``IMUFLOW_MC_RUNS`` runs (default 20, the fast configuration:
 50 Hz IMU, 120 s); ``IMUFLOW_MC_RUNS=50 pytest tests/test_ekf.py -k nees`` runs the 50 of
@@ -14,15 +14,15 @@ import os
 import numpy as np
 import pytest
 
-from imuflow.ins import alignment, earth, evaluate
-from imuflow.ins.attitude import quat_multiply, quat_to_dcm, rotvec_to_quat
-from imuflow.ins.ekf import EkfConfig, Ekf, GnssFix, ImuNoise, InitialSigma
-from imuflow.ins.strapdown import NavState
+from ins_reference import gnss_fix, imu_with_errors, perturbed_start
+
+from imuflow.ins import earth, evaluate
+from imuflow.ins.ekf import EkfConfig, Ekf, InitialSigma
+from imuflow.ins.imu_noise import ImuNoise
+from imuflow.ins.measurements import GnssMeasurement
 from imuflow.sim.trajectory import from_segments
 
 D2R = math.pi / 180
-G_STD = np.array([2.0, 2.0, 3.0])  # m, N E D
-V_STD = 0.1  # m/s
 
 MC_SEGMENTS = [
     {"kind": "straight", "duration_s": 20}, {"kind": "turn", "duration_s": 20, "angle_deg": 90},
@@ -37,47 +37,6 @@ MC_NOISE = ImuNoise(gyro_arw=0.2 * D2R / 60, accel_vrw=0.05 / 60,
                     gyro_bias_tau_s=math.inf, accel_bias_tau_s=math.inf,
                     gyro_rrw=1 * D2R / 3600 / 60, accel_rw=1e-5)
 MC_SIGMA = InitialSigma(pos_m=1.0, vel_mps=0.1, att_rad=(0.2 * D2R, 0.2 * D2R, 1.0 * D2R))
-
-
-# --------------------------------------------------------------------------------------
-# local error generator
-
-
-def imu_with_errors(tr, noise, rng):
-    """White noise + constant turn-on bias + random walk, per axis, at the trajectory rate."""
-    n = len(tr)
-    dt = 1.0 / tr.rate_hz
-    a = noise.arrays()
-    bg = rng.normal(0, 1, 3) * a["gyro_bias_init"] + np.cumsum(
-        rng.normal(0, 1, (n, 3)) * a["gyro_rrw"] * math.sqrt(dt), axis=0)
-    ba = rng.normal(0, 1, 3) * a["accel_bias_init"] + np.cumsum(
-        rng.normal(0, 1, (n, 3)) * a["accel_rw"] * math.sqrt(dt), axis=0)
-    gyro = tr.gyro + bg + rng.normal(0, 1, (n, 3)) * a["gyro_arw"] / math.sqrt(dt)
-    accel = tr.accel + ba + rng.normal(0, 1, (n, 3)) * a["accel_vrw"] / math.sqrt(dt)
-    return gyro, accel, bg, ba
-
-
-def gnss_fix(tr, i, rng, std=G_STD, vstd=V_STD, lever=None, fix_type=3):
-    """A fix at row i of the truth with white errors (antenna at ``lever`` in the body)."""
-    lat, lon, alt = tr.lat_rad[i], tr.lon_rad[i], tr.alt_m[i]
-    rm, rn = earth.radii(lat)
-    off = np.zeros(3) if lever is None else quat_to_dcm(tr.quat[i]) @ np.asarray(lever)
-    e = rng.normal(0, 1, 3) * std + off
-    return GnssFix(int(tr.t_ns[i]), lat + e[0] / (rm + alt),
-                   lon + e[1] / ((rn + alt) * math.cos(lat)), alt - e[2], std,
-                   tr.vel_ned[i] + rng.normal(0, vstd, 3), vstd, fix_type)
-
-
-def perturbed_start(tr, sigma, rng):
-    s0 = tr.state(0)
-    rm, rn = earth.radii(s0.lat_rad)
-    dp = rng.normal(0, 1, 3) * np.broadcast_to(sigma.pos_m, 3)
-    dv = rng.normal(0, 1, 3) * np.broadcast_to(sigma.vel_mps, 3)
-    psi = rng.normal(0, 1, 3) * np.asarray(sigma.att_rad)
-    return NavState(s0.t_ns, s0.lat_rad + dp[0] / (rm + s0.alt_m),
-                    s0.lon_rad + dp[1] / ((rn + s0.alt_m) * math.cos(s0.lat_rad)),
-                    s0.alt_m - dp[2], s0.vel_ned + dv,
-                    quat_multiply(rotvec_to_quat(-psi), s0.quat))  # C_est = (I - [psi x]) C
 
 
 def monte_carlo(runs, rate_hz=50.0, seed0=0):
@@ -159,15 +118,6 @@ def test_covariance_growth_from_white_noise_matches_closed_forms(static30):
     assert sd[2] == pytest.approx(V * T**1.5 / math.sqrt(3), rel=0.03)
 
 
-def test_gauss_markov_bias_variance_relaxes_to_its_steady_state(static30):
-    tr = static30
-    nz = ImuNoise(gyro_bias_instability=1e-4, gyro_bias_tau_s=10.0)
-    sig = InitialSigma(gyro_bias=3e-4, accel_bias=TINY)
-    p = _free_ekf(tr, nz, sig).covariance[9, 9]
-    decay = math.exp(-2 * 30.0 / 10.0)
-    assert p == pytest.approx(3e-4**2 * decay + 1e-4**2 * (1 - decay), rel=3e-3)
-
-
 def test_free_inertial_error_from_a_known_state_matches_closed_forms(static30):
     # the filter without fixes is a free inertial: a gyro bias b gives g b t^3 / 6
     tr, T, b = static30, 30.0, 1e-4
@@ -181,35 +131,6 @@ def test_free_inertial_error_from_a_known_state_matches_closed_forms(static30):
     e = evaluate.compare(sol, tr).ned[-1]
     assert e[1] == pytest.approx(g * b * T**3 / 6 + 0.01 * T**2 / 2, rel=0.10)
     assert ekf.stats["fixes_used"] == 0
-
-
-@pytest.mark.parametrize("moving", [False, True])
-def test_error_model_predicts_the_mechanization_error(moving):
-    # with P0 of rank one on a sensor error, P[:, j] / sigma_j = Phi e_j; times a small true
-    # bias it must equal the error the nonlinear mechanization actually makes
-    segs = [{"kind": "turn", "duration_s": 60, "rate_dps": 3}] if moving else \
-        [{"kind": "static", "duration_s": 60}]
-    tr = from_segments(segs, {"lat_deg": 40, "alt_m": 100, "heading_deg": 30,
-                              "speed_mps": 100 if moving else 0}, 100.0)
-    free = Ekf(ImuNoise(), initial=tr.state(0)).process(tr.t_ns, tr.gyro, tr.accel)
-    base = evaluate.error_state(free, tr, k=9)[-1]  # error-free integration residue (mm)
-    for j, b in ((9, 1e-6), (10, 1e-6), (11, 1e-6), (12, 1e-3), (13, 1e-3), (14, 1e-3)):
-        gb = np.full(3, TINY)
-        ab = np.full(3, TINY)
-        gyro, accel = tr.gyro.copy(), tr.accel.copy()
-        if j < 12:
-            gb[j - 9] = b
-            gyro[:, j - 9] += b
-        else:
-            ab[j - 12] = b
-            accel[:, j - 12] += b
-        ekf = Ekf(ImuNoise(gyro_bias_tau_s=math.inf, accel_bias_tau_s=math.inf),
-                  initial=tr.state(0), sigma=InitialSigma(TINY, TINY, TINY, gb, ab))
-        sol = ekf.process(tr.t_ns, gyro, accel)
-        pred = ekf.covariance[:9, j] / b
-        actual = evaluate.error_state(sol, tr, k=9)[-1] - base
-        scale = np.abs(actual).reshape(3, 3).max(axis=1).repeat(3)
-        assert np.all(np.abs(pred - actual) <= 0.03 * scale), (j, pred, actual)
 
 
 # --------------------------------------------------------------------------------------
@@ -270,12 +191,15 @@ def test_fixes_below_3d_and_absurd_accuracy_are_skipped_and_counted(flight):
     tr, gyro, accel, fixes = flight
     ekf = _ekf(tr)
     f = fixes[0]
-    assert ekf.add_gnss(GnssFix(f.t_ns, f.lat_rad, f.lon_rad, f.alt_m, 2.0, fix_type=2)) \
+    assert ekf.add_gnss(GnssMeasurement(f.t_ns, f.lat_rad, f.lon_rad, f.alt_m, 2.0, fix_type=2)) \
         == "skipped_fix_type"
-    assert ekf.add_gnss(GnssFix(f.t_ns, f.lat_rad, f.lon_rad, f.alt_m, 0.0)) == "skipped_accuracy"
-    assert ekf.add_gnss(GnssFix(f.t_ns, f.lat_rad, f.lon_rad, f.alt_m, 5e3)) == "skipped_accuracy"
-    assert ekf.add_gnss(GnssFix(f.t_ns, np.nan, f.lon_rad, f.alt_m, 2.0)) == "skipped_nan"
-    assert ekf.add_gnss(GnssFix(f.t_ns, f.lat_rad, f.lon_rad, f.alt_m, np.nan)) == "skipped_nan"
+    assert ekf.add_gnss(GnssMeasurement(f.t_ns, f.lat_rad, f.lon_rad, f.alt_m, 0.0)) \
+        == "skipped_accuracy"
+    assert ekf.add_gnss(GnssMeasurement(f.t_ns, f.lat_rad, f.lon_rad, f.alt_m, 5e3)) \
+        == "skipped_accuracy"
+    assert ekf.add_gnss(GnssMeasurement(f.t_ns, np.nan, f.lon_rad, f.alt_m, 2.0)) == "skipped_nan"
+    assert ekf.add_gnss(GnssMeasurement(f.t_ns, f.lat_rad, f.lon_rad, f.alt_m, np.nan)) \
+        == "skipped_nan"
     ekf.process(tr.t_ns, gyro, accel)
     st = ekf.stats
     assert st["fixes_skipped_fix_type"] == 1 and st["fixes_skipped_accuracy"] == 2
@@ -288,8 +212,8 @@ def test_1km_jump_is_rejected_by_the_gate(flight):
     rm, _ = earth.radii(40 * D2R)
     for k, f in enumerate(fixes):
         if k == 30:
-            f = GnssFix(f.t_ns, f.lat_rad + 1000.0 / rm, f.lon_rad, f.alt_m, f.pos_std_m,
-                        f.vel_ned, f.vel_std_mps)
+            f = GnssMeasurement(f.t_ns, f.lat_rad + 1000.0 / rm, f.lon_rad, f.alt_m,
+                                f.pos_std_m, f.vel_ned, f.vel_std_mps)
         ekf.add_gnss(f)
     sol = ekf.process(tr.t_ns, gyro, accel)
     assert ekf.stats["fixes_rejected_gate"] == 1
@@ -306,7 +230,7 @@ def test_persistent_offset_resets_after_consecutive_rejections(flight):
     rm, _ = earth.radii(40 * D2R)
     for k, f in enumerate(fixes):
         if k >= 20:  # the receiver jumps 1 km north for good
-            f = GnssFix(f.t_ns, f.lat_rad + 1000.0 / rm, f.lon_rad, f.alt_m, f.pos_std_m)
+            f = GnssMeasurement(f.t_ns, f.lat_rad + 1000.0 / rm, f.lon_rad, f.alt_m, f.pos_std_m)
         ekf.add_gnss(f)
     sol = ekf.process(tr.t_ns, gyro, accel)
     assert ekf.stats["fixes_rejected_gate"] == 4 and ekf.stats["resets_from_gnss"] == 1
@@ -412,8 +336,9 @@ def test_fix_between_imu_samples_uses_its_own_time(flight):
     lat, lon, alt = tr.lat_rad[i], tr.lon_rad[i], tr.alt_m[i]
     rm, rn = earth.radii(lat)
     v = 0.5 * (tr.vel_ned[i] + tr.vel_ned[i + 1])
-    fix = GnssFix(int(tr.t_ns[i]) + 5_000_000, lat + v[0] * 0.005 / (rm + alt),
-                  lon + v[1] * 0.005 / ((rn + alt) * math.cos(lat)), alt - v[2] * 0.005, 0.01)
+    fix = GnssMeasurement(int(tr.t_ns[i]) + 5_000_000, lat + v[0] * 0.005 / (rm + alt),
+                          lon + v[1] * 0.005 / ((rn + alt) * math.cos(lat)), alt - v[2] * 0.005,
+                          0.01)
     ekf.add_gnss(fix)
     ekf.process(tr.t_ns[:2000], tr.gyro[:2000], tr.accel[:2000])
     assert np.max(np.abs(ekf.innovations[-1]["innovation"])) < 0.01
@@ -462,38 +387,6 @@ def test_scale_factor_states_estimate_a_gyro_scale_error():
 # alignment
 
 
-def test_levelling_and_gyrocompassing_from_a_navigation_grade_imu():
-    tr = from_segments([{"kind": "static", "duration_s": 120}],
-                       {"lat_deg": 45, "heading_deg": 123, "roll_deg": 3, "pitch_deg": -2}, 100.0)
-    rng = np.random.default_rng(4)
-    nz = ImuNoise(gyro_arw=0.002 * D2R / 60, accel_vrw=20e-6 * 9.8 * 10, gyro_bias_init=0.005 *
-                  D2R / 3600, accel_bias_init=20e-6 * 9.8, gyro_bias_tau_s=math.inf,
-                  accel_bias_tau_s=math.inf)
-    gyro, accel, _, _ = imu_with_errors(tr, nz, rng)
-    res = alignment.coarse_align_static(gyro, accel, 45 * D2R, nz)
-    assert res.gyrocompassed
-    assert res.roll == pytest.approx(3 * D2R, abs=3 * res.std[0])
-    assert res.pitch == pytest.approx(-2 * D2R, abs=3 * res.std[1])
-    assert res.yaw == pytest.approx(123 * D2R, abs=max(3 * res.std[2], 0.2 * D2R))
-
-
-def test_mems_gyros_cannot_gyrocompass():
-    # the paper's gyro: bias 0.024 deg/s, six times the Earth rate
-    tr = from_segments([{"kind": "static", "duration_s": 10}], {"lat_deg": 40}, 100.0)
-    nz = ImuNoise(gyro_arw=0.0325 * D2R, gyro_bias_init=0.024 * D2R, accel_vrw=0.0076,
-                  accel_bias_init=0.00354)
-    res = alignment.coarse_align_static(tr.gyro, tr.accel, 40 * D2R, nz)
-    assert not res.gyrocompassed and math.isnan(res.yaw)
-    res = alignment.coarse_align_static(tr.gyro, tr.accel, 40 * D2R, nz, heading_rad=0.3)
-    assert res.yaw == 0.3
-
-
-def test_heading_from_gnss_velocity():
-    h = alignment.heading_from_velocity([[10.0, 10.0, 0], [0.1, 0.1, 0], [-3, -4, 1]], 2.0)
-    assert h[0] == pytest.approx(math.pi / 4) and math.isnan(h[1])
-    assert h[2] == pytest.approx(math.atan2(-4, -3))
-
-
 @pytest.mark.parametrize("mode", ["gnss", "gnss_velocity"])
 def test_filter_aligns_itself_from_gnss(flight, mode):
     tr, gyro, accel, fixes = flight
@@ -522,54 +415,6 @@ def test_filter_aligns_itself_when_static():
 
 
 # --------------------------------------------------------------------------------------
-# evaluation helpers and the noise model
-
-
-def test_compare_and_summary_against_known_errors():
-    tr = from_segments([{"kind": "straight", "duration_s": 10}], {"speed_mps": 20}, 10.0)
-    from imuflow.ins.strapdown import NavSolution
-
-    rm, rn = earth.radii(tr.lat_rad)
-    off = np.where(tr.t_s > 5, 10.0, 1.0)
-    nav = NavSolution(tr.t_ns, tr.lat_rad + off / (rm + tr.alt_m), tr.lon_rad,
-                      tr.alt_m - 2.0, tr.vel_ned + [0.1, 0, 0],
-                      quat_multiply(rotvec_to_quat([0, 0, 0.01]), tr.quat))
-    e = evaluate.compare(nav, tr)
-    np.testing.assert_allclose(e.ned[:, 0], off, rtol=1e-9)
-    np.testing.assert_allclose(e.ned[:, 2], 2.0, atol=1e-9)
-    np.testing.assert_allclose(e.vel[:, 0], 0.1, atol=1e-12)
-    np.testing.assert_allclose(e.att, np.tile([0, 0, 0.01], (len(tr), 1)), atol=1e-12)
-    s = evaluate.summarize(e, outages=[(tr.t_ns[50], tr.t_ns[-1])])
-    assert s["rms_horizontal_gnss_m"] == pytest.approx(1.0)
-    assert s["outages"][0]["ned_m"][0] == pytest.approx(10.0)
-    assert s["max_3d_m"] == pytest.approx(math.hypot(10, 2))
-    assert "outage" in evaluate.format_summary(s)
-    assert evaluate.outages_from_fixes([0, 10**9, 5 * 10**9, 6 * 10**9]) == [(10**9, 5 * 10**9)]
-
-
-def test_nees_of_gaussian_samples_averages_to_its_dimension():
-    rng = np.random.default_rng(2)
-    a = rng.normal(size=(6, 6))
-    P = a @ a.T + 6 * np.eye(6)
-    x = rng.multivariate_normal(np.zeros(6), P, 20000)
-    assert evaluate.nees(x, P).mean() == pytest.approx(6.0, rel=0.02)
-    lo, hi = evaluate.nees_bounds(6, 50)
-    assert lo < 6 < hi and hi - lo < evaluate.nees_bounds(6, 10)[1] - evaluate.nees_bounds(6, 10)[0]
-
-
-def test_noise_model_from_allan_coefficients():
-    nz = ImuNoise.from_allan(gyro_n=1e-3, accel_n=2e-3, gyro_b=1e-4, gyro_k=1e-6,
-                             gyro_tau_s=100.0)
-    np.testing.assert_allclose(nz.gyro_arw, 1e-3)
-    # GM sigma whose Allan peak (0.4375 sigma) equals the flicker floor (0.6643 B)
-    np.testing.assert_allclose(nz.gyro_bias_instability, 1e-4 * 0.6643 / 0.4375, rtol=1e-3)
-    with pytest.raises(ValueError, match=">= 0"):
-        ImuNoise(gyro_arw=-1.0)
-    with pytest.raises(ValueError, match="initial"):
-        Ekf(nz)
-
-
-# --------------------------------------------------------------------------------------
 # a real log: ArduPilot QuadPlane in SITL, telemetry-rate IMU, SIMSTATE as reference
 
 TLOG = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "mavlink",
@@ -594,8 +439,9 @@ def read_sitl_tlog(path=TLOG):
     fixes = []
     for x in rows["GPS_RAW_INT"]:
         sd = 2.0 * max(x.eph / 100.0, 1.0)
-        fixes.append(GnssFix(int(x.time_usec * 1000), x.lat * 1e-7 * D2R, x.lon * 1e-7 * D2R,
-                             x.alt * 1e-3, (sd, sd, 2 * sd), None, None, x.fix_type))
+        fixes.append(GnssMeasurement(int(x.time_usec * 1000), x.lat * 1e-7 * D2R,
+                                     x.lon * 1e-7 * D2R, x.alt * 1e-3, (sd, sd, 2 * sd), None,
+                                     None, x.fix_type))
     ss = rows["SIMSTATE"]
     t_ref = np.array([x._timestamp * 1e9 - offset for x in ss]).astype(np.int64)
     ref = np.array([[x.lat * 1e-7 * D2R, x.lng * 1e-7 * D2R, x.yaw] for x in ss])

@@ -8,7 +8,7 @@ import pytest
 
 from imuflow.ins import attitude as at
 from imuflow.ins import earth
-from imuflow.ins.strapdown import NavState, Strapdown
+from imuflow.ins.strapdown import InsState, Strapdown
 from imuflow.sim.trajectory import from_segments, paper_flight
 
 D2R = math.pi / 180
@@ -33,7 +33,7 @@ def test_ideal_static_imu_stays_within_1m_over_1h():
     lat, lon, alt = 40 * D2R, 120 * D2R, 100.0
     roll, pitch, yaw = 2 * D2R, -3 * D2R, 30 * D2R
     t_ns, gyro, accel = _static_imu(lat, alt, roll, pitch, yaw, 360_000)
-    st = NavState.from_euler(0, lat, lon, alt, [0, 0, 0], roll, pitch, yaw)
+    st = InsState.from_euler(0, lat, lon, alt, [0, 0, 0], roll, pitch, yaw)
     sol = Strapdown(st).process(t_ns, gyro, accel)
     err = _pos_err(sol, lat, lon, alt)
     assert np.max(np.linalg.norm(err, axis=1)) < 1.0
@@ -72,7 +72,7 @@ def test_gyro_bias_drift_matches_g_b_t3_over_6(axis):
     lat, lon, alt, b, T = 40 * D2R, 120 * D2R, 100.0, 1e-4, 30.0
     t_ns, gyro, accel = _static_imu(lat, alt, 0.0, 0.0, 0.0, int(T * 100))
     gyro[:, axis] += b
-    sol = Strapdown(NavState(0, lat, lon, alt)).process(t_ns, gyro, accel)
+    sol = Strapdown(InsState(0, lat, lon, alt)).process(t_ns, gyro, accel)
     err = _pos_err(sol, lat, lon, alt)[-1]
     g = float(earth.gravity(lat, alt))
     closed = g * b * T**3 / 6
@@ -87,7 +87,7 @@ def test_accel_bias_drift_matches_b_t2_over_2(axis):
     lat, lon, alt, b, T = 40 * D2R, 120 * D2R, 100.0, 0.01, 30.0
     t_ns, gyro, accel = _static_imu(lat, alt, 0.0, 0.0, 0.0, int(T * 100))
     accel[:, axis] += b
-    sol = Strapdown(NavState(0, lat, lon, alt)).process(t_ns, gyro, accel)
+    sol = Strapdown(InsState(0, lat, lon, alt)).process(t_ns, gyro, accel)
     err = _pos_err(sol, lat, lon, alt)[-1]
     assert err[axis] == pytest.approx(b * T**2 / 2, rel=0.10)
 
@@ -123,7 +123,7 @@ def test_coning_correction_removes_coning_drift():
     errs = {}
     for rate in (100.0, 200.0):
         t_ns, gyro, accel, q0, q1 = _coning_imu(rate, beta, omega, T, lat)
-        st = NavState(0, lat, 2.0, 0.0, [0, 0, 0], q0)
+        st = InsState(0, lat, 2.0, 0.0, [0, 0, 0], q0)
         for con in (False, True):
             sol = Strapdown(st, coning=con).process(t_ns, gyro, accel)
             errs[rate, con] = at.quat_angle(sol.quat[-1], q1)
@@ -163,7 +163,7 @@ def test_increment_input_equals_rate_input():
 
 
 def test_bad_input_is_refused():
-    st = NavState(10, 0.5, 0.1, 0.0)
+    st = InsState(10, 0.5, 0.1, 0.0)
     sd = Strapdown(st)
     with pytest.raises(ValueError, match="rate"):
         Strapdown(st, input="angles")
@@ -176,4 +176,4 @@ def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="finite"):
         sd.process(np.array([20]), np.full((1, 3), np.nan), np.zeros((1, 3)))
     with pytest.raises(ValueError, match="lat"):
-        NavState(0, 2.0, 0.0, 0.0)
+        InsState(0, 2.0, 0.0, 0.0)

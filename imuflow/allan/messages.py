@@ -42,6 +42,29 @@ def model_fields(d: dict, sensor_id: str = "") -> dict:
             "warnings": [w["message"] if isinstance(w, dict) else str(w) for w in d.get("warnings", [])]}
 
 
+def model_dict(fields) -> dict:
+    """The ``AllanResult.to_dict()`` form of an AllanModel message's fields (the inverse of
+    :func:`model_fields`; NaN read back as None), so a consumer reads a model the same way
+    from a message and from ``imuflow allan --json``."""
+    axes = []
+    for ax in fields.axes:
+        terms = {}
+        for t in TERMS:
+            term = getattr(ax, t.lower())
+            terms[t] = {"name": t, "value": _opt(term.value), "lo": _opt(term.lo),
+                        "hi": _opt(term.hi), "unit": term.unit,
+                        "tau_min_s": _opt(term.tau_min_s), "tau_max_s": _opt(term.tau_max_s),
+                        "valid": bool(term.valid)}
+        axes.append({"axis": ax.axis, "tau_s": [_opt(v) for v in ax.tau_s],
+                     "adev": [_opt(v) for v in ax.adev],
+                     "adev_lo": [_opt(v) for v in ax.adev_lo],
+                     "adev_hi": [_opt(v) for v in ax.adev_hi], "terms": terms})
+    return {"sensor_time_ns": int(fields.sensor_time_ns), "n_samples": int(fields.samples),
+            "fs_hz": float(fields.rate_hz), "static": bool(fields.static_data),
+            "confidence": float(fields.confidence), "warnings": list(fields.warnings),
+            "axes": axes}
+
+
 def load_model_json(path: str | Path) -> dict:
     """Read a model written by ``imuflow allan --json`` (or ``AllanResult.to_json``)."""
     path = Path(path)
@@ -65,3 +88,8 @@ def _num(v) -> float:
 
 def _nums(vs) -> list:
     return [_num(v) for v in vs]
+
+
+def _opt(v: float) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None

@@ -755,7 +755,7 @@ def _rules_text():
         "white noise, bias repeatability as a 1 h Gauss-Markov bias and as the initial "
         "uncertainty); B, the Allan model of the simulated 7 h static test "
         "(`recordings/paper-static/allan_model.json`, Tables 3-4 below) through "
-        f"`from_allan_terms` with a {f['bias_tau_s']:g} s Gauss-Markov time, over the data sheet's "
+        f"`noise_from_allan_model` with a {f['bias_tau_s']:g} s Gauss-Markov time, over the data sheet's "
         "initial bias uncertainty (what `gnss_fusion` does with the model message).",
         f"- Fusion: `gnss_fusion` defaults: alignment from the first GNSS velocity (levelling on "
         f"the last 1 s of IMU), initial attitude 1σ {'/'.join(f'{x:g}' for x in f['init_att_sigma_deg'])} deg, "
@@ -885,7 +885,7 @@ def _why_text(agg, fsum, cf, extras, diag):
             f"\nThe filter's own 1σ at 150 s is {_ned(A['sigma_rms'][:2])} m (A, data-sheet model) "
             f"and {_ned(B['sigma_rms'][:2])} m (B, Allan model), against actual RMS errors of "
             f"{_ned(A['ned_rms'][:2])} and {_ned(B['ned_rms'][:2])} m: the Allan-tuned filter is "
-            "over-confident in the outage. The reason is measurable: `from_allan_terms` maps the "
+            "over-confident in the outage. The reason is measurable: `noise_from_allan_model` maps the "
             "bias instability B to one first-order Gauss-Markov process (σ = 1.52 B, τ = 300 s) "
             "whose Allan peak equals the flicker floor, and such a process predicts a bias change "
             "over 30 s far smaller than flicker noise has (its power sits at all correlation times, "

@@ -266,13 +266,14 @@ def allan_terms(path=PRIOR_MODEL) -> dict:
 def noise_model(kind: str, prior=PRIOR_MODEL, bias_tau_s=FUSION["bias_tau_s"]):
     """The filter's ImuNoise: ``datasheet`` (gnss_fusion's preset) or ``allan`` (the preset
     replaced by the Allan model, as gnss_fusion does when the model arrives)."""
-    from imuflow.ins.noise import datasheet, from_allan_terms
+    from imuflow.allan.messages import load_model_json
+    from imuflow.ins.noise import datasheet, noise_from_allan_model
 
     base = datasheet()
     if kind == "datasheet":
         return base
     if kind == "allan":
-        return from_allan_terms(allan_terms(prior), base, bias_tau_s)
+        return noise_from_allan_model(load_model_json(prior), base, bias_tau_s)
     raise ValueError(f"noise must be 'datasheet' or 'allan', got {kind!r}")
 
 
@@ -288,6 +289,7 @@ def fuse(t_ns, gyro, accel, gnss: dict, noise, params=FUSION):
     ekf : Ekf
     """
     from imuflow.ins import ekf as E
+    from imuflow.ins.measurements import GnssMeasurement
 
     cfg = E.EkfConfig(lever_arm_m=tuple(params["lever_arm_m"]), gate_probability=params["gate_probability"],
                       cov_interval_s=params["cov_interval_s"], max_delay_s=params["max_delay_s"],
@@ -298,10 +300,10 @@ def fuse(t_ns, gyro, accel, gnss: dict, noise, params=FUSION):
     for i in range(n):
         h = float(gnss["h_acc_m"][i])
         v = float(gnss["v_acc_m"][i])
-        f.add_gnss(E.GnssFix(int(gnss["t_ns"][i]), math.radians(gnss["lat_deg"][i]),
-                             math.radians(gnss["lon_deg"][i]), float(gnss["alt_m"][i]),
-                             pos_std_m=(h, h, v), vel_ned=np.asarray(gnss["vel_ned"][i], float),
-                             vel_std_mps=float(gnss["s_acc_mps"][i]), fix_type=int(gnss["fix_type"][i])))
+        f.add_gnss(GnssMeasurement(int(gnss["t_ns"][i]), math.radians(gnss["lat_deg"][i]),
+                                   math.radians(gnss["lon_deg"][i]), float(gnss["alt_m"][i]),
+                                   pos_std_m=(h, h, v), vel_ned=np.asarray(gnss["vel_ned"][i], float),
+                                   vel_std_mps=float(gnss["s_acc_mps"][i]), fix_type=int(gnss["fix_type"][i])))
     sol = f.process(t_ns, gyro, accel)
     recs = {r["index"]: r for r in f.innovations}
     fix_times = np.array(sorted(int(r["t_ns"]) for r in recs.values() if r["accepted"] is not False),
@@ -411,7 +413,7 @@ def free_inertial(imu_t, gyro, accel, truth, t_start_s=OUTAGE_S[0], t_end_s=OUTA
     truth : dict of the simulator's truth
     correction : (gyro (n,3), accel (n,3)) or (gyro (3,), accel (3,)) or None
         Subtracted from the IMU first (e.g. the sensor errors known at the start).
-    start : NavState, optional
+    start : InsState, optional
         Start from this state (at its own time) instead of the truth.
 
     Returns
@@ -420,13 +422,13 @@ def free_inertial(imu_t, gyro, accel, truth, t_start_s=OUTAGE_S[0], t_end_s=OUTA
         North, east, down position error at ``t_end_s``, m.
     """
     from imuflow.ins import evaluate
-    from imuflow.ins.strapdown import NavState, Strapdown
+    from imuflow.ins.strapdown import InsState, Strapdown
 
     tt = truth["t_ns"]
     ta = tt[0] + int(round(t_start_s * 1e9))
     tb = tt[0] + int(round(t_end_s * 1e9))
     i = int(np.searchsorted(tt, ta))
-    st = start if start is not None else NavState(
+    st = start if start is not None else InsState(
         int(tt[i]), float(truth["lat_rad"][i]), float(truth["lon_rad"][i]), float(truth["alt_m"][i]),
         truth["vel_ned"][i].copy(), truth["quat"][i].copy())
     sel = (imu_t > st.t_ns) & (imu_t <= tb)
@@ -602,13 +604,13 @@ def decompose_outage(sol, imu_t, imu, truth, sim, t_start_s=OUTAGE_S[0], t_end_s
       navigation state alone costs);
     - ``fusion``: from the filter's state with its own bias estimates: the fusion itself.
     """
-    from imuflow.ins.strapdown import NavState
+    from imuflow.ins.strapdown import InsState
 
     tt = truth["t_ns"]
     i = int(np.searchsorted(sol.t_ns, tt[0] + int(round(t_start_s * 1e9))))
     if i >= len(sol.t_ns) or not np.isfinite(sol.lat_rad[i]):
         return None
-    est = NavState(int(sol.t_ns[i]), float(sol.lat_rad[i]), float(sol.lon_rad[i]), float(sol.alt_m[i]),
+    est = InsState(int(sol.t_ns[i]), float(sol.lat_rad[i]), float(sol.lon_rad[i]), float(sol.alt_m[i]),
                    sol.vel_ned[i].copy(), sol.quat[i].copy())
     bias_est = (sol.gyro_bias[i], sol.accel_bias[i])
     true_err = sensor_errors_at(sim, truth, imu_t, t_start_s)
@@ -800,9 +802,9 @@ def _warm_up():
     """Compile (or load from the numba cache) every kernel of a flight once, before forking,
     so that the workers inherit them instead of compiling each its own."""
     run_seed(0, [Variant("paper", "B")], duration_s=3.0, keep_series=False, free=False)
-    from imuflow.ins.strapdown import NavState, Strapdown
+    from imuflow.ins.strapdown import InsState, Strapdown
 
-    st = NavState(0, 0.7, 2.1, 100.0, np.zeros(3), np.array([1.0, 0, 0, 0]))
+    st = InsState(0, 0.7, 2.1, 100.0, np.zeros(3), np.array([1.0, 0, 0, 0]))
     Strapdown(st).process(np.array([10_000_000], np.int64), np.zeros((1, 3)), np.zeros((1, 3)))
 
 

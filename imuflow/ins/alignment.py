@@ -7,7 +7,7 @@ Provides
 - :func:`coarse_align_static`: both, with 1-sigma accuracies from the IMU noise model and a
   decision whether the gyro grade allows gyrocompassing.
 - :func:`heading_from_velocity`: course over ground from GNSS velocity once moving.
-- :func:`state_from_fix`: a :class:`~imuflow.ins.strapdown.NavState` from a GNSS fix and an
+- :func:`state_from_fix`: a :class:`~imuflow.ins.strapdown.InsState` from a GNSS fix and an
   attitude.
 
 References: Groves 2013, section 5.6.2 (coarse alignment, eqs. 5.101-5.104); Titterton and
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .earth import OMEGA_E, gravity
-from .strapdown import NavState
+from .strapdown import InsState
 
 __all__ = [
     "Alignment",
@@ -102,7 +102,7 @@ def coarse_align_static(gyro, accel, lat_rad, noise=None, heading_rad=None,
         Static IMU samples, rad/s and m/s^2 (rates, not increments).
     lat_rad : float
         Latitude, rad.
-    noise : imuflow.ins.ekf.ImuNoise, optional
+    noise : imuflow.ins.imu_noise.ImuNoise, optional
         Noise model for the accuracies (none: accuracies from the sample scatter only).
     heading_rad : float, optional
         Heading to use when gyrocompassing is not possible or not wanted.
@@ -166,7 +166,7 @@ def state_from_fix(fix, roll, pitch, yaw, t_ns=None):
 
     Parameters
     ----------
-    fix : imuflow.ins.ekf.GnssFix
+    fix : imuflow.ins.measurements.GnssMeasurement
         Position (and velocity, zero when absent).
     roll, pitch, yaw : float
         rad.
@@ -182,4 +182,4 @@ def state_from_fix(fix, roll, pitch, yaw, t_ns=None):
     lat = fix.lat_rad + v[0] * dt / (rm + fix.alt_m)
     lon = fix.lon_rad + v[1] * dt / ((rn + fix.alt_m) * math.cos(fix.lat_rad))
     alt = fix.alt_m - v[2] * dt
-    return NavState.from_euler(t, lat, lon, alt, v, roll, pitch, yaw)
+    return InsState.from_euler(t, lat, lon, alt, v, roll, pitch, yaw)

@@ -4,8 +4,9 @@ Provides
 --------
 - :func:`compare`: north/east/down, horizontal and 3D position errors, velocity and attitude
   errors of a navigation solution against a truth (interpolated to the solution's times).
-- :func:`error_state`: the filter's error state (:mod:`imuflow.ins.ekf` sign conventions)
-  from a solution, the truth and the true sensor biases, for NEES.
+- :func:`error_state`: the filter's error state (sign conventions of
+  :mod:`imuflow.ins.error_model`) from a solution, the truth and the true sensor biases, for
+  NEES.
 - :func:`nees`, :func:`nees_bounds`: normalised estimation error squared and the two-sided
   chi-square bounds of its average over Monte Carlo runs (Bar-Shalom, Li and Kirubarajan,
   "Estimation with Applications to Tracking and Navigation", 2001, section 5.4.2).
@@ -103,7 +104,7 @@ def compare(nav, truth) -> NavErrors:
 
 
 def error_state(nav, truth, gyro_bias_true=None, accel_bias_true=None, k=15):
-    """Error state (n, k) in the filter's convention (see :mod:`imuflow.ins.ekf`).
+    """Error state (n, k) in the filter's convention (see :mod:`imuflow.ins.error_model`).
 
     ``[dr (nav - truth, NED m), dv (nav - truth), psi, bg_true - bg_est, ba_true - ba_est]``
     with ``C_est = (I - [psi x]) C_true``, i.e. ``psi = -att`` of :func:`compare`.

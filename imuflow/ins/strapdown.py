@@ -1,6 +1,6 @@
 """Strapdown inertial mechanization in the local-level NED frame (WGS-84).
 
-Provides :class:`NavState` (one navigation state), :class:`NavSolution` (a batch of states),
+Provides :class:`InsState` (one navigation state), :class:`NavSolution` (a batch of states),
 and :class:`Strapdown`, a streaming integrator of IMU samples that keeps explicit state:
 ``Strapdown(state).process(t_ns, gyro, accel) -> NavSolution``; a stream of batches gives
 exactly the result of the concatenated signal.
@@ -33,14 +33,14 @@ import numpy as np
 from . import attitude
 from .earth import E2, OMEGA_E, gravity_jit, jit, radii_jit
 
-__all__ = ["NavState", "NavSolution", "Strapdown", "NAV_FIELDS"]
+__all__ = ["InsState", "NavSolution", "Strapdown", "NAV_FIELDS"]
 
 #: column order of the packed navigation vector used by the kernels
 NAV_FIELDS = ("lat_rad", "lon_rad", "alt_m", "vn", "ve", "vd", "qw", "qx", "qy", "qz")
 
 
 @dataclass
-class NavState:
+class InsState:
     """One navigation state.
 
     Attributes
@@ -74,9 +74,9 @@ class NavState:
         self.quat = attitude.quat_normalize(q)
         vals = [self.lat_rad, self.lon_rad, self.alt_m, *self.vel_ned, *self.quat]
         if not np.all(np.isfinite(vals)):
-            raise ValueError("NavState needs finite lat_rad, lon_rad, alt_m, vel_ned and quat")
+            raise ValueError("InsState needs finite lat_rad, lon_rad, alt_m, vel_ned and quat")
         if abs(self.lat_rad) >= math.pi / 2:
-            raise ValueError("NavState lat_rad must lie strictly between -pi/2 and pi/2")
+            raise ValueError("InsState lat_rad must lie strictly between -pi/2 and pi/2")
 
     @classmethod
     def from_euler(cls, t_ns, lat_rad, lon_rad, alt_m, vel_ned, roll, pitch, yaw):
@@ -150,8 +150,8 @@ class NavSolution:
         return attitude.quat_to_euler(self.quat)
 
     def state(self, i=-1):
-        """The :class:`NavState` of row ``i``."""
-        return NavState(
+        """The :class:`InsState` of row ``i``."""
+        return InsState(
             int(self.t_ns[i]), self.lat_rad[i], self.lon_rad[i], self.alt_m[i],
             self.vel_ned[i], self.quat[i],
         )
@@ -327,7 +327,7 @@ class Strapdown:
 
     Parameters
     ----------
-    initial : NavState
+    initial : InsState
         State at time ``initial.t_ns``.
     input : {"rate", "increment"}
         ``"rate"``: gyro in rad/s and accel in m/s^2 (mean over each sample interval);
@@ -342,16 +342,16 @@ class Strapdown:
     no-op, so a trajectory's row 0 may be fed along with the rest.
     """
 
-    def __init__(self, initial: NavState, input: str = "rate", coning: bool = True):
+    def __init__(self, initial: InsState, input: str = "rate", coning: bool = True):
         if input not in ("rate", "increment"):
             raise ValueError("input must be either 'rate' or 'increment'")
-        if not isinstance(initial, NavState):
-            raise ValueError("initial must be a NavState")
+        if not isinstance(initial, InsState):
+            raise ValueError("initial must be an InsState")
         self.input = input
         self.coning = bool(coning)
         self.reset(initial)
 
-    def reset(self, state: NavState):
+    def reset(self, state: InsState):
         """Restart from ``state`` (clears the coning/sculling history)."""
         self._nav = state.as_vector()
         self._prev = np.zeros(7)
@@ -359,9 +359,9 @@ class Strapdown:
         self._corr = np.zeros(12)
 
     @property
-    def state(self) -> NavState:
-        """The current :class:`NavState`."""
-        return NavState.from_vector(int(self._tlast[0]), self._nav)
+    def state(self) -> InsState:
+        """The current :class:`InsState`."""
+        return InsState.from_vector(int(self._tlast[0]), self._nav)
 
     def process(self, t_ns, gyro, accel) -> NavSolution:
         """Integrate a batch of IMU samples.

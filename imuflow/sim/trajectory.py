@@ -58,7 +58,7 @@ import numpy as np
 
 from imuflow.ins import attitude
 from imuflow.ins.earth import OMEGA_E, _gravity, _radii, gravity_jit, jit, radii_jit
-from imuflow.ins.strapdown import NavState
+from imuflow.ins.strapdown import InsState
 
 __all__ = ["Trajectory", "paper_flight", "from_segments", "PAPER_START", "PAPER_SEGMENTS"]
 
@@ -125,9 +125,9 @@ class Trajectory:
         """``[roll, pitch, yaw]`` (n, 3), rad."""
         return attitude.quat_to_euler(self.quat)
 
-    def state(self, i=0) -> NavState:
-        """The truth at row ``i`` as a :class:`imuflow.ins.strapdown.NavState`."""
-        return NavState(int(self.t_ns[i]), self.lat_rad[i], self.lon_rad[i], self.alt_m[i],
+    def state(self, i=0) -> InsState:
+        """The truth at row ``i`` as a :class:`imuflow.ins.strapdown.InsState`."""
+        return InsState(int(self.t_ns[i]), self.lat_rad[i], self.lon_rad[i], self.alt_m[i],
                         self.vel_ned[i], self.quat[i])
 
     def slice(self, i0, i1):

@@ -13,13 +13,14 @@ MODEL_WAIT_NS = 10_000_000_000   # sensor time to wait for a first noise model b
 
 class GnssFusion:
     def __init__(self, node):
-        from imuflow.ins import ekf, noise
+        from imuflow.ins import ekf, measurements, noise
+        from imuflow.ins.imu_noise import ImuNoise
 
         self.node = node
         p = node.params
-        base = noise.datasheet() if p["noise_preset"] == "datasheet" else ekf.ImuNoise()
+        base = noise.datasheet() if p["noise_preset"] == "datasheet" else ImuNoise()
         try:
-            self.noise = ekf.ImuNoise(**{**{f: getattr(base, f) for f in base.__dataclass_fields__},
+            self.noise = ImuNoise(**{**{f: getattr(base, f) for f in base.__dataclass_fields__},
                                          **p["noise"]})
         except TypeError as e:
             from imuflow.errors import UserInputError
@@ -30,7 +31,7 @@ class GnssFusion:
                             align=p["align"], heading_rad=math.radians(p["heading_deg"]))
         sigma = ekf.InitialSigma(att_rad=tuple(np.radians(p["init_att_sigma_deg"])))
         self.ekf = ekf.Ekf(self.noise, sigma=sigma, config=cfg)
-        self.ekf_mod = ekf
+        self.measurements = measurements
         self.period_ns = int(1e9 / p["output_rate_hz"])
         self.next_out = None
         self.last_fix_ns = None        # validity time of the newest accepted fix
@@ -63,7 +64,7 @@ class GnssFusion:
         if not n:            # an empty batch only advances the watermark
             self.release()
             return
-        ek = self.ekf_mod
+        ms = self.measurements
         has_vel = a["vel_n"].size == n
         default_h = self.node.params["default_h_acc_m"]
         for i in range(n):
@@ -82,10 +83,10 @@ class GnssFusion:
             if vel is not None and not np.all(np.isfinite(vel)):
                 vel = None
             s = a["s_acc_mps"][i] if a["s_acc_mps"].size and vel is not None else None
-            fix = ek.GnssFix(int(a["sensor_time_ns"][i]), math.radians(a["lat_deg"][i]),
-                             math.radians(a["lon_deg"][i]), float(a["alt_m"][i]),
-                             pos_std_m=(h, h, v), vel_ned=vel, vel_std_mps=s,
-                             fix_type=int(a["fix_type"][i]) if a["fix_type"].size else 3)
+            fix = ms.GnssMeasurement(int(a["sensor_time_ns"][i]), math.radians(a["lat_deg"][i]),
+                                     math.radians(a["lon_deg"][i]), float(a["alt_m"][i]),
+                                     pos_std_m=(h, h, v), vel_ned=vel, vel_std_mps=s,
+                                     fix_type=int(a["fix_type"][i]) if a["fix_type"].size else 3)
             outcome = self.ekf.add_gnss(fix)
             self.newest_fix_ns = max(self.newest_fix_ns or fix.t_ns, fix.t_ns)
             self.node.count(f"fix_{outcome}")
@@ -106,13 +107,11 @@ class GnssFusion:
             rr.reset_time()
 
     def on_model(self, msg):
-        from imuflow.ins.noise import from_allan_terms
+        from imuflow.allan.messages import model_dict
+        from imuflow.ins.noise import noise_from_allan_model
 
-        terms = {}
-        for ax in msg.fields.axes:
-            terms[ax.axis] = {k: (getattr(ax, k).value if getattr(ax, k).valid else None)
-                              for k in ("n", "b", "k")}
-        self.noise = from_allan_terms(terms, self.noise, self.node.params["bias_tau_s"])
+        self.noise = noise_from_allan_model(model_dict(msg.fields), self.noise,
+                                            self.node.params["bias_tau_s"])
         self.ekf.set_noise(self.noise)
         self.models += 1
         self.node.info["noise_model"] = (f"Allan model #{self.models} ({msg.fields.samples} samples): "
