@@ -11,6 +11,7 @@ Provides :class:`InitialSigma`, :class:`EkfConfig` and :class:`Ekf`, a streaming
 :class:`imuflow.ins.measurements.GnssMeasurement`.
 
 The filter is assembled from
+
 - :mod:`imuflow.ins.strapdown`: the mechanization of the nominal state;
 - :mod:`imuflow.ins.error_model`: the error-state layout, its dynamics F and the
   closed-loop reset;
