@@ -6,8 +6,9 @@ algorithmic delay."
 
 Three measurements:
 
-0. the stages alone, in this process (no Zenoh, no Rerun): decode, the stage's ``process``
-   and encode per batch of 10 at 1 kHz through :class:`imuflow.stages.harness.StageRun` --
+0. the stages alone, in this process (no Zenoh, no Rerun): from a decoded message to the
+   encoded output (the message to ``ImuSamples``, the stage's ``process``, the output's
+   encoding) per batch of 10 at 1 kHz through :class:`imuflow.stages.harness.StageRun` --
    the compute floor;
 1. inside each service: the time ``on_message`` takes per batch (decode done, up to and
    including its ``send``/``forward`` and its Rerun logging), as the node records it
@@ -135,8 +136,8 @@ def beyond_algorithm(probe, plan=None, warmup_s=2.0, rate=1000.0):
 
 
 def offline_compute(rate, batch, n=20_000):
-    """Per-batch time of each stage without transport, decoding and encoding included
-    (ms: p50, p99, max, first)."""
+    """Per-batch time of each stage without transport, from the decoded message to the
+    encoded output (ms: p50, p99, max, first)."""
     from imuflow.msg import imu as imu_msg
     from imuflow.msg.codec import Header, codec
     from imuflow.stages import Denoise, Prefilter, Spectrum
@@ -144,21 +145,21 @@ def offline_compute(rate, batch, n=20_000):
 
     rng = np.random.default_rng(0)
     c = codec("ImuBatch")
-    payloads = []
+    msgs = []
     for k in range(0, n, batch):
         t = (np.arange(k, k + batch) * 1e9 / rate).astype(np.int64)
-        payloads.append(c.encode(Header(seq=k // batch, node="s"), {"nominal_rate_hz": rate},
-                                 imu_msg.imu_arrays(t, rng.normal(0, 1e-3, (batch, 3)),
-                                                    rng.normal(0, 1e-2, (batch, 3)),
-                                                    arrival_time_ns=np.full(batch, 1, np.int64))))
+        msgs.append(c.decode(c.encode(Header(seq=k // batch, node="s"), {"nominal_rate_hz": rate},
+                                      imu_msg.imu_arrays(t, rng.normal(0, 1e-3, (batch, 3)),
+                                                         rng.normal(0, 1e-2, (batch, 3)),
+                                                         arrival_time_ns=np.full(batch, 1, np.int64)))))
     out = {}
     for svc, stage, params in (("prefilter", Prefilter, {}), ("wavelet_denoise", Denoise, {}),
                                ("spectrum", Spectrum, {"nperseg": 1024, "report_s": 1.0})):
         run = StageRun(stage, params)
         ts = []
-        for data in payloads:
+        for msg in msgs:
             t0 = time.perf_counter()
-            y = run.feed("imu", imu_msg.samples_from_message(c.decode(data)))
+            y = run.feed("imu", imu_msg.samples_from_message(msg))
             if getattr(y, "t_ns", None) is not None and len(y):
                 fields, arrays = imu_msg.message_parts(y)
                 c.encode(Header(), fields, arrays)
@@ -189,7 +190,7 @@ def main():
     print(f"1 kHz, batches of {args.batch}, {args.duration:g} s per pipeline; de-noiser db5 level 4: "
           f"E {den.edge}, H {den.hop}, B {den.block} samples (steady latency "
           f"{den.steady_latency_samples} samples = {den.steady_latency_samples / args.rate * 1e3:.0f} ms)")
-    print("\n== stages alone (no Zenoh, no Rerun; decode and encode included), ms per batch ==")
+    print("\n== stages alone (no Zenoh, no Rerun; message to encoded output), ms per batch ==")
     for svc, (a, b, c, first) in offline_compute(args.rate, args.batch).items():
         print(f"  {svc:<16} p50 {a:.3f}  p99 {b:.3f}  max {c:.3f}  (first batch {first:.0f}: "
               f"{'the filter design' if svc == 'prefilter' else 'set-up'})")

@@ -152,7 +152,7 @@ DRIFT = {"T_s": 30.0, "b_identified_deg_s": 0.0239, "gm_sigma_over_b": 1.518, "g
 
 def test_allan_model_cause():
     s = C.allan_model_cause("over-confident", DRIFT, True)
-    assert s.startswith("The reason is measurable: `from_allan_terms` maps")
+    assert s.startswith("The reason is measurable: `noise_from_allan_model` maps")
     assert "(σ = 1.52 B, τ = 300 s)" in s and "far smaller than flicker noise has" in s
     assert "drifts 4.7 m per horizontal axis, the simulated flicker 23.0 m" in s and "1 h Gauss-Markov" in s
     assert s.endswith("would make B's covariance honest; by itself it would not make its error smaller.")

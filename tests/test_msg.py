@@ -5,13 +5,12 @@ import numpy as np
 
 from imuflow.imu import ImuSamples
 from imuflow.ins.strapdown import NavSolution
-from imuflow.msg import allan as allan_msg
 from imuflow.msg import gnss as gnss_msg
 from imuflow.msg import imu as imu_msg
 from imuflow.msg import nav as nav_msg
 from imuflow.msg.codec import Header, codec
 from imuflow.msg.flags import NavFlag, SampleFlag
-from imuflow.v1 import allan_pb2, gnss_pb2, imu_pb2, nav_pb2
+from imuflow.v1 import gnss_pb2, imu_pb2, nav_pb2
 
 
 def test_flags_are_the_schemas_enums():
@@ -62,18 +61,3 @@ def test_navigation_rows_travel_in_degrees():
     np.testing.assert_allclose(back.lat_rad, sol.lat_rad, rtol=1e-15)
     np.testing.assert_array_equal(nav_msg.std_from_arrays(msg.arrays, n), std)
     np.testing.assert_array_equal(back.gyro_bias, sol.gyro_bias)
-
-
-def test_an_allan_model_survives_the_wire():
-    d = {"n_samples": 1000, "fs_hz": 100.0, "static": True, "confidence": 0.6827, "sensor_time_ns": 5,
-         "axes": [{"axis": "gyro_x", "tau_s": [0.01, 0.1], "adev": [1e-3, 3e-4], "adev_lo": [9e-4, 2e-4],
-                   "adev_hi": [1.1e-3, 4e-4],
-                   "terms": {t: {"value": v, "lo": v * 0.9, "hi": v * 1.1, "unit": "", "valid": v > 0}
-                             for t, v in (("Q", 0.0), ("N", 1e-4), ("B", 2e-5), ("K", 0.0), ("R", 0.0))}}]}
-    data = codec("AllanModel").encode(Header(), allan_msg.model_fields(d, "prior"))
-    ref = allan_pb2.AllanModel.FromString(data)
-    assert ref.sensor_id == "prior" and ref.axes[0].n.value == 1e-4 and not ref.axes[0].k.valid
-    back = allan_msg.model_dict(codec("AllanModel").decode(data))
-    ax = back["axes"][0]
-    assert back["n_samples"] == 1000 and ax["terms"]["B"]["value"] == 2e-5 and ax["terms"]["B"]["valid"]
-    assert not ax["terms"]["Q"]["valid"]

@@ -9,6 +9,7 @@ import pytest
 
 from imuflow.imu import ImuSamples
 from imuflow.ins import ekf, noise
+from imuflow.ins.measurements import GnssMeasurement
 from imuflow.msg.flags import NavFlag
 from imuflow.stages import Fusion, ParamError, harness
 from imuflow.stages.harness import Streams
@@ -33,9 +34,9 @@ def direct(imu, gnss, params):
     f = ekf.Ekf(nz, sigma=ekf.InitialSigma(att_rad=tuple(np.radians([0.5, 0.5, 2.0]))), config=cfg)
     for i in range(len(gnss["t_ns"])):
         h, v = float(gnss["h_acc_m"][i]), float(gnss["v_acc_m"][i])
-        f.add_gnss(ekf.GnssFix(int(gnss["t_ns"][i]), math.radians(gnss["lat_deg"][i]),
-                               math.radians(gnss["lon_deg"][i]), float(gnss["alt_m"][i]), (h, h, v),
-                               gnss["vel_ned"][i], float(gnss["s_acc_mps"][i]), int(gnss["fix_type"][i])))
+        f.add_gnss(GnssMeasurement(int(gnss["t_ns"][i]), math.radians(gnss["lat_deg"][i]),
+                                   math.radians(gnss["lon_deg"][i]), float(gnss["alt_m"][i]), (h, h, v),
+                                   gnss["vel_ned"][i], float(gnss["s_acc_mps"][i]), int(gnss["fix_type"][i])))
     sol = f.process(imu.t_ns, imu.gyro, imu.accel)
     marks = np.arange(sol.t_ns[0], sol.t_ns[-1] + 1, 100_000_000)
     return sol.take(np.unique(np.searchsorted(sol.t_ns, marks)))

@@ -1,10 +1,10 @@
 """What the bias models predict over the paper's 30 s GNSS outage (Ma, Zheng & Wu 2007).
 
 The filter models the gyro bias instability B of an Allan identification as one first-order
-Gauss-Markov process (:func:`imuflow.ins.noise.from_allan_terms`), the data-sheet model as a
+Gauss-Markov process (:func:`imuflow.ins.noise.noise_from_allan_model`), the data-sheet model as a
 1 h Gauss-Markov bias of the repeatability; the simulator makes flicker noise as a sum of
 Gauss-Markov processes over the cluster times where its Allan deviation is flat
-(:func:`imuflow.sim.imu_errors.fit_bias_instability`). Provides
+(:func:`imuflow.sim.bias_instability.fit_bias_instability`). Provides
 
 - :func:`fast_flicker`: the part of the simulated flicker with correlation times up to the
   outage length, the bias change no estimator can carry into the outage;
@@ -59,8 +59,7 @@ def bias_drift_over_outage(T=R.OUTAGE_S[1] - R.OUTAGE_S[0], n=600):
         ``datasheet_tau_s`` and ``datasheet_gm_m`` (the data-sheet model's bias).
     """
     from imuflow.ins.earth import gravity
-    from imuflow.ins.ekf import ImuNoise
-    from imuflow.ins.noise import DATASHEET
+    from imuflow.ins.noise import DATASHEET, GM_SIGMA_PER_B
     from imuflow.sim.bias_instability import fit_bias_instability
     from imuflow.sim.imu_params import ImuErrorParams
     from imuflow.units import DEG_PER_S
@@ -73,8 +72,8 @@ def bias_drift_over_outage(T=R.OUTAGE_S[1] - R.OUTAGE_S[0], n=600):
     def var(s2, tc):
         return w @ (s2 * (np.exp(-abs(r1 - r2) / tc) - np.exp(-r1 / tc) - np.exp(-r2 / tc) + 1)) @ w
 
-    b = R.allan_terms()["gyro_y"]["b"]
-    k = float(ImuNoise.from_allan(1.0, 1.0, 1.0, 1.0).gyro_bias_instability[0])   # sigma = k B
+    b = R.prior_term("gyro_y", "B")
+    k = GM_SIGMA_PER_B                                     # the filter's sigma = k B
     tau = R.FUSION["bias_tau_s"]
     p = ImuErrorParams.paper().gyro
     tc, var_k, _ = fit_bias_instability(*p.bias_instability_tau_s, 1.0 / R.FS_HZ)

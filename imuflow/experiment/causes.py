@@ -336,7 +336,7 @@ def allan_model_cause(b_word, drift, estimates_as_good):
             f"deg/s identified) drifts {drift['filter_gm_m']:.1f} m per horizontal axis, the simulated "
             f"flicker {drift['flicker_m']:.1f} m (the data-sheet model's {drift['datasheet_tau_s'] / 3600:g} h "
             f"Gauss-Markov bias of {drift['datasheet_sigma_deg_s']:g} deg/s: {drift['datasheet_gm_m']:.1f} m).")
-    model = (f"`from_allan_terms` maps the bias instability B to one first-order Gauss-Markov process "
+    model = (f"`noise_from_allan_model` maps the bias instability B to one first-order Gauss-Markov process "
              f"(σ = {drift['gm_sigma_over_b']:.2f} B, τ = {drift['gm_tau_s']:g} s) whose Allan peak equals "
              f"the flicker floor, and such a process predicts a bias change over {T:g} s ")
     if not short:

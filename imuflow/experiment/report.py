@@ -224,7 +224,7 @@ def _rules_text():
         "white noise, bias repeatability as a 1 h Gauss-Markov bias and as the initial "
         "uncertainty); B, the Allan model of the simulated 7 h static test "
         "(`recordings/paper-static/allan_model.json`, Tables 3-4 below) through "
-        f"`from_allan_terms` with a {f['bias_tau_s']:g} s Gauss-Markov time, over the data sheet's "
+        f"`noise_from_allan_model` with a {f['bias_tau_s']:g} s Gauss-Markov time, over the data sheet's "
         "initial bias uncertainty (what `gnss_fusion` does with the model message).",
         f"- Fusion: `gnss_fusion` defaults: alignment from the first GNSS velocity (levelling on "
         f"the last 1 s of IMU), initial attitude 1σ {'/'.join(f'{x:g}' for x in f['init_att_sigma_deg'])} deg, "

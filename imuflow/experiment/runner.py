@@ -263,12 +263,10 @@ def prior_model() -> dict:
     return _PRIOR["model"]
 
 
-def allan_terms() -> dict:
-    """Per-axis ``{"n", "b", "k"}`` (SI, None where not identified) of :func:`prior_model`, as
-    the fusion reads them."""
-    from imuflow.stages.fusion import _terms
-
-    return _terms(prior_model())
+def prior_term(axis: str, term: str) -> float:
+    """One identified term of :func:`prior_model` (SI), e.g. ``prior_term("gyro_y", "B")``."""
+    ax = next(a for a in prior_model()["axes"] if a["axis"] == axis)
+    return float(ax["terms"][term]["value"])
 
 
 def fuse(t_ns, gyro, accel, gnss: dict, node: str = "ins_pre"):
@@ -391,7 +389,7 @@ def free_inertial(imu_t, gyro, accel, truth, t_start_s=OUTAGE_S[0], t_end_s=OUTA
     truth : dict of the simulator's truth
     correction : (gyro (n,3), accel (n,3)) or (gyro (3,), accel (3,)) or None
         Subtracted from the IMU first (e.g. the sensor errors known at the start).
-    start : NavState, optional
+    start : InsState, optional
         Start from this state (at its own time) instead of the truth.
 
     Returns
@@ -400,13 +398,13 @@ def free_inertial(imu_t, gyro, accel, truth, t_start_s=OUTAGE_S[0], t_end_s=OUTA
         North, east, down position error at ``t_end_s``, m.
     """
     from imuflow.ins import evaluate
-    from imuflow.ins.strapdown import NavState, Strapdown
+    from imuflow.ins.strapdown import InsState, Strapdown
 
     tt = truth["t_ns"]
     ta = tt[0] + int(round(t_start_s * 1e9))
     tb = tt[0] + int(round(t_end_s * 1e9))
     i = int(np.searchsorted(tt, ta))
-    st = start if start is not None else NavState(
+    st = start if start is not None else InsState(
         int(tt[i]), float(truth["lat_rad"][i]), float(truth["lon_rad"][i]), float(truth["alt_m"][i]),
         truth["vel_ned"][i].copy(), truth["quat"][i].copy())
     sel = (imu_t > st.t_ns) & (imu_t <= tb)
@@ -583,13 +581,13 @@ def decompose_outage(sol, imu_t, imu, truth, sim, t_start_s=OUTAGE_S[0], t_end_s
       navigation state alone costs);
     - ``fusion``: from the filter's state with its own bias estimates: the fusion itself.
     """
-    from imuflow.ins.strapdown import NavState
+    from imuflow.ins.strapdown import InsState
 
     tt = truth["t_ns"]
     i = int(np.searchsorted(sol.t_ns, tt[0] + int(round(t_start_s * 1e9))))
     if i >= len(sol.t_ns) or not np.isfinite(sol.lat_rad[i]):
         return None
-    est = NavState(int(sol.t_ns[i]), float(sol.lat_rad[i]), float(sol.lon_rad[i]), float(sol.alt_m[i]),
+    est = InsState(int(sol.t_ns[i]), float(sol.lat_rad[i]), float(sol.lon_rad[i]), float(sol.alt_m[i]),
                    sol.vel_ned[i].copy(), sol.quat[i].copy())
     bias_est = (sol.gyro_bias[i], sol.accel_bias[i])
     true_err = sensor_errors_at(sim, truth, imu_t, t_start_s)
@@ -764,9 +762,9 @@ def _warm_up():
     """Compile (or load from the numba cache) every kernel of a flight once, before forking,
     so that the workers inherit them instead of compiling each its own."""
     run_seed(0, [Variant("paper", "B")], duration_s=3.0, keep_series=False, free=False)
-    from imuflow.ins.strapdown import NavState, Strapdown
+    from imuflow.ins.strapdown import InsState, Strapdown
 
-    st = NavState(0, 0.7, 2.1, 100.0, np.zeros(3), np.array([1.0, 0, 0, 0]))
+    st = InsState(0, 0.7, 2.1, 100.0, np.zeros(3), np.array([1.0, 0, 0, 0]))
     Strapdown(st).process(np.array([10_000_000], np.int64), np.zeros((1, 3)), np.zeros((1, 3)))
 
 

@@ -10,13 +10,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imuflow.ins.error_model import N_STATES_BIAS
 from imuflow.ins.strapdown import NavSolution
 
 __all__ = ["NavRows", "N_ERROR_STATES"]
 
-N_ERROR_STATES = 15
-"""Error states whose 1-sigma a row carries: position N/E/D (m), velocity N/E/D (m/s),
-attitude (rad), gyro bias (rad/s), accelerometer bias (m/s^2)."""
+N_ERROR_STATES = N_STATES_BIAS
+"""Error states whose 1-sigma a row carries (the filter's 15 without scale factors): position
+N/E/D (m), velocity N/E/D (m/s), attitude (rad), gyro bias (rad/s), accelerometer bias
+(m/s^2), in the order of :data:`imuflow.ins.error_model.STATE_NAMES`."""
 
 
 @dataclass

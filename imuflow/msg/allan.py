@@ -45,23 +45,29 @@ def _nums(vs) -> list:
     return [_num(v) for v in vs]
 
 
-def model_dict(msg) -> dict:
-    """The dict form (``AllanResult.to_dict`` keys used downstream) of a decoded AllanModel.
-
-    A term the message marks not valid has ``"valid": False``; its value is kept as sent.
-    """
-    f = msg.fields
+def model_dict(fields) -> dict:
+    """The ``AllanResult.to_dict()`` form of an AllanModel message's fields (the inverse of
+    :func:`model_fields`; NaN read back as None), so a consumer reads a model the same way
+    from a message and from ``imuflow allan --json``."""
     axes = []
-    for ax in f.axes:
+    for ax in fields.axes:
         terms = {}
         for t in TERMS:
             term = getattr(ax, t.lower())
-            terms[t] = {"name": t, "value": term.value, "lo": term.lo, "hi": term.hi,
-                        "unit": term.unit, "tau_min_s": term.tau_min_s,
-                        "tau_max_s": term.tau_max_s, "valid": bool(term.valid)}
-        axes.append({"axis": ax.axis, "tau_s": list(ax.tau_s), "adev": list(ax.adev),
-                     "adev_lo": list(ax.adev_lo), "adev_hi": list(ax.adev_hi), "terms": terms})
-    return {"sensor_time_ns": int(f.sensor_time_ns), "n_samples": int(f.samples),
-            "fs_hz": float(f.rate_hz), "static": bool(f.static_data),
-            "confidence": float(f.confidence), "axes": axes, "sensor_id": f.sensor_id,
-            "warnings": list(f.warnings)}
+            terms[t] = {"name": t, "value": _opt(term.value), "lo": _opt(term.lo),
+                        "hi": _opt(term.hi), "unit": term.unit,
+                        "tau_min_s": _opt(term.tau_min_s), "tau_max_s": _opt(term.tau_max_s),
+                        "valid": bool(term.valid)}
+        axes.append({"axis": ax.axis, "tau_s": [_opt(v) for v in ax.tau_s],
+                     "adev": [_opt(v) for v in ax.adev],
+                     "adev_lo": [_opt(v) for v in ax.adev_lo],
+                     "adev_hi": [_opt(v) for v in ax.adev_hi], "terms": terms})
+    return {"sensor_time_ns": int(fields.sensor_time_ns), "n_samples": int(fields.samples),
+            "fs_hz": float(fields.rate_hz), "static": bool(fields.static_data),
+            "confidence": float(fields.confidence), "warnings": list(fields.warnings),
+            "axes": axes}
+
+
+def _opt(v: float) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None

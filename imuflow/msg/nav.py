@@ -10,10 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from imuflow.ins.rows import N_ERROR_STATES
 from imuflow.ins.strapdown import NavSolution
 
-N_STD = 15
-"""Error-state standard deviations per row in ``NavState.std``."""
 
 
 def _triple(a: dict, prefix: str, n: int, names: str = "xyz"):
@@ -40,7 +39,7 @@ def solution_from_arrays(a: dict) -> NavSolution:
 
 def std_from_arrays(a: dict, n: int) -> np.ndarray:
     """The (n, 15) 1-sigma of a NavState's arrays (NaN when it carries none)."""
-    return a["std"].reshape(-1, N_STD) if a["std"].size else np.full((n, N_STD), np.nan)
+    return a["std"].reshape(-1, N_ERROR_STATES) if a["std"].size else np.full((n, N_ERROR_STATES), np.nan)
 
 
 def flags_from_arrays(a: dict, n: int) -> np.ndarray:

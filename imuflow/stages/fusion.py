@@ -27,7 +27,9 @@ import numpy as np
 
 from imuflow.imu import ImuSamples
 from imuflow.ins import ekf, noise
-from imuflow.ins.rows import NavRows
+from imuflow.ins.imu_noise import ImuNoise
+from imuflow.ins.measurements import GnssMeasurement
+from imuflow.ins.rows import N_ERROR_STATES, NavRows
 from imuflow.ins.strapdown import NavSolution
 from imuflow.msg.flags import NavFlag
 from imuflow.stages.base import Checked, ParamError, Report, stage_params
@@ -114,13 +116,13 @@ class Fusion(Checked):
         self.report = report if report is not None else Report()
         self.streams = streams if streams is not None else _AllInputs(("imu", "gnss"))
         self.clock = clock
-        base = noise.datasheet() if p.noise_preset == "datasheet" else ekf.ImuNoise()
+        base = noise.datasheet() if p.noise_preset == "datasheet" else ImuNoise()
         names = base.__dataclass_fields__
         unknown = sorted(set(p.noise) - set(names))
         if unknown:
             raise ParamError("noise", f"unknown ImuNoise field(s) {', '.join(unknown)}; accepted: "
                                       f"{', '.join(names)}")
-        self.noise = ekf.ImuNoise(**{**{f: getattr(base, f) for f in names}, **p.noise})
+        self.noise = ImuNoise(**{**{f: getattr(base, f) for f in names}, **p.noise})
         cfg = ekf.EkfConfig(lever_arm_m=tuple(p.lever_arm_m), gate_probability=p.gate_probability,
                             cov_interval_s=p.cov_interval_s, max_delay_s=p.max_delay_s,
                             align=p.align, heading_rad=math.radians(p.heading_deg))
@@ -192,14 +194,14 @@ class Fusion(Checked):
             if vel is not None and not np.all(np.isfinite(vel)):
                 vel = None
             s = float(s_acc[i]) if s_acc is not None and vel is not None else None
-            out.append(ekf.GnssFix(int(fixes["t_ns"][i]), math.radians(fixes["lat_deg"][i]),
-                                   math.radians(fixes["lon_deg"][i]), float(fixes["alt_m"][i]),
-                                   pos_std_m=(h, h, v), vel_ned=vel, vel_std_mps=s,
-                                   fix_type=int(fix_type[i]) if fix_type is not None else 3))
+            out.append(GnssMeasurement(int(fixes["t_ns"][i]), math.radians(fixes["lat_deg"][i]),
+                                       math.radians(fixes["lon_deg"][i]), float(fixes["alt_m"][i]),
+                                       pos_std_m=(h, h, v), vel_ned=vel, vel_std_mps=s,
+                                       fix_type=int(fix_type[i]) if fix_type is not None else 3))
         return out
 
     def _take_model(self, model: dict) -> None:
-        self.noise = noise.from_allan_terms(_terms(model), self.noise, self.params.bias_tau_s)
+        self.noise = noise.noise_from_allan_model(model, self.noise, self.params.bias_tau_s)
         self.ekf.set_noise(self.noise)
         self.models += 1
         text = (f"Allan model #{self.models} ({model.get('n_samples', 0)} samples): gyro ARW "
@@ -267,7 +269,7 @@ class Fusion(Checked):
         self._next_out = int(marks[-1]) + self.period_ns
         it, nis = self._new_innovations()
         rows = sol.take(idx)
-        std = np.sqrt(np.maximum(rows.p_diag[:, :15], 0.0))
+        std = np.sqrt(np.maximum(rows.p_diag[:, :N_ERROR_STATES], 0.0))
         return NavOutput(rows, std, self._outage_flags(rows.t_ns), it, nis)
 
     def _new_innovations(self):
@@ -309,16 +311,3 @@ class Fusion(Checked):
                                        f"{s['fixes_rejected_gate']}, skipped {skipped}")
         return out
 
-
-def _terms(model: dict) -> dict:
-    """Per-axis ``{"n", "b", "k"}`` (SI, None where not identified) of a model dict."""
-    out = {}
-    for ax in model["axes"]:
-        row = {}
-        for t in ("N", "B", "K"):
-            td = ax["terms"][t]
-            v = td.get("value")
-            ok = bool(td.get("valid", True)) and v is not None and math.isfinite(v)
-            row[t.lower()] = float(v) if ok else None
-        out[ax["axis"]] = row
-    return out

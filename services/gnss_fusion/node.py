@@ -12,7 +12,7 @@ from imuflow.stages.fusion import Fusion
 from .views import FusionViews
 
 DECODE = {"imu": imu_msg.samples_from_message, "gnss": gnss_msg.fixes_from_message,
-          "noise": allan_msg.model_dict}
+          "noise": lambda msg: allan_msg.model_dict(msg.fields)}
 
 
 class GnssFusion:
