@@ -19,6 +19,9 @@ import pytest
 import yaml
 
 from imuflow.experiment import stats, tables
+from imuflow.experiment import chains as C
+from imuflow.experiment import environments as E
+from imuflow.experiment import free_inertial as FI
 from imuflow.experiment import runner as R
 from imuflow.sim.imu_params import ImuErrorParams, SensorErrors
 from imuflow.units import DEG_PER_S
@@ -39,7 +42,7 @@ def test_closed_form_reproduces_the_textbook_growth_laws():
     na, ba = 4e-3, 0.02                  # m/s/sqrt(s), m/s^2
     p = ImuErrorParams(SensorErrors(white_noise=n, turn_on_bias_sigma=b, random_walk=k),
                        SensorErrors(white_noise=na, turn_on_bias_sigma=ba))
-    cf = R.free_inertial_closed_form(p, T=T, t_before=0.0)
+    cf = FI.free_inertial_closed_form(p, T=T, t_before=0.0)
     un = cf["sensor_unknown"]["terms"]
     assert un["gyro_white"][0] == pytest.approx(g * n * math.sqrt(T ** 5 / 20), rel=1e-3)
     assert un["gyro_turn_on"][0] == pytest.approx(g * b * T ** 3 / 6, rel=1e-3)
@@ -61,39 +64,39 @@ def test_free_inertial_run_grows_as_g_b_t3_over_6():
     sim = Simulator({"scenario": "paper", "seed": 1, "duration_s": 160.0,
                      "imu": {"base": "ideal", "gyro": {"bias_deg_per_s": [0.0, 0.05, 0.0]}}})
     d = sim.run()
-    ned = R.free_inertial(d["imu"]["t_ns"], d["imu"]["gyro"], d["imu"]["accel"], d["truth"])
+    ned = FI.free_inertial(d["imu"]["t_ns"], d["imu"]["gyro"], d["imu"]["accel"], d["truth"])
     expect = _gravity() * b * T ** 3 / 6            # 23.1 m
     assert abs(ned[0]) == pytest.approx(expect, rel=0.05)
     assert abs(ned[1]) < 0.05 * expect
     # the same run with the sensor errors known at the start stays on the truth
-    corr = R.sensor_errors_at(sim, d["truth"], d["imu"]["t_ns"])
-    known = R.free_inertial(d["imu"]["t_ns"], d["imu"]["gyro"], d["imu"]["accel"], d["truth"], correction=corr)
+    corr = FI.sensor_errors_at(sim, d["truth"], d["imu"]["t_ns"])
+    known = FI.free_inertial(d["imu"]["t_ns"], d["imu"]["gyro"], d["imu"]["accel"], d["truth"], correction=corr)
     assert np.all(np.abs(known) < 0.1)
 
 
 def test_aliased_random_vibration_acts_as_white_noise_of_the_folded_density():
     # 90-110 Hz band sampled at 100 Hz: both halves fold onto 0-10 Hz, so the one-sided PSD near
     # 0 Hz is twice the band's; as white noise of two-sided density N^2 = S/2 = S_band
-    env = ImuErrorParams.from_dict(R.ENVIRONMENTS["white+aliased"]["imu"])
-    s_band = (R.GYRO_VIB_RMS_DEG_S * DEG_PER_S) ** 2 / 2 / 20.0
+    env = ImuErrorParams.from_dict(E.ENVIRONMENTS["white+aliased"]["imu"])
+    s_band = (E.GYRO_VIB_RMS_DEG_S * DEG_PER_S) ** 2 / 2 / 20.0
     n_eq = math.sqrt(s_band)
-    cf = R.free_inertial_closed_form(env)
+    cf = FI.free_inertial_closed_form(env)
     got = cf["sensor_known"]["terms"]["gyro_vibration_aliased"][0]
     assert got == pytest.approx(_gravity() * n_eq * math.sqrt(T ** 5 / 20), rel=0.02)
     # vibration that stays above the motion band and below Nyquist does not fold to 0 Hz
-    above = R.free_inertial_closed_form(ImuErrorParams.from_dict(R.ENVIRONMENTS["white+above"]["imu"]))
+    above = FI.free_inertial_closed_form(ImuErrorParams.from_dict(E.ENVIRONMENTS["white+above"]["imu"]))
     assert "gyro_vibration_aliased" not in above["sensor_known"]["terms"]
 
 
 def test_vibration_rule_gives_the_stated_rms():
-    for kind in R.VIBRATION:
-        g, a = R._vibration(kind)
+    for kind in E.VIBRATION:
+        g, a = E._vibration(kind)
         line = g["lines"][0]["amplitude_deg_per_s"]
         (f1, p1), (f2, _) = g["random"]["psd_deg2_per_s2_per_hz"]
-        assert line ** 2 / 2 + p1 * (f2 - f1) == pytest.approx(R.GYRO_VIB_RMS_DEG_S ** 2)
+        assert line ** 2 / 2 + p1 * (f2 - f1) == pytest.approx(E.GYRO_VIB_RMS_DEG_S ** 2)
         line = a["lines"][0]["amplitude_g"]
         (f1, p1), (f2, _) = a["random"]["psd_g2_per_hz"]
-        assert line ** 2 / 2 + p1 * (f2 - f1) == pytest.approx(R.ACCEL_VIB_RMS_G ** 2)
+        assert line ** 2 / 2 + p1 * (f2 - f1) == pytest.approx(E.ACCEL_VIB_RMS_G ** 2)
 
 
 def test_runner_runs_the_pipelines_nodes_with_their_parameters():
@@ -110,23 +113,23 @@ def test_runner_runs_the_pipelines_nodes_with_their_parameters():
         return d
 
     for node in ("lpf", "wden", "ins_direct", "ins_pre", "eval_pre", "allan"):
-        assert R.node_params(node) == params(node), node
-    assert R.PREFILTER == params("lpf") and R.WAVELET == params("wden")
+        assert C.node_params(node) == params(node), node
+    assert C.PREFILTER == params("lpf") and C.WAVELET == params("wden")
     assert nodes["ins_pre"]["inputs"] == {"imu": "wden/imu", "gnss": "sim/gnss", "noise": "allan/model"}
-    assert R.CHAINS["B"].fusion == "ins_pre" and R.CHAINS["B"].noise == "allan"
-    assert R.CHAINS["A"].fusion == "ins_direct" and R.CHAINS["A"].noise == "datasheet"
-    assert Path(ROOT / nodes["allan"]["params"]["prior"]).resolve() == R.PRIOR_MODEL.resolve()
+    assert C.CHAINS["B"].fusion == "ins_pre" and C.CHAINS["B"].noise == "allan"
+    assert C.CHAINS["A"].fusion == "ins_direct" and C.CHAINS["A"].noise == "datasheet"
+    assert Path(ROOT / nodes["allan"]["params"]["prior"]).resolve() == C.PRIOR_MODEL.resolve()
     # the prior the allan node publishes is the model file's, marked as the prior
-    prior = R.prior_model()
+    prior = C.prior_model()
     assert prior["origin"] == "prior"
-    assert prior["n_samples"] == json.loads(R.PRIOR_MODEL.read_text())["n_samples"]
+    assert prior["n_samples"] == json.loads(C.PRIOR_MODEL.read_text())["n_samples"]
 
 
 def test_parse_variants_patterns_and_errors():
     names = [v.name for v in R.parse_variants(["paper/*"])]
-    assert names == [f"paper/{c}" for c in R.CHAINS]
+    assert names == [f"paper/{c}" for c in C.CHAINS]
     ab = R.parse_variants(["A,B"])          # a chain alone means it in every environment
-    assert {v.chain for v in ab} == {"A", "B"} and len(ab) == 2 * len(R.ENVIRONMENTS)
+    assert {v.chain for v in ab} == {"A", "B"} and len(ab) == 2 * len(E.ENVIRONMENTS)
     assert {v.chain for v in R.parse_variants(["*/B"])} == {"B"}
     with pytest.raises(ValueError, match="environment in"):
         R.parse_variants(["moon/A"])
@@ -140,7 +143,7 @@ def two_seeds():
 def test_two_seeds_structure_and_physical_sanity(two_seeds):
     res = two_seeds
     assert res["seeds"] == [1, 2] and res["variants"] == ["paper/A", "paper/B", "white/A"]
-    cf = R.free_inertial_closed_form()
+    cf = FI.free_inertial_closed_form()
     known_h = cf["sensor_known"]["horizontal_rms_m"]       # ~34 m: sensor exact at 120 s
     unknown_h = cf["sensor_unknown"]["horizontal_rms_m"]   # ~330 m: turn-on bias not estimated
     for r in res["results"]:
@@ -161,7 +164,7 @@ def test_two_seeds_structure_and_physical_sanity(two_seeds):
             assert len(run["t_s"]) == len(run["ned_m"]) > 2900
         # white noise only: a smaller drift than the full paper IMU's bias instability allows
         assert r["runs"]["white/A"]["outage"]["horizontal_m"] < 10 * \
-            R.free_inertial_closed_form(ImuErrorParams.from_dict(R.ENVIRONMENTS["white"]["imu"]))[
+            FI.free_inertial_closed_form(ImuErrorParams.from_dict(E.ENVIRONMENTS["white"]["imu"]))[
                 "sensor_known"]["horizontal_rms_m"]
         fr = r["env"]["paper"]["free_inertial_ned_m"]
         assert np.hypot(*fr["raw_sensor_known"][:2]) < 5 * known_h

@@ -39,6 +39,9 @@ def main(args):
     import time
 
     from imuflow.experiment import figures, paper_results, report, stats, tables
+    from imuflow.experiment import chains as C
+    from imuflow.experiment import diagnostics as D
+    from imuflow.experiment import environments as E
     from imuflow.experiment import runner as R
     from imuflow.progress import Progress
 
@@ -53,8 +56,8 @@ def main(args):
         variants = R.parse_variants(args.variants) if args.variants else R.parse_variants(R.DEFAULT_VARIANTS)
     except ValueError as e:
         raise UserError(str(e)) from None
-    if not R.PRIOR_MODEL.exists():
-        raise UserError(f"{R.PRIOR_MODEL}: the Allan prior model is missing (make it with `imuflow "
+    if not C.PRIOR_MODEL.exists():
+        raise UserError(f"{C.PRIOR_MODEL}: the Allan prior model is missing (make it with `imuflow "
                         "simulate -o X --scenario static --seed 7 --no-gnss` and `imuflow allan X --json ...`)")
     out = Path(args.out) if args.out else Path("recordings/runs") / time.strftime("experiment-%Y%m%d-%H%M%S")
     img = out / "experiment"
@@ -76,7 +79,7 @@ def main(args):
     figures.plot_variants(agg, names, img / "variants.png")
     extras = {}
     if not args.no_paper_figures:
-        sbar = Progress(args.static_hours * 3600 * R.FS_HZ, "samples", "static test", args.quiet)
+        sbar = Progress(args.static_hours * 3600 * E.FS_HZ, "samples", "static test", args.quiet)
         extras = paper_results.paper_figures(img, static_hours=args.static_hours, progress=sbar.update)
         sbar.close()
     timings["figures_s"] = time.perf_counter() - t0
@@ -84,8 +87,8 @@ def main(args):
     diag = {"state": stats.state_at_outage(exp["results"], [v for v in names if v.split("/")[0] in ("paper", "white")
                                                           and v.split("/")[1] in ("A", "B")])}
     if "paper/A" in names:
-        diag["gnss"] = R.gnss_check(seeds[:5])
-        diag["heading"] = R.heading_check(seeds[:10])
+        diag["gnss"] = D.gnss_check(seeds[:5])
+        diag["heading"] = D.heading_check(seeds[:10])
     timings["diagnostics_s"] = time.perf_counter() - t0
     if args.rrd:
         rrd = figures.write_rrd(exp["results"], out / "experiment.rrd",

@@ -1,8 +1,14 @@
 """The paper's A/B experiment (Ma, Zheng & Wu 2007, section 5 and Fig. 7), run in-process.
 
-- :mod:`imuflow.experiment.runner`: one simulated flight through a named variant (IMU
-  environment x processing chain) with the library code the services use; many seeds in
-  parallel; the free-inertial references and their closed forms.
+- :mod:`imuflow.experiment.environments`: the paper's flight and the IMU environments
+  (vibration rules);
+- :mod:`imuflow.experiment.chains`: the A/B graph's nodes run in-process with the services'
+  own stages and params, each chain a wiring of them;
+- :mod:`imuflow.experiment.runner`: one simulated flight through each variant (IMU
+  environment x chain), many seeds in parallel;
+- :mod:`imuflow.experiment.free_inertial`: free-inertial references and their closed forms;
+- :mod:`imuflow.experiment.diagnostics`: the fusion's state at the outage, the heading and
+  receiver checks;
 - :mod:`imuflow.experiment.stats`: statistics over seeds (and the paper's own figures);
 - :mod:`imuflow.experiment.tables`: the Markdown tables of the results;
 - :mod:`imuflow.experiment.figures`: the Fig. 7 analogue, the variants' figure, the Rerun
@@ -16,8 +22,10 @@
 ``imuflow experiment paper`` (:mod:`imuflow.cli.experiment`) runs both.
 """
 
-from imuflow.experiment.runner import (CHAINS, DEFAULT_VARIANTS, ENVIRONMENTS, HEADLINE,
-                                       Variant, parse_variants, run_experiment, run_seed)
+from imuflow.experiment.chains import CHAINS
+from imuflow.experiment.environments import ENVIRONMENTS
+from imuflow.experiment.runner import (DEFAULT_VARIANTS, HEADLINE, Variant, parse_variants,
+                                       run_experiment, run_seed)
 
 __all__ = ["CHAINS", "DEFAULT_VARIANTS", "ENVIRONMENTS", "HEADLINE", "Variant",
            "parse_variants", "run_experiment", "run_seed"]

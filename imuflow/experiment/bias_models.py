@@ -20,7 +20,8 @@ import math
 
 import numpy as np
 
-from imuflow.experiment import runner as R
+from imuflow.experiment import chains as C
+from imuflow.experiment import environments as E
 
 
 def fast_flicker(tc_max_s=30.0):
@@ -37,13 +38,13 @@ def fast_flicker(tc_max_s=30.0):
     from imuflow.units import DEG_PER_S
 
     p = ImuErrorParams.paper().gyro
-    tc, var, _ = fit_bias_instability(*p.bias_instability_tau_s, 1.0 / R.FS_HZ)
+    tc, var, _ = fit_bias_instability(*p.bias_instability_tau_s, 1.0 / E.FS_HZ)
     fast = math.sqrt(float(np.sum(var[tc <= tc_max_s])))
     b = float(p.bias_instability[0] / DEG_PER_S)
     return {"tc_max_s": tc_max_s, "sigma_over_b": fast, "b_deg_s": b, "sigma_deg_s": fast * b}
 
 
-def bias_drift_over_outage(T=R.OUTAGE_S[1] - R.OUTAGE_S[0], n=600):
+def bias_drift_over_outage(T=E.OUTAGE_S[1] - E.OUTAGE_S[0], n=600):
     """Horizontal drift per axis over ``T`` s from a known gyro bias, for each bias model.
 
     The variance of ``g int (T - r)^2 / 2 (b(r) - b(0)) dr`` for a Gauss-Markov process of
@@ -72,11 +73,11 @@ def bias_drift_over_outage(T=R.OUTAGE_S[1] - R.OUTAGE_S[0], n=600):
     def var(s2, tc):
         return w @ (s2 * (np.exp(-abs(r1 - r2) / tc) - np.exp(-r1 / tc) - np.exp(-r2 / tc) + 1)) @ w
 
-    b = R.prior_term("gyro_y", "B")
+    b = C.prior_term("gyro_y", "B")
     k = GM_SIGMA_PER_B                                     # the filter's sigma = k B
-    tau = R.FUSION["bias_tau_s"]
+    tau = C.FUSION["bias_tau_s"]
     p = ImuErrorParams.paper().gyro
-    tc, var_k, _ = fit_bias_instability(*p.bias_instability_tau_s, 1.0 / R.FS_HZ)
+    tc, var_k, _ = fit_bias_instability(*p.bias_instability_tau_s, 1.0 / E.FS_HZ)
     flicker = math.sqrt(sum(var(v * p.bias_instability[1] ** 2, t) for t, v in zip(tc, var_k)))
     ds, ds_tau = DATASHEET["gyro_bias_repeatability"], DATASHEET["bias_tau_s"]
     return {"T_s": T, "b_identified_deg_s": b / DEG_PER_S, "gm_sigma_over_b": k, "gm_tau_s": tau,

@@ -5,14 +5,14 @@ is given (the rules and thresholds of :mod:`imuflow.experiment.findings`; its do
 states the rule), resting on the experiment's diagnostics:
 
 1. the free-inertial drift of the stated error figures: the closed forms of
-   :func:`imuflow.experiment.runner.free_inertial_closed_form` against the free-inertial runs
+   :func:`imuflow.experiment.free_inertial.free_inertial_closed_form` against the free-inertial runs
    (``run_seed``'s ``free_inertial_ned_m``), the paper's Fig. 7 figures against both;
 2. the fusion's state when GNSS is lost: the decomposition of the outage error
-   (:func:`imuflow.experiment.runner.decompose_outage`, through
+   (:func:`imuflow.experiment.diagnostics.decompose_outage`, through
    :func:`imuflow.experiment.stats.state_at_outage`), the heading check
-   (:func:`~imuflow.experiment.runner.heading_check`), the filter's covariance, and the bias
+   (:func:`~imuflow.experiment.diagnostics.heading_check`), the filter's covariance, and the bias
    models (:mod:`imuflow.experiment.bias_models`);
-3. the GNSS error model (:func:`~imuflow.experiment.runner.gnss_check`);
+3. the GNSS error model (:func:`~imuflow.experiment.diagnostics.gnss_check`);
 4. what low-pass filtering and de-noising do to the noise
    (:func:`imuflow.experiment.paper_results.noise_table`).
 
@@ -243,7 +243,7 @@ def tilt_bias_ambiguity(tilt_deg, accel_bias_mg, g, repeatability_mg):
 def heading_not_driving(heading_deg, init_sigma_deg, hc):
     """The heading error at the outage start, and whether it drives the outage error.
 
-    ``hc``: :func:`imuflow.experiment.runner.heading_check`. Rules: the heading is not
+    ``hc``: :func:`imuflow.experiment.diagnostics.heading_check`. Rules: the heading is not
     observable when its error at 120 s exceeds its initial 1-sigma; it does not drive the
     outage error when removing the vertical gyro's turn-on bias lowers the heading error by
     more than :data:`CLOSE` while the outage error stays within :data:`CLOSE`.
@@ -362,7 +362,7 @@ def gnss_fused_vs_fixes(fix_h, fix_d, a_gnss, b_gnss, a_nees, b_nees):
 
 
 def receiver_check(gc):
-    """What the receiver's error model does (``gc``: :func:`imuflow.experiment.runner.gnss_check`).
+    """What the receiver's error model does (``gc``: :func:`imuflow.experiment.diagnostics.gnss_check`).
 
     Rules: the filter averages white receiver noise away when its fused error does not
     :func:`~imuflow.experiment.findings.follows_receiver` the white receiver's fixes; it

@@ -16,6 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from imuflow.experiment import chains as C
+from imuflow.experiment import environments as E
+from imuflow.experiment import free_inertial as FI
 from imuflow.experiment import runner as R
 from imuflow.experiment.stats import PAPER_FIG7
 
@@ -70,33 +73,33 @@ def plot_fig7(results, png, va="paper/A", vb="paper/B", dpi=85):
                     label=f"{tag} ({v}): RMS over {c.shape[0]} seeds")
             if ax is not axes[3]:
                 ax.plot(t, -rms, color=color, lw=1.6, ls="--")
-        sel = (t >= R.OUTAGE_S[0] - 5) & (t <= R.OUTAGE_S[1] + 5)
+        sel = (t >= E.OUTAGE_S[0] - 5) & (t <= E.OUTAGE_S[1] + 5)
         zoom.semilogy(t[sel], _nanrms(comps[3])[sel], color=color, lw=1.8, label=f"{tag}: RMS over seeds")
     for ax, n in zip(axes[:4], names):
-        ax.axvspan(*R.OUTAGE_S, color="0.6", alpha=0.25, lw=0)
+        ax.axvspan(*E.OUTAGE_S, color="0.6", alpha=0.25, lw=0)
         ax.set_ylabel(n, fontsize=8)
         ax.grid(alpha=0.3)
         ax.set_xlim(0, 300)
     axes[0].legend(fontsize=7, loc="upper left")
     axes[3].set_xlabel("flight time [s]  (GNSS lost 120-150 s, shaded)", fontsize=8)
     # the outage on log axes: closed forms and the paper's numbers
-    taus = np.linspace(1.0, R.OUTAGE_S[1] - R.OUTAGE_S[0], 15)
+    taus = np.linspace(1.0, E.OUTAGE_S[1] - E.OUTAGE_S[0], 15)
     known, unknown = [], []
     for tau in taus:
-        cf = R.free_inertial_closed_form(T=float(tau), n=200)
+        cf = FI.free_inertial_closed_form(T=float(tau), n=200)
         known.append(cf["sensor_known"]["horizontal_rms_m"])
         unknown.append(cf["sensor_unknown"]["horizontal_rms_m"])
-    zoom.semilogy(R.OUTAGE_S[0] + taus, known, "k:", lw=1.2,
+    zoom.semilogy(E.OUTAGE_S[0] + taus, known, "k:", lw=1.2,
                   label="free-inertial closed form, state and sensor errors exact at 120 s")
-    zoom.semilogy(R.OUTAGE_S[0] + taus, unknown, "k-.", lw=1.2,
+    zoom.semilogy(E.OUTAGE_S[0] + taus, unknown, "k-.", lw=1.2,
                   label="free-inertial closed form, sensor errors unknown (no estimation)")
-    zoom.plot([R.OUTAGE_S[1]], [PAPER_FIG7["hor"][0]], "v", color="tab:red", ms=9,
+    zoom.plot([E.OUTAGE_S[1]], [PAPER_FIG7["hor"][0]], "v", color="tab:red", ms=9,
               label="the paper's A at 150 s (from its 200 m lat, 300 m lon)")
-    zoom.plot([R.OUTAGE_S[1]], [PAPER_FIG7["hor"][1]], "v", color="tab:blue", ms=9,
+    zoom.plot([E.OUTAGE_S[1]], [PAPER_FIG7["hor"][1]], "v", color="tab:blue", ms=9,
               label="the paper's B at 150 s (50 m, 50 m)")
-    zoom.axvspan(*R.OUTAGE_S, color="0.6", alpha=0.25, lw=0)
+    zoom.axvspan(*E.OUTAGE_S, color="0.6", alpha=0.25, lw=0)
     zoom.set_ylim(0.5, 1000)
-    zoom.set_xlim(R.OUTAGE_S[0] - 5, R.OUTAGE_S[1] + 5)
+    zoom.set_xlim(E.OUTAGE_S[0] - 5, E.OUTAGE_S[1] + 5)
     zoom.set_ylabel("horizontal error [m]", fontsize=8)
     zoom.set_xlabel("flight time [s]: the outage", fontsize=8)
     zoom.grid(alpha=0.3, which="both")
@@ -125,7 +128,7 @@ def plot_variants(agg, variants, png, dpi=100):
                 xs.append(i + (j - (len(chains) - 1) / 2) * w)
                 ys.append(agg[v]["hor"]["mean"])
                 es.append(agg[v]["hor"]["std"])
-        ax.bar(xs, ys, w, yerr=es, capsize=2, color=colors.get(c, None), label=f"{c}: {R.CHAINS[c].label}")
+        ax.bar(xs, ys, w, yerr=es, capsize=2, color=colors.get(c, None), label=f"{c}: {C.CHAINS[c].label}")
     ax.set_xticks(range(len(envs)))
     ax.set_xticklabels(envs, fontsize=8)
     ax.set_ylabel("horizontal error at 150 s [m]")
@@ -168,7 +171,7 @@ def write_rrd(results, path, variants=R.HEADLINE):
                                  columns=rr.Scalars.columns(scalars=np.nan_to_num(row)))
             rec.send_columns(f"/fig7/{v}/rms/{name}", indexes=[times],
                              columns=rr.Scalars.columns(scalars=_nanrms(c)))
-    outage = ((t >= R.OUTAGE_S[0]) & (t < R.OUTAGE_S[1])).astype(float)
+    outage = ((t >= E.OUTAGE_S[0]) & (t < E.OUTAGE_S[1])).astype(float)
     rec.send_columns("/fig7/gnss_outage", indexes=[times], columns=rr.Scalars.columns(scalars=outage))
     rec.disconnect()
     return str(path)

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from imuflow.experiment import runner as R
+from imuflow.experiment import chains as C
+from imuflow.experiment import environments as E
 from imuflow.experiment.figures import new_figure
 
 
@@ -64,7 +65,7 @@ def fig3_and_tables(img_dir, hours=7.0, seed=7, progress=None, dpi=100):
                 progress(len(imu["t_ns"]))
             yield imu["t_ns"], imu["gyro"], imu["accel"]
 
-    result = analyse_stream(chunks(), R.FS_HZ)
+    result = analyse_stream(chunks(), E.FS_HZ)
     seconds = time.perf_counter() - t0
     from imuflow.units import DEG_PER_S
 
@@ -108,7 +109,7 @@ def fig3_and_tables(img_dir, hours=7.0, seed=7, progress=None, dpi=100):
     try:
         import json
 
-        pd = json.loads(R.PRIOR_MODEL.read_text())
+        pd = json.loads(C.PRIOR_MODEL.read_text())
         pd = pd.get("result", pd)
         pg = next(a for a in pd["axes"] if a["axis"] == "gyro_x")
         prior_match = max(abs(pg["terms"][t]["value"] / gx.terms[t].value - 1) for t in ("N", "B", "K"))
@@ -131,8 +132,8 @@ def fig4_png(img_dir, dpi=90):
 def fig6_png(gyro, img_dir, seconds=30.0, dpi=90):
     from imuflow.paper.fig6 import compute_fig6, plot_fig6
 
-    n = int(seconds * R.FS_HZ)
-    data = compute_fig6(np.asarray(gyro[:n], float), R.FS_HZ)
+    n = int(seconds * E.FS_HZ)
+    data = compute_fig6(np.asarray(gyro[:n], float), E.FS_HZ)
     png = plot_fig6(data, Path(img_dir) / "fig6_wavelet_levels.png", dpi=dpi)
     return {"png": png, "std_raw": data.std_raw, "std": dict(data.std_denoised)}
 
@@ -148,28 +149,28 @@ def noise_table(envs=("white", "white+above", "white+aliased", "paper"), seconds
 
     out = {}
     for env in envs:
-        sim = _static_sim(seconds / 3600.0, seed, R.ENVIRONMENTS[env]["imu"])
+        sim = _static_sim(seconds / 3600.0, seed, E.ENVIRONMENTS[env]["imu"])
         d = sim.run()
         x = np.column_stack([d["imu"]["gyro"], d["imu"]["accel"]])
         t = d["imu"]["t_ns"]
         row = {}
         for chain in ("A", "lpf", "wden", "B"):
-            c = R.CHAINS[chain]
+            c = C.CHAINS[chain]
             tt, y = t, x
             if c.prefilter:
-                tt, y = R.prefilter(tt, y)
+                tt, y = C.prefilter(tt, y)
             if c.wavelet:
-                tt, y = R.wavelet(tt, y)
+                tt, y = C.wavelet(tt, y)
             g = y[500:-500, 0]        # away from the start-up transients
-            dev = oadev(g, R.FS_HZ, [1.0, 10.0]).dev
+            dev = oadev(g, E.FS_HZ, [1.0, 10.0]).dev
             row["raw" if chain == "A" else chain] = {"std": float(np.std(g) / DEG_PER_S),
                                                      "adev_1s": float(dev[0] / DEG_PER_S),
                                                      "adev_10s": float(dev[1] / DEG_PER_S)}
         # the chain with the de-noiser's sigma per level (not the pipeline's rule: a check)
-        tt, y = R.prefilter(t, x)
-        tt, y = R.wavelet(tt, y, params={**R.WAVELET, "sigma": "level-dependent"})
+        tt, y = C.prefilter(t, x)
+        tt, y = C.wavelet(tt, y, params={**C.WAVELET, "sigma": "level-dependent"})
         g = y[500:-500, 0]
-        dev = oadev(g, R.FS_HZ, [1.0, 10.0]).dev
+        dev = oadev(g, E.FS_HZ, [1.0, 10.0]).dev
         row["B, level-dependent σ"] = {"std": float(np.std(g) / DEG_PER_S), "adev_1s": float(dev[0] / DEG_PER_S),
                                        "adev_10s": float(dev[1] / DEG_PER_S)}
         out[env] = row

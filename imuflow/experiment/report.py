@@ -18,6 +18,9 @@ from pathlib import Path
 
 from imuflow.experiment import causes as C
 from imuflow.experiment import findings as F
+from imuflow.experiment import chains as CH
+from imuflow.experiment import environments as E
+from imuflow.experiment import free_inertial as FI
 from imuflow.experiment import runner as R
 from imuflow.experiment.bias_models import bias_drift_over_outage, fast_flicker
 from imuflow.experiment.stats import PAPER_FIG7, paired
@@ -34,15 +37,15 @@ def write_report(out_dir, exp, agg, fsum, extras, *, command, timings, diag=None
     """Write the Markdown report; returns its path. ``extras`` is what
     :func:`imuflow.experiment.paper_results.paper_figures` returned (may be empty); ``diag``:
     ``state`` (:func:`imuflow.experiment.stats.state_at_outage`), ``gnss``
-    (:func:`imuflow.experiment.runner.gnss_check`) and ``heading``
-    (:func:`imuflow.experiment.runner.heading_check`), each optional."""
+    (:func:`imuflow.experiment.diagnostics.gnss_check`) and ``heading``
+    (:func:`imuflow.experiment.diagnostics.heading_check`), each optional."""
     out = Path(out_dir)
     results = exp["results"]
     variants = exp["variants"]
     n = len(exp["seeds"])
     va, vb = R.HEADLINE
     have_headline = va in agg and vb in agg
-    cf_paper = R.free_inertial_closed_form()
+    cf_paper = FI.free_inertial_closed_form()
     md = []
     w = md.append
     w("# The paper's experiment: direct Kalman integration against IMU pre-processing\n")
@@ -141,7 +144,7 @@ def _hypot2(v):
 
 def _imu_share_between_fixes():
     """Horizontal drift of the paper's IMU between two fixes, sensor errors known (closed form)."""
-    return R.free_inertial_closed_form(T=GNSS_INTERVAL_S)["sensor_known"]["horizontal_rms_m"]
+    return FI.free_inertial_closed_form(T=GNSS_INTERVAL_S)["sensor_known"]["horizontal_rms_m"]
 
 
 def _pre_known_h(fp):
@@ -187,7 +190,7 @@ def _variant_discussion(agg, noise, fp, cf):
         lines.append(F.white_variants(hor, noise.get("white") if noise else None))
     if have("white+above/A", "white+above/A+allan", "white+above/lpf"):
         lines.append(F.above_variants(hor))
-    if have(*(f"white+aliased/{c}" for c in R.CHAINS)):
+    if have(*(f"white+aliased/{c}" for c in CH.CHAINS)):
         lines.append(F.aliased_variants(hor, agg, noise))
     if have("paper/A", "paper/B"):
         name, share = F.dominant_term(cf["sensor_known"])
@@ -206,10 +209,10 @@ def _variant_discussion(agg, noise, fp, cf):
 def _rules_text():
     from imuflow.dsp.lowpass import design_lowpass
 
-    p, wv, f = R.PREFILTER, R.WAVELET, R.FUSION
-    d = design_lowpass(R.FS_HZ, p["passband_hz"], p["stopband_hz"], p["ripple_db"], p["attenuation_db"],
+    p, wv, f = CH.PREFILTER, CH.WAVELET, CH.FUSION
+    d = design_lowpass(E.FS_HZ, p["passband_hz"], p["stopband_hz"], p["ripple_db"], p["attenuation_db"],
                        method=p["method"], phase=p["phase"], max_taps=p["max_taps"], on_cap="raise")
-    den = R.denoiser()
+    den = CH.denoiser()
     return "\n".join([
         f"- Prefilter: Parks-McClellan ({p['method']}), {p['phase']} phase, passband "
         f"{p['passband_hz']:g} Hz (the upper edge of the motion band taken for an aircraft), stopband "
@@ -233,14 +236,14 @@ def _rules_text():
         "stated accuracies.",
         "- GNSS: the simulator's default receiver (white 1/1/2 m N/E/D plus a 300 s "
         "Gauss-Markov error of 2/2/4 m, velocity 0.1/0.1/0.2 m/s); the paper states none.",
-        f"- Vibration: {R.GYRO_VIB_RMS_DEG_S:g} deg/s RMS per gyro axis and "
-        f"{R.ACCEL_VIB_RMS_G:g} g RMS per accelerometer axis (a round figure for a hard-mounted "
+        f"- Vibration: {E.GYRO_VIB_RMS_DEG_S:g} deg/s RMS per gyro axis and "
+        f"{E.ACCEL_VIB_RMS_G:g} g RMS per accelerometer axis (a round figure for a hard-mounted "
         "MEMS on an engine-driven airframe, fixed before any run), half in a line and half in a "
-        f"20 Hz random band: above the band, line {R.VIBRATION['above']['line_hz']:g} Hz and "
-        f"{R.VIBRATION['above']['band_hz'][0]:g}-{R.VIBRATION['above']['band_hz'][1]:g} Hz "
+        f"20 Hz random band: above the band, line {E.VIBRATION['above']['line_hz']:g} Hz and "
+        f"{E.VIBRATION['above']['band_hz'][0]:g}-{E.VIBRATION['above']['band_hz'][1]:g} Hz "
         "(between the prefilter's stopband edge and Nyquist); aliased, line "
-        f"{R.VIBRATION['aliased']['line_hz']:g} Hz (folds to 5 Hz) and "
-        f"{R.VIBRATION['aliased']['band_hz'][0]:g}-{R.VIBRATION['aliased']['band_hz'][1]:g} Hz "
+        f"{E.VIBRATION['aliased']['line_hz']:g} Hz (folds to 5 Hz) and "
+        f"{E.VIBRATION['aliased']['band_hz'][0]:g}-{E.VIBRATION['aliased']['band_hz'][1]:g} Hz "
         "(folds onto 0-10 Hz), applied before sampling with no anti-alias filter.",
         "- Seeds 1..N: one seed sets the IMU and the GNSS errors of a flight; every chain of an "
         "environment sees the same flight.",
@@ -292,7 +295,7 @@ def _free_inertial_section(agg, fsum, cf):
             f"sheet ({float(imu.gyro.turn_on_bias_sigma[0]) / DEG_PER_S:g} deg/s, 1σ) alone gives g b t³/6 = "
             f"{u['terms']['gyro_turn_on'][0]:.0f} m per horizontal axis; the runs give {ru[0]:.0f} / {ru[1]:.0f} m "
             f"(N / E). " + C.paper_a_vs_unknown_runs(ru, fp["runs"]["raw_sensor_known"]) + " "
-            + C.paper_altitude(u["ned_m"][2], ru[2], R.OUTAGE_S[1] - R.OUTAGE_S[0]))
+            + C.paper_altitude(u["ned_m"][2], ru[2], E.OUTAGE_S[1] - E.OUTAGE_S[0]))
     return "\n".join(lines)
 
 
@@ -314,7 +317,7 @@ def _fusion_state_section(agg, fsum, diag):
         "RMS at 150 s, m):\n")
     lines.append(state_table(sat, agg, fsum) + "\n")
     sa = sat.get(va)
-    T, g = R.OUTAGE_S[1] - R.OUTAGE_S[0], _gravity()
+    T, g = E.OUTAGE_S[1] - E.OUTAGE_S[0], _gravity()
     if sa:
         lines.append(
             "- " + C.fusion_is_free_inertial(sa.get("fusion", math.nan), _hypot2(A["ned_rms"]))
@@ -328,7 +331,7 @@ def _fusion_state_section(agg, fsum, diag):
                      + C.tilt_bias_ambiguity(sa["tilt_deg"], sa["accel_bias_mg"], g, rep_mg))
         hc = diag.get("heading")
         if hc:
-            lines.append("- " + C.heading_not_driving(sa["heading_deg"], R.FUSION["init_att_sigma_deg"][2], hc))
+            lines.append("- " + C.heading_not_driving(sa["heading_deg"], CH.FUSION["init_att_sigma_deg"][2], hc))
     sw = sat.get("white/A")
     fw = fsum.get("white", {}).get("runs", {}).get("raw_sensor_known")
     if sw and fw:

@@ -23,7 +23,8 @@ import math
 
 import numpy as np
 
-from imuflow.experiment import runner as R
+from imuflow.experiment import environments as E
+from imuflow.experiment import free_inertial as FI
 
 PAPER_FIG7 = {
     "gnss_h": (10.0, 8.0), "lat": (200.0, 50.0), "lon": (300.0, 50.0), "alt": (200.0, 50.0),
@@ -110,7 +111,7 @@ def free_inertial_summary(results, envs):
             continue
         runs = {k: np.sqrt(np.mean(np.array([f[k] for f in fr]) ** 2, axis=0)).tolist()
                 for k in fr[0]}
-        cf = R.free_inertial_closed_form(ImuErrorParams.from_dict(R.ENVIRONMENTS[env]["imu"]))
+        cf = FI.free_inertial_closed_form(ImuErrorParams.from_dict(E.ENVIRONMENTS[env]["imu"]))
         gn = [r["env"][env]["gnss"] for r in results if env in r["env"]]
         out[env] = {"runs": runs, "closed_form": cf, "n": len(fr),
                     "gnss_fix_horizontal_rms_m": float(np.sqrt(np.mean([g["horizontal_rms_m"] ** 2 for g in gn]))),
@@ -123,7 +124,7 @@ def state_at_outage(results, variants):
 
     Returns ``{variant: {"heading_deg", "tilt_deg" (N, E), "gyro_bias_deg_s" (x, y, z),
     "accel_bias_mg", "vel_mps" (N, E, D), and the horizontal RMS (m) of the decomposition
-    runs "bias_estimates", "nav_state", "fusion" (:func:`imuflow.experiment.runner.decompose_outage`)}}``.
+    runs "bias_estimates", "nav_state", "fusion" (:func:`imuflow.experiment.diagnostics.decompose_outage`)}}``.
     """
     from imuflow.units import DEG, DEG_PER_S, MG
 

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import math
 
-from imuflow.experiment import runner as R
+from imuflow.experiment import chains as C
+from imuflow.experiment import environments as E
 from imuflow.experiment.stats import METRICS, PAPER_FIG7, paired, pct_change
 
 
@@ -57,7 +58,7 @@ def environments_table(variants):
     """The IMU environments of ``variants`` with the simulator's error model of each."""
     lines = ["| environment | IMU error model |", "|---|---|"]
     for e in dict.fromkeys(v.split("/")[0] for v in variants):
-        lines.append(f"| {e} | {R.ENVIRONMENTS[e]['label']} |")
+        lines.append(f"| {e} | {E.ENVIRONMENTS[e]['label']} |")
     return "\n".join(lines)
 
 
@@ -72,7 +73,7 @@ def variants_table(agg, variants):
         a = agg[v]
         base = agg.get(f"{env}/A")
         ch = pct_change(a["hor"]["mean"], base["hor"]["mean"]) if base else math.nan
-        lines.append(f"| {v} | {R.CHAINS[chain].label} | {fmt_pm(a['gnss_h'], 2)} | {fmt_pm(a['lat'])} | "
+        lines.append(f"| {v} | {C.CHAINS[chain].label} | {fmt_pm(a['gnss_h'], 2)} | {fmt_pm(a['lat'])} | "
                      f"{fmt_pm(a['lon'])} | {fmt_pm(a['alt'])} | {fmt_pm(a['hor'])} | "
                      f"{'' if chain == 'A' else f'{ch:+.0f} %'} | "
                      f"{a['sigma_rms'][0]:.1f} / {a['sigma_rms'][1]:.1f} | {a['nees']:.1f} | "
