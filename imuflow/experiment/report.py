@@ -59,9 +59,9 @@ def write_report(out_dir, exp, agg, fsum, extras, *, command, timings, diag=None
       "from 120° E 40° N for 300 s; GPS at 1 Hz, lost from 120 s to 150 s. **A**: the raw IMU "
       "into the Kalman filter with the data-sheet noise model; **B**: optimal low-pass FIR, "
       "wavelet threshold de-noising, and the filter with the noise model identified by Allan "
-      "variance. The same stages as the services (`pipelines/paper-ab.yaml` runs one seed of "
-      "A and B as a graph and gives the same numbers for that seed), run in-process "
-      "(`imuflow/experiment/runner.py`).\n")
+      "variance. The very stage objects the services run, with the params of the nodes of "
+      "`pipelines/paper-ab.yaml` (which runs one seed of A and B as a graph and gives the same "
+      "numbers for that seed), run in-process (`imuflow/experiment/chains.py`).\n")
     if have_headline:
         w("## The paper's figures beside ours\n")
         w(headline_table(results, agg) + "\n")
