@@ -1,4 +1,4 @@
-"""The sources as stages in-process (imuflow/stages/sources.py): the simulator's batches
+"""The sources as stages in-process (imuflow/stages/source_*.py): the simulator's batches
 against its offline run, a real ArduPilot SITL log, a ROS 2 bag read with mcap-ros2 in the
 test, the synthetic source's noise, and the pacing."""
 
@@ -7,7 +7,7 @@ import pytest
 
 from conftest import REPO, SHARED_DATA
 from imuflow.stages import McapReplay, MavlinkSource, SimSource, SynthSource, harness
-from imuflow.stages.sources import Pacer
+from imuflow.stages.source import Pacer
 
 TLOG = SHARED_DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
 ROS_BAG = REPO / "recordings" / "paper-flight-ros2" / "imu_gnss_60s.mcap"

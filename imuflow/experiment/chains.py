@@ -163,7 +163,7 @@ def fuse(t_ns, gyro, accel, gnss: dict, node: str = "ins_pre"):
 
 def truth_solution(truth):
     """The simulator's truth as a NavSolution."""
-    from imuflow.stages.sources import truth_solution as ts
+    from imuflow.stages.source_sim import truth_solution as ts
 
     return ts(truth)
 

@@ -11,17 +11,17 @@ stage                  service                             module
 :class:`AllanMonitor`  ``allan_monitor``                   :mod:`.allan_monitor`
 :class:`Fusion`        ``gnss_fusion``                     :mod:`.fusion`
 :class:`NavEval`       ``nav_eval``                        :mod:`.nav_eval`
-sources                ``source_sim``, ``source_mavlink``,  :mod:`.sources`
-                       ``source_mcap``, ``source_synth``
+sources                ``source_sim``, ``source_mavlink``,  :mod:`.source_sim`, ...
+                       ``source_mcap``, ``source_synth``     (:mod:`.source`: shared)
 =====================  ==================================  ===========================
 """
 
 import importlib
 
 _HOME = {"AllanMonitor": "allan_monitor", "Denoise": "denoise", "Fusion": "fusion",
-         "McapReplay": "sources", "MavlinkSource": "sources", "NavEval": "nav_eval",
-         "ParamError": "base", "Prefilter": "prefilter", "Report": "base", "SimSource": "sources",
-         "Spectrum": "spectrum", "SynthSource": "sources"}
+         "McapReplay": "source_mcap", "MavlinkSource": "source_mavlink", "NavEval": "nav_eval",
+         "ParamError": "base", "Prefilter": "prefilter", "Report": "base", "SimSource": "source_sim",
+         "Spectrum": "spectrum", "SynthSource": "source_synth"}
 __all__ = sorted(_HOME)
 
 

@@ -1,10 +1,10 @@
-"""MAVLink source service: the MAVLink stage (imuflow/stages/sources.py) on a live link or a
+"""MAVLink source service: the MAVLink stage (imuflow/stages/source_mavlink.py) on a live link or a
 log file, one output per stream."""
 
 from imuflow.msg import gnss as gnss_msg
 from imuflow.msg import imu as imu_msg
 from imuflow.msg import nav as nav_msg
-from imuflow.stages.sources import MavlinkSource as Stage
+from imuflow.stages.source_mavlink import MavlinkSource as Stage
 
 
 class MavlinkSource:

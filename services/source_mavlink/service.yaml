@@ -1,7 +1,7 @@
 name: source_mavlink
 summary: MAVLink telemetry (UDP, TCP, serial) or a flight log (.tlog, ArduPilot DataFlash .bin) as IMU, GNSS and reference streams in SI units.
 entry: node.py:MavlinkSource
-stage: imuflow.stages.sources:MavlinkSource
+stage: imuflow.stages.source_mavlink:MavlinkSource
 source: true
 outputs:
   imu: {schema: ImuBatch, help: "IMU instance 0 (HIGHRES_IMU / RAW_IMU / SCALED_IMU, DataFlash IMU)"}

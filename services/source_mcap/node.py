@@ -1,10 +1,10 @@
-"""MCAP replay service: the replay stage (imuflow/stages/sources.py); imuflow recordings
+"""MCAP replay service: the replay stage (imuflow/stages/source_mcap.py); imuflow recordings
 passed on as recorded, ROS 2 Imu/NavSatFix converted and batched."""
 
 from imuflow.msg import gnss as gnss_msg
 from imuflow.msg import imu as imu_msg
 from imuflow.msg.codec import Message
-from imuflow.stages.sources import McapReplay
+from imuflow.stages.source_mcap import McapReplay
 
 
 class McapSource:

@@ -1,7 +1,7 @@
 name: source_mcap
 summary: Replays an MCAP recording (imuflow's own, or a ROS 2 bag with sensor_msgs Imu/NavSatFix) in real time, at a speed factor, or as fast as the pipeline takes it.
 entry: node.py:McapSource
-stage: imuflow.stages.sources:McapReplay
+stage: imuflow.stages.source_mcap:McapReplay
 source: true
 outputs:
   imu: {schema: ImuBatch, help: "IMU batches (a ROS Imu topic is batched; FLU converted to FRD)"}

@@ -1,9 +1,9 @@
-"""Simulator source service: the simulator stage (imuflow/stages/sources.py) on three outputs."""
+"""Simulator source service: the simulator stage (imuflow/stages/source_sim.py) on three outputs."""
 
 from imuflow.msg import gnss as gnss_msg
 from imuflow.msg import imu as imu_msg
 from imuflow.msg import nav as nav_msg
-from imuflow.stages.sources import SimSource as Stage
+from imuflow.stages.source_sim import SimSource as Stage
 
 
 class SimSource:

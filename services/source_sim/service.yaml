@@ -1,7 +1,7 @@
 name: source_sim
 summary: Flight simulator with a MEMS IMU error model and GNSS (the paper's flight by default; static, straight, turn, climb, accelerate, or a scenario file).
 entry: node.py:SimSource
-stage: imuflow.stages.sources:SimSource
+stage: imuflow.stages.source_sim:SimSource
 source: true
 outputs:
   imu: {schema: ImuBatch, help: "simulated IMU (errors, vibration and clipping as configured), FRD"}

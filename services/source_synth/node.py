@@ -1,8 +1,8 @@
-"""Synthetic IMU source service: a static sensor with white noise (imuflow/stages/sources.py),
+"""Synthetic IMU source service: a static sensor with white noise (imuflow/stages/source_synth.py),
 for exercising the runtime."""
 
 from imuflow.msg import imu as imu_msg
-from imuflow.stages.sources import SynthSource as Stage
+from imuflow.stages.source_synth import SynthSource as Stage
 
 
 class SynthSource:

@@ -1,7 +1,7 @@
 name: source_synth
 summary: Synthetic IMU source (static sensor, white noise) to exercise the runtime; live-paced or as fast as possible.
 entry: node.py:SynthSource
-stage: imuflow.stages.sources:SynthSource
+stage: imuflow.stages.source_synth:SynthSource
 source: true
 outputs:
   imu: {schema: ImuBatch, help: "static IMU: gravity on -z specific force (FRD), white noise"}

@@ -1,0 +1,70 @@
+"""What the source stages share: the batches they yield, a stop, and pacing against the wall
+clock.
+
+A source stage's ``batches()`` yields :class:`SourceBatch` es (outputs by name, and the sensor
+time up to which every output is complete where the source knows it); ``stop()`` ends it at
+its next step; ``finish()`` puts its summary in the report. The service around it only
+encodes and sends. Output values are library values: IMU :class:`~imuflow.imu.ImuSamples`,
+GNSS a fix table (:mod:`imuflow.msg.gnss`) with ``sensor_id`` and ``fallback`` beside the
+columns, truth a :class:`~imuflow.ins.strapdown.NavSolution`, a MAVLink reference the
+decoder's batch dict, a recorded imuflow message a :class:`imuflow.msg.codec.Message`.
+
+The sources: :mod:`~imuflow.stages.source_sim` (the flight simulator),
+:mod:`~imuflow.stages.source_mavlink` (a live link or a ``.tlog`` / DataFlash ``.bin``),
+:mod:`~imuflow.stages.source_mcap` (imuflow recordings and ROS 2 bags),
+:mod:`~imuflow.stages.source_synth` (a static IMU with white noise).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+__all__ = ["SourceBatch", "Source", "Pacer"]
+
+
+@dataclass
+class SourceBatch:
+    """Outputs of a source for one step; ``watermark_ns``: every output is complete up to
+    this sensor time (0: the source cannot say)."""
+
+    outputs: dict = field(default_factory=dict)
+    watermark_ns: int = 0
+
+
+class Source:
+    """Base of the source stages: :meth:`stop` ends :meth:`batches` at its next step."""
+
+    OUTPUTS: tuple = ()
+    stopping = False
+
+    def stop(self) -> None:
+        self.stopping = True
+
+    def batches(self):
+        raise NotImplementedError
+
+    def finish(self) -> None:
+        """End of the run: the summary to the report."""
+
+
+class Pacer:
+    """Paces a replay against the wall clock: ``speed`` 1 is real time, 2 twice as fast, 0 as
+    fast as the consumer takes it."""
+
+    def __init__(self, speed: float, clock=time.monotonic, sleep=time.sleep):
+        self.speed = float(speed)
+        self.clock, self.sleep = clock, sleep
+        self._wall0 = clock()
+        self._t0: int | None = None
+
+    def wait_until(self, t_ns: int, start_ns: int | None = None) -> None:
+        """Sleep until sensor time ``t_ns`` is due. The first call sets the sensor time that
+        corresponds to the start: ``start_ns``, or ``t_ns`` itself."""
+        if self.speed <= 0:
+            return
+        if self._t0 is None:
+            self._t0 = int(t_ns if start_ns is None else start_ns)
+        delay = self._wall0 + (int(t_ns) - self._t0) / 1e9 / self.speed - self.clock()
+        if delay > 0:
+            self.sleep(delay)
