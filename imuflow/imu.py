@@ -1,9 +1,10 @@
-"""IMU samples as the library's stages pass them: one batch of a stream, SI units.
+"""IMU and magnetometer samples as the library's stages pass them: one batch of a stream, SI.
 
 :class:`ImuSamples` is the value a source produces and the prefilter, the de-noiser, the
 spectrum, the Allan monitor and the fusion consume. It is the library's side of the
 ``ImuBatch`` message (``schemas/imuflow/v1/imu.proto``); :mod:`imuflow.msg.imu` converts
-between the two. Conventions: sensor time int64 ns, body frame FRD, gyro in rad/s, specific
+between the two. :class:`MagSamples` is the same for a magnetometer (``MagBatch``,
+:mod:`imuflow.msg.mag`), in tesla. Conventions: sensor time int64 ns, body frame FRD, gyro in rad/s, specific
 force in m/s^2 (CONTRIBUTING.md, style).
 """
 
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ImuSamples"]
+__all__ = ["ImuSamples", "MagSamples"]
 
 
 @dataclass
@@ -75,3 +76,34 @@ class ImuSamples:
         x = np.asarray(x, dtype=np.float64).reshape(-1, 6)
         return ImuSamples(t_ns, x[:, :3], x[:, 3:], self.rate_hz, self.sensor_id, self.frame,
                           arrival_ns)
+
+
+@dataclass
+class MagSamples:
+    """A batch of magnetometer samples of one sensor.
+
+    Attributes
+    ----------
+    t_ns : ndarray (n,) int64
+        Sensor time of each sample, ns.
+    field : ndarray (n, 3)
+        Magnetic flux density along the body axes, T (the Earth's is 25-65 uT).
+    rate_hz : float
+        Nominal sample rate, Hz; 0 when unknown.
+    sensor_id, frame : str
+    flags : ndarray (n,) uint32 or None
+    """
+
+    t_ns: np.ndarray
+    field: np.ndarray
+    rate_hz: float = 0.0
+    sensor_id: str = ""
+    frame: str = "FRD"
+    flags: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.t_ns = np.asarray(self.t_ns, dtype=np.int64)
+        self.field = np.asarray(self.field, dtype=np.float64).reshape(self.t_ns.shape[0], 3)
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])

@@ -61,3 +61,19 @@ def test_navigation_rows_travel_in_degrees():
     np.testing.assert_allclose(back.lat_rad, sol.lat_rad, rtol=1e-15)
     np.testing.assert_array_equal(nav_msg.std_from_arrays(msg.arrays, n), std)
     np.testing.assert_array_equal(back.gyro_bias, sol.gyro_bias)
+
+
+def test_magnetometer_samples_survive_the_wire():
+    from imuflow.imu import MagSamples
+    from imuflow.msg import mag as mag_msg
+    from imuflow.v1 import mag_pb2
+
+    t = np.arange(4, dtype=np.int64) * 10_000_000
+    s = MagSamples(t, np.array([[2e-5, 1e-6, 4e-5]] * 4), 100.0, "mag0")
+    fields, arrays = mag_msg.message_parts(s)
+    data = codec("MagBatch").encode(Header(), fields, arrays)
+    ref = mag_pb2.MagBatch.FromString(data)
+    assert list(ref.mag_z) == [4e-5] * 4 and ref.sensor_id == "mag0"
+    back = mag_msg.samples_from_message(codec("MagBatch").decode(data))
+    np.testing.assert_array_equal(back.field, s.field)
+    assert back.rate_hz == 100.0 and back.flags is None

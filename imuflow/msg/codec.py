@@ -19,13 +19,14 @@ from google.protobuf import descriptor_pb2
 from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError
 
-from imuflow.v1 import allan_pb2, common_pb2, gnss_pb2, imu_pb2, nav_pb2, status_pb2
+from imuflow.v1 import allan_pb2, common_pb2, gnss_pb2, imu_pb2, mag_pb2, nav_pb2, status_pb2
 
 SCHEMA_VERSION = 1
 """Version of the schemas in this tree; carried in every ``Header.schema_version``."""
 
 MESSAGE_TYPES = {
     "ImuBatch": imu_pb2.ImuBatch,
+    "MagBatch": mag_pb2.MagBatch,
     "GnssFix": gnss_pb2.GnssFix,
     "NavState": nav_pb2.NavState,
     "AllanModel": allan_pb2.AllanModel,
