@@ -62,6 +62,8 @@ DEG2_PER_S2_PER_HZ = DEG * DEG            # (rad/s)^2/Hz per (deg/s)^2/Hz    (vi
 CDEG = 0.01 * DEG                         # rad per centidegree (GPS_RAW_INT cog, ATT roll 'c')
 CENTI = 1e-2                              # unit per hundredth (cdegC -> degC, DOP*100 -> DOP)
 DEG_E7_TO_DEG = 1e-7                      # deg per 1e-7 deg (lat/lon kept in degrees: lat_deg)
+GAUSS = 1e-4                              # T per gauss (HIGHRES_IMU xmag, ULog magnetometer_ga)
+MILLIGAUSS = 1e-7                         # T per milligauss (RAW_IMU / SCALED_IMU xmag, DataFlash MAG)
 
 
 def to_si(value, unit_constant):

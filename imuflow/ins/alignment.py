@@ -167,7 +167,7 @@ def state_from_fix(fix, roll, pitch, yaw, t_ns=None):
     Parameters
     ----------
     fix : imuflow.ins.measurements.GnssMeasurement
-        Position (and velocity, zero when absent).
+        Position (and velocity; a component it lacks, e.g. the vertical, is zero).
     roll, pitch, yaw : float
         rad.
     t_ns : int, optional
@@ -177,6 +177,7 @@ def state_from_fix(fix, roll, pitch, yaw, t_ns=None):
 
     t = fix.t_ns if t_ns is None else int(t_ns)
     v = np.zeros(3) if fix.vel_ned is None else np.asarray(fix.vel_ned, dtype=float)
+    v = np.where(np.isfinite(v), v, 0.0)
     dt = (t - fix.t_ns) * 1e-9
     rm, rn = radii(fix.lat_rad)
     lat = fix.lat_rad + v[0] * dt / (rm + fix.alt_m)

@@ -44,6 +44,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import alignment as _align
+from .aligner import METHODS as ALIGN_METHODS
+from .aligner import Aligner
 from .earth import jit
 from .error_model import (ACC_DT, GYRO_BIAS, N_ACC, N_STATES_BIAS, N_STATES_SCALE, POS,
                           VEL, accumulate, body_to_nav_dcm, error_dynamics, feed_back)
@@ -122,14 +124,21 @@ class EkfConfig:
         ``propagate``: integrate across the gap (the sample's rate held over it).
         ``reset``: do not integrate the gap; the covariance returns to its initial value
         and the next fix re-initialises position and velocity without gating.
-    align : {"given", "gnss", "gnss_velocity", "static"}
-        How the filter starts when no initial state is given: ``gnss`` (position from the
-        first fix, heading ``heading_rad``, roll/pitch by levelling the recent IMU),
+    align : {"given", "auto", "gnss", "gnss_velocity", "static", "mag", "attitude"}
+        How the filter starts when no initial state is given, at a GNSS fix (position from
+        the fix, roll/pitch by levelling the recent IMU): ``gnss`` (heading ``heading_rad``),
         ``gnss_velocity`` (heading from the fix velocity once the horizontal speed exceeds
-        ``align_min_speed_mps``), ``static`` (levelling and gyrocompassing over
-        ``align_window_s`` of static IMU, ``heading_rad`` when the gyros are too poor).
+        ``align_min_speed_mps``), ``mag`` (magnetometer heading, :meth:`Ekf.add_mag`),
+        ``static`` (levelling and gyrocompassing over ``align_window_s`` of static IMU,
+        ``heading_rad`` when the gyros are too poor), ``attitude`` (the autopilot's,
+        :meth:`Ekf.add_attitude`), ``auto`` (the first the data allow; see
+        :mod:`imuflow.ins.aligner`).
     heading_rad : float or None
         Heading for ``gnss`` / fallback for ``static``.
+    mag_heading_std_rad : float
+        1-sigma of a magnetometer heading, rad.
+    declination_rad : float or None
+        Magnetic declination, rad; None: the World Magnetic Model's at the fix.
     align_window_s : float
         IMU averaging window for levelling / gyrocompassing, s.
     align_min_speed_mps : float
@@ -152,6 +161,8 @@ class EkfConfig:
     on_imu_gap: str = "propagate"
     align: str = "given"
     heading_rad: object = None
+    mag_heading_std_rad: float = math.radians(10.0)
+    declination_rad: object = None
     align_window_s: float = 1.0
     align_min_speed_mps: float = 5.0
 
@@ -264,9 +275,8 @@ class Ekf:
             raise ValueError("config.input must be either 'rate' or 'increment'")
         if cfg.on_imu_gap not in ("propagate", "reset"):
             raise ValueError("config.on_imu_gap must be either 'propagate' or 'reset'")
-        if cfg.align not in ("given", "gnss", "gnss_velocity", "static"):
-            raise ValueError("config.align must be one of 'given', 'gnss', 'gnss_velocity', "
-                             "'static'")
+        if cfg.align != "given" and cfg.align not in ALIGN_METHODS:
+            raise ValueError(f"config.align must be one of 'given', {', '.join(map(repr, ALIGN_METHODS))}")
         if cfg.align == "gnss" and cfg.heading_rad is None:
             raise ValueError("config.align 'gnss' needs config.heading_rad")
         if not (cfg.cov_interval_s >= 0):
@@ -276,7 +286,7 @@ class Ekf:
         self._qpar = noise.kernel_parameters()
         self.sigma = sigma if sigma is not None else InitialSigma()
         self._lever = _vec3(cfg.lever_arm_m, "config.lever_arm_m")
-        self._gate = {m: gate_threshold(cfg.gate_probability, m) for m in (3, 6)}
+        self._gate = {m: gate_threshold(cfg.gate_probability, m) for m in range(1, 7)}
         k = self.k
         self._M, self._Phi = np.zeros((k, k)), np.zeros((k, k))
         self._T1, self._T2, self._Q = np.zeros((k, k)), np.zeros((k, k)), np.zeros((k, k))
@@ -287,7 +297,12 @@ class Ekf:
         self._napplied = 0
         self._checkpoints = deque()  # (t_ns, _State)
         self._imu_buf = deque()  # (t, g, a) chunks since the oldest checkpoint
-        self._align_buf = deque()  # pre-alignment IMU chunks
+        sg = self.sigma
+        self._aligner = Aligner(
+            "gnss_velocity" if cfg.align == "given" else cfg.align, cfg.align_window_s,
+            cfg.align_min_speed_mps, cfg.heading_rad, noise, cfg.input == "increment",
+            sg.att_rad, cfg.mag_heading_std_rad, cfg.declination_rad)
+        self.alignment = None  # the Aligned that started the filter
         self._t_seen = None  # newest accepted IMU time (also before alignment)
         self.events = deque(maxlen=1000)
         self.innovations = deque(maxlen=100000)
@@ -437,8 +452,11 @@ class Ekf:
             vstd = np.broadcast_to(np.asarray(
                 0.1 if fix.vel_std_mps is None else fix.vel_std_mps, dtype=float), (3,)).copy()
             vlo, vhi = cfg.vel_std_range_mps
-            if not (np.all(np.isfinite(vel)) and np.all(np.isfinite(vstd))) \
-                    or np.any(vstd < vlo) or np.any(vstd > vhi):
+            # a component without a value or a usable accuracy is not measured (GPS_RAW_INT
+            # gives no vertical velocity); the others are
+            bad = ~(np.isfinite(vel) & np.isfinite(vstd) & (vstd >= vlo) & (vstd <= vhi))
+            vel[bad] = vstd[bad] = np.nan
+            if bad.all():
                 vel, vstd = None, None  # position still usable
         clean = GnssMeasurement(int(fix.t_ns), float(fix.lat_rad), float(fix.lon_rad),
                                 float(fix.alt_m), pstd.copy(), vel, vstd, int(fix.fix_type))
@@ -611,8 +629,7 @@ class Ekf:
                 if self._pending:
                     j = max(int(np.searchsorted(t, self._pending[0][0], side="right")), i)
                 if j > i:
-                    self._align_buf.append((t[i:j], g[i:j], a[i:j]))
-                    self._trim_align_buf(t[j - 1])
+                    self._aligner.add_imu(t[i:j], g[i:j], a[i:j])
                     self._t_seen = int(t[j - 1])
                     self.stats["imu_unaligned"] += j - i
                 i = j
@@ -794,11 +811,12 @@ class Ekf:
         s.P[:, pos] = 0.0
         s.P[pos, pos] = np.diag(np.maximum(pd, np.diag(p0)[pos]))
         if fix.vel_ned is not None:
-            s.nav[3:6] = fix.vel_ned
-            s.P[vel, :] = 0.0
-            s.P[:, vel] = 0.0
-            s.P[vel, vel] = np.diag(np.maximum(np.asarray(fix.vel_std_mps) ** 2,
-                                               np.diag(p0)[vel]))
+            have = np.flatnonzero(np.isfinite(fix.vel_ned))   # the components measured
+            iv = VEL + have
+            s.nav[3 + have] = np.asarray(fix.vel_ned)[have]
+            s.P[iv, :] = 0.0
+            s.P[:, iv] = 0.0
+            s.P[iv, iv] = np.maximum(np.asarray(fix.vel_std_mps)[have] ** 2, np.diag(p0)[iv])
         s.consecutive = 0
         s.reinit = False
         self.stats["resets_from_gnss"] += 1
@@ -807,65 +825,52 @@ class Ekf:
 
     # ---------------------------------------------------------------- alignment
 
-    def _trim_align_buf(self, t_end):
-        w = int(max(self.config.align_window_s, 0.0) * 1e9)
-        while len(self._align_buf) > 1 and self._align_buf[1][0][0] < t_end - w:
-            self._align_buf.popleft()
+    def add_mag(self, t_ns, field_t):
+        """Magnetometer samples for the alignment (``align`` ``mag`` or ``auto``): times (n,)
+        ns and the body-frame field (n, 3), T. Ignored once aligned."""
+        if self._s is None:
+            self._aligner.add_mag(t_ns, field_t)
 
-    def _align_means(self, t_end):
-        w = int(self.config.align_window_s * 1e9)
-        if not self._align_buf:
-            return None, None, 0.0
-        t = np.concatenate([c[0] for c in self._align_buf])
-        sel = (t > t_end - w) & (t <= t_end)
-        if np.count_nonzero(sel) < 2:
-            return None, None, 0.0
-        g = np.concatenate([c[1] for c in self._align_buf])[sel]
-        a = np.concatenate([c[2] for c in self._align_buf])[sel]
-        span = (t[sel][-1] - t[sel][0]) * 1e-9
-        if self.config.input == "increment":
-            dts = np.diff(t[sel]) * 1e-9
-            g = g[1:] / dts[:, None]
-            a = a[1:] / dts[:, None]
-        return g, a, span
+    def add_attitude(self, t_ns, euler):
+        """The autopilot's attitude for ``align`` ``attitude``: times (n,) ns and roll,
+        pitch, yaw (n, 3), rad. Ignored once aligned."""
+        if self._s is None:
+            self._aligner.add_attitude(t_ns, euler)
+
+    @property
+    def align_status(self) -> str:
+        """Why the filter is not aligned yet, or how it aligned."""
+        if self.alignment is None:
+            return f"not aligned: {self._aligner.reason}"
+        a = self.alignment
+        return (f"aligned ({a.method}{' chosen by auto' if self.config.align == 'auto' else ''}"
+                f"): {a.text}")
 
     def _try_align(self, fix: GnssMeasurement) -> bool:
-        cfg = self.config
         t_end = self._t_seen if self._t_seen is not None else fix.t_ns
-        g, a, span = self._align_means(t_end)
-        if a is None or span < 0.9 * cfg.align_window_s:
-            # level on the full window only: a few samples (e.g. a prefilter's start-up
-            # transient, primed with one vibrating sample) can tilt the start by degrees
+        res = self._aligner.attempt(fix, t_end)
+        if res is None:
             return False
-        roll, pitch = _align.level(a.mean(axis=0))
-        att_std = np.array(self.sigma.att_rad, dtype=float) * np.ones(3)
-        if cfg.align == "gnss":
-            yaw = float(cfg.heading_rad)
-        elif cfg.align == "gnss_velocity":
-            if fix.vel_ned is None:
-                return False
-            yaw = float(_align.heading_from_velocity(fix.vel_ned, cfg.align_min_speed_mps))
-            if not math.isfinite(yaw):
-                return False
-        else:  # static
-            if span < 0.9 * cfg.align_window_s:
-                return False
-            res = _align.coarse_align_static(g, a, fix.lat_rad, self.noise, cfg.heading_rad)
-            if not math.isfinite(res.yaw):
-                return False
-            roll, pitch, yaw = res.roll, res.pitch, res.yaw
-            att_std = np.maximum(att_std, res.std)
-        st = _align.state_from_fix(fix, float(roll), float(pitch), yaw, t_ns=t_end)
+        start = fix
+        if res.vel_ned is not None:   # the velocity of the position change starts the filter
+            start = GnssMeasurement(fix.t_ns, fix.lat_rad, fix.lon_rad, fix.alt_m, fix.pos_std_m,
+                                    res.vel_ned, res.vel_std_mps, fix.fix_type)
+        st = _align.state_from_fix(start, res.roll, res.pitch, res.yaw, t_ns=t_end)
         sig = self.sigma
+        vel_sig = sig.vel_mps
+        if start.vel_ned is not None:
+            vs = np.asarray(start.vel_std_mps, dtype=float) * np.ones(3)
+            vel_sig = np.where(np.isfinite(vs), np.maximum(_vec3(sig.vel_mps, "vel"), vs),
+                               _vec3(sig.vel_mps, "vel"))
         self.initialize(st, InitialSigma(
             pos_m=np.maximum(_vec3(sig.pos_m, "pos"), np.asarray(fix.pos_std_m)),
-            vel_mps=sig.vel_mps if fix.vel_ned is None else
-            np.maximum(_vec3(sig.vel_mps, "vel"), np.asarray(fix.vel_std_mps)),
-            att_rad=att_std, gyro_bias=sig.gyro_bias, accel_bias=sig.accel_bias,
-            gyro_scale=sig.gyro_scale, accel_scale=sig.accel_scale))
+            vel_mps=vel_sig, att_rad=res.std, gyro_bias=sig.gyro_bias,
+            accel_bias=sig.accel_bias, gyro_scale=sig.gyro_scale, accel_scale=sig.accel_scale))
         self.sigma = sig
-        self._align_buf.clear()
+        self._aligner.clear()
+        self.alignment = res
         self.stats["fixes_used_for_alignment"] += 1
-        self._event(fix.t_ns, "aligned", f"aligned ({cfg.align}): roll {math.degrees(roll):.2f}"
-                    f" pitch {math.degrees(pitch):.2f} yaw {math.degrees(yaw):.2f} deg")
+        self._event(fix.t_ns, "aligned", f"aligned ({self.config.align}: {res.method}): roll "
+                    f"{math.degrees(res.roll):.2f} pitch {math.degrees(res.pitch):.2f} yaw "
+                    f"{math.degrees(res.yaw):.2f} deg, {res.text}")
         return True

@@ -50,9 +50,10 @@ class GnssMeasurement:
     pos_std_m : float or (3,)
         1-sigma north, east, down (one number: all three), m.
     vel_ned : (3,) or None
-        Antenna velocity, m/s.
+        Antenna velocity, m/s; a component that is NaN is not measured (a receiver that
+        gives ground speed and course has no vertical velocity).
     vel_std_mps : float or (3,) or None
-        1-sigma of the velocity, m/s (default 0.1 m/s when a velocity is given).
+        1-sigma of each velocity component, m/s (default 0.1 m/s when a velocity is given).
     fix_type : int
         0/1 none, 2 = 2D, 3 = 3D, >3 DGPS/RTK (MAVLink GPS_FIX_TYPE numbering).
     """
@@ -121,12 +122,14 @@ def gnss_velocity(fix: GnssMeasurement, nav, C, lever_b, omega_ib_b, k):
 
     Returns
     -------
-    z : (3,)
-        Predicted minus measured antenna velocity, NED, m/s.
-    H : (3, k)
+    z : (m,)
+        Predicted minus measured antenna velocity, NED, m/s, of the ``m`` components the fix
+        measures (its finite ones, in N, E, D order: 2 for a receiver without vertical
+        velocity).
+    H : (m, k)
         Identity on the velocity error, ``[C (w_nb x l) x]`` on the attitude error,
         ``-C [l x]`` on the gyro bias error.
-    r : (3,)
+    r : (m,)
         Measurement variances, (m/s)^2.
     """
     lat, h = nav[0], nav[2]
@@ -142,7 +145,11 @@ def gnss_velocity(fix: GnssMeasurement, nav, C, lever_b, omega_ib_b, k):
     H[0, VEL] = H[1, VEL + 1] = H[2, VEL + 2] = 1.0
     H[:, ATT:ATT + 3] = _skew(lever_rate_n)
     H[:, GYRO_BIAS:GYRO_BIAS + 3] = -C @ _skew(lever_b)
-    return z, H, np.square(fix.vel_std_mps)
+    r = np.square(np.broadcast_to(np.asarray(fix.vel_std_mps, dtype=float), (3,)))
+    have = np.isfinite(z)
+    if have.all():
+        return z, H, r
+    return z[have], np.ascontiguousarray(H[have]), r[have]
 
 
 def imu_position(lat_rad, lon_rad, alt_m, lever_n):

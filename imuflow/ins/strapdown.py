@@ -116,6 +116,9 @@ class NavSolution:
         Filter estimates (rad/s, m/s^2), filled by :class:`imuflow.ins.ekf.Ekf`.
     p_diag : ndarray (n, k) or None
         Diagonal of the error-state covariance (SI units of the states squared), EKF only.
+    alt_datum : str
+        What ``alt_m`` is measured from: ``"ellipsoid"`` (WGS-84) or ``"msl"``
+        (:mod:`imuflow.ins.datum`).
     """
 
     t_ns: np.ndarray
@@ -127,6 +130,7 @@ class NavSolution:
     gyro_bias: np.ndarray | None = None
     accel_bias: np.ndarray | None = None
     p_diag: np.ndarray | None = None
+    alt_datum: str = "ellipsoid"
 
     def __len__(self):
         return len(self.t_ns)
@@ -163,7 +167,8 @@ class NavSolution:
 
     @staticmethod
     def concatenate(parts):
-        """Join solutions in time order (fields that are None in any part become None)."""
+        """Join solutions in time order (fields that are None in any part become None; the
+        datum is the first part's)."""
         parts = list(parts)
         if not parts:
             raise ValueError("concatenate needs at least one NavSolution")
@@ -172,7 +177,7 @@ class NavSolution:
                      "gyro_bias", "accel_bias", "p_diag"):
             vals = [getattr(p, name) for p in parts]
             out[name] = None if any(v is None for v in vals) else np.concatenate(vals)
-        return NavSolution(**out)
+        return NavSolution(**out, alt_datum=parts[0].alt_datum)
 
 
 # --------------------------------------------------------------------------------------

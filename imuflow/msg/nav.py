@@ -12,6 +12,9 @@ import numpy as np
 
 from imuflow.ins.rows import N_ERROR_STATES
 from imuflow.ins.strapdown import NavSolution
+from imuflow.msg.gnss import DATUMS
+
+_DATUM_NAMES = {v: k for k, v in DATUMS.items()}
 
 
 
@@ -22,9 +25,23 @@ def _triple(a: dict, prefix: str, n: int, names: str = "xyz"):
     return np.column_stack(cols)
 
 
-def solution_from_arrays(a: dict) -> NavSolution:
-    """A NavSolution from NavState arrays (``lat_deg``..., ``quat_w``..., optional biases);
-    a missing attitude is the identity, a missing velocity NaN."""
+def nav_fields(sol: NavSolution, kind: str) -> dict:
+    """The NavState fields of ``sol``: its ``kind`` and height datum."""
+    fields = {"kind": kind}
+    if sol.alt_datum != "ellipsoid":
+        fields["alt_datum"] = DATUMS[sol.alt_datum]
+    return fields
+
+
+def datum_of(msg) -> str:
+    """The height datum (:data:`imuflow.ins.datum.DATUMS`) of a decoded NavState."""
+    return _DATUM_NAMES.get(msg.fields.alt_datum, "ellipsoid")
+
+
+def solution_from_arrays(a: dict, alt_datum: str = "ellipsoid") -> NavSolution:
+    """A NavSolution from NavState arrays (``lat_deg``..., ``quat_w``..., optional biases)
+    and the message's height datum; a missing attitude is the identity, a missing velocity
+    NaN."""
     n = len(a["sensor_time_ns"])
     quat = _triple(a, "quat_", n, "wxyz")
     if quat is None:
@@ -34,7 +51,8 @@ def solution_from_arrays(a: dict) -> NavSolution:
                        lat_rad=np.radians(a["lat_deg"]), lon_rad=np.radians(a["lon_deg"]),
                        alt_m=np.asarray(a["alt_m"], dtype=float),
                        vel_ned=vel if vel is not None else np.full((n, 3), np.nan), quat=quat,
-                       gyro_bias=_triple(a, "gyro_bias_", n), accel_bias=_triple(a, "accel_bias_", n))
+                       gyro_bias=_triple(a, "gyro_bias_", n), accel_bias=_triple(a, "accel_bias_", n),
+                       alt_datum=alt_datum)
 
 
 def std_from_arrays(a: dict, n: int) -> np.ndarray:

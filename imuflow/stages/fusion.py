@@ -6,8 +6,20 @@ GNSS corrects it through a Kalman filter whose process noise comes from the data
 ("direct Kalman integration") or from the Allan identification. The filter is
 :class:`imuflow.ins.ekf.Ekf`; this stage
 
-- turns a fix table (:mod:`imuflow.msg.gnss`) into the filter's measurements, giving a fix
-  that states no accuracy the ``default_h_acc_m`` (vertical: twice that; counted);
+- turns a fix table (:mod:`imuflow.msg.gnss`) into the filter's measurements as receivers
+  deliver them: a fix that states no accuracy gets ``default_h_acc_m`` (vertical: twice that;
+  counted), a velocity without one ``default_s_acc_mps`` (counted); a velocity without its
+  vertical component (GPS_RAW_INT, DataFlash without VZ) is measured horizontally; a fix
+  without velocity still updates the position; every height in the datum of the first fix
+  (:class:`imuflow.ins.datum.DatumKeeper`), which the output states;
+- aligns as ``align`` says (:mod:`imuflow.ins.aligner`; ``auto`` picks the method from what
+  is wired and what the data allow), with the magnetometer (``mag`` input) and the
+  autopilot's attitude (``attitude`` input); until aligned, rows are NaN and flagged
+  :data:`NavFlag.ALIGNING`, and the status (``info["alignment"]``, the ``aligned`` counter),
+  the log and the Rerun status log say why, at most every ``ALIGN_WARN_NS`` of sensor time;
+- for an IMU at or below ``snapshot_rate_hz`` (telemetry: snapshots, not means over the
+  interval) adds the process noise of the motion between samples
+  (:class:`imuflow.ins.snapshot.SnapshotNoise`), stated in ``info["imu_sampling"]``;
 - holds IMU samples until no GNSS fix can still precede them (see :meth:`Fusion._release`),
   so that fixes are applied at their own time in order; a fix later still is applied by the
   filter's roll-back (``max_delay_s``);
@@ -19,17 +31,20 @@ GNSS corrects it through a Kalman filter whose process noise comes from the data
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from imuflow.imu import ImuSamples
+from imuflow.imu import ImuSamples, MagSamples
 from imuflow.ins import ekf, noise
+from imuflow.ins.datum import DatumKeeper
 from imuflow.ins.imu_noise import ImuNoise
 from imuflow.ins.measurements import GnssMeasurement
 from imuflow.ins.rows import N_ERROR_STATES, NavRows
+from imuflow.ins.snapshot import SnapshotNoise
 from imuflow.ins.strapdown import NavSolution
 from imuflow.msg.flags import NavFlag
 from imuflow.stages.base import Checked, ParamError, Report, stage_params
@@ -38,6 +53,8 @@ __all__ = ["Fusion", "FusionParams", "NavOutput"]
 
 MODEL_WAIT_NS = 10_000_000_000
 """Sensor time of IMU held for a first noise model before the preset is used, ns."""
+ALIGN_WARN_NS = 10_000_000_000
+"""While not aligned, the reason is warned about again after this much sensor time, ns."""
 
 
 @dataclass(frozen=True)
@@ -51,10 +68,14 @@ class FusionParams:
     output_rate_hz: float
     align: str
     heading_deg: float
+    mag_heading_std_deg: float
+    declination_deg: float
     init_att_sigma_deg: list
     lever_arm_m: list
     gate_probability: float
     default_h_acc_m: float
+    default_s_acc_mps: float
+    snapshot_rate_hz: float
     outage_s: float
     cov_interval_s: float
     gnss_wait_s: float
@@ -108,7 +129,7 @@ class Fusion(Checked):
         diagnostics; the output holds the rows at ``output_rate_hz``).
     """
 
-    INPUTS = ("imu", "gnss", "noise")
+    INPUTS = ("imu", "gnss", "noise", "mag", "attitude")
     OUTPUTS = ("nav",)
 
     def __init__(self, params: FusionParams, report=None, streams=None, clock=time.monotonic):
@@ -125,7 +146,10 @@ class Fusion(Checked):
         self.noise = ImuNoise(**{**{f: getattr(base, f) for f in names}, **p.noise})
         cfg = ekf.EkfConfig(lever_arm_m=tuple(p.lever_arm_m), gate_probability=p.gate_probability,
                             cov_interval_s=p.cov_interval_s, max_delay_s=p.max_delay_s,
-                            align=p.align, heading_rad=math.radians(p.heading_deg))
+                            align=p.align, heading_rad=math.radians(p.heading_deg),
+                            mag_heading_std_rad=math.radians(p.mag_heading_std_deg),
+                            declination_rad=math.radians(p.declination_deg)
+                            if math.isfinite(p.declination_deg) else None)
         sigma = ekf.InitialSigma(att_rad=tuple(np.radians(p.init_att_sigma_deg)))
         self.ekf = ekf.Ekf(self.noise, sigma=sigma, config=cfg)
         self.period_ns = int(1e9 / p.output_rate_hz)
@@ -138,6 +162,12 @@ class Fusion(Checked):
         self._fixes: dict = {}             # innovation index -> (t_ns, accepted)
         self._fix_times = np.empty(0, np.int64)   # accepted fixes, ns
         self._innov_seen = 0
+        self.datum = DatumKeeper()
+        self.snapshot = SnapshotNoise()
+        self._status_text = None
+        self._warned_ns: int | None = None
+        self._last_fused_ns: int | None = None
+        self.report.counters["aligned"] = 0
 
     @classmethod
     def from_params(cls, params=None, report=None, streams=None) -> "Fusion":
@@ -145,25 +175,70 @@ class Fusion(Checked):
 
     # -- inputs ---------------------------------------------------------------------------
     def process(self, batch, input: str = "imu") -> NavOutput | None:
-        """Take a batch of ``input``: ImuSamples (``imu``), a fix table (``gnss``) or a model
-        dict (``noise``, the form of ``AllanResult.to_dict``); returns the rows now due."""
+        """Take a batch of ``input``: ImuSamples (``imu``), a fix table (``gnss``), a model
+        dict (``noise``, the form of ``AllanResult.to_dict``), MagSamples (``mag``) or the
+        autopilot's attitude as a NavSolution (``attitude``); returns the rows now due."""
         if input == "imu":
             self._take_imu(batch)
         elif input == "gnss":
             self._take_fixes(batch)
         elif input == "noise":
             self._take_model(batch)
+        elif input == "mag":
+            self._take_mag(batch)
+        elif input == "attitude":
+            if len(batch):
+                self.ekf.add_attitude(batch.t_ns, batch.euler)
         else:
             raise ValueError(f"unknown input {input!r}; inputs: {', '.join(self.INPUTS)}")
-        return self._release()
+        out = self._release()
+        self._alignment_status()
+        return out
 
     def _take_imu(self, s: ImuSamples) -> None:
         if not len(s):
             return
         self.last_imu_ns = int(s.t_ns[-1])
         self._held.append((s.t_ns, s.gyro, s.accel, np.full(len(s), self.clock())))
+        limit = self.params.snapshot_rate_hz
+        if len(s) > 2 and np.median(np.diff(s.t_ns)) * limit < 0.25e9:
+            return      # well above the snapshot rate: the window is not worth keeping
+        if self.snapshot.update(s.t_ns, s.gyro, s.accel) and self.snapshot.rate_hz <= limit:
+            self._set_noise()
+
+    def _take_mag(self, m: MagSamples) -> None:
+        if not len(m):
+            return
+        ok = np.isfinite(m.field).all(axis=1)
+        if not ok.all():
+            self.report.count("mag_nan", int((~ok).sum()))
+        self.ekf.add_mag(m.t_ns[ok], m.field[ok])
+
+    def _set_noise(self, scale: float = 1.0) -> None:
+        """The filter's noise: the sensor's (preset or Allan model), plus, for a snapshot
+        stream, the motion between samples (module docstring), times ``scale``."""
+        sn = self.snapshot
+        if not (0 < sn.rate_hz <= self.params.snapshot_rate_hz):
+            self.ekf.set_noise(self.noise)
+            return
+        arr = self.noise.arrays()
+        self.ekf.set_noise(dataclasses.replace(
+            self.noise, gyro_arw=np.hypot(arr["gyro_arw"], scale * sn.gyro),
+            accel_vrw=np.hypot(arr["accel_vrw"], scale * sn.accel)))
+        if scale != 1.0:
+            return
+        self.report.info["imu_sampling"] = (
+            f"IMU at {sn.rate_hz:.1f} Hz (at or below snapshot_rate_hz "
+            f"{self.params.snapshot_rate_hz:g}): snapshots, the motion between samples adds "
+            f"gyro {np.mean(sn.gyro):.3g} rad/sqrt(s), accel {np.mean(sn.accel):.3g} "
+            "m/s/sqrt(s) of process noise")
 
     def _take_fixes(self, fixes: dict) -> None:
+        if len(fixes["t_ns"]) and self.datum.datum is None:
+            self.datum.heights(fixes)
+            self.report.info["alt_datum"] = (
+                f"heights above {'mean sea level' if self.datum.datum == 'msl' else 'the WGS-84 ellipsoid'}"
+                " (the first fix's datum; the output's)")
         for m in self._measurements(fixes):
             outcome = self.ekf.add_gnss(m)
             self._newest_fix_ns = max(self._newest_fix_ns or m.t_ns, m.t_ns)
@@ -175,12 +250,19 @@ class Fusion(Checked):
     def _measurements(self, fixes: dict) -> list:
         """The filter's measurements of a fix table. A receiver that does not state its
         accuracy (absent or NaN, e.g. GPS_RAW_INT with h_acc 0) gets ``default_h_acc_m``
-        horizontal and twice that vertical, counted, so a user sees it was assumed."""
+        horizontal and twice that vertical, and a velocity without one (vel_acc 0)
+        ``default_s_acc_mps``, counted, so a user sees it was assumed. A velocity whose
+        vertical component is NaN is measured horizontally (counted ``fix_velocity_2d``);
+        one without a finite horizontal velocity is left out (``fix_without_velocity``)."""
         n = len(fixes["t_ns"])
         h_acc = fixes.get("h_acc_m", np.full(n, np.nan))
         v_acc = fixes.get("v_acc_m", np.full(n, np.nan))
         vel_ned, s_acc = fixes.get("vel_ned"), fixes.get("s_acc_mps")
         fix_type = fixes.get("fix_type")
+        dropped = self.datum.dropped
+        alt = self.datum.heights(fixes)
+        if self.datum.dropped > dropped:
+            self.report.count("fix_height_not_convertible", self.datum.dropped - dropped)
         out = []
         for i in range(n):
             h, v = float(h_acc[i]), float(v_acc[i])
@@ -191,18 +273,29 @@ class Fusion(Checked):
                 v = 2 * h
                 self.report.count("fix_default_v_acc")
             vel = None if vel_ned is None else np.asarray(vel_ned[i], dtype=float)
-            if vel is not None and not np.all(np.isfinite(vel)):
-                vel = None
-            s = float(s_acc[i]) if s_acc is not None and vel is not None else None
+            s = None
+            if vel is not None:
+                if not np.all(np.isfinite(vel[:2])):
+                    vel = None
+                    self.report.count("fix_without_velocity")
+                else:
+                    if not math.isfinite(vel[2]):
+                        self.report.count("fix_velocity_2d")
+                    s = float(s_acc[i]) if s_acc is not None else math.nan
+                    if not math.isfinite(s):
+                        s = self.params.default_s_acc_mps
+                        self.report.count("fix_default_s_acc")
+            else:
+                self.report.count("fix_without_velocity")
             out.append(GnssMeasurement(int(fixes["t_ns"][i]), math.radians(fixes["lat_deg"][i]),
-                                       math.radians(fixes["lon_deg"][i]), float(fixes["alt_m"][i]),
+                                       math.radians(fixes["lon_deg"][i]), float(alt[i]),
                                        pos_std_m=(h, h, v), vel_ned=vel, vel_std_mps=s,
                                        fix_type=int(fix_type[i]) if fix_type is not None else 3))
         return out
 
     def _take_model(self, model: dict) -> None:
         self.noise = noise.noise_from_allan_model(model, self.noise, self.params.bias_tau_s)
-        self.ekf.set_noise(self.noise)
+        self._set_noise()
         self.models += 1
         text = (f"Allan model #{self.models} ({model.get('n_samples', 0)} samples): gyro ARW "
                 f"{np.mean(self.noise.gyro_arw):.3g} rad/sqrt(s), accel VRW "
@@ -250,7 +343,36 @@ class Fusion(Checked):
         a = np.concatenate([h[2] for h in self._held])
         arr = np.concatenate([h[3] for h in self._held])
         self._held = [(t_all[cut:], g[cut:], a[cut:], arr[cut:])] if cut < len(t_all) else []
-        return self._rows(self.ekf.process(t_all[:cut], g[:cut], a[:cut]))
+        return self._rows(self._fuse(t_all[:cut], g[:cut], a[:cut]))
+
+    def _fuse(self, t, g, a) -> NavSolution:
+        """Run IMU samples through the filter. For a snapshot stream, an interval longer than
+        1.5 median intervals (a telemetry dropout) is integrated with the unseen motion of
+        that interval: the extra noise densities times ``T / dt``, so that its variance
+        grows as ``T^3`` (:mod:`imuflow.ins.snapshot`)."""
+        sn = self.snapshot
+        if not (0 < sn.rate_hz <= self.params.snapshot_rate_hz) or not len(t):
+            self._last_fused_ns = int(t[-1]) if len(t) else self._last_fused_ns
+            return self.ekf.process(t, g, a)
+        dt_med = 1.0 / sn.rate_hz
+        prev = self._last_fused_ns if self._last_fused_ns is not None else int(t[0])
+        dts = np.diff(np.concatenate([[prev], t])) * 1e-9
+        gaps = np.flatnonzero(dts > 1.5 * dt_med)
+        self._last_fused_ns = int(t[-1])
+        if not gaps.size:
+            return self.ekf.process(t, g, a)
+        parts, i = [], 0
+        for j in gaps:
+            if j > i:
+                parts.append(self.ekf.process(t[i:j], g[i:j], a[i:j]))
+            self._set_noise(dts[j] / dt_med)
+            parts.append(self.ekf.process(t[j:j + 1], g[j:j + 1], a[j:j + 1]))
+            self._set_noise()
+            self.report.count("imu_dropouts_inflated")
+            i = j + 1
+        if i < len(t):
+            parts.append(self.ekf.process(t[i:], g[i:], a[i:]))
+        return NavSolution.concatenate(parts)
 
     # -- output ---------------------------------------------------------------------------
     def _rows(self, sol: NavSolution) -> NavOutput | None:
@@ -269,8 +391,11 @@ class Fusion(Checked):
         self._next_out = int(marks[-1]) + self.period_ns
         it, nis = self._new_innovations()
         rows = sol.take(idx)
+        rows.alt_datum = self.datum.datum or "ellipsoid"
         std = np.sqrt(np.maximum(rows.p_diag[:, :N_ERROR_STATES], 0.0))
-        return NavOutput(rows, std, self._outage_flags(rows.t_ns), it, nis)
+        flags = self._outage_flags(rows.t_ns)
+        flags[~np.isfinite(rows.lat_rad)] |= np.uint32(NavFlag.ALIGNING)
+        return NavOutput(rows, std, flags, it, nis)
 
     def _new_innovations(self):
         """Innovation records since the last call (a late fix makes the filter replay, which
@@ -298,16 +423,50 @@ class Fusion(Checked):
         late = (rows_ns - last) > self.params.outage_s * 1e9
         return late.astype(np.uint32) * np.uint32(NavFlag.GNSS_OUTAGE)
 
+    def _alignment_status(self) -> None:
+        """The alignment state to the status: ``info["alignment"]``, the ``aligned``
+        counter, and a note when aligned / a warning while not (again every
+        ``ALIGN_WARN_NS`` of sensor time)."""
+        text = self.ekf.align_status
+        aligned = self.ekf.initialized
+        t = self.last_imu_ns
+        if text == self._status_text and (aligned or self._warned_ns is None
+                                          or t - self._warned_ns < ALIGN_WARN_NS):
+            return
+        if aligned and self._status_text is not None and self._status_text.startswith("aligned"):
+            return
+        self._status_text = text
+        self.report.info["alignment"] = text
+        self.report.counters["aligned"] = int(aligned)
+        if aligned:
+            a = self.ekf.alignment
+            self.report.info["aligned_at_s"] = f"{a.t_ns / 1e9:.3f}"
+            self.report.note(f"{text}: roll {math.degrees(a.roll):.1f}, pitch "
+                             f"{math.degrees(a.pitch):.1f}, yaw {math.degrees(a.yaw):.1f} deg",
+                             t_ns=a.t_ns)
+        elif self.ekf.stats["fixes_received"]:
+            self._warned_ns = t
+            self.report.warn(text, t_ns=t or None)
+
     def finish(self) -> NavOutput | None:
         """End of stream: fuse everything held; the filter's statistics to the report."""
         out = self._release(everything=True)
+        self._alignment_status()
         for k, v in self.ekf.stats.items():
             self.report.counters[f"ekf_{k}"] = int(v)
         s = self.ekf.stats
         skipped = (s["fixes_skipped_fix_type"] + s["fixes_skipped_accuracy"] + s["fixes_skipped_nan"]
                    + s["fixes_skipped_too_late"])
-        self.report.info["summary"] = (f"{s['imu_samples']} IMU samples fused; fixes used "
-                                       f"{s['fixes_used']}, rejected by the gate "
-                                       f"{s['fixes_rejected_gate']}, skipped {skipped}")
+        fixes = (f"fixes received {s['fixes_received']}, used {s['fixes_used']}, rejected by the "
+                 f"gate {s['fixes_rejected_gate']}, skipped {skipped}")
+        if not self.ekf.initialized:
+            why = self.ekf.align_status if s["fixes_received"] else "not aligned: no GNSS fix"
+            self.report.info["summary"] = (f"{why}; no navigation output ({s['imu_unaligned']} "
+                                           f"IMU samples received, none fused); {fixes}")
+            self.report.warn(self.report.info["summary"])
+        else:
+            self.report.info["summary"] = (f"{self.ekf.align_status}; {s['imu_samples'] - s['imu_unaligned']}"
+                                           f" IMU samples fused after alignment at t="
+                                           f"{self.report.info.get('aligned_at_s', '?')} s; {fixes}")
         return out
 

@@ -1,13 +1,16 @@
 """MAVLink telemetry or a flight log as a source stage, through the decoder of
-:mod:`imuflow.io.mavlink`: ``imu``/``imu1``/``imu2``, ``gnss``, ``reference`` (SIMSTATE) and
-``attitude`` (the autopilot's estimate)."""
+:mod:`imuflow.io.mavlink`: ``imu``/``imu1``/``imu2``, ``mag`` (the magnetometer of IMU
+instance 0: RAW_IMU / SCALED_IMU / HIGHRES_IMU ``xmag..``, DataFlash MAG), ``gnss``,
+``reference`` (SIMSTATE) and ``attitude`` (the autopilot's estimate)."""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
 
-from imuflow.imu import ImuSamples
+import numpy as np
+
+from imuflow.imu import ImuSamples, MagSamples
 from imuflow.stages.base import Report, stage_params
 from imuflow.stages.source import Pacer, Source, SourceBatch
 
@@ -35,15 +38,15 @@ IMU_OUTPUTS = {"imu0": "imu", "imu1": "imu1", "imu2": "imu2"}
 
 
 class MavlinkSource(Source):
-    """MAVLink telemetry or a flight log as ``imu``/``imu1``/``imu2``, ``gnss``, ``reference``
-    (SIMSTATE) and ``attitude`` (the autopilot's estimate) outputs.
+    """MAVLink telemetry or a flight log as ``imu``/``imu1``/``imu2``, ``mag``, ``gnss``,
+    ``reference`` (SIMSTATE) and ``attitude`` (the autopilot's estimate) outputs.
 
     A file is read as fast as ``speed`` allows; a live link is polled until ``duration_s``
     (0: until :meth:`stop`), reporting link loss and recovery as warnings. GLOBAL_POSITION_INT
     stands in for GNSS (flagged ``fallback``) only while no receiver message has come.
     """
 
-    OUTPUTS = ("imu", "imu1", "imu2", "gnss", "reference", "attitude")
+    OUTPUTS = ("imu", "imu1", "imu2", "mag", "gnss", "reference", "attitude")
 
     def __init__(self, params: MavlinkParams, report=None):
         from imuflow.io import mavlink
@@ -100,10 +103,18 @@ class MavlinkSource(Source):
                 continue
             info = streams.get(name)
             sensor_id = info.sensor_id if info else name
+            rate = float(info.rate_hz or 0.0) if info else 0.0
             if name in IMU_OUTPUTS:
                 out[IMU_OUTPUTS[name]] = ImuSamples(
-                    b["t_ns"], b["gyro"], b["accel"], float(info.rate_hz or 0.0) if info else 0.0,
-                    sensor_id, "FRD", b["arrival_ns"], b["flags"], b["temperature_c"])
+                    b["t_ns"], b["gyro"], b["accel"], rate, sensor_id, "FRD", b["arrival_ns"],
+                    b["flags"], b["temperature_c"])
+                if name == "imu0" and "mag" in b:
+                    has = np.isfinite(b["mag"]).all(axis=1)
+                    if has.any():
+                        out["mag"] = MagSamples(b["t_ns"][has], b["mag"][has], rate, sensor_id,
+                                                "FRD", b["flags"][has])
+            elif name == "mag0":
+                out["mag"] = MagSamples(b["t_ns"], b["field"], rate, sensor_id, "FRD", b["flags"])
             elif name == "gnss0" or (name == "gnss_fallback" and not self.gnss_seen):
                 self.gnss_seen |= name == "gnss0"
                 out["gnss"] = dict(b, sensor_id=sensor_id, fallback=name == "gnss_fallback")

@@ -1,9 +1,17 @@
+from google.protobuf.internal import enum_type_wrapper as _enum_type_wrapper
 from google.protobuf import descriptor as _descriptor
 from google.protobuf import message as _message
 from collections.abc import Mapping as _Mapping
 from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 
 DESCRIPTOR: _descriptor.FileDescriptor
+
+class AltitudeDatum(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    ALT_ELLIPSOID: _ClassVar[AltitudeDatum]
+    ALT_MSL: _ClassVar[AltitudeDatum]
+ALT_ELLIPSOID: AltitudeDatum
+ALT_MSL: AltitudeDatum
 
 class EndOfStream(_message.Message):
     __slots__ = ("messages", "samples", "reason")

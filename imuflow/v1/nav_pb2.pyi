@@ -20,7 +20,7 @@ NAV_GNSS_UPDATE: NavFlag
 NAV_ALIGNING: NavFlag
 
 class NavState(_message.Message):
-    __slots__ = ("header", "kind", "sensor_time_ns", "lat_deg", "lon_deg", "alt_m", "vel_n", "vel_e", "vel_d", "quat_w", "quat_x", "quat_y", "quat_z", "gyro_bias_x", "gyro_bias_y", "gyro_bias_z", "accel_bias_x", "accel_bias_y", "accel_bias_z", "std", "flags")
+    __slots__ = ("header", "kind", "sensor_time_ns", "lat_deg", "lon_deg", "alt_m", "vel_n", "vel_e", "vel_d", "quat_w", "quat_x", "quat_y", "quat_z", "gyro_bias_x", "gyro_bias_y", "gyro_bias_z", "accel_bias_x", "accel_bias_y", "accel_bias_z", "std", "flags", "alt_datum")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     KIND_FIELD_NUMBER: _ClassVar[int]
     SENSOR_TIME_NS_FIELD_NUMBER: _ClassVar[int]
@@ -42,6 +42,7 @@ class NavState(_message.Message):
     ACCEL_BIAS_Z_FIELD_NUMBER: _ClassVar[int]
     STD_FIELD_NUMBER: _ClassVar[int]
     FLAGS_FIELD_NUMBER: _ClassVar[int]
+    ALT_DATUM_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     kind: str
     sensor_time_ns: _containers.RepeatedScalarFieldContainer[int]
@@ -63,4 +64,5 @@ class NavState(_message.Message):
     accel_bias_z: _containers.RepeatedScalarFieldContainer[float]
     std: _containers.RepeatedScalarFieldContainer[float]
     flags: _containers.RepeatedScalarFieldContainer[int]
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., kind: _Optional[str] = ..., sensor_time_ns: _Optional[_Iterable[int]] = ..., lat_deg: _Optional[_Iterable[float]] = ..., lon_deg: _Optional[_Iterable[float]] = ..., alt_m: _Optional[_Iterable[float]] = ..., vel_n: _Optional[_Iterable[float]] = ..., vel_e: _Optional[_Iterable[float]] = ..., vel_d: _Optional[_Iterable[float]] = ..., quat_w: _Optional[_Iterable[float]] = ..., quat_x: _Optional[_Iterable[float]] = ..., quat_y: _Optional[_Iterable[float]] = ..., quat_z: _Optional[_Iterable[float]] = ..., gyro_bias_x: _Optional[_Iterable[float]] = ..., gyro_bias_y: _Optional[_Iterable[float]] = ..., gyro_bias_z: _Optional[_Iterable[float]] = ..., accel_bias_x: _Optional[_Iterable[float]] = ..., accel_bias_y: _Optional[_Iterable[float]] = ..., accel_bias_z: _Optional[_Iterable[float]] = ..., std: _Optional[_Iterable[float]] = ..., flags: _Optional[_Iterable[int]] = ...) -> None: ...
+    alt_datum: _common_pb2.AltitudeDatum
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., kind: _Optional[str] = ..., sensor_time_ns: _Optional[_Iterable[int]] = ..., lat_deg: _Optional[_Iterable[float]] = ..., lon_deg: _Optional[_Iterable[float]] = ..., alt_m: _Optional[_Iterable[float]] = ..., vel_n: _Optional[_Iterable[float]] = ..., vel_e: _Optional[_Iterable[float]] = ..., vel_d: _Optional[_Iterable[float]] = ..., quat_w: _Optional[_Iterable[float]] = ..., quat_x: _Optional[_Iterable[float]] = ..., quat_y: _Optional[_Iterable[float]] = ..., quat_z: _Optional[_Iterable[float]] = ..., gyro_bias_x: _Optional[_Iterable[float]] = ..., gyro_bias_y: _Optional[_Iterable[float]] = ..., gyro_bias_z: _Optional[_Iterable[float]] = ..., accel_bias_x: _Optional[_Iterable[float]] = ..., accel_bias_y: _Optional[_Iterable[float]] = ..., accel_bias_z: _Optional[_Iterable[float]] = ..., std: _Optional[_Iterable[float]] = ..., flags: _Optional[_Iterable[int]] = ..., alt_datum: _Optional[_Union[_common_pb2.AltitudeDatum, str]] = ...) -> None: ...

@@ -6,6 +6,8 @@ inputs:
   imu: {schema: ImuBatch, help: "IMU (raw, or pre-processed by prefilter / wavelet_denoise)"}
   gnss: {schema: GnssFix, help: "GNSS fixes; applied at their own time even when they arrive late"}
   noise: {schema: AllanModel, required: false, help: "Allan noise model (allan_monitor/model): replaces the process noise from its arrival"}
+  mag: {schema: MagBatch, required: false, help: "magnetometer (source_mavlink/mag, source_mcap/mag): the heading of the alignment ('mag', and 'auto' when the vehicle is not moving fast enough for a GNSS course)"}
+  attitude: {schema: NavState, required: false, help: "the autopilot's attitude (source_mavlink/attitude): the attitude of align: attitude"}
 outputs:
   nav: {schema: NavState, help: "estimated state with 1-sigma of the 15 error states, at output_rate_hz"}
 params:
@@ -14,12 +16,16 @@ params:
   wait_for_model: {type: bool, default: true, help: "with the noise input wired, hold the IMU until the first model arrives"}
   bias_tau_s: {type: float, default: 300.0, min: 0.001, unit: s, help: "Gauss-Markov correlation time given to the Allan bias instability"}
   output_rate_hz: {type: float, default: 10.0, min: 0.01, unit: Hz, help: "rate of the nav output"}
-  align: {type: str, default: gnss_velocity, choices: [gnss, gnss_velocity, static], help: "initial alignment: first fix with heading_deg, heading from GNSS velocity once moving, or static levelling/gyrocompassing"}
+  align: {type: str, default: auto, choices: [auto, gnss, gnss_velocity, mag, static, attitude], help: "initial alignment (roll and pitch by levelling, position from the fix): auto picks from what is wired and what the data allow (the GNSS course once moving, else the magnetometer when not accelerating, else gyrocompassing at rest) and says which; gnss: heading_deg; gnss_velocity: the GNSS course (a fix without velocity: from the position change); mag: magnetometer with the WMM declination; static: gyrocompassing; attitude: the autopilot's attitude input"}
   heading_deg: {type: float, default: 0.0, unit: deg, help: "initial heading for align: gnss (and static fallback)"}
+  mag_heading_std_deg: {type: float, default: 10.0, min: 0.1, max: 180, unit: deg, help: "1-sigma of a magnetometer heading (an uncalibrated compass near motors is off by degrees)"}
+  declination_deg: {type: float, default: .nan, unit: deg, help: "magnetic declination, east positive; NaN: the World Magnetic Model's (WMM2025, pygeomag) at the fix, for today's date"}
   init_att_sigma_deg: {type: list, default: [0.5, 0.5, 2.0], unit: deg, help: "initial attitude 1-sigma (roll, pitch, yaw errors)"}
   lever_arm_m: {type: list, default: [0.0, 0.0, 0.0], unit: m, help: "GNSS antenna position in the body frame (FRD) from the IMU"}
   gate_probability: {type: float, default: 0.9999, min: 0, max: 1, help: "chi-square innovation gate (0 or 1: off)"}
   default_h_acc_m: {type: float, default: 3.0, min: 0.005, max: 100, unit: m, help: "1-sigma horizontal accuracy assumed for a fix that states none (absent or NaN, e.g. MAVLink GPS_RAW_INT with h_acc 0); vertical: twice this; counted as fix_default_h_acc"}
+  default_s_acc_mps: {type: float, default: 0.5, min: 0.001, max: 10, unit: m/s, help: "1-sigma of each velocity component assumed for a fix that states none (GPS_RAW_INT with vel_acc 0); counted as fix_default_s_acc"}
+  snapshot_rate_hz: {type: float, default: 50.0, min: 0, unit: Hz, help: "an IMU at or below this rate sends snapshots (telemetry), not means: the motion between samples is added to the process noise, estimated from the sample-to-sample differences (0: never)"}
   outage_s: {type: float, default: 1.5, min: 0, unit: s, help: "no accepted fix for this long flags the output as a GNSS outage"}
   cov_interval_s: {type: float, default: 0.01, min: 0, unit: s, help: "covariance propagation step (0: every IMU sample)"}
   gnss_wait_s: {type: float, default: 1.5, min: 0, unit: s, help: "without a GNSS watermark: IMU waits for a fix at most this much older (sensor time), or this long in wall time since it arrived (0 for least latency live; late fixes then roll back)"}
@@ -35,3 +41,4 @@ rerun_views:
   - {kind: timeseries, origin: bias/gyro, name: "estimated gyro bias (rad/s)"}
   - {kind: timeseries, origin: bias/accel, name: "estimated accel bias (m/s²)"}
   - {kind: timeseries, origin: innovation, name: "GNSS innovations (NIS)"}
+  - {kind: timeseries, origin: aligned, name: "aligned (1) / aligning (0)"}

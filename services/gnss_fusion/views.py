@@ -1,5 +1,6 @@
 """What the fusion draws in Rerun: 3-sigma position bounds, estimated biases, the GNSS outage
-flag, innovations (NIS), and the map of the fused track with the fixes received."""
+flag, the alignment state, innovations (NIS), and the map of the fused track with the fixes
+received. (Why it is not aligned goes to the status log through the node's report.)"""
 
 import numpy as np
 
@@ -37,6 +38,8 @@ class FusionViews:
         node.plot("bias/accel", rows, sol.accel_bias, names=["accel bias x", "accel bias y", "accel bias z"])
         outage = (out.flags & NavFlag.GNSS_OUTAGE) != 0
         node.plot("gnss_outage", rows, outage.astype(float), names=["GNSS outage"])
+        aligned = (out.flags & NavFlag.ALIGNING) == 0
+        node.plot("aligned", rows, aligned.astype(float), names=["aligned"])
         if node.rr is None:
             return
         self.last_row_ns = int(rows[-1])

@@ -3,6 +3,7 @@ log file, one output per stream."""
 
 from imuflow.msg import gnss as gnss_msg
 from imuflow.msg import imu as imu_msg
+from imuflow.msg import mag as mag_msg
 from imuflow.msg import nav as nav_msg
 from imuflow.stages.source_mavlink import MavlinkSource as Stage
 
@@ -18,6 +19,9 @@ class MavlinkSource:
             for output, value in b.outputs.items():
                 if output == "gnss":
                     fields, arrays = gnss_msg.message_parts(value)
+                    node.send(output, arrays, fields)
+                elif output == "mag":
+                    fields, arrays = mag_msg.message_parts(value)
                     node.send(output, arrays, fields)
                 elif output in ("reference", "attitude"):
                     node.send(output, nav_msg.reference_arrays(value), {"kind": "reference"})

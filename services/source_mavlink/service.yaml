@@ -1,5 +1,5 @@
 name: source_mavlink
-summary: MAVLink telemetry (UDP, TCP, serial) or a flight log (.tlog, ArduPilot DataFlash .bin) as IMU, GNSS and reference streams in SI units.
+summary: MAVLink telemetry (UDP, TCP, serial) or a flight log (.tlog, ArduPilot DataFlash .bin) as IMU, magnetometer, GNSS and reference streams in SI units.
 entry: node.py:MavlinkSource
 stage: imuflow.stages.source_mavlink:MavlinkSource
 source: true
@@ -7,6 +7,7 @@ outputs:
   imu: {schema: ImuBatch, help: "IMU instance 0 (HIGHRES_IMU / RAW_IMU / SCALED_IMU, DataFlash IMU)"}
   imu1: {schema: ImuBatch, help: "IMU instance 1 (SCALED_IMU2, DataFlash IMU2)"}
   imu2: {schema: ImuBatch, help: "IMU instance 2 (SCALED_IMU3, DataFlash IMU3)"}
+  mag: {schema: MagBatch, help: "magnetometer of IMU instance 0 (RAW_IMU / SCALED_IMU / HIGHRES_IMU xmag..zmag, DataFlash MAG), tesla, body FRD; absent when the vehicle sends none (all-zero fields)"}
   gnss: {schema: GnssFix, help: "GNSS receiver 0 (GPS_RAW_INT, DataFlash GPS); GLOBAL_POSITION_INT only as a flagged fallback when no receiver message arrives"}
   reference: {schema: NavState, help: "simulator truth (SIMSTATE) where present"}
   attitude: {schema: NavState, help: "the autopilot's attitude estimate (ATTITUDE / DataFlash ATT)"}

@@ -35,11 +35,17 @@ instance, sensor id, clock, label).
 
 - ``imu``: ``t_ns`` int64 (n,) sensor time; ``arrival_ns`` int64 (n,) Unix ns when the message
   reached us (tlog timestamp or wall clock); ``gyro`` (n, 3) rad/s; ``accel`` (n, 3) m/s^2
-  (specific force); ``temperature_c`` (n,) degC, NaN if not reported; ``flags`` uint32 (n,).
+  (specific force); ``temperature_c`` (n,) degC, NaN if not reported; ``flags`` uint32 (n,);
+  from MAVLink also ``mag`` (n, 3) T, the magnetometer the message carries (NaN where it has
+  none: ``xmag .. zmag`` all 0, ArduPilot's "no compass", counted ``mag_absent``).
+- ``mag`` (DataFlash MAG, MAG2, MAG3: streams ``mag0`` ..): ``t_ns``, ``arrival_ns``,
+  ``field`` (n, 3) T in the body frame, ``flags``.
 - ``gnss``: ``t_ns``, ``arrival_ns``; ``lat_deg``, ``lon_deg`` (n,) degrees; ``alt_m`` (n,)
   height above the WGS-84 ellipsoid when the message carries it, otherwise MSL altitude with
-  :data:`FLAG_ALT_MSL` set; ``alt_msl_m`` (n,) MSL altitude, m; ``vel_ned`` (n, 3) m/s (down is
-  NaN when the source gives only ground speed and course); ``h_acc_m``, ``v_acc_m`` m and
+  :data:`FLAG_ALT_MSL` set; ``alt_msl_m`` (n,) MSL altitude, m; ``alt_ellipsoid_m`` (n,)
+  the ellipsoidal height where the message gives one (GPS_RAW_INT ``alt_ellipsoid``), else NaN
+  (DataFlash GPS has MSL only): :mod:`imuflow.msg.gnss` states the datum from these;
+  ``vel_ned`` (n, 3) m/s (down is NaN when the source gives only ground speed and course); ``h_acc_m``, ``v_acc_m`` m and
   ``s_acc_mps`` m/s 1-sigma accuracies (NaN if unknown); ``hdop``, ``vdop`` (NaN if unknown);
   ``fix_type`` int8 (GPS_FIX_TYPE: 0/1 no fix, 2 2D, 3 3D, 4 DGPS, 5 RTK float, 6 RTK fixed;
   -1 for the fallback, which is not a receiver fix); ``num_sats`` int16 (-1 unknown);
@@ -56,7 +62,8 @@ Units (converted here and only here, through :mod:`imuflow.units`)
 HIGHRES_IMU               m/s^2, rad/s, degC already (floats)
 SCALED_IMU/2/3            mG, mrad/s, cdegC (0 = no temperature)
 RAW_IMU, ArduPilot        mG, mrad/s, cdegC: ArduPilot fills RAW_IMU with the same scaled
-                          values as SCALED_IMU (GCS_MAVLink ``send_raw_imu``)
+                          values as SCALED_IMU (GCS_MAVLink ``send_raw_imu``); xmag.. milligauss
+HIGHRES_IMU, SCALED_IMU*  xmag.. gauss (HIGHRES_IMU), milligauss (SCALED_IMU*)
 RAW_IMU, PX4 / generic    raw ADC counts of unknown scale: *not convertible*. Samples are
                           dropped and counted (``unconvertible``) unless ``raw_imu_scale``
                           gives (rad/s per count, m/s^2 per count)
@@ -68,6 +75,7 @@ SIMSTATE                  rad, m/s^2, rad/s, lat/lng 1e-7 deg (a simulator's tru
 DataFlash IMU             GyrX.. rad/s, AccX.. m/s^2, T degC, TimeUS us
 DataFlash GPS / GPA       Lat/Lng deg (format 'L'), Alt m ('e'), Spd m/s, GCrs deg, VZ m/s
                           (down), HAcc/VAcc m, SAcc m/s ('C'); ATT Roll/Pitch/Yaw deg
+DataFlash MAG             MagX/Y/Z milligauss
 ========================  ==============================================================
 
 The autopilot is taken from the HEARTBEAT of the followed source (``autopilot`` field:

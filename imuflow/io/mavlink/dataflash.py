@@ -1,13 +1,14 @@
-"""ArduPilot DataFlash message columns into the decoder's streams: IMU, GPS (with GPA), ATT
-and AHR2.
+"""ArduPilot DataFlash message columns into the decoder's streams: IMU, GPS (with GPA), MAG,
+ATT and AHR2.
 
 Blocks of one message type arrive as numpy columns with the format multipliers applied
 (:func:`imuflow.io.mavlink.files.iter_dataflash`); they are converted as a whole, with no
 per-message work. Formats and units follow ArduPilot's ``LogStructure.h``,
 ``AP_InertialSensor_Logging.cpp`` and ``AP_GPS`` logging (the package docstring,
 :mod:`imuflow.io.mavlink`, lists them): IMU GyrX.. rad/s, AccX.. m/s^2, T degC; GPS Lat/Lng
-deg, Alt m MSL, Spd m/s, GCrs deg, VZ m/s down; GPA HAcc/VAcc m, SAcc m/s; ATT Roll/Pitch/Yaw
-deg. IMU / IMU2 / IMU3 take their instance from the ``I`` column of newer logs, else from the
+deg, Alt m MSL, Spd m/s, GCrs deg, VZ m/s down; GPA HAcc/VAcc m, SAcc m/s; MAG MagX..
+milligauss (the field with the offsets applied); ATT Roll/Pitch/Yaw deg. IMU / IMU2 / IMU3
+(MAG / MAG2 / MAG3) take their instance from the ``I`` column of newer logs, else from the
 name.
 """
 
@@ -26,7 +27,7 @@ from imuflow.io.mavlink.streams import FLAG_ALT_MSL, FLAG_NO_FIX, Stream
 if TYPE_CHECKING:
     from imuflow.io.mavlink.decoder import MavlinkDecoder
 
-_USED = ("IMU", "GPS", "GPA", "ATT", "AHR")   # message names without the instance digit
+_USED = ("IMU", "GPS", "GPA", "MAG", "ATT", "AHR")   # message names without the instance digit
 _GPA_MAX_AGE_NS = units.S   # a GPS row takes the accuracies of a GPA at most this much older
 
 
@@ -63,6 +64,8 @@ def feed(dec: MavlinkDecoder, name: str, cols: dict[str, np.ndarray]) -> None:
             _imu(dec, int(i), ti, sub)
         elif base == "GPS":
             _gps(dec, int(i), ti, sub)
+        elif base == "MAG":
+            _mag(dec, int(i), ti, sub)
         elif base == "ATT":
             _att(dec, "ATT", ti, sub)
         elif base == "AHR" and name == "AHR2":
@@ -97,6 +100,14 @@ def _imu(dec: MavlinkDecoder, inst, t, c):
     flags = clip_flags(dec, g, a, keep)
     _chunk(s, t[keep], {"gyro": g[keep], "accel": a[keep], "temperature_c": temp[keep],
                         "flags": flags[keep]})
+
+
+def _mag(dec: MavlinkDecoder, inst, t, c):
+    s = _stream(dec, f"mag{inst}", "mag", "MAG", inst)
+    f = np.stack([c["MagX"], c["MagY"], c["MagZ"]], axis=1).astype(np.float64) * units.MILLIGAUSS
+    keep = np.ones(len(t), bool)
+    dec._drop(keep, ~np.isfinite(f).all(axis=1), "nan")
+    _chunk(s, t[keep], {"field": f[keep], "flags": np.zeros(int(keep.sum()), np.uint32)})
 
 
 def _gpa(dec: MavlinkDecoder, inst, t, c):

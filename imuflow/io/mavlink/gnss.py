@@ -70,7 +70,7 @@ def convert(dec: MavlinkDecoder, s: Stream, v: np.ndarray, keep: np.ndarray) -> 
         vel = v[:, 3:6] * units.CM
         flags |= FLAG_ALT_MSL
         return {"lat_deg": lat, "lon_deg": lon, "alt_m": alt_msl.copy(), "alt_msl_m": alt_msl,
-                "vel_ned": vel, "h_acc_m": nan, "v_acc_m": nan.copy(), "s_acc_mps": nan.copy(),
+                "alt_ellipsoid_m": nan.copy(), "vel_ned": vel, "h_acc_m": nan, "v_acc_m": nan.copy(), "s_acc_mps": nan.copy(),
                 "hdop": nan.copy(), "vdop": nan.copy(), "fix_type": np.full(n, -1, np.int8),
                 "num_sats": np.full(n, -1, np.int16), "flags": flags}
     fix = v[:, 0].astype(np.int8)
@@ -78,7 +78,8 @@ def convert(dec: MavlinkDecoder, s: Stream, v: np.ndarray, keep: np.ndarray) -> 
     lon = v[:, 2] * units.DEG_E7_TO_DEG
     alt_msl = v[:, 3] * units.MM
     ell = v[:, 4]
-    alt = np.where(ell != 0, ell * units.MM, alt_msl)
+    alt_ell = np.where(ell != 0, ell * units.MM, np.nan)   # 0: not given (MAVLink 1, old firmware)
+    alt = np.where(ell != 0, alt_ell, alt_msl)
     flags[ell == 0] |= FLAG_ALT_MSL
     u16 = _UINT16_UNKNOWN
     hdop = np.where(v[:, 5] == u16, np.nan, v[:, 5] * units.CENTI)
@@ -96,9 +97,11 @@ def convert(dec: MavlinkDecoder, s: Stream, v: np.ndarray, keep: np.ndarray) -> 
         lon[nofix] = np.nan
         alt[nofix] = np.nan
         alt_msl[nofix] = np.nan
+        alt_ell[nofix] = np.nan
         flags[nofix] |= FLAG_NO_FIX
         dec._c["no_fix"] += int(np.count_nonzero(nofix & keep))
-    return {"lat_deg": lat, "lon_deg": lon, "alt_m": alt, "alt_msl_m": alt_msl, "vel_ned": vel,
+    return {"lat_deg": lat, "lon_deg": lon, "alt_m": alt, "alt_msl_m": alt_msl,
+            "alt_ellipsoid_m": alt_ell, "vel_ned": vel,
             "h_acc_m": h_acc, "v_acc_m": v_acc, "s_acc_mps": s_acc, "hdop": hdop,
             "vdop": vdop, "fix_type": fix, "num_sats": sats, "flags": flags}
 

@@ -1,4 +1,5 @@
-"""IMU messages into ``imu<i>`` streams: HIGHRES_IMU, SCALED_IMU/2/3 and RAW_IMU.
+"""IMU messages into ``imu<i>`` streams: HIGHRES_IMU, SCALED_IMU/2/3 and RAW_IMU, with the
+magnetometer they carry (``xmag .. zmag``) as the batch's ``mag`` column.
 
 The three message families carry the same fields (``xgyro .. zacc``, ``temperature``) in
 different units and with different time and instance fields, so one handler reads them all,
@@ -38,6 +39,8 @@ class ImuMessage:
     instance : the IMU instance this type always describes; None: the message's ``id`` field
     gyro_scale, accel_scale : rad/s and m/s^2 per unit of the fields; None: the unit depends on
         the autopilot (RAW_IMU, see :func:`raw_scale`)
+    mag_scale : T per unit of ``xmag .. zmag`` (gauss in HIGHRES_IMU, milligauss in the integer
+        messages; RAW_IMU's from ArduPilot are the same milligauss as SCALED_IMU's)
     integer : int16 fields (a value at -32768 or +-32767 is saturated) with the temperature in
         cdegC, 0 meaning "no sensor"; else SI floats with the temperature in degC
     fields_updated : the message has HIGHRES_IMU's ``fields_updated`` bitmask
@@ -48,21 +51,23 @@ class ImuMessage:
     instance: int | None
     gyro_scale: float | None
     accel_scale: float | None
+    mag_scale: float
     integer: bool
     fields_updated: bool = False
 
 
 _SCALED = dict(priority=2, time_usec=False, gyro_scale=units.MRAD_PER_S, accel_scale=units.MG,
-               integer=True)
+               mag_scale=units.MILLIGAUSS, integer=True)
 
 MESSAGES: dict[str, ImuMessage] = {
     "HIGHRES_IMU": ImuMessage(priority=3, time_usec=True, instance=None, gyro_scale=1.0,
-                              accel_scale=1.0, integer=False, fields_updated=True),
+                              accel_scale=1.0, mag_scale=units.GAUSS, integer=False,
+                              fields_updated=True),
     "SCALED_IMU": ImuMessage(instance=0, **_SCALED),
     "SCALED_IMU2": ImuMessage(instance=1, **_SCALED),
     "SCALED_IMU3": ImuMessage(instance=2, **_SCALED),
     "RAW_IMU": ImuMessage(priority=1, time_usec=True, instance=None, gyro_scale=None,
-                          accel_scale=None, integer=True),
+                          accel_scale=None, mag_scale=units.MILLIGAUSS, integer=True),
 }
 
 # per-row lookups by the row's code, the index of its message type in MESSAGES
@@ -71,9 +76,11 @@ _SPECS = tuple(MESSAGES.values())
 _GYRO_SCALE = np.array([np.nan if m.gyro_scale is None else m.gyro_scale for m in _SPECS])
 _ACCEL_SCALE = np.array([np.nan if m.accel_scale is None else m.accel_scale for m in _SPECS])
 _PER_AUTOPILOT = np.array([m.gyro_scale is None for m in _SPECS])
+_MAG_SCALE = np.array([m.mag_scale for m in _SPECS])
 _INTEGER = np.array([m.integer for m in _SPECS])
 _FIELDS_UPDATED = np.array([m.fields_updated for m in _SPECS])
 _ALL_UPDATED = 0x3F   # HIGHRES_IMU fields_updated bits of xacc .. zgyro
+_MAG_UPDATED = 0x1C0  # HIGHRES_IMU fields_updated bits of xmag .. zmag
 
 
 def on_message(dec: MavlinkDecoder, m, arr: int) -> None:
@@ -94,7 +101,8 @@ def on_message(dec: MavlinkDecoder, m, arr: int) -> None:
     if spec.gyro_scale is None:
         s.has_raw = True
     dec._push(s, t, arr, 0, (_CODE[mtype], m.xgyro, m.ygyro, m.zgyro, m.xacc, m.yacc, m.zacc,
-                             m.temperature, m.fields_updated if spec.fields_updated else 0))
+                             m.temperature, m.fields_updated if spec.fields_updated else 0,
+                             m.xmag, m.ymag, m.zmag))
 
 
 def _instance_stream(dec: MavlinkDecoder, instance: int, spec: ImuMessage,
@@ -171,9 +179,25 @@ def convert(dec: MavlinkDecoder, s: Stream, v: np.ndarray, keep: np.ndarray) -> 
     temp = np.where(is_int, np.where(temp == 0, np.nan, temp * units.CENTI), temp)
     dec._drop(keep, ~(np.isfinite(g).all(axis=1) & np.isfinite(a).all(axis=1)), "nan")
     flags = clip_flags(dec, g, a, keep, sat_g, sat_a)
-    stale = _FIELDS_UPDATED[code] & ((v[:, 8].astype(np.int64) & _ALL_UPDATED) != _ALL_UPDATED)
+    updated = v[:, 8].astype(np.int64)
+    stale = _FIELDS_UPDATED[code] & ((updated & _ALL_UPDATED) != _ALL_UPDATED)
     flags[stale] |= FLAG_STALE
-    return {"gyro": g, "accel": a, "temperature_c": temp, "flags": flags}
+    return {"gyro": g, "accel": a, "temperature_c": temp, "mag": _mag(dec, v[:, 9:12], code,
+                                                                      updated, keep),
+            "flags": flags}
+
+
+def _mag(dec: MavlinkDecoder, raw: np.ndarray, code: np.ndarray, updated: np.ndarray,
+         keep: np.ndarray) -> np.ndarray:
+    """The magnetometer (n, 3) T of IMU rows; NaN where the message carries none: all three
+    fields 0 (ArduPilot's "no compass") or, in HIGHRES_IMU, not flagged updated. Counted
+    ``mag_absent``."""
+    m = raw * _MAG_SCALE[code][:, None]
+    absent = np.all(raw == 0, axis=1) | ~np.isfinite(m).all(axis=1)
+    absent |= _FIELDS_UPDATED[code] & ((updated & _MAG_UPDATED) != _MAG_UPDATED)
+    m[absent] = np.nan
+    dec._c["mag_absent"] += int(np.count_nonzero(absent & keep))
+    return m
 
 
 HANDLERS = dict.fromkeys(MESSAGES, on_message)

@@ -28,7 +28,8 @@ COUNTER_NAMES = (
     "decoded", "bad_crc", "bad_data", "garbage_bytes", "signature_rejected", "unknown_types",
     "ignored", "other_source", "lost_packets", "backwards_time", "duplicates", "clipped", "nan",
     "reboots", "clock_wraps", "superseded", "unconvertible", "no_clock", "no_fix",
-    "fallback_suppressed", "gaps", "samples_imu", "samples_gnss", "samples_reference",
+    "fallback_suppressed", "gaps", "samples_imu", "samples_gnss", "samples_reference", "samples_mag",
+    "mag_absent",
 )
 
 
@@ -39,7 +40,8 @@ class StreamInfo:
     Attributes
     ----------
     name : stream name (``imu0``, ``gnss1``, ``ref_simstate``, ...)
-    kind : ``"imu"``, ``"gnss"`` or ``"reference"``
+    kind : ``"imu"``, ``"gnss"``, ``"reference"`` or ``"mag"`` (DataFlash MAG; MAVLink carries
+        the magnetometer in the IMU messages, the ``mag`` column of an ``imu`` batch)
     source : message type feeding it now (``RAW_IMU``, ``GPS_RAW_INT``, DataFlash ``IMU``, ...)
     instance : sensor instance number
     sensor_id : e.g. ``"mavlink:1:RAW_IMU"``, ``"dataflash:IMU[1]"``
