@@ -221,6 +221,8 @@ class Aligner:
         why = []
         if m in ("auto", "gnss_velocity"):
             got = self._course(fix, prev, roll, pitch, why)
+            if got is not None:
+                self._turn_tilt(got, fix, g)
             if got is not None or m == "gnss_velocity":
                 self.reason = "; ".join(why)
                 return got
@@ -264,6 +266,20 @@ class Aligner:
             text += " (velocity from the position change since the previous fix)"
         return Aligned(roll, pitch, yaw, std, "gnss_velocity", text,
                        vel if derived else None, vstd if derived else None)
+
+    def _turn_tilt(self, got: Aligned, fix, g) -> None:
+        """Levelling takes the centripetal acceleration of a turn (w x v) for a tilt: the
+        roll and pitch may be off by up to ``atan(|w| v / g)``, with ``|w|`` the mean rate
+        beyond three times the gyro bias uncertainty (a rate the bias can explain is no turn).
+        Widens their 1-sigma to that."""
+        v = float(np.hypot(*np.asarray(got.vel_ned if got.vel_ned is not None
+                                       else fix.vel_ned, float)[:2]))
+        bias = 0.0
+        if self.noise is not None:
+            bias = float(np.sqrt(np.mean(self.noise.arrays()["gyro_bias_total"] ** 2)))
+        turn = max(float(np.linalg.norm(g.mean(axis=0))) - 3.0 * bias, 0.0)
+        tilt = math.atan2(turn * v, gravity(fix.lat_rad, fix.alt_m))
+        got.std[:2] = np.maximum(got.std[:2], tilt)
 
     @staticmethod
     def _velocity_from_positions(fix, prev):

@@ -36,6 +36,7 @@ class SnapshotNoise:
     ----------
     window_s : sensor time over which the differences are averaged, s
     min_samples : differences needed before an estimate is given
+    every_s : the estimate is recomputed at most this often (sensor time), s
 
     Attributes
     ----------
@@ -44,9 +45,11 @@ class SnapshotNoise:
         Extra density, rad/sqrt(s) and m/s/sqrt(s), per axis (zeros before an estimate).
     """
 
-    def __init__(self, window_s: float = 20.0, min_samples: int = 8):
+    def __init__(self, window_s: float = 20.0, min_samples: int = 8, every_s: float = 1.0):
         self.window_ns = int(window_s * 1e9)
         self.min_samples = int(min_samples)
+        self.every_ns = int(every_s * 1e9)
+        self._last_ns: int | None = None
         self._chunks: deque = deque()    # (t (n,), gyro (n, 3), accel (n, 3))
         self.rate_hz = 0.0
         self.gyro = np.zeros(3)
@@ -60,6 +63,8 @@ class SnapshotNoise:
         self._chunks.append((t, np.asarray(gyro, float), np.asarray(accel, float)))
         while len(self._chunks) > 1 and self._chunks[1][0][-1] < t[-1] - self.window_ns:
             self._chunks.popleft()
+        if self.rate_hz > 0 and t[-1] - self._last_ns < self.every_ns:
+            return True
         tt = np.concatenate([c[0] for c in self._chunks])
         tt = tt[tt >= tt[-1] - self.window_ns]
         n = len(tt)
@@ -74,6 +79,7 @@ class SnapshotNoise:
             & np.isfinite(a[:-1]).all(axis=1)
         if np.count_nonzero(ok) < self.min_samples:
             return self.rate_hz > 0
+        self._last_ns = int(tt[-1])
         dg = np.diff(g, axis=0)[ok]
         da = np.diff(a, axis=0)[ok]
         self.rate_hz = 1.0 / med

@@ -1,9 +1,9 @@
 """A MAVLink 2 vehicle emulator over UDP or TCP: the live peer for tests and for users without
 a vehicle (no autopilot simulator runs on these machines).
 
-It either flies a scenario given as plain arrays (IMU, GNSS, attitude; :func:`static_scenario`
-and :func:`level_scenario` build small ones, and any simulator's output in the same layout can
-be passed), or replays a ``.tlog`` at its recorded pace times a speed factor. It sends
+It either flies a scenario given as plain arrays (IMU, GNSS, attitude; :func:`static_scenario`,
+:func:`level_scenario` and :func:`turn_scenario` build small ones, and any simulator's output
+in the same layout can be passed), or replays a ``.tlog`` at its recorded pace times a speed factor. It sends
 HEARTBEAT at 1 Hz of vehicle time, the IMU as HIGHRES_IMU (SI floats), RAW_IMU or SCALED_IMU
 (ArduPilot's mG and mrad/s), GPS_RAW_INT, ATTITUDE and, as an ArduPilot SITL does, SIMSTATE
 (the truth). It answers stream requests like ArduPilot: MAV_CMD_SET_MESSAGE_INTERVAL in a
@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from imuflow import units
-from imuflow.ins.attitude import quat_to_euler
+from imuflow.ins.attitude import euler_to_dcm, quat_to_euler
 from imuflow.io.mavlink import iter_tlog_frames, signing_key
 from imuflow.io.mavlink.dialect import DIALECT, mavlink2
 from imuflow.io.mavlink.endpoint import host_port, parse_endpoint
@@ -161,6 +161,83 @@ def level_scenario(duration_s: float = 10.0, rate_hz: float = 50.0, gnss_rate_hz
     k = len(t_a)
     att = {"t_ns": t_a, "euler": np.tile([0.0, 0.0, psi], (k, 1)), "lat_deg": lat_a,
            "lon_deg": lon_a, "alt_m": np.full(k, float(alt_m))}
+    return {"imu": imu, "gnss": gnss, "attitude": att}
+
+
+def turn_scenario(duration_s: float = 60.0, rate_hz: float = 50.0, gnss_rate_hz: float = 5.0,
+                  attitude_rate_hz: float = 10.0, speed_mps: float = 20.0,
+                  turn_rate_deg_s: float = 3.0, heading_deg: float = 0.0,
+                  lat_deg: float = CANBERRA_SITL[0], lon_deg: float = CANBERRA_SITL[1],
+                  alt_m: float = CANBERRA_SITL[2] + 100.0, gyro_noise_rad_s: float = 1e-3,
+                  accel_noise_mps2: float = 1e-2, seed: int = 0, t0_s: float = 1.0) -> dict:
+    """A coordinated level turn at constant speed and turn rate: a circle of radius
+    ``speed / turn rate``, banked by ``atan(speed * turn rate / g)``.
+
+    The same small kinematic model as :func:`level_scenario`: the gyro measures the turn rate
+    about the vertical plus Earth and transport rate, rotated into the banked body; the
+    accelerometer the specific force of a coordinated turn, ``(0, 0, -g / cos(bank))`` (the
+    centripetal acceleration balances the bank); white noise added (seeded); GNSS with the
+    same fixed accuracies.
+
+    Parameters
+    ----------
+    duration_s : length, s;  rate_hz, gnss_rate_hz, attitude_rate_hz : sample rates, Hz
+    speed_mps : ground speed, m/s;  turn_rate_deg_s : heading rate, deg/s (positive: right)
+    heading_deg : course at the start, deg from north
+    lat_deg, lon_deg : start, deg;  alt_m : height, m
+    gyro_noise_rad_s, accel_noise_mps2 : white-noise standard deviation per sample
+    seed : random seed;  t0_s : vehicle boot time of the first sample, s
+
+    Returns
+    -------
+    a scenario dict (module docstring) for :class:`VehicleEmulator`
+    """
+    _check_rates(duration_s=duration_s, rate_hz=rate_hz, gnss_rate_hz=gnss_rate_hz,
+                 attitude_rate_hz=attitude_rate_hz, speed_mps=speed_mps)
+    rng = np.random.default_rng(seed)
+    w = turn_rate_deg_s * units.DEG
+    if w == 0:
+        raise ValueError("turn_rate_deg_s must not be 0 (level_scenario flies straight)")
+    psi0 = heading_deg * units.DEG
+    bank = math.atan(speed_mps * w / units.G)
+    lat0 = lat_deg * units.DEG
+
+    def state(t_ns):
+        t = t_ns / units.S - t0_s
+        psi = psi0 + w * t
+        north = speed_mps / w * (np.sin(psi) - math.sin(psi0))
+        east = -speed_mps / w * (np.cos(psi) - math.cos(psi0))
+        lat = lat0 + north / EARTH_RADIUS
+        lon = lon_deg * units.DEG + east / (EARTH_RADIUS * np.cos(lat))
+        return psi, lat, lon, speed_mps * np.cos(psi), speed_mps * np.sin(psi)
+
+    t_imu = _times(duration_s, rate_hz, t0_s)
+    psi, lat, _, vn, ve = state(t_imu)
+    w_ned = np.stack([EARTH_RATE * np.cos(lat) + ve / EARTH_RADIUS, -vn / EARTH_RADIUS,
+                      -EARTH_RATE * np.sin(lat) - ve * np.tan(lat) / EARTH_RADIUS + w], axis=1)
+    c_bn = euler_to_dcm(np.full(len(t_imu), bank), np.zeros(len(t_imu)), psi)  # body -> NED
+    gyro = np.einsum("nji,nj->ni", c_bn, w_ned)
+    accel = np.zeros_like(gyro)
+    accel[:, 2] = -units.G / math.cos(bank)
+    gyro += rng.normal(0.0, gyro_noise_rad_s, gyro.shape)
+    accel += rng.normal(0.0, accel_noise_mps2, accel.shape)
+    imu = {"t_ns": t_imu, "gyro": gyro, "accel": accel,
+           "temperature_c": np.full(len(t_imu), 35.0)}
+    t_g = _times(duration_s, gnss_rate_hz, t0_s)
+    _, lat_g, lon_g, vn_g, ve_g = state(t_g)
+    m = len(t_g)
+    gnss = {"t_ns": t_g, "lat_deg": lat_g / units.DEG, "lon_deg": lon_g / units.DEG,
+            "alt_m": np.full(m, float(alt_m)),
+            "vel_ned": np.column_stack([vn_g, ve_g, np.zeros(m)]), "h_acc_m": np.full(m, 1.5),
+            "v_acc_m": np.full(m, 3.0), "s_acc_mps": np.full(m, 0.3),
+            "fix_type": np.full(m, 3, np.int8), "num_sats": np.full(m, 12, np.int16)}
+    t_a = _times(duration_s, attitude_rate_hz, t0_s)
+    psi_a, lat_a, lon_a, _, _ = state(t_a)
+    k = len(t_a)
+    att = {"t_ns": t_a, "euler": np.column_stack([np.full(k, bank), np.zeros(k),
+                                                  np.arctan2(np.sin(psi_a), np.cos(psi_a))]),
+           "lat_deg": lat_a / units.DEG, "lon_deg": lon_a / units.DEG,
+           "alt_m": np.full(k, float(alt_m))}
     return {"imu": imu, "gnss": gnss, "attitude": att}
 
 
@@ -680,8 +757,9 @@ def build_parser(prog: str = "imuflow mavlink-emulate") -> argparse.ArgumentPars
                            "picks a free port, reported in the ready line)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--tlog", metavar="FILE", help="replay this MAVLink .tlog")
-    src.add_argument("--scenario", choices=("static", "level"), default="static",
-                     help="built-in scenario: at rest, or straight level flight (default static)")
+    src.add_argument("--scenario", choices=("static", "level", "turn"), default="static",
+                     help="built-in scenario: at rest, straight level flight, or a coordinated "
+                          "level turn (default static)")
     p.add_argument("--speed", type=float, default=1.0,
                    help="pace factor on vehicle/recorded time; 0 = as fast as possible (default 1)")
     p.add_argument("--rate", type=float, default=50.0, metavar="HZ",
@@ -697,6 +775,8 @@ def build_parser(prog: str = "imuflow mavlink-emulate") -> argparse.ArgumentPars
                    help="level scenario ground speed, m/s (default 20)")
     p.add_argument("--heading", type=float, default=0.0, metavar="DEG",
                    help="scenario heading, deg from north (default 0)")
+    p.add_argument("--turn-rate", type=float, default=3.0, metavar="DEG/S",
+                   help="turn scenario heading rate, deg/s (default 3)")
     p.add_argument("--seed", type=int, default=0, help="scenario noise seed (default 0)")
     p.add_argument("--imu", choices=sorted(IMU_CHOICES), default="highres",
                    help="IMU message: highres = HIGHRES_IMU (SI floats), raw = RAW_IMU and "
@@ -736,10 +816,14 @@ def main(argv: list[str] | None = None) -> int:
         scenario = None
         if not args.tlog:
             dur = 10.0 if args.duration is None else args.duration
-            make = static_scenario if args.scenario == "static" else level_scenario
+            make = {"static": static_scenario, "level": level_scenario,
+                    "turn": turn_scenario}[args.scenario]
             kw = dict(duration_s=dur, rate_hz=args.rate, gnss_rate_hz=args.gnss_rate,
                       attitude_rate_hz=args.attitude_rate, seed=args.seed)
-            if args.scenario == "level":
+            if args.scenario == "turn":
+                kw.update(speed_mps=args.airspeed, heading_deg=args.heading,
+                          turn_rate_deg_s=args.turn_rate)
+            elif args.scenario == "level":
                 kw.update(speed_mps=args.airspeed, heading_deg=args.heading)
             else:
                 kw.update(yaw_deg=args.heading)

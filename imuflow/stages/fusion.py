@@ -201,8 +201,8 @@ class Fusion(Checked):
         self.last_imu_ns = int(s.t_ns[-1])
         self._held.append((s.t_ns, s.gyro, s.accel, np.full(len(s), self.clock())))
         limit = self.params.snapshot_rate_hz
-        if len(s) > 2 and np.median(np.diff(s.t_ns)) * limit < 0.25e9:
-            return      # well above the snapshot rate: the window is not worth keeping
+        if len(s) > 2 and (s.t_ns[-1] - s.t_ns[0]) * limit < 0.5e9 * (len(s) - 1):
+            return      # above twice the snapshot rate: the window is not worth keeping
         if self.snapshot.update(s.t_ns, s.gyro, s.accel) and self.snapshot.rate_hz <= limit:
             self._set_noise()
 
