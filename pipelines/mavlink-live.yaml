@@ -1,6 +1,9 @@
 # Live telemetry from a vehicle (or `imuflow mavlink-emulate --udp-out 127.0.0.1:14550 --scenario level`)
 # through the paper's pre-processing and the fusion. Telemetry radios carry the IMU at a few Hz
-# to 50 Hz: set the prefilter edges below the stream's Nyquist rate (the check uses fs_hz).
+# to 50 Hz: set the prefilter edges below the stream's Nyquist rate (the check uses fs_hz); a
+# stream slower than twice the passband edge (a 4 Hz tlog replay) passes it unfiltered. The
+# fusion aligns by itself (align: auto, with the vehicle's magnetometer) and adds the process
+# noise of a snapshot stream (see the ins node's status).
 name: mavlink-live
 rerun: {save: "recordings/runs/{run}/pipeline.rrd"}
 record: {path: "recordings/runs/{run}/topics.mcap", topics: ["**"]}
@@ -17,5 +20,5 @@ nodes:
     inputs: {imu: mav/imu}
   - id: ins
     service: gnss_fusion
-    inputs: {imu: lpf/imu, gnss: mav/gnss, noise: allan/model}
+    inputs: {imu: lpf/imu, gnss: mav/gnss, mag: mav/mag, noise: allan/model}
     params: {gnss_wait_s: 0.0, wait_for_model: false}

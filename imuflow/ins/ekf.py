@@ -841,6 +841,9 @@ class Ekf:
     def align_status(self) -> str:
         """Why the filter is not aligned yet, or how it aligned."""
         if self.alignment is None:
+            if self._t_seen is None and self.stats["fixes_received"]:
+                return (f"not aligned: no IMU sample yet ({self.stats['fixes_received']} GNSS "
+                        "fixes received)")
             return f"not aligned: {self._aligner.reason}"
         a = self.alignment
         return (f"aligned ({a.method}{' chosen by auto' if self.config.align == 'auto' else ''}"

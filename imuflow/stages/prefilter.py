@@ -7,6 +7,9 @@ least squares, shortest length that meets the specification) is
 :func:`imuflow.dsp.lowpass.design_lowpass`, made at the stream's nominal rate; the filter
 starts in its steady state for the first sample (no start-up transient), restarts at a gap,
 and holds a NaN/Inf at the channel's last finite value (counted as ``repaired_samples``).
+A stream whose whole band lies in the passband (Nyquist frequency at or below
+``passband_hz``: telemetry at a few Hz) has nothing to remove: it passes unchanged, warned
+once and stated in ``info["design"]``.
 With linear phase the output sample times are the input times minus (N-1)/2 samples, so
 downstream sees true time; the FIR's last (N-1)/2 samples stay in its state at the end.
 """
@@ -87,6 +90,19 @@ class _Chain:
         return self.filters[0].n_replaced
 
 
+class _PassThrough:
+    """The low-pass of a stream that lies wholly in its passband: the identity."""
+
+    output_shift_ns = 0
+    n_replaced = 0
+
+    def process(self, x):
+        return x
+
+    def reset(self):
+        pass
+
+
 class Prefilter(Checked, RetimedImuStage):
     """The optimal FIR low-pass of an IMU stream (see the module docstring).
 
@@ -132,8 +148,26 @@ class Prefilter(Checked, RetimedImuStage):
     def _stream_rate(self, samples):
         return samples.rate_hz or self.params.fs_hz
 
+    def _on_rate_change(self, old, new):
+        if self.design is None and self._passes(new):
+            return self.flush()          # still wholly in the passband: nothing to redesign
+        return super()._on_rate_change(old, new)
+
+    def _passes(self, fs_hz) -> bool:
+        return fs_hz is not None and fs_hz / 2 <= self.params.passband_hz
+
     def _build(self, fs_hz):
         p = self.params
+        if self._passes(fs_hz):
+            if self.design is not None or "design" not in self.report.info:
+                self.report.warn(f"the stream at {fs_hz:.3g} Hz lies wholly in the passband "
+                                 f"(Nyquist {fs_hz / 2:.3g} Hz <= {p.passband_hz:g} Hz): passed "
+                                 "through unfiltered")
+            self.design = None
+            self.report.info["design"] = (f"none: the stream's Nyquist frequency "
+                                          f"({fs_hz / 2:.3g} Hz) is within the passband")
+            self.report.info["delay_ms"] = "0"
+            return _PassThrough()
         d = design(p, fs_hz)
         filters = [StreamingFir(d, n_channels=6, initial="steady")]
         if p.notch_hz:
