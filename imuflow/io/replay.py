@@ -36,7 +36,8 @@ class ReplayPlan:
     _decoders: dict = field(default_factory=dict)
 
     @classmethod
-    def from_file(cls, path: str, imu_topic="auto", gnss_topic="auto", truth_topic="auto"):
+    def from_file(cls, path: str, imu_topic="auto", gnss_topic="auto", truth_topic="auto",
+                  mag_topic="auto"):
         import os
 
         if not os.path.exists(path):
@@ -59,6 +60,7 @@ class ReplayPlan:
             "imu": (imu_topic, [("ImuBatch", "/imu"), ("ImuBatch", ""), (ros2.IMU_TYPE, "")]),
             "gnss": (gnss_topic, [("GnssFix", ""), (ros2.NAVSATFIX_TYPE, "")]),
             "truth": (truth_topic, [("NavState", "/truth"), ("NavState", "/reference")]),
+            "mag": (mag_topic, [("MagBatch", ""), (ros2.MAGNETIC_FIELD_TYPE, "")]),
         }
         for out, (given, prefs) in choose.items():
             if given not in ("auto", ""):

@@ -1,11 +1,12 @@
-"""ROS 2 ``sensor_msgs/msg/Imu`` and ``sensor_msgs/msg/NavSatFix`` in MCAP, without ROS.
+"""ROS 2 ``sensor_msgs/msg/Imu``, ``sensor_msgs/msg/NavSatFix`` and
+``sensor_msgs/msg/MagneticField`` in MCAP, without ROS.
 
 Read on replay (a ROS 2 bag recorded with the MCAP storage plugin) and written by
 ``imuflow export ros2`` so that ROS 2 tools and Foxglove plot imuflow recordings.
 
 Frames: ROS body frames follow REP 103 (x forward, y left, z up: FLU); imuflow's body frame is
-FRD. FLU -> FRD is ``(x, y, z) -> (x, -y, -z)`` for both angular rate and specific force, and
-the same map back. ROS ``NavSatFix.altitude`` is above the WGS-84 ellipsoid, as imuflow's
+FRD. FLU -> FRD is ``(x, y, z) -> (x, -y, -z)`` for angular rate, specific force and magnetic
+field (``MagneticField.magnetic_field`` is in tesla), and the same map back. ROS ``NavSatFix.altitude`` is above the WGS-84 ellipsoid, as imuflow's
 ``alt_m``. Position covariance (m^2, ENU diagonal) <-> accuracies: ``h_acc = sqrt((c_ee +
 c_nn) / 2)``, ``v_acc = sqrt(c_uu)``.
 """
@@ -62,6 +63,7 @@ int8 status
 uint16 service"""
 
 IMU_TYPE = "sensor_msgs/msg/Imu"
+MAGNETIC_FIELD_TYPE = "sensor_msgs/msg/MagneticField"
 NAVSATFIX_TYPE = "sensor_msgs/msg/NavSatFix"
 FLU_TO_FRD = np.array([1.0, -1.0, -1.0])
 # NavSatStatus.status: -1 no fix, 0 fix, 1 SBAS, 2 GBAS  <->  GnssFix.fix_type
@@ -87,6 +89,15 @@ def imu_sample(msg) -> tuple[int, np.ndarray, np.ndarray]:
     except AttributeError as e:
         raise RosDecodeError(f"{IMU_TYPE} without a needed field: {e}") from None
     return t, gyro, accel
+
+
+def mag_sample(msg) -> tuple[int, np.ndarray]:
+    """(t_ns, field FRD T) of one decoded ``sensor_msgs/msg/MagneticField``."""
+    try:
+        m = msg.magnetic_field
+        return stamp_ns(msg.header), np.array([m.x, m.y, m.z], dtype=np.float64) * FLU_TO_FRD
+    except AttributeError as e:
+        raise RosDecodeError(f"{MAGNETIC_FIELD_TYPE} without a needed field: {e}") from None
 
 
 def navsat_sample(msg) -> dict:

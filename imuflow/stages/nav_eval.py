@@ -7,7 +7,9 @@ rows carry no cross terms) over the position and, where the truth has them, velo
 (Bar-Shalom et al. 2001, 5.4.2). A row is compared once a truth sample at or after it has
 arrived; rows farther than ``max_truth_gap_s`` from any truth sample, and rows before the
 filter has aligned (NaN), are counted and left out. A truth without altitude (SIMSTATE) is
-compared horizontally only. The summary (:func:`imuflow.ins.evaluate.summarize`) gives the RMS
+compared horizontally only, and so is an estimate whose heights are above another datum than
+the truth's (MSL against the ellipsoid, :mod:`imuflow.ins.datum`; no geoid model is carried):
+like is compared with like. The summary (:func:`imuflow.ins.evaluate.summarize`) gives the RMS
 while GNSS is valid after ``settle_s``, and the error at the end of each outage (runs of rows
 flagged ``GNSS_OUTAGE``).
 """
@@ -64,6 +66,7 @@ class NavEval:
         self.report = report if report is not None else Report()
         self.truth_has_alt = False
         self.truth_has_vel = False
+        self.datum_mismatch: str | None = None   # why heights are not compared
         self.evaluated: list[Evaluated] = []
         self._truth: list[NavSolution] = []
         self._nav: list[NavRows] = []         # rows not compared yet
@@ -146,7 +149,11 @@ class NavEval:
         if not len(rows):
             return None
         err = evaluate.compare(rows.solution, truth)
-        if not self.truth_has_alt:
+        if self.truth_has_alt and rows.solution.alt_datum != truth.alt_datum:
+            self.datum_mismatch = (f"not compared: the estimate's heights are above "
+                                   f"{rows.solution.alt_datum}, the truth's above "
+                                   f"{truth.alt_datum}")
+        if not self.truth_has_alt or self.datum_mismatch:
             err.ned[:, 2] = np.nan
             err.d3[:] = np.nan
         e = Evaluated(err, rows.std, rows.flags)
@@ -164,22 +171,23 @@ class NavEval:
         std = np.concatenate([e.std for e in self.evaluated])
         flags = np.concatenate([e.flags for e in self.evaluated])
         outages = evaluate.outage_intervals(err.t_ns, (flags & NavFlag.GNSS_OUTAGE) != 0)
-        if not self.truth_has_alt:
+        horizontal_only = not self.truth_has_alt or self.datum_mismatch is not None
+        if horizontal_only:
             # a reference without altitude (MAVLink SIMSTATE): compare horizontally only
             ned = err.ned.copy()
             ned[:, 2] = 0.0
             err = evaluate.NavErrors(err.t_ns, ned, err.horizontal, err.horizontal, err.vel, err.att)
-        cols = [0, 1] + ([2] if self.truth_has_alt else []) + ([3, 4, 5] if self.truth_has_vel else [])
+        cols = [0, 1] + ([2] if not horizontal_only else []) + ([3, 4, 5] if self.truth_has_vel else [])
         e6 = np.column_stack([err.ned, err.vel])
         with np.errstate(invalid="ignore", divide="ignore"):
             nees = np.sum((e6[:, cols] / std[:, cols]) ** 2, axis=1)
         s = evaluate.summarize(err, outages, nees, self.params.settle_s)
-        if not self.truth_has_alt:
+        if horizontal_only:
             s["rms_3d_gnss_m"] = s["max_3d_m"] = float("nan")
             s["rms_ned_gnss_m"][2] = float("nan")
             for o in s["outages"]:
                 o["ned_m"][2] = o["d3_m"] = float("nan")
-            s["vertical"] = "not compared: the reference has no altitude"
+            s["vertical"] = self.datum_mismatch or "not compared: the reference has no altitude"
         t0 = err.t_ns[0] / 1e9
         for o in s["outages"]:
             o["start_s"] += t0

@@ -1,5 +1,6 @@
 """An MCAP recording as a source stage: imuflow's own (messages passed on as recorded) or a
-ROS 2 bag (``sensor_msgs/msg/Imu`` batched, ``NavSatFix`` converted, FLU to FRD)."""
+ROS 2 bag (``sensor_msgs/msg/Imu`` and ``MagneticField`` batched, ``NavSatFix`` converted, FLU
+to FRD)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuflow.imu import ImuSamples
+from imuflow.imu import ImuSamples, MagSamples
 from imuflow.stages.base import Report, stage_params
 from imuflow.stages.source import Pacer, Source, SourceBatch
 
@@ -23,6 +24,7 @@ class McapParams:
     imu_topic: str
     gnss_topic: str
     truth_topic: str
+    mag_topic: str
     batch: int
     start_s: float
     end_s: float
@@ -31,7 +33,9 @@ class McapParams:
 
 
 class McapReplay(Source):
-    """An MCAP recording as ``imu``, ``gnss`` and ``truth`` outputs (module docstring).
+    """An MCAP recording as ``imu``, ``gnss``, ``truth`` and ``mag`` outputs (module
+    docstring). A ROS magnetometer batch goes out at the latest with the IMU batch, so that
+    a consumer has the field of a time once it has the IMU.
 
     A recorded imuflow message is yielded as the decoded :class:`~imuflow.msg.codec.Message`
     (its sensor times shifted by whole recording spans when looping), to be passed on as it
@@ -39,15 +43,17 @@ class McapReplay(Source):
     ``("republish", (topic, bytes))`` for every recorded imuflow message.
     """
 
-    OUTPUTS = ("imu", "gnss", "truth")
+    OUTPUTS = ("imu", "gnss", "truth", "mag")
 
     def __init__(self, params: McapParams, report=None):
         from imuflow.io.replay import ReplayPlan
 
         self.params = p = params
         self.report = report if report is not None else Report()
-        self.plan = ReplayPlan.from_file(p.path, p.imu_topic, p.gnss_topic, p.truth_topic)
+        self.plan = ReplayPlan.from_file(p.path, p.imu_topic, p.gnss_topic, p.truth_topic,
+                                         p.mag_topic)
         self._ros_imu: list = []
+        self._ros_mag: list = []
         self.messages = self.samples = 0
 
     @classmethod
@@ -68,6 +74,9 @@ class McapReplay(Source):
         last = self._ros_imu_batch(0)
         if last is not None:
             yield last
+        mag = self._ros_mag_batch(0)
+        if mag:
+            yield SourceBatch(mag)
 
     def _once(self, shift_ns: int):
         from imuflow.io import ros2
@@ -100,8 +109,13 @@ class McapReplay(Source):
                 elif schema == ros2.IMU_TYPE:
                     self._ros_imu.append(ros2.imu_sample(plan.decode(topic, data)))
                     if len(self._ros_imu) >= p.batch:
+                        out.update(self._ros_mag_batch(shift_ns))
                         batch = self._ros_imu_batch(shift_ns)
                         out.update(batch.outputs)
+                elif schema == ros2.MAGNETIC_FIELD_TYPE:
+                    self._ros_mag.append(ros2.mag_sample(plan.decode(topic, data)))
+                    if len(self._ros_mag) >= p.batch:
+                        out.update(self._ros_mag_batch(shift_ns))
                 elif schema == ros2.NAVSATFIX_TYPE:
                     s = ros2.navsat_sample(plan.decode(topic, data))
                     out["gnss"] = _navsat_fixes(s, shift_ns, topic)
@@ -124,6 +138,16 @@ class McapReplay(Source):
         return SourceBatch({"imu": ImuSamples(t, gyro, accel, rate_hz=self.plan.ros_imu_rate_hz,
                                               sensor_id=f"ros2:{self.plan.topic_of['imu']}",
                                               frame="FRD")})
+
+    def _ros_mag_batch(self, shift_ns: int) -> dict:
+        if not self._ros_mag:
+            return {}
+        t = np.array([s[0] for s in self._ros_mag], dtype=np.int64) + shift_ns
+        field = np.array([s[1] for s in self._ros_mag])
+        self._ros_mag = []
+        return {"mag": MagSamples(t, field, sensor_id=f"ros2:{self.plan.topic_of['mag']}",
+                                  frame="FRD")}
+
 
 def _navsat_fixes(s: dict, shift_ns: int, topic: str) -> dict:
     """A one-row fix table from :func:`imuflow.io.ros2.navsat_sample`'s GnssFix arrays."""

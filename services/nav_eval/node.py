@@ -12,7 +12,7 @@ from .views import NavEvalViews
 
 
 def decode(name, msg):
-    sol = nav_msg.solution_from_arrays(msg.arrays)
+    sol = nav_msg.solution_from_arrays(msg.arrays, nav_msg.datum_of(msg))
     if name == "truth":
         return sol
     n = len(sol)

@@ -3,6 +3,7 @@ passed on as recorded, ROS 2 Imu/NavSatFix converted and batched."""
 
 from imuflow.msg import gnss as gnss_msg
 from imuflow.msg import imu as imu_msg
+from imuflow.msg import mag as mag_msg
 from imuflow.msg.codec import Message
 from imuflow.stages.source_mcap import McapReplay
 
@@ -25,6 +26,9 @@ class McapSource:
                     node.forward(output, value)
                 elif output == "gnss":
                     fields, arrays = gnss_msg.message_parts(value)
+                    node.send(output, arrays, fields)
+                elif output == "mag":
+                    fields, arrays = mag_msg.message_parts(value)
                     node.send(output, arrays, fields)
                 else:
                     fields, arrays = imu_msg.message_parts(value)

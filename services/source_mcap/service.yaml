@@ -1,5 +1,5 @@
 name: source_mcap
-summary: Replays an MCAP recording (imuflow's own, or a ROS 2 bag with sensor_msgs Imu/NavSatFix) in real time, at a speed factor, or as fast as the pipeline takes it.
+summary: Replays an MCAP recording (imuflow's own, or a ROS 2 bag with sensor_msgs Imu/NavSatFix/MagneticField) in real time, at a speed factor, or as fast as the pipeline takes it.
 entry: node.py:McapSource
 stage: imuflow.stages.source_mcap:McapReplay
 source: true
@@ -7,12 +7,14 @@ outputs:
   imu: {schema: ImuBatch, help: "IMU batches (a ROS Imu topic is batched; FLU converted to FRD)"}
   gnss: {schema: GnssFix, help: "GNSS fixes (ROS NavSatFix converted)"}
   truth: {schema: NavState, help: "truth/reference states, if recorded"}
+  mag: {schema: MagBatch, help: "magnetometer, if recorded (a ROS MagneticField topic is batched; FLU converted to FRD, tesla)"}
 params:
   path: {type: str, default: "", required: true, help: "MCAP file to replay"}
   speed: {type: float, default: 0.0, min: 0, help: "1 = real time, 2 = twice as fast, 0 = as fast as the pipeline takes it (backpressure, nothing lost)"}
   imu_topic: {type: str, default: auto, help: "recorded topic for the imu output; auto: the first ImuBatch topic ending in /imu, else the first sensor_msgs/msg/Imu topic"}
   gnss_topic: {type: str, default: auto, help: "recorded topic for the gnss output; auto: first GnssFix topic, else first NavSatFix"}
   truth_topic: {type: str, default: auto, help: "recorded topic for the truth output; auto: a NavState topic ending in /truth or /reference"}
+  mag_topic: {type: str, default: auto, help: "recorded topic for the mag output; auto: the first MagBatch topic, else the first sensor_msgs/msg/MagneticField"}
   batch: {type: int, default: 200, min: 1, help: "samples per message when batching per-sample ROS messages"}
   start_s: {type: float, default: 0.0, min: 0, unit: s, help: "skip this much of the recording (from its first message)"}
   end_s: {type: float, default: 0.0, min: 0, unit: s, help: "stop at this offset (0: the end)"}
