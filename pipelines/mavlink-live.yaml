@@ -21,4 +21,6 @@ nodes:
   - id: ins
     service: gnss_fusion
     inputs: {imu: lpf/imu, gnss: mav/gnss, mag: mav/mag, noise: allan/model}
-    params: {gnss_wait_s: 0.0, wait_for_model: false}
+    # IMU waits (at most 1 s) for the fixes before it: a telemetry fix arrives after the IMU of
+    # its time, and a row is made once the fixes before it are applied
+    params: {gnss_wait_s: 1.0, wait_for_model: false}

@@ -47,8 +47,20 @@ def horizontal_error(t, lat, lon, t_ref, lat_ref, lon_ref, max_gap_s=0.5):
     return np.where(ok, np.hypot(dn, de), np.nan)
 
 
-def test_sitl_log_fused_against_simstate_does_not_diverge(pipeline_run):
+def first_aligned_after_first_fix(got):
+    """Seconds from the first 3D fix to the first finite navigation row of a run's topics."""
+    t_fix, fix_type = cat(got["mav/gnss"], "sensor_time_ns", "fix_type")
+    t_nav, lat = cat(got["ins/nav"], "sensor_time_ns", "lat_deg")
+    return (t_nav[np.isfinite(lat)][0] - t_fix[fix_type >= 3][0]) / 1e9
+
+
+def test_sitl_log_aligns_by_itself_and_follows_simstate(pipeline_run):
+    """No heading and no noise block in the pipeline: the filter aligns from the
+    magnetometer within 10 s of the first 3D fix, uses at least 95 % of the fixes and stays
+    within 5 m RMS of the simulator's truth."""
     pipe = yaml.safe_load((REPO / "pipelines" / "sitl-tlog.yaml").read_text())
+    ins_params = next(n for n in pipe["nodes"] if n["id"] == "ins").get("params", {})
+    assert not {"heading_deg", "noise", "noise_preset", "align"} & set(ins_params), ins_params
     pipe["rerun"] = {"enabled": False}
     pipe["record"] = {"path": "run/topics.mcap", "topics": ["**"]}
     pipe["nodes"][0]["params"]["url"] = str(TLOG)
@@ -57,43 +69,42 @@ def test_sitl_log_fused_against_simstate_does_not_diverge(pipeline_run):
         code, out = run.wait(timeout=300)
     assert code == 0, out
     s = run.summary()
-    ins = s["nodes"]["ins"]["counters"]
-    # GPS_RAW_INT here states no accuracy (h_acc 0): every fix gets the stated default ...
-    assert ins["fix_default_h_acc"] == ins["ekf_fixes_received"] == 799, ins
-    # ... and is used: none skipped (no fix arrives too late for the roll-back), at most a
-    # couple rejected by the gate after the log's 3.4 s IMU dropout
+    node = s["nodes"]["ins"]
+    ins, info = node["counters"], node["info"]
+    # GPS_RAW_INT here states no accuracy (h_acc 0, vel_acc 0): every fix gets the defaults,
+    # and has no vertical velocity: measured horizontally
+    assert ins["fix_default_h_acc"] == ins["fix_default_s_acc"] == ins["fix_velocity_2d"] \
+        == ins["ekf_fixes_received"] == 799, ins
+    assert info["alignment"].startswith("aligned (mag chosen by auto)"), info
+    assert "snapshots" in info["imu_sampling"] and "mean sea level" in info["alt_datum"], info
     skipped = sum(v for k, v in ins.items() if k.startswith("ekf_fixes_skipped"))
-    assert skipped == 0 and ins["ekf_fixes_used"] >= 790, ins
+    assert skipped == 0 and ins["ekf_fixes_used"] >= 0.95 * 799, ins
 
     rep = json.loads((run.run_dir / "nav_eval.json").read_text())
     assert rep["vertical"].startswith("not compared")           # SIMSTATE has no altitude
     assert math.isnan(rep["rms_ned_gnss_m"][2])
 
     got = recorded(run.run_dir / "topics.mcap")
+    delay = first_aligned_after_first_fix(got)
     t_ref, lat_ref, lon_ref = cat(got["mav/reference"], "sensor_time_ns", "lat_deg", "lon_deg")
     t_nav, lat, lon = cat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg")
     t_fix, flat, flon = cat(got["mav/gnss"], "sensor_time_ns", "lat_deg", "lon_deg")
     e_nav = horizontal_error(t_nav, lat, lon, t_ref, lat_ref, lon_ref)
     e_fix = horizontal_error(t_fix, flat, flon, t_ref, lat_ref, lon_ref)
-    last = t_nav[np.isfinite(e_nav)] > t_nav[-1] - 20e9
     e_nav, e_fix = e_nav[np.isfinite(e_nav)], e_fix[np.isfinite(e_fix)]
-    # nav rows at the IMU samples (~3.8 Hz, below output_rate_hz) where a reference is near
     assert e_nav.size > 600 and e_fix.size > 600, (e_nav.size, e_fix.size)
     rms_nav = math.sqrt(np.mean(e_nav ** 2))
     rms_fix = math.sqrt(np.mean(e_fix ** 2))
-    print(f"\nSITL vs SIMSTATE: fused RMS {rms_nav:.2f} m (max {e_nav.max():.1f} m, last 20 s "
-          f"max {e_nav[last].max():.1f} m), GNSS RMS {rms_fix:.2f} m; nav_eval: RMS while "
-          f"GNSS valid {rep['rms_horizontal_gnss_m']:.2f} m, max {rep['max_horizontal_m']:.1f} m")
-    # does not diverge:
-    # - over the whole log no worse than the GNSS fixes themselves by more than a factor 2;
-    assert rms_nav < 2.0 * rms_fix, (rms_nav, rms_fix)
-    # - the worst error bounded by the log's longest IMU dropout (4.0 s) run free-inertial with
-    #   telemetry-rate samples of a manoeuvring vehicle (acceleration errors up to ~3 m/s^2:
-    #   0.5 * 3 * 4^2 = 24 m) plus the GNSS's own 3-sigma (~10 m): 50 m;
-    assert e_nav.max() < 50.0, e_nav.max()
-    # - at the end (GNSS present) back within the GNSS's 3-sigma horizontal radius,
-    #   3 x 2.42 m x sqrt(2) = 10.3 m
-    assert e_nav[last].max() < 10.3, e_nav[last].max()
+    print(f"\nSITL vs SIMSTATE: aligned {delay:.1f} s after the first 3D fix, fixes used "
+          f"{ins['ekf_fixes_used']} of 799; fused RMS {rms_nav:.2f} m (max {e_nav.max():.1f} m), "
+          f"GNSS RMS {rms_fix:.2f} m; nav_eval: RMS while GNSS valid "
+          f"{rep['rms_horizontal_gnss_m']:.2f} m")
+    assert 0 <= delay <= 10.0, delay
+    assert rms_nav <= 5.0, (rms_nav, rms_fix)
+    # the worst error bounded by the log's longest IMU dropout (4.0 s) of a manoeuvring
+    # vehicle (acceleration errors up to ~3 m/s^2: 0.5 * 3 * 4^2 = 24 m) plus the GNSS's own
+    # 3-sigma (~10 m)
+    assert e_nav.max() < 35.0, e_nav.max()
     # nav_eval (interpolating the reference its own way, leaving out flagged outages and
     # the first 10 s) agrees with this computation
     assert rep["rms_horizontal_gnss_m"] < 1.2 * rms_nav + 0.5

@@ -49,8 +49,8 @@ from .aligner import Aligner
 from .earth import jit
 from .error_model import (ACC_DT, GYRO_BIAS, N_ACC, N_STATES_BIAS, N_STATES_SCALE, POS,
                           VEL, accumulate, body_to_nav_dcm, error_dynamics, feed_back)
-from .imu_noise import (ACCEL_GM_TAU, GYRO_GM_TAU, ImuNoise, bias_transition,
-                        process_noise)
+from .imu_noise import (ACCEL_GM_TAU, ACCEL_WHITE, GYRO_GM_TAU, GYRO_WHITE, ImuNoise,
+                        bias_transition, process_noise)
 from .kalman import correct, gate_threshold, propagate, transition_matrix
 from .measurements import GnssMeasurement, gnss_position, gnss_velocity, imu_position
 from .strapdown import InsState, NavSolution, _mech_step, check_imu_batch
@@ -284,6 +284,9 @@ class Ekf:
         self.k = N_STATES_SCALE if cfg.scale_factors else N_STATES_BIAS
         self.noise = noise
         self._qpar = noise.kernel_parameters()
+        self._unseen = deque()     # (t_from_ns, gyro (3,), accel (3,), dt_s): set_unseen_motion
+        self._unseen_t = np.empty(0, np.int64)
+        self._unseen_q: dict = {}  # their kernel noise, by t_from_ns
         self.sigma = sigma if sigma is not None else InitialSigma()
         self._lever = _vec3(cfg.lever_arm_m, "config.lever_arm_m")
         self._gate = {m: gate_threshold(cfg.gate_probability, m) for m in range(1, 7)}
@@ -370,6 +373,24 @@ class Ekf:
             raise ValueError("noise must be an ImuNoise")
         self.noise = noise
         self._qpar = noise.kernel_parameters()
+        self._unseen_q.clear()
+
+    def set_unseen_motion(self, t_from_ns, gyro, accel, dt_s):
+        """An IMU stream of snapshots (:mod:`imuflow.ins.snapshot`): from the samples after
+        sensor time ``t_from_ns`` on, the white-noise densities of the motion between
+        samples, ``gyro`` rad/sqrt(s) and ``accel`` m/s/sqrt(s) (3,), at the nominal interval
+        ``dt_s``, are added to the noise model's. An interval ``T`` longer than 1.5 ``dt_s``
+        (a telemetry dropout) takes them times ``T / dt_s``: the unseen motion's variance
+        grows as ``T^3``. Kept by sample time, so a roll-back replays each sample with the
+        noise it had, whatever the order in which IMU and fixes arrived."""
+        g = np.asarray(gyro, float) * np.ones(3)
+        a = np.asarray(accel, float) * np.ones(3)
+        self._unseen.append((int(t_from_ns), g, a, float(dt_s)))
+        self._unseen_q.clear()
+        horizon = (self._t_seen or 0) - int(4 * max(self.config.max_delay_s, 1.0) * 1e9)
+        while len(self._unseen) > 2 and self._unseen[1][0] < horizon:
+            self._unseen.popleft()
+        self._unseen_t = np.array([u[0] for u in self._unseen], dtype=np.int64)
 
     @property
     def state(self) -> InsState:
@@ -620,8 +641,10 @@ class Ekf:
         if self._s is not None and not replay:
             self._imu_buf.append((t, g, a))
         gap_ns = int(cfg.max_imu_gap_s * 1e9)
+        # a snapshot stream's dropout shorter than a gap still takes a step of its own
+        split_ns = gap_ns if not self._unseen else min(gap_ns, int(1.5e9 * self._unseen[-1][3]))
         cp_ns = max(int(cfg.checkpoint_interval_s * 1e9), 1)
-        gaps = np.flatnonzero(np.diff(t) > gap_ns) + 1  # sample indices that end a gap
+        gaps = np.flatnonzero(np.diff(t) > split_ns) + 1  # sample indices that end a gap
         i = 0
         while i < m:
             if self._s is None:
@@ -648,6 +671,12 @@ class Ekf:
             prev_t = s.tlast[0] if i == 0 else t[i - 1]
             if t[i] - prev_t > gap_ns:
                 self._gap(t, g, a, i, outs, replay)
+                i += 1
+                continue
+            if t[i] - prev_t > split_ns and not (self._pending and self._pending[0][0] < t[i]):
+                # a snapshot stream's dropout, in a step of its own once the fixes within
+                # it are applied (below)
+                self._kernel(t, g, a, i, i + 1, outs)
                 i += 1
                 continue
             ng = int(np.searchsorted(gaps, i, side="right"))
@@ -686,6 +715,33 @@ class Ekf:
             self._checkpoint()
 
     def _kernel(self, t, g, a, i, j, outs):
+        if not self._unseen:
+            self._kernel_q(t, g, a, i, j, outs, self._qpar)
+            return
+        # a snapshot stream: each stretch with the unseen motion of its time
+        ut = self._unseen_t
+        k = i
+        while k < j:
+            e = int(np.searchsorted(ut, t[k], side="left")) - 1
+            end = j if e + 1 >= len(ut) else \
+                min(j, max(int(np.searchsorted(t, ut[e + 1], side="right")), k + 1))
+            q = self._qpar if e < 0 else self._unseen_qpar(e)
+            if end == k + 1 and e >= 0:
+                q = self._dropout_qpar((int(t[k]) - int(self._s.tlast[0])) * 1e-9, e, q)
+            self._kernel_q(t, g, a, k, end, outs, q)
+            k = end
+
+    def _unseen_qpar(self, e):
+        t_from, gyro, accel, _ = self._unseen[e]
+        q = self._unseen_q.get(t_from)
+        if q is None:
+            q = self._qpar.copy()
+            q[GYRO_WHITE] = np.hypot(q[GYRO_WHITE], gyro)
+            q[ACCEL_WHITE] = np.hypot(q[ACCEL_WHITE], accel)
+            self._unseen_q[t_from] = q
+        return q
+
+    def _kernel_q(self, t, g, a, i, j, outs, qpar):
         s = self._s
         if outs is None:
             o = opd = ob = np.empty((1, 1))
@@ -694,9 +750,21 @@ class Ekf:
             o, opd, ob = outs
             write = True
         _ekf_loop(t, g, a, i, j, s.nav, s.prev, s.tlast, s.wlast, s.corr, s.acc, s.P,
-                  self._qpar, self.k, float(self.config.cov_interval_s),
+                  qpar, self.k, float(self.config.cov_interval_s),
                   self.config.input == "increment", o, opd, ob, write,
                   self._M, self._Phi, self._T1, self._T2, self._Q)
+
+    def _dropout_qpar(self, interval_s, e, qpar):
+        """The kernel noise ``qpar`` of one interval of a snapshot stream, with a dropout's
+        further unseen motion (:meth:`set_unseen_motion` entry ``e``)."""
+        _, gyro, accel, dt = self._unseen[e]
+        scale2 = (interval_s / dt) ** 2 - 1.0
+        if scale2 <= 1.25:          # not longer than 1.5 nominal intervals
+            return qpar
+        q = qpar.copy()
+        q[GYRO_WHITE] = np.sqrt(q[GYRO_WHITE] ** 2 + scale2 * gyro ** 2)
+        q[ACCEL_WHITE] = np.sqrt(q[ACCEL_WHITE] ** 2 + scale2 * accel ** 2)
+        return q
 
     def _gap(self, t, g, a, i, outs, replay):
         s = self._s
@@ -759,6 +827,12 @@ class Ekf:
     def _apply_fix(self, fix: GnssMeasurement, seq: int):
         s = self._s
         cfg = self.config
+        if self._unseen and self._imu_buf and cfg.input == "rate" and \
+                (fix.t_ns - int(s.tlast[0])) * 1e-9 > 1.5 * self._unseen[-1][3]:
+            # a fix inside a dropout of a snapshot stream: integrate up to it, the last
+            # sample held, so that the covariance has grown by the motion not seen
+            _, g_last, a_last = self._imu_buf[-1]
+            self._kernel(np.array([fix.t_ns], np.int64), g_last[-1:], a_last[-1:], 0, 1, None)
         self._flush()
         C = np.empty((3, 3))
         body_to_nav_dcm(s.nav, C)

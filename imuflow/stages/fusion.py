@@ -20,7 +20,8 @@ GNSS corrects it through a Kalman filter whose process noise comes from the data
 - for an IMU at or below ``snapshot_rate_hz`` (telemetry: snapshots, not means over the
   interval) adds the process noise of the motion between samples
   (:class:`imuflow.ins.snapshot.SnapshotNoise`), stated in ``info["imu_sampling"]``;
-- holds IMU samples until no GNSS fix can still precede them (see :meth:`Fusion._release`),
+- holds IMU samples until no GNSS fix can still precede them (see :meth:`Fusion._release`)
+  and, before alignment, until the magnetometer has caught up (at most ``MAG_WAIT_NS``),
   so that fixes are applied at their own time in order; a fix later still is applied by the
   filter's roll-back (``max_delay_s``);
 - with a ``noise`` input wired, waits (``wait_for_model``) for the first model, up to 10 s of
@@ -31,7 +32,6 @@ GNSS corrects it through a Kalman filter whose process noise comes from the data
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -53,6 +53,8 @@ __all__ = ["Fusion", "FusionParams", "NavOutput"]
 
 MODEL_WAIT_NS = 10_000_000_000
 """Sensor time of IMU held for a first noise model before the preset is used, ns."""
+MAG_WAIT_NS = 1_000_000_000
+"""Before alignment, IMU waits for the magnetometer at most this much sensor time, ns."""
 ALIGN_WARN_NS = 10_000_000_000
 """While not aligned, the reason is warned about again after this much sensor time, ns."""
 
@@ -166,7 +168,7 @@ class Fusion(Checked):
         self.snapshot = SnapshotNoise()
         self._status_text = None
         self._warned_ns: int | None = None
-        self._last_fused_ns: int | None = None
+        self._newest_mag_ns: int | None = None
         self.report.counters["aligned"] = 0
 
     @classmethod
@@ -203,8 +205,10 @@ class Fusion(Checked):
         limit = self.params.snapshot_rate_hz
         if len(s) > 2 and (s.t_ns[-1] - s.t_ns[0]) * limit < 0.5e9 * (len(s) - 1):
             return      # above twice the snapshot rate: the window is not worth keeping
-        if self.snapshot.update(s.t_ns, s.gyro, s.accel) and self.snapshot.rate_hz <= limit:
-            self._set_noise()
+        for t_from, rate, gyro, accel in self.snapshot.update(s.t_ns, s.gyro, s.accel):
+            if rate <= limit:
+                self.ekf.set_unseen_motion(t_from, gyro, accel, 1.0 / rate)
+                self._snapshot_info()
 
     def _take_mag(self, m: MagSamples) -> None:
         if not len(m):
@@ -213,25 +217,16 @@ class Fusion(Checked):
         if not ok.all():
             self.report.count("mag_nan", int((~ok).sum()))
         self.ekf.add_mag(m.t_ns[ok], m.field[ok])
+        if ok.any():
+            self._newest_mag_ns = max(self._newest_mag_ns or 0, int(m.t_ns[ok][-1]))
 
-    def _set_noise(self, scale: float = 1.0) -> None:
-        """The filter's noise: the sensor's (preset or Allan model), plus, for a snapshot
-        stream, the motion between samples (module docstring), times ``scale``."""
+    def _snapshot_info(self) -> None:
         sn = self.snapshot
-        if not (0 < sn.rate_hz <= self.params.snapshot_rate_hz):
-            self.ekf.set_noise(self.noise)
-            return
-        arr = self.noise.arrays()
-        self.ekf.set_noise(dataclasses.replace(
-            self.noise, gyro_arw=np.hypot(arr["gyro_arw"], scale * sn.gyro),
-            accel_vrw=np.hypot(arr["accel_vrw"], scale * sn.accel)))
-        if scale != 1.0:
-            return
         self.report.info["imu_sampling"] = (
             f"IMU at {sn.rate_hz:.1f} Hz (at or below snapshot_rate_hz "
             f"{self.params.snapshot_rate_hz:g}): snapshots, the motion between samples adds "
             f"gyro {np.mean(sn.gyro):.3g} rad/sqrt(s), accel {np.mean(sn.accel):.3g} "
-            "m/s/sqrt(s) of process noise")
+            "m/s/sqrt(s) of process noise (latest; more across a dropout)")
 
     def _take_fixes(self, fixes: dict) -> None:
         if len(fixes["t_ns"]) and self.datum.datum is None:
@@ -295,7 +290,7 @@ class Fusion(Checked):
 
     def _take_model(self, model: dict) -> None:
         self.noise = noise.noise_from_allan_model(model, self.noise, self.params.bias_tau_s)
-        self._set_noise()
+        self.ekf.set_noise(self.noise)
         self.models += 1
         text = (f"Allan model #{self.models} ({model.get('n_samples', 0)} samples): gyro ARW "
                 f"{np.mean(self.noise.gyro_arw):.3g} rad/sqrt(s), accel VRW "
@@ -311,12 +306,15 @@ class Fusion(Checked):
         Inputs arrive on separate keys, so a fix may come after IMU samples later than it.
         When the GNSS sender states a watermark (a simulator, a file) IMU is held exactly
         until the GNSS stream is complete up to its time. Otherwise (a live receiver, a log
-        file) IMU is held until a fix at most ``gnss_wait_s`` older has arrived, or until it
-        has waited ``gnss_wait_s`` of wall time since its arrival (no fix coming: an
-        outage). The second wait is in wall time, not sensor time, because a file source
+        file) IMU is held until a fix at or after its time has arrived (every fix before it
+        is then applied before its row is made, whatever the order of arrival: a log read
+        from a file and the same log over a live link give the same rows), or until it has
+        waited ``gnss_wait_s`` of wall time since its arrival (no fix coming: an outage; 0:
+        no wait, least latency, a late fix rolls the filter back but rows already out stay
+        predictions). The timeout is in wall time, not sensor time, because a file source
         sends IMU and GNSS in bursts that each span many seconds of sensor time: a
         sensor-time rule would release a whole IMU burst before the GNSS burst of the same
-        span arrives. Live, the two are the same.
+        span arrives.
         """
         if not self._held:
             return None
@@ -332,47 +330,23 @@ class Fusion(Checked):
         elif watermark:
             cut = int(np.searchsorted(t_all, watermark, side="right"))
         else:
-            newest = self._newest_fix_ns if self._newest_fix_ns is not None else -(1 << 62)
-            limit = newest + int(p.gnss_wait_s * 1e9)
+            limit = self._newest_fix_ns if self._newest_fix_ns is not None else -(1 << 62)
             arrived = np.concatenate([h[3] for h in self._held])
             cut = max(int(np.searchsorted(t_all, limit, side="right")),
                       int(np.searchsorted(arrived, self.clock() - p.gnss_wait_s, side="right")))
+        if not everything and self._newest_mag_ns is not None and not self.ekf.initialized \
+                and not st.input_ended("mag"):
+            # the alignment may need the field at the IMU's time: the IMU waits for the
+            # magnetometer (on its own key), at most MAG_WAIT_NS of sensor time
+            upto = max(self._newest_mag_ns, int(t_all[-1]) - MAG_WAIT_NS)
+            cut = min(cut, int(np.searchsorted(t_all, upto, side="right")))
         if cut == 0:
             return None
         g = np.concatenate([h[1] for h in self._held])
         a = np.concatenate([h[2] for h in self._held])
         arr = np.concatenate([h[3] for h in self._held])
         self._held = [(t_all[cut:], g[cut:], a[cut:], arr[cut:])] if cut < len(t_all) else []
-        return self._rows(self._fuse(t_all[:cut], g[:cut], a[:cut]))
-
-    def _fuse(self, t, g, a) -> NavSolution:
-        """Run IMU samples through the filter. For a snapshot stream, an interval longer than
-        1.5 median intervals (a telemetry dropout) is integrated with the unseen motion of
-        that interval: the extra noise densities times ``T / dt``, so that its variance
-        grows as ``T^3`` (:mod:`imuflow.ins.snapshot`)."""
-        sn = self.snapshot
-        if not (0 < sn.rate_hz <= self.params.snapshot_rate_hz) or not len(t):
-            self._last_fused_ns = int(t[-1]) if len(t) else self._last_fused_ns
-            return self.ekf.process(t, g, a)
-        dt_med = 1.0 / sn.rate_hz
-        prev = self._last_fused_ns if self._last_fused_ns is not None else int(t[0])
-        dts = np.diff(np.concatenate([[prev], t])) * 1e-9
-        gaps = np.flatnonzero(dts > 1.5 * dt_med)
-        self._last_fused_ns = int(t[-1])
-        if not gaps.size:
-            return self.ekf.process(t, g, a)
-        parts, i = [], 0
-        for j in gaps:
-            if j > i:
-                parts.append(self.ekf.process(t[i:j], g[i:j], a[i:j]))
-            self._set_noise(dts[j] / dt_med)
-            parts.append(self.ekf.process(t[j:j + 1], g[j:j + 1], a[j:j + 1]))
-            self._set_noise()
-            self.report.count("imu_dropouts_inflated")
-            i = j + 1
-        if i < len(t):
-            parts.append(self.ekf.process(t[i:], g[i:], a[i:]))
-        return NavSolution.concatenate(parts)
+        return self._rows(self.ekf.process(t_all[:cut], g[:cut], a[:cut]))
 
     # -- output ---------------------------------------------------------------------------
     def _rows(self, sol: NavSolution) -> NavOutput | None:

@@ -28,7 +28,7 @@ params:
   snapshot_rate_hz: {type: float, default: 50.0, min: 0, unit: Hz, help: "an IMU at or below this rate sends snapshots (telemetry), not means: the motion between samples is added to the process noise, estimated from the sample-to-sample differences (0: never)"}
   outage_s: {type: float, default: 1.5, min: 0, unit: s, help: "no accepted fix for this long flags the output as a GNSS outage"}
   cov_interval_s: {type: float, default: 0.01, min: 0, unit: s, help: "covariance propagation step (0: every IMU sample)"}
-  gnss_wait_s: {type: float, default: 1.5, min: 0, unit: s, help: "without a GNSS watermark: IMU waits for a fix at most this much older (sensor time), or this long in wall time since it arrived (0 for least latency live; late fixes then roll back)"}
+  gnss_wait_s: {type: float, default: 1.5, min: 0, unit: s, help: "without a GNSS watermark: IMU waits until a fix at or after its time has arrived, at most this long in wall time since it arrived (0 for least latency live; late fixes then roll back, rows already sent stay predictions)"}
   max_delay_s: {type: float, default: 5.0, min: 0, unit: s, help: "how late a fix may arrive behind the IMU and still be applied at its own time"}
   track_period_s: {type: float, default: 10.0, min: 0.1, unit: s, help: "sensor-time period of the map track update in Rerun"}
 example: |
