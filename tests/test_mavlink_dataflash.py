@@ -166,3 +166,41 @@ def test_real_log_imu_and_attitude_equal_dfreader_with_scipy_quaternions():
     np.testing.assert_allclose(att["euler"], e, rtol=1e-12)
     q = Rotation.from_euler("ZYX", e[:, ::-1]).as_quat(canonical=False, scalar_first=True)
     np.testing.assert_allclose(att["quat"], q, atol=1e-15)
+
+
+@pytest.mark.skipif(not BIN.is_file(), reason=f"shared DataFlash log absent: {BIN} "
+                    "(a fresh clone has no ../shared/data)")
+def test_real_log_magnetometer_equals_dfreader_in_tesla():
+    m = mavutil.mavlink_connection(str(BIN))
+    try:
+        ref = []
+        while (msg := m.recv_match(type="MAG")) is not None:
+            ref.append(msg.to_dict())
+    finally:
+        m.close()
+    b = mv.concat_batches(mv.read_dataflash(BIN))
+    np.testing.assert_array_equal(b["mag0"]["t_ns"], [r["TimeUS"] * 1000 for r in ref])
+    # MagX.. in milligauss (no FMTU in this log): 1 mG = 1e-7 T
+    np.testing.assert_allclose(b["mag0"]["field"],
+                               [[r["MagX"] * 1e-7, r["MagY"] * 1e-7, r["MagZ"] * 1e-7] for r in ref])
+    strength = np.linalg.norm(b["mag0"]["field"], axis=1)
+    assert np.all((strength > 50e-6) & (strength < 65e-6))     # Canberra: 58 uT (WMM)
+
+
+@pytest.mark.skipif(not BIN.is_file(), reason=f"shared DataFlash log absent: {BIN} "
+                    "(a fresh clone has no ../shared/data)")
+def test_real_log_through_the_fusion_says_it_is_too_short_to_align(pipeline_run):
+    """1 s of log: 0.85 s of IMU before the last fix, the levelling window needs 0.9 s."""
+    run = pipeline_run({"name": "df", "rerun": {"enabled": False}, "nodes": [
+        {"id": "mav", "service": "source_mavlink", "params": {"url": str(BIN)}},
+        {"id": "ins", "service": "gnss_fusion",
+         "inputs": {"imu": "mav/imu", "gnss": "mav/gnss", "mag": "mav/mag"}}]})
+    with run:
+        code, out = run.wait(timeout=300)
+    assert code == 0, out
+    ins = run.summary()["nodes"]["ins"]
+    summary = ins["info"]["summary"]
+    assert summary.startswith("not aligned: too short to align: needs 0.90 s of IMU"), summary
+    assert "no navigation output" in summary and "IMU samples fused" not in summary
+    assert ins["counters"]["aligned"] == 0 and ins["counters"]["ekf_fixes_received"] == 5
+    assert "mean sea level" in ins["info"]["alt_datum"]   # DataFlash GPS Alt is MSL

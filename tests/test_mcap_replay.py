@@ -90,6 +90,45 @@ def test_ros2_bag_replays_with_values_converted_to_frd(pipeline_run, tmp_path):
     assert np.allclose(fix["v_acc_m"], 3.0) and fix["fix_type"].tolist() == [3, 3]
 
 
+def test_ros2_magnetic_field_replays_in_tesla_frd(pipeline_run, tmp_path):
+    from mcap_ros2.writer import Writer
+
+    from imuflow.io import ros2
+
+    n = 30
+    t = 1_700_000_000_000_000_000 + np.arange(n) * 20_000_000   # 50 Hz
+    field_flu = np.array([20e-6, 5e-6, -40e-6])                   # T, z up: a downward field
+    bag = tmp_path / "mag.mcap"
+    with open(bag, "wb") as f:
+        w = Writer(f)
+        s_imu = w.register_msgdef(ros2.IMU_TYPE, ros2.IMU_MSGDEF)
+        s_mag = w.register_msgdef(ros2.MAGNETIC_FIELD_TYPE, ros2.MAGNETIC_FIELD_MSGDEF)
+        for i in range(n):
+            stamp = {"sec": int(t[i] // 10**9), "nanosec": int(t[i] % 10**9)}
+            w.write_message("/imu/data", s_imu, {
+                "header": {"stamp": stamp, "frame_id": "imu"},
+                "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}, "orientation_covariance": [0.0] * 9,
+                "angular_velocity": {"x": 0, "y": 0, "z": 0}, "angular_velocity_covariance": [0.0] * 9,
+                "linear_acceleration": {"x": 0, "y": 0, "z": 9.81},
+                "linear_acceleration_covariance": [0.0] * 9}, log_time=int(t[i]), publish_time=int(t[i]))
+            w.write_message("/imu/mag", s_mag, {
+                "header": {"stamp": stamp, "frame_id": "imu"},
+                "magnetic_field": dict(zip("xyz", field_flu)), "magnetic_field_covariance": [0.0] * 9},
+                log_time=int(t[i]), publish_time=int(t[i]))
+        w.finish()
+    run = pipeline_run({"name": "r", "rerun": {"enabled": False}, "record": {"path": "run/topics.mcap"},
+                        "nodes": [{"id": "replay", "service": "source_mcap",
+                                   "params": {"path": str(bag), "batch": 8}}]})
+    with run:
+        code, out = run.wait()
+    assert code == 0, out
+    mag = samples_by_topic(run.tmp / "run" / "topics.mcap")["imuflow/r/replay/mag"]
+    assert np.array_equal(mag["sensor_time_ns"], t)
+    # FLU -> FRD: y and z change sign; tesla as sent
+    assert np.allclose(mag["mag_x"], 20e-6) and np.allclose(mag["mag_y"], -5e-6)
+    assert np.allclose(mag["mag_z"], 40e-6)
+
+
 def test_truncated_recording_replays_what_is_readable_and_says_where(pipeline_run, tmp_path):
     from imuflow.io.mcap_io import McapRecorder
     from imuflow.msg.codec import Header

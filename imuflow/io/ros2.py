@@ -62,6 +62,23 @@ MSG: sensor_msgs/NavSatStatus
 int8 status
 uint16 service"""
 
+MAGNETIC_FIELD_MSGDEF = """std_msgs/Header header
+geometry_msgs/Vector3 magnetic_field
+float64[9] magnetic_field_covariance
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+================================================================================
+MSG: geometry_msgs/Vector3
+float64 x
+float64 y
+float64 z"""
+
 IMU_TYPE = "sensor_msgs/msg/Imu"
 MAGNETIC_FIELD_TYPE = "sensor_msgs/msg/MagneticField"
 NAVSATFIX_TYPE = "sensor_msgs/msg/NavSatFix"

@@ -172,7 +172,8 @@ _DF_TYPES = {  # format char -> (numpy dtype, divisor or None), as pymavlink's D
     "E": ("<u4", 100.0), "L": ("<i4", 1e7), "M": ("u1", None), "q": ("<i8", None),
     "Q": ("<u8", None),
 }
-DATAFLASH_TYPES = ("IMU", "IMU2", "IMU3", "GPS", "GPS2", "GPA", "GPA2", "ATT", "AHR2")
+DATAFLASH_TYPES = ("IMU", "IMU2", "IMU3", "GPS", "GPS2", "GPA", "GPA2", "MAG", "MAG2", "MAG3", "ATT",
+                   "AHR2")
 
 
 def _df_dtype(fmt: str, columns: list[str]):
