@@ -492,3 +492,76 @@ def test_real_sitl_log_does_not_diverge():
     assert math.sqrt(np.mean(nav_err**2)) < 2.0 * math.sqrt(np.mean(gnss_err**2))
     assert nav_err[-20:].max() < 20.0
     assert ekf.stats["resets_from_gnss"] <= 2
+
+
+def _horizontal_only(f):
+    return GnssMeasurement(f.t_ns, f.lat_rad, f.lon_rad, f.alt_m, f.pos_std_m,
+                           np.array([f.vel_ned[0], f.vel_ned[1], np.nan]), f.vel_std_mps)
+
+
+def test_a_fix_without_vertical_velocity_is_a_five_component_measurement(flight):
+    tr, gyro, accel, fixes = flight
+    ekf = _ekf(tr)
+    for f in fixes:
+        ekf.add_gnss(_horizontal_only(f))
+    sol = ekf.process(tr.t_ns, gyro, accel)
+    assert ekf.stats["fixes_used"] == len(fixes)
+    assert {r["dof"] for r in ekf.innovations} == {5}
+    err = evaluate.compare(sol, tr)
+    assert np.nanmax(err.horizontal[1000:]) < 5.0 and np.nanmax(np.abs(err.vel[1000:, :2])) < 0.5
+
+
+def _snapshots(flight, step=25):
+    """The flight's IMU as 4 Hz snapshots, its fixes, and a filter told of the unseen motion."""
+    tr, gyro, accel, fixes = flight
+    keep = np.arange(0, len(tr), step)
+    ekf = _ekf(tr)
+    ekf.set_unseen_motion(0, [0.01, 0.01, 0.01], [0.3, 0.3, 0.3], step / 100.0)
+    return ekf, tr.t_ns[keep], gyro[keep], accel[keep], fixes
+
+
+def test_unseen_motion_replays_the_same_whether_fixes_come_first_or_late(flight):
+    """A roll-back replays each sample with the noise of its time: fixes queued before the
+    IMU and fixes arriving 1 s late give the same state and covariance."""
+    a, t, g, f, fixes = _snapshots(flight)
+    for fx in fixes:
+        a.add_gnss(fx)
+    a.process(t, g, f)
+    b, *_ = _snapshots(flight)
+    b.set_unseen_motion(t[len(t) // 2], [0.01, 0.01, 0.01], [0.3, 0.3, 0.3], 0.25)
+    a.set_unseen_motion(t[len(t) // 2], [0.01, 0.01, 0.01], [0.3, 0.3, 0.3], 0.25)
+    k = 0
+    for i in range(0, len(t), 4):
+        b.process(t[i:i + 4], g[i:i + 4], f[i:i + 4])
+        while k < len(fixes) and fixes[k].t_ns <= t[min(i + 3, len(t) - 1)] - 1_000_000_000:
+            b.add_gnss(fixes[k])
+            k += 1
+    for fx in fixes[k:]:
+        b.add_gnss(fx)
+    assert b.stats["fixes_late_replayed"] > 50
+    assert b.stats["fixes_used"] == a.stats["fixes_used"] == len(fixes)
+    np.testing.assert_allclose(b.state.as_vector(), a.state.as_vector(), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(b.covariance, a.covariance, rtol=1e-6, atol=1e-12)
+
+
+def test_a_fix_inside_a_dropout_sees_the_covariance_of_the_motion_not_seen(flight):
+    """Samples missing for 3 s: the unseen motion grows as T^3, so the fix in the dropout
+    is weighed with it (its innovation sigma larger than with a plain gap)."""
+    def innovation_sigma(unseen):
+        tr, gyro, accel, fixes = flight
+        keep = np.arange(0, len(tr), 25)
+        keep = keep[(tr.t_ns[keep] < 20e9) | (tr.t_ns[keep] > 23e9)]
+        ekf = _ekf(tr)
+        if unseen:
+            ekf.set_unseen_motion(0, [0.01, 0.01, 0.01], [0.3, 0.3, 0.3], 0.25)
+        for fx in fixes:
+            ekf.add_gnss(fx)
+        ekf.process(tr.t_ns[keep], gyro[keep], accel[keep])
+        rec = next(r for r in ekf.innovations if r["t_ns"] == 22_000_000_000)
+        return rec["std"][0]
+
+    plain, unseen = innovation_sigma(False), innovation_sigma(True)
+    # the fixes of 21 s and 22 s, 1.25 s and 1 s after a sample: the unseen motion's
+    # densities times 5 and 4 give the position about 1 m more of 1-sigma than the sensor's
+    # noise alone (the fix's own 2 m dominates the plain case)
+    assert math.sqrt(unseen ** 2 - plain ** 2) > 1.0

@@ -404,3 +404,34 @@ def test_emulator_bad_arguments_are_refused_clearly(capsys):
     with pytest.raises(ValueError, match="scenario\\['imu'\\]\\['gyro'\\] must be"):
         emu_mod.check_scenario({"imu": {"t_ns": np.arange(3), "gyro": np.zeros((3, 2)),
                                         "accel": np.zeros((3, 3))}})
+
+
+def test_turn_scenario_is_a_coordinated_level_turn():
+    """Against the kinematics of a coordinated turn: the specific force along body z of
+    magnitude g / cos(bank), the body rate the turn rate about the vertical (Earth and
+    transport rate aside), the fixes on a circle of radius v / w with the course tangent."""
+    from imuflow import units
+    from imuflow.ins.attitude import euler_to_dcm
+
+    v, w_deg = 20.0, 6.0
+    w = np.radians(w_deg)
+    sc = emu_mod.turn_scenario(duration_s=30.0, rate_hz=50.0, speed_mps=v, turn_rate_deg_s=w_deg,
+                               gyro_noise_rad_s=0.0, accel_noise_mps2=0.0)
+    bank = np.arctan(v * w / units.G)
+    f = sc["imu"]["accel"]
+    np.testing.assert_allclose(f[:, :2], 0.0, atol=1e-12)
+    np.testing.assert_allclose(f[:, 2], -units.G / np.cos(bank))
+    att = sc["attitude"]["euler"]
+    np.testing.assert_allclose(att[:, 0], bank)
+    c = euler_to_dcm(att[:, 0], att[:, 1], att[:, 2])             # body -> NED
+    j = np.searchsorted(sc["imu"]["t_ns"], sc["attitude"]["t_ns"])
+    w_ned = np.einsum("nij,nj->ni", c, sc["imu"]["gyro"][j])
+    np.testing.assert_allclose(w_ned[:, 2], w, atol=1e-4)          # Earth + transport < 1e-4
+    np.testing.assert_allclose(w_ned[:, :2], 0.0, atol=1e-4)
+    g = sc["gnss"]
+    north = np.radians(g["lat_deg"] - g["lat_deg"][0]) * emu_mod.EARTH_RADIUS
+    east = np.radians(g["lon_deg"] - g["lon_deg"][0]) * emu_mod.EARTH_RADIUS * np.cos(np.radians(g["lat_deg"]))
+    r = v / w
+    np.testing.assert_allclose(np.hypot(north, east - r), r, rtol=1e-4)   # centre r to the east
+    course = np.arctan2(g["vel_ned"][:, 1], g["vel_ned"][:, 0])
+    np.testing.assert_allclose(np.cos(course - att[::2, 2][: len(course)]), 1.0, atol=1e-9)

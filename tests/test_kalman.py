@@ -106,3 +106,27 @@ def test_propagation_is_phi_p_phi_transpose_plus_trapezoidal_noise():
     propagate(P, Phi, Q, *work, k)
     np.testing.assert_allclose(P, ref, rtol=1e-12)
     np.testing.assert_array_equal(P, P.T)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 5, 6])
+def test_the_gate_of_any_dimension_is_scipys_chi_square_quantile(m):
+    """A measurement of m components whose normalised innovation is just above the
+    quantile of scipy.stats.chi2 is rejected, just below it is taken."""
+    from scipy.stats import chi2
+
+    rng = np.random.default_rng(10 + m)
+    P = random_spd(15, rng)
+    H = np.eye(m, 15)
+    r = np.ones(m)
+    S = H @ P @ H.T + np.diag(r)
+    L = np.linalg.cholesky(S)
+    e = rng.normal(size=m)
+    e /= np.linalg.norm(e)
+    limit = chi2.ppf(0.9999, m)
+    gate = gate_threshold(0.9999, m)
+    for factor, taken in ((1.001, False), (0.999, True)):
+        y = L @ e * math.sqrt(limit * factor)        # y^T S^-1 y = limit * factor
+        x, Pk = np.zeros(15), P.copy()
+        nis = correct(Pk, H, y, r, gate, x, np.empty(m))
+        assert nis == pytest.approx(limit * factor, rel=1e-10)
+        assert bool(x.any()) is taken

@@ -55,6 +55,7 @@ def test_gps2_raw_is_gnss1_and_no_fix_blanks_the_position():
     assert g0["lat_deg"][1] == pytest.approx(-35.363262, abs=1e-12)
     assert g0["alt_m"][1] == pytest.approx(600.0) and g0["alt_msl_m"][1] == pytest.approx(584.0)
     assert not g0["flags"][1] & mv.FLAG_ALT_MSL                            # ellipsoid height given
+    assert np.isnan(g0["alt_ellipsoid_m"][0]) and g0["alt_ellipsoid_m"][1] == pytest.approx(600.0)
     assert g0["v_acc_m"][1] == pytest.approx(3.0) and g0["vdop"][1] == pytest.approx(2.0)
     assert dec.streams["gnss1"].source == "GPS2_RAW" and g1["fix_type"][0] == 6
 

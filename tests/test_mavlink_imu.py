@@ -108,6 +108,39 @@ def test_highres_fields_updated_without_all_axes_is_stale():
     assert [bool(x & mv.FLAG_STALE) for x in f] == [False, True, False]
 
 
+def test_the_magnetometer_of_each_message_in_tesla_and_absent_when_zero():
+    """xmag..zmag: milligauss in RAW_IMU / SCALED_IMU* (1 mG = 1e-7 T), gauss in HIGHRES_IMU
+    (its fields_updated bits 6-8 say whether it was sent); all zero is ArduPilot's "no
+    compass"."""
+    dec = mv.MavlinkDecoder()
+    snd = Sender()
+    dec.feed_bytes(snd.heartbeat(), arrival_ns=0)
+    dec.feed_bytes(snd.pack(snd.mav.raw_imu_encode(1_000_000, 0, 0, -1000, 0, 0, 0,
+                                                   -146, -160, -541, 0, 0)), arrival_ns=0)
+    dec.feed_bytes(snd.pack(snd.mav.raw_imu_encode(1_010_000, 0, 0, -1000, 0, 0, 0, 0, 0, 0, 0, 0)),
+                   arrival_ns=0)
+    dec.feed_bytes(snd.pack(snd.mav.scaled_imu2_encode(1000, 0, 0, -1000, 0, 0, 0, 200, 50, -500, 0)),
+                   arrival_ns=0)
+    for k, updated in enumerate((0x1FF, 0x3F)):
+        dec.feed_bytes(snd.pack(snd.mav.highres_imu_encode(
+            1_000_000 + 10_000 * k, 0, 0, -9.8, 0, 0, 0, 0.2, 0.05, -0.5, 0, 0, 0, 25.0, updated, 2)),
+            arrival_ns=0)
+    b = dec.drain(final=True)
+    np.testing.assert_allclose(b["imu0"]["mag"][0], np.array([-146, -160, -541]) * 1e-7, rtol=1e-15)
+    assert np.isnan(b["imu0"]["mag"][1]).all()
+    np.testing.assert_allclose(b["imu1"]["mag"][0], [20e-6, 5e-6, -50e-6], rtol=1e-15)
+    np.testing.assert_allclose(b["imu2"]["mag"][0], [20e-6, 5e-6, -50e-6], rtol=1e-7)  # float32
+    assert np.isnan(b["imu2"]["mag"][1]).all()
+    assert dec.counters["mag_absent"] == 2
+
+
+@needs_tlog
+def test_tlog_magnetometer_is_the_earths_field(tlog_batches):
+    _, _, b = tlog_batches
+    strength = np.linalg.norm(b["imu0"]["mag"], axis=1)
+    assert np.all((strength > 50e-6) & (strength < 65e-6))     # Canberra: 58 uT (WMM)
+
+
 # ---------------------------------------------------------------------------- values and faults
 def test_clipping_flagged_and_nan_dropped_with_count():
     dec = mv.MavlinkDecoder()

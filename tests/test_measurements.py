@@ -111,3 +111,43 @@ def test_imu_position_undoes_the_lever_arm():
     assert (got[1] - NAV[1]) * rn * math.cos(NAV[0]) == pytest.approx(0.0, abs=1e-6)
     assert got[2] == pytest.approx(NAV[2], abs=1e-6)
 
+
+
+def test_a_velocity_without_vertical_is_the_horizontal_rows_of_the_full_one():
+    full = fix_at(NAV)
+    horiz = GnssMeasurement(0, full.lat_rad, full.lon_rad, full.alt_m, full.pos_std_m,
+                            np.array([full.vel_ned[0], full.vel_ned[1], np.nan]), full.vel_std_mps)
+    C = quat_to_dcm(NAV[6:10])
+    z3, H3, r3 = gnss_velocity(full, NAV, C, LEVER, W_IB, K)
+    z2, H2, r2 = gnss_velocity(horiz, NAV, C, LEVER, W_IB, K)
+    assert z2.shape == (2,) and H2.shape == (2, K) and r2.shape == (2,)
+    np.testing.assert_array_equal(z2, z3[:2])
+    np.testing.assert_array_equal(H2, H3[:2])
+    np.testing.assert_array_equal(r2, r3[:2])
+
+
+def test_the_two_component_velocity_update_is_the_textbook_kalman_update():
+    """Position and horizontal velocity (5 rows) through the filter's gated Joseph update,
+    against K = P H^T (H P H^T + R)^-1 written here."""
+    from imuflow.ins.kalman import correct
+
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(K, K))
+    P = a @ a.T * 0.01 + np.eye(K) * 0.1
+    f = fix_at(NAV)
+    f = GnssMeasurement(0, f.lat_rad + 1e-7, f.lon_rad - 2e-7, f.alt_m + 1.0, f.pos_std_m,
+                        np.array([f.vel_ned[0] + 0.2, f.vel_ned[1] - 0.1, np.nan]), f.vel_std_mps)
+    C = quat_to_dcm(NAV[6:10])
+    yp, Hp, rp = gnss_position(f, NAV, C, LEVER, 0.0, K)
+    yv, Hv, rv = gnss_velocity(f, NAV, C, LEVER, W_IB, K)
+    y, H, r = np.concatenate([yp, yv]), np.vstack([Hp, Hv]), np.concatenate([rp, rv])
+    assert y.shape == (5,)
+    S = H @ P @ H.T + np.diag(r)
+    Kg = P @ H.T @ np.linalg.inv(S)
+    I_KH = np.eye(K) - Kg @ H
+    P_ref = I_KH @ P @ I_KH.T + Kg @ np.diag(r) @ Kg.T
+    x, Pk = np.zeros(K), P.copy()
+    nis = correct(Pk, H, y, r, np.inf, x, np.empty(5))
+    assert nis == pytest.approx(y @ np.linalg.solve(S, y), rel=1e-10)
+    np.testing.assert_allclose(x, Kg @ y, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(Pk, P_ref, rtol=1e-8, atol=1e-12)

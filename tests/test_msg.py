@@ -47,6 +47,39 @@ def test_a_fix_table_without_velocity_or_accuracy_stays_without():
     assert gnss_msg.message_parts({**fixes, "t_ns": fixes["t_ns"][:0]})[1] is None
 
 
+def test_a_fix_table_states_its_height_datum_and_never_msl_as_ellipsoidal():
+    from imuflow.v1 import common_pb2
+
+    fixes = {"t_ns": np.array([1, 2], np.int64), "lat_deg": np.array([40.0, 40.1]),
+             "lon_deg": np.array([120.0, 120.1]), "alt_m": np.array([620.0, 601.0]),
+             "alt_msl_m": np.array([600.0, 601.0]), "alt_ellipsoid_m": np.array([620.0, np.nan])}
+    fields, arrays = gnss_msg.message_parts(fixes)
+    ref = gnss_pb2.GnssFix.FromString(codec("GnssFix").encode(Header(), fields, arrays))
+    assert ref.alt_datum == common_pb2.ALT_MSL and list(ref.alt_m) == [600.0, 601.0]
+    assert ref.geoid_height_m[0] == 20.0 and np.isnan(ref.geoid_height_m[1])
+    back = gnss_msg.fixes_from_message(codec("GnssFix").decode(ref.SerializeToString()))
+    assert back["alt_datum"] == "msl" and back["geoid_height_m"][0] == 20.0
+    # the table from the message makes the same message again
+    assert gnss_msg.message_parts(back)[0]["alt_datum"] == common_pb2.ALT_MSL
+    # every fix ellipsoidal: the ellipsoid, the default (not written)
+    ell = dict(fixes, alt_ellipsoid_m=np.array([620.0, 621.0]))
+    fields, arrays = gnss_msg.message_parts(ell)
+    assert "alt_datum" not in fields and arrays["alt_m"].tolist() == [620.0, 621.0]
+
+
+def test_navigation_rows_state_their_height_datum():
+    n = 2
+    sol = NavSolution(np.arange(n, dtype=np.int64), np.zeros(n), np.zeros(n), np.full(n, 600.0),
+                      np.zeros((n, 3)), np.tile([1.0, 0, 0, 0], (n, 1)), alt_datum="msl")
+    data = codec("NavState").encode(Header(), nav_msg.nav_fields(sol, "estimate"), nav_msg.nav_arrays(sol))
+    msg = codec("NavState").decode(data)
+    assert nav_msg.datum_of(msg) == "msl"
+    assert nav_msg.solution_from_arrays(msg.arrays, nav_msg.datum_of(msg)).alt_datum == "msl"
+    plain = codec("NavState").decode(codec("NavState").encode(Header(), {"kind": "truth"},
+                                                              nav_msg.nav_arrays(sol)))
+    assert nav_msg.datum_of(plain) == "ellipsoid"
+
+
 def test_navigation_rows_travel_in_degrees():
     n = 3
     sol = NavSolution(np.arange(n, dtype=np.int64), np.radians([40.0, 40.5, 41.0]),

@@ -124,3 +124,92 @@ def test_an_unknown_noise_field_names_the_param():
     with pytest.raises(ParamError) as e:
         Fusion.from_params({"noise": {"gyro_arw": 1e-3, "gyro_wobble": 2.0}})
     assert e.value.field == "noise" and "gyro_wobble" in e.value.message
+
+
+def static_vehicle(yaw_deg=140.4, seconds=20.0, rate=50.0):
+    """IMU, fixes without velocity and the WMM field of a vehicle at rest (the emulator's
+    kinematic model), facing ``yaw_deg``."""
+    from pygeomag import GeoMag
+    from scipy.spatial.transform import Rotation
+
+    from imuflow.imu import MagSamples
+    from imuflow.io.emulator import static_scenario
+    from imuflow.ins import magnetic
+
+    sc = static_scenario(duration_s=seconds, rate_hz=rate, yaw_deg=yaw_deg)
+    i, g = sc["imu"], sc["gnss"]
+    imu = ImuSamples(i["t_ns"], i["gyro"], i["accel"], rate_hz=rate)
+    fixes = {k: g[k] for k in ("t_ns", "lat_deg", "lon_deg", "alt_m", "h_acc_m", "v_acc_m", "fix_type")}
+    year = magnetic.decimal_year(__import__("time").time())
+    r = GeoMag().calculate(glat=g["lat_deg"][0], glon=g["lon_deg"][0], alt=g["alt_m"][0] / 1e3,
+                           time=year)
+    b = Rotation.from_euler("z", yaw_deg, degrees=True).inv().apply(np.array([r.x, r.y, r.z]) * 1e-9)
+    mag = MagSamples(i["t_ns"], np.tile(b, (len(imu), 1)), rate)
+    return imu, fixes, mag
+
+
+def test_a_run_that_never_aligns_says_why_and_fuses_nothing():
+    imu, fixes, _ = static_vehicle()
+    run = harness.run(Fusion, [("gnss", fixes), ("imu", imu)])
+    summary = run.report.info["summary"]
+    assert summary.startswith("not aligned: ") and "IMU samples fused" not in summary
+    assert "no fix with velocity" in summary or "below the 5 m/s" in summary
+    assert "no magnetometer wired" in summary and "no navigation output" in summary
+    assert run.report.counters["aligned"] == 0
+    assert any(w.message.startswith("not aligned") for w in run.report.warnings)
+    t, lat, flags = rows(run)
+    assert np.isnan(lat).all() and np.all(flags & NavFlag.ALIGNING)
+
+
+def test_a_vehicle_at_rest_aligns_from_the_magnetometer():
+    imu, fixes, mag = static_vehicle(yaw_deg=140.4)
+    run = harness.run(Fusion, [("mag", mag), ("gnss", fixes), ("imu", imu)])
+    info = run.report.info
+    assert info["alignment"].startswith("aligned (mag chosen by auto)"), info
+    assert float(info["aligned_at_s"]) < 2.5          # the first fix with 0.9 s of IMU
+    sol = run.outputs["nav"][-1].solution
+    yaw = np.degrees(sol.euler[-1, 2])
+    assert abs(yaw - 140.4) < 0.5
+    flags = run.outputs["nav"][-1].flags
+    assert flags[0] & NavFlag.ALIGNING and not flags[-1] & NavFlag.ALIGNING
+
+
+def test_receiver_fixes_without_vertical_velocity_are_used(flight):
+    """GPS_RAW_INT-like: no vertical velocity, no speed accuracy: the course aligns the
+    filter and each fix updates the position and the horizontal velocity."""
+    imu, gnss = flight
+    g = dict(gnss)
+    g["vel_ned"] = gnss["vel_ned"].copy()
+    g["vel_ned"][:, 2] = np.nan
+    g["s_acc_mps"] = np.full(len(g["t_ns"]), np.nan)
+    run = harness.run(Fusion, [("gnss", g), ("imu", imu)])
+    c = run.report.counters
+    n = len(g["t_ns"])
+    assert c["fix_velocity_2d"] == c["fix_default_s_acc"] == n
+    assert run.report.info["alignment"].startswith("aligned (gnss_velocity chosen by auto)")
+    assert c["ekf_fixes_used"] >= n - 12          # the outage's fixes are absent, not rejected
+    full = harness.run(Fusion, [("gnss", gnss), ("imu", imu)])
+    a, b = rows(run)[1], rows(full)[1]
+    ok = np.isfinite(a) & np.isfinite(b)
+    assert ok.sum() > 300 and np.max(np.abs(a[ok] - b[ok])) * 6.4e6 < 10.0   # m
+
+
+def test_msl_heights_make_msl_rows():
+    imu, fixes, mag = static_vehicle()
+    msl = dict(fixes, alt_msl_m=fixes["alt_m"])
+    del msl["alt_m"]
+    run = harness.run(Fusion, [("mag", mag), ("gnss", msl), ("imu", imu)])
+    assert "mean sea level" in run.report.info["alt_datum"]
+    assert run.outputs["nav"][-1].solution.alt_datum == "msl"
+
+
+def test_a_telemetry_rate_imu_gets_the_noise_of_the_unseen_motion(flight):
+    imu, gnss = flight
+    keep = np.arange(0, len(imu), 25)           # 4 Hz snapshots of the 100 Hz flight
+    slow = ImuSamples(imu.t_ns[keep], imu.gyro[keep], imu.accel[keep], rate_hz=4.0)
+    run = harness.run(Fusion, [("gnss", gnss), ("imu", slow)])
+    assert run.report.info["imu_sampling"].startswith("IMU at 4.0 Hz (at or below "
+                                                      "snapshot_rate_hz 50): snapshots")
+    assert len(run.stage.ekf._unseen) > 10
+    fast = harness.run(Fusion, [("gnss", gnss), ("imu", imu)])
+    assert "imu_sampling" not in fast.report.info and not fast.stage.ekf._unseen

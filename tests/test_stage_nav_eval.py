@@ -68,6 +68,20 @@ def test_a_truth_without_altitude_is_compared_horizontally_only():
     assert np.isnan(run.final["rms_3d_gnss_m"]) and "not compared" in run.final["vertical"]
 
 
+def test_heights_above_another_datum_than_the_truths_are_not_compared():
+    """An estimate above mean sea level against an ellipsoidal truth: like with like, so
+    the horizontal only (a geoid height of 20 m would otherwise pass for a vertical error)."""
+    tr = truth(500)
+    sol, std = estimate(tr, np.full(500, 2.0))
+    sol.alt_m = sol.alt_m - 20.0
+    sol.alt_datum = "msl"
+    run = harness.run(NavEval, [("truth", tr), ("nav", NavRows(sol, std, np.zeros(500, np.uint32)))])
+    assert run.final["rms_horizontal_gnss_m"] == pytest.approx(2.0, abs=1e-3)
+    assert np.isnan(run.final["rms_3d_gnss_m"])
+    assert run.final["vertical"] == ("not compared: the estimate's heights are above msl, the "
+                                     "truth's above ellipsoid")
+
+
 def test_nothing_to_compare_is_a_warning():
     tr = truth(100)
     sol, std = estimate(tr, np.zeros(100))

@@ -88,3 +88,14 @@ def test_params_it_cannot_use_name_the_param(params, field):
     # `imuflow check` reports what the stage adds to the manifest's own checks
     problems = list(Prefilter.check(params))
     assert problems == ([] if field == "passband_hz" else [(field, e.value.message)])
+
+
+def test_a_stream_wholly_in_the_passband_passes_unchanged():
+    """A 4 Hz telemetry stream (Nyquist 2 Hz) under an 8 Hz passband: nothing to remove."""
+    s = imu(200, rate=4.0)
+    run = harness.run(Prefilter, batches(s, 7), {"passband_hz": 8.0, "stopband_hz": 16.0})
+    t, x = joined(run)
+    np.testing.assert_array_equal(t, s.t_ns)
+    np.testing.assert_array_equal(x, s.x)
+    assert run.report.info["design"].startswith("none: the stream's Nyquist frequency (2 Hz)")
+    assert sum("wholly in the passband" in w.message for w in run.report.warnings) == 1
