@@ -15,10 +15,14 @@ alignment; asked at each GNSS fix) and :class:`Aligned` (its answer). The method
 - ``static``: levelling and gyrocompassing (:func:`imuflow.ins.alignment.coarse_align_static`),
   the given heading where the gyros cannot find north;
 - ``attitude``: the autopilot's own attitude estimate (MAVLink ATTITUDE) at the fix;
+- ``in_flight``: levelling, the heading unknown: the filter runs a bank of heading
+  hypotheses (:mod:`imuflow.ins.heading_bank`) until the fixes tell them apart; this class
+  only levels (:attr:`Aligner.levelled`) and gives the start velocity;
 - ``auto``: the first that the data allow, in the order: the GNSS course when moving (the
   method of ``gnss_velocity``, so a run that aligned that way aligns the same), the
   magnetometer when one is wired and the vehicle is not accelerating, gyrocompassing when the
-  IMU is at rest and its gyros can find north. The answer names the method it used.
+  IMU is at rest and its gyros can find north, else (the filter's part) the bank of
+  ``in_flight``. The answer names the method it used.
 
 Levelling (Groves 2013, section 5.6.2) and the course follow :mod:`imuflow.ins.alignment`.
 Units: rad, m/s, T, ns.
@@ -39,7 +43,7 @@ from .earth import gravity, radii
 
 __all__ = ["METHODS", "Aligned", "Aligner"]
 
-METHODS = ("auto", "gnss", "gnss_velocity", "static", "mag", "attitude")
+METHODS = ("auto", "gnss", "gnss_velocity", "static", "mag", "attitude", "in_flight")
 
 MAX_DERIVED_DT_S = 2.0
 """A velocity is derived from two fixes at most this far apart, s."""
@@ -123,10 +127,12 @@ class Aligner:
         self.mag_wired = False
         self.attitude_wired = False
         self.reason = "no GNSS fix yet"
+        self.levelled: tuple | None = None   # (roll, pitch) of the last attempt that levelled
         self._imu = deque()       # (t, g, a) chunks of the last window
         self._mag = deque()       # (t_ns (n,), field (n, 3)) chunks
         self._att = deque()       # (t_ns (n,), euler (n, 3)) chunks
         self._prev_fix = None
+        self._before = None
 
     # -- samples --------------------------------------------------------------------------
     def add_imu(self, t, g, a) -> None:
@@ -199,8 +205,17 @@ class Aligner:
             got.t_ns = int(t_end)
         return got
 
+    def start_velocity(self, fix):
+        """The velocity (3,) and its 1-sigma (3,) a filter started at ``fix`` takes: the
+        fix's, else the position change since the fix before it, else (None, None)."""
+        if fix.vel_ned is not None and np.all(np.isfinite(np.asarray(fix.vel_ned, float)[:2])):
+            return np.asarray(fix.vel_ned, float), np.asarray(fix.vel_std_mps, float) * np.ones(3)
+        return self._velocity_from_positions(fix, self._before)
+
     def _attempt(self, fix, t_end):
         prev, self._prev_fix = self._prev_fix, fix
+        self._before = prev
+        self.levelled = None
         g, a, span = self._means(t_end)
         if a is None or span < 0.9 * self.window_s:
             # level on the full window only: a few samples (e.g. a prefilter's start-up
@@ -210,7 +225,11 @@ class Aligner:
             return None
         roll, pitch = _align.level(a.mean(axis=0))
         roll, pitch = float(roll), float(pitch)
+        self.levelled = (roll, pitch)
         m = self.method
+        if m == "in_flight":
+            self.reason = "in flight, heading unknown"
+            return None
         if m == "gnss":
             return Aligned(roll, pitch, float(self.heading), self.att_std.copy(), m,
                            f"the given heading {math.degrees(self.heading):.1f} deg")

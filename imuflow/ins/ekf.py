@@ -35,6 +35,7 @@ into the mechanization after every update (closed loop) and the error state is r
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import logging
 import math
@@ -45,9 +46,10 @@ import numpy as np
 
 from . import alignment as _align
 from .aligner import METHODS as ALIGN_METHODS
-from .aligner import Aligner
+from .aligner import Aligned, Aligner
+from .heading_bank import HeadingBank
 from .earth import jit
-from .error_model import (ACC_DT, GYRO_BIAS, N_ACC, N_STATES_BIAS, N_STATES_SCALE, POS,
+from .error_model import (ACC_DT, ATT, GYRO_BIAS, N_ACC, N_STATES_BIAS, N_STATES_SCALE, POS,
                           VEL, accumulate, body_to_nav_dcm, error_dynamics, feed_back)
 from .imu_noise import (ACCEL_GM_TAU, ACCEL_WHITE, GYRO_GM_TAU, GYRO_WHITE, ImuNoise,
                         bias_transition, process_noise)
@@ -58,6 +60,7 @@ from .strapdown import InsState, NavSolution, _mech_step, check_imu_batch
 __all__ = ["InitialSigma", "EkfConfig", "Ekf"]
 
 log = logging.getLogger(__name__)
+ATT_SLICE = slice(ATT, ATT + 3)
 
 
 @dataclass
@@ -131,8 +134,9 @@ class EkfConfig:
         ``align_min_speed_mps``), ``mag`` (magnetometer heading, :meth:`Ekf.add_mag`),
         ``static`` (levelling and gyrocompassing over ``align_window_s`` of static IMU,
         ``heading_rad`` when the gyros are too poor), ``attitude`` (the autopilot's,
-        :meth:`Ekf.add_attitude`), ``auto`` (the first the data allow; see
-        :mod:`imuflow.ins.aligner`).
+        :meth:`Ekf.add_attitude`), ``in_flight`` (a bank of heading hypotheses until the
+        fixes tell them apart, :mod:`imuflow.ins.heading_bank`), ``auto`` (the first the
+        data allow, the bank last; see :mod:`imuflow.ins.aligner`).
     heading_rad : float or None
         Heading for ``gnss`` / fallback for ``static``.
     mag_heading_std_rad : float
@@ -306,6 +310,7 @@ class Ekf:
             cfg.align_min_speed_mps, cfg.heading_rad, noise, cfg.input == "increment",
             sg.att_rad, cfg.mag_heading_std_rad, cfg.declination_rad)
         self.alignment = None  # the Aligned that started the filter
+        self._bank: HeadingBank | None = None   # in-flight alignment under way
         self._t_seen = None  # newest accepted IMU time (also before alignment)
         self.events = deque(maxlen=1000)
         self.innovations = deque(maxlen=100000)
@@ -391,6 +396,9 @@ class Ekf:
         while len(self._unseen) > 2 and self._unseen[1][0] < horizon:
             self._unseen.popleft()
         self._unseen_t = np.array([u[0] for u in self._unseen], dtype=np.int64)
+        if self._bank is not None:
+            for f in self._bank.filters:
+                f.set_unseen_motion(t_from_ns, gyro, accel, dt_s)
 
     @property
     def state(self) -> InsState:
@@ -653,6 +661,8 @@ class Ekf:
                     j = max(int(np.searchsorted(t, self._pending[0][0], side="right")), i)
                 if j > i:
                     self._aligner.add_imu(t[i:j], g[i:j], a[i:j])
+                    if self._bank is not None and not replay:
+                        self._bank.process(t[i:j], g[i:j], a[i:j])
                     self._t_seen = int(t[j - 1])
                     self.stats["imu_unaligned"] += j - i
                 i = j
@@ -918,6 +928,9 @@ class Ekf:
             if self._t_seen is None and self.stats["fixes_received"]:
                 return (f"not aligned: no IMU sample yet ({self.stats['fixes_received']} GNSS "
                         "fixes received)")
+            if self._bank is not None:
+                return (f"not aligned: {self._aligner.reason}; aligning in flight: "
+                        f"{self._bank.describe()}")
             return f"not aligned: {self._aligner.reason}"
         a = self.alignment
         return (f"aligned ({a.method}{' chosen by auto' if self.config.align == 'auto' else ''}"
@@ -926,6 +939,8 @@ class Ekf:
     def _try_align(self, fix: GnssMeasurement) -> bool:
         t_end = self._t_seen if self._t_seen is not None else fix.t_ns
         res = self._aligner.attempt(fix, t_end)
+        if res is None and self.config.align in ("auto", "in_flight"):
+            return self._align_in_flight(fix, t_end)
         if res is None:
             return False
         start = fix
@@ -950,4 +965,62 @@ class Ekf:
         self._event(fix.t_ns, "aligned", f"aligned ({self.config.align}: {res.method}): roll "
                     f"{math.degrees(res.roll):.2f} pitch {math.degrees(res.pitch):.2f} yaw "
                     f"{math.degrees(res.yaw):.2f} deg, {res.text}")
+        return True
+
+    def _align_in_flight(self, fix: GnssMeasurement, t_end: int) -> bool:
+        """The bank of heading hypotheses: started at the first fix that levels, fed every
+        fix after; once it has converged the filter takes its best member's state."""
+        if self._bank is None:
+            if self._aligner.levelled is None:
+                return False
+            roll, pitch = self._aligner.levelled
+            vel, vstd = self._aligner.start_velocity(fix)
+            sig = self.sigma
+            att = np.array(sig.att_rad, dtype=float) * np.ones(3)
+            tilt = np.maximum(att[:2], math.radians(2.0))   # levelled in flight
+            vel_sig = _vec3(5.0, "vel") if vel is None else np.where(
+                np.isfinite(vstd), np.maximum(_vec3(sig.vel_mps, "vel"), vstd), 5.0)
+            start = GnssMeasurement(fix.t_ns, fix.lat_rad, fix.lon_rad, fix.alt_m, fix.pos_std_m,
+                                    vel, vstd, fix.fix_type)
+            cfg = dataclasses.replace(self.config, align="given", gate_probability=0.0,
+                                      reset_after_rejections=0)
+
+            def member(yaw, yaw_std):
+                st = _align.state_from_fix(start, roll, pitch, yaw, t_ns=t_end)
+                s = InitialSigma(np.maximum(_vec3(sig.pos_m, "pos"), np.asarray(fix.pos_std_m)),
+                                 vel_sig, (tilt[0], tilt[1], yaw_std), sig.gyro_bias,
+                                 sig.accel_bias, sig.gyro_scale, sig.accel_scale)
+                f = Ekf(self.noise, initial=st, sigma=s, config=cfg)
+                for u in self._unseen:
+                    f.set_unseen_motion(*u)
+                return f
+
+            self._bank = HeadingBank(member)
+            self._aligner.reason = "in flight, heading unknown"
+            self._event(fix.t_ns, "aligning", f"aligning in flight: {len(self._bank.filters)} "
+                        "heading hypotheses started")
+            return False
+        self._bank.add_gnss(fix)
+        if not self._bank.converged:
+            return False
+        bank = self._bank
+        k = bank.best
+        best = bank.filters[k]
+        best._flush()
+        s = best._s.copy()
+        s.fix_index = self._napplied
+        self._s = s
+        self._t_seen = max(self._t_seen or s.tlast[0], int(s.tlast[0]))
+        self._checkpoints.clear()
+        self._imu_buf.clear()
+        self._checkpoint()
+        e = InsState.from_vector(int(s.tlast[0]), s.nav).euler
+        std = np.sqrt(np.maximum(np.diag(s.P)[ATT_SLICE], 0.0))
+        self.alignment = Aligned(float(e[0]), float(e[1]), float(e[2]), std, "in_flight",
+                                 f"heading from a bank of {bank.describe()}", t_ns=int(s.tlast[0]))
+        self._bank = None
+        self._aligner.clear()
+        self.stats["fixes_used_for_alignment"] += 1
+        self._event(fix.t_ns, "aligned", f"aligned ({self.config.align}: in_flight): "
+                    f"{self.alignment.text}")
         return True

@@ -13,7 +13,8 @@ GNSS corrects it through a Kalman filter whose process noise comes from the data
   without velocity still updates the position; every height in the datum of the first fix
   (:class:`imuflow.ins.datum.DatumKeeper`), which the output states;
 - aligns as ``align`` says (:mod:`imuflow.ins.aligner`; ``auto`` picks the method from what
-  is wired and what the data allow), with the magnetometer (``mag`` input) and the
+  is wired and what the data allow, a bank of heading hypotheses in flight last,
+  :mod:`imuflow.ins.heading_bank`), with the magnetometer (``mag`` input) and the
   autopilot's attitude (``attitude`` input); until aligned, rows are NaN and flagged
   :data:`NavFlag.ALIGNING`, and the status (``info["alignment"]``, the ``aligned`` counter),
   the log and the Rerun status log say why, at most every ``ALIGN_WARN_NS`` of sensor time;
