@@ -213,3 +213,20 @@ def test_a_telemetry_rate_imu_gets_the_noise_of_the_unseen_motion(flight):
     assert len(run.stage.ekf._unseen) > 10
     fast = harness.run(Fusion, [("gnss", gnss), ("imu", imu)])
     assert "imu_sampling" not in fast.report.info and not fast.stage.ekf._unseen
+
+
+def test_align_attitude_takes_the_autopilots_attitude_input():
+    from imuflow.ins.attitude import euler_to_quat
+    from imuflow.ins.strapdown import NavSolution
+
+    imu, fixes, _ = static_vehicle(yaw_deg=-72.0)
+    t = imu.t_ns[::5]
+    n = len(t)
+    att = NavSolution(t, np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan),
+                      np.full((n, 3), np.nan), euler_to_quat(np.zeros(n), np.zeros(n),
+                                                             np.full(n, np.radians(-72.0))))
+    run = harness.run(Fusion, [("attitude", att), ("gnss", fixes), ("imu", imu)],
+                      {"align": "attitude"})
+    assert run.report.info["alignment"] == ("aligned (attitude): the autopilot's attitude "
+                                            "estimate")
+    assert abs(np.degrees(run.outputs["nav"][-1].solution.euler[-1, 2]) + 72.0) < 0.5

@@ -167,7 +167,6 @@ class Fusion(Checked):
         self._innov_seen = 0
         self.datum = DatumKeeper()
         self.snapshot = SnapshotNoise()
-        self._status_text = None
         self._warned_ns: int | None = None
         self._newest_mag_ns: int | None = None
         self.report.counters["aligned"] = 0
@@ -399,27 +398,24 @@ class Fusion(Checked):
         return late.astype(np.uint32) * np.uint32(NavFlag.GNSS_OUTAGE)
 
     def _alignment_status(self) -> None:
-        """The alignment state to the status: ``info["alignment"]``, the ``aligned``
-        counter, and a note when aligned / a warning while not (again every
-        ``ALIGN_WARN_NS`` of sensor time)."""
+        """The alignment state to the status: ``info["alignment"]`` and the ``aligned``
+        counter always, a note when aligned, and while not aligned a warning saying why, at
+        most every ``ALIGN_WARN_NS`` of sensor time."""
+        if self.report.counters["aligned"]:
+            return
         text = self.ekf.align_status
-        aligned = self.ekf.initialized
-        t = self.last_imu_ns
-        if text == self._status_text and (aligned or self._warned_ns is None
-                                          or t - self._warned_ns < ALIGN_WARN_NS):
-            return
-        if aligned and self._status_text is not None and self._status_text.startswith("aligned"):
-            return
-        self._status_text = text
         self.report.info["alignment"] = text
-        self.report.counters["aligned"] = int(aligned)
-        if aligned:
+        if self.ekf.initialized:
             a = self.ekf.alignment
+            self.report.counters["aligned"] = 1
             self.report.info["aligned_at_s"] = f"{a.t_ns / 1e9:.3f}"
             self.report.note(f"{text}: roll {math.degrees(a.roll):.1f}, pitch "
                              f"{math.degrees(a.pitch):.1f}, yaw {math.degrees(a.yaw):.1f} deg",
                              t_ns=a.t_ns)
-        elif self.ekf.stats["fixes_received"]:
+            return
+        t = self.last_imu_ns
+        if self.ekf.stats["fixes_received"] and (self._warned_ns is None
+                                                 or t - self._warned_ns >= ALIGN_WARN_NS):
             self._warned_ns = t
             self.report.warn(text, t_ns=t or None)
 
