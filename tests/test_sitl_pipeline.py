@@ -101,10 +101,10 @@ def test_sitl_log_aligns_by_itself_and_follows_simstate(pipeline_run):
           f"{rep['rms_horizontal_gnss_m']:.2f} m")
     assert 0 <= delay <= 10.0, delay
     assert rms_nav <= 5.0, (rms_nav, rms_fix)
-    # the worst error bounded by the log's longest IMU dropout (4.0 s) of a manoeuvring
-    # vehicle (acceleration errors up to ~3 m/s^2: 0.5 * 3 * 4^2 = 24 m) plus the GNSS's own
-    # 3-sigma (~10 m)
-    assert e_nav.max() < 35.0, e_nav.max()
+    # the worst error: the log's IMU dropouts (up to 4.0 s of a manoeuvring vehicle) are
+    # integrated with the motion not seen, so the fixes within and after them are taken; the
+    # GNSS's own 3-sigma radius is 3 x 2.42 m x sqrt(2) = 10.3 m
+    assert e_nav.max() < 15.0, e_nav.max()
     # nav_eval (interpolating the reference its own way, leaving out flagged outages and
     # the first 10 s) agrees with this computation
     assert rep["rms_horizontal_gnss_m"] < 1.2 * rms_nav + 0.5
