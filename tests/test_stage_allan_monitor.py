@@ -1,5 +1,7 @@
 """The Allan monitor stage in-process (imuflow/stages/allan_monitor.py): the prior first, the
-white noise it identifies against the closed form N = sigma / sqrt(fs), when it publishes."""
+white noise it identifies against the closed form N = sigma / sqrt(fs), when it publishes, and
+live telemetry that states no rate: the rate from jittered time stamps at 10 and 50 Hz, and
+the reason given once where the analysis is not meaningful (4 Hz, intervals too uneven)."""
 
 import json
 
@@ -51,9 +53,50 @@ def test_the_prior_comes_first_and_stands_until_more_data_than_it_holds(tmp_path
     assert model["origin"] == "prior" and model["n_samples"] == 10**7
 
 
-def test_a_stream_without_a_rate_is_warned_about_once():
-    s = static(10.0)
-    s.rate_hz = 0.0
-    run = harness.run(AllanMonitor, batches(s, 100))
-    assert run.outputs["model"] == [] and len(run.report.warnings) == 1
-    assert run.report.counters["batches_without_rate"] == 10
+def telemetry(seconds, rate, jitter=0.03, seed=1, sigma_g=1e-3, sigma_a=1e-2, gaps=((0.3, 12), (0.7, 30))):
+    """A static IMU as live telemetry delivers it: no stated rate, each time stamp jittered by
+    a normal ``jitter`` periods (1-sigma), and runs of samples lost (start fraction, count)."""
+    s = static(seconds, sigma_g, sigma_a, seed, rate)
+    rng = np.random.default_rng(seed + 100)
+    t = s.t_ns + np.round(rng.normal(0, jitter * 1e9 / rate, len(s))).astype(np.int64)
+    keep = np.ones(len(s), bool)
+    for at, count in gaps:
+        keep[int(at * len(s)):int(at * len(s)) + count] = False
+    return ImuSamples(t[keep], s.gyro[keep], s.accel[keep], rate_hz=0.0, sensor_id="mavlink:1:RAW_IMU")
+
+
+@pytest.mark.parametrize("rate, seconds", [(10.0, 900.0), (50.0, 300.0)])
+def test_a_live_rate_is_taken_from_the_data_and_its_white_noise_identified(rate, seconds):
+    s = telemetry(seconds, rate)
+    run = harness.run(AllanMonitor, batches(s, int(rate / 2)),        # half-second batches
+                      {"assume_static": True, "min_static_s": 60.0, "update_interval_s": 50.0})
+    models = run.outputs["model"]
+    assert models and not any("not meaningful" in w.message for w in run.report.warnings)
+    info = run.report.info["rate"]
+    assert info.startswith(f"{rate:.4g} Hz from the data") and "spread" in info, info
+    n = {a["axis"]: a["terms"]["N"]["value"] for a in models[-1]["axes"]}
+    # white rate noise of std sigma sampled at fs: N = sigma / sqrt(fs) (IEEE Std 952, C.1)
+    for axis in ("gyro_x", "gyro_y", "gyro_z"):
+        assert n[axis] == pytest.approx(1e-3 / np.sqrt(rate), rel=0.05), axis
+    for axis in ("accel_x", "accel_y", "accel_z"):
+        assert n[axis] == pytest.approx(1e-2 / np.sqrt(rate), rel=0.05), axis
+
+
+def test_telemetry_at_4_hz_is_said_once_to_be_too_slow_and_publishes_nothing():
+    s = telemetry(600.0, 4.0)
+    run = harness.run(AllanMonitor, batches(s, 2), {"assume_static": True, "min_static_s": 60.0})
+    assert run.outputs["model"] == []
+    (w,) = run.report.warnings
+    assert "not meaningful" in w.message and "at 4 Hz the cluster at tau = 1 s holds 4 samples" \
+        in w.message and "needs at least 8" in w.message, w.message
+    assert run.report.info["analysis"].startswith("not meaningful")
+    assert run.report.counters["samples_not_analysed"] == len(s)
+    assert "not meaningful" in run.report.info["summary"]
+
+
+def test_intervals_spread_beyond_the_bound_are_said_once_to_break_the_analysis():
+    s = telemetry(120.0, 50.0, jitter=0.3)     # intervals spread ~42 %: sqrt(2) x 0.3
+    run = harness.run(AllanMonitor, batches(s, 25), {"assume_static": True})
+    assert run.outputs["model"] == []
+    (w,) = run.report.warnings
+    assert "spread" in w.message and "above the 20 % bound" in w.message, w.message

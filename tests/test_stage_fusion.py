@@ -120,6 +120,14 @@ def test_imu_waits_for_the_first_noise_model_and_takes_it(flight):
     assert "Allan model #1" in stage.report.info["noise_model"]
 
 
+def test_without_a_model_the_configured_noise_model_is_stated():
+    stage = Fusion.from_params({"noise_preset": "datasheet", "noise": {"gyro_arw": 1.5e-4}})
+    info = stage.report.info["noise_model"]
+    assert info.startswith("configured: preset datasheet with params.noise"), info
+    assert f"gyro ARW {1.5e-4:.3g} rad/sqrt(s)" in info
+    assert f"accel VRW {np.mean(noise.datasheet().accel_vrw):.3g}" in info
+
+
 def test_an_unknown_noise_field_names_the_param():
     with pytest.raises(ParamError) as e:
         Fusion.from_params({"noise": {"gyro_arw": 1e-3, "gyro_wobble": 2.0}})

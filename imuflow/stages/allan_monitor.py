@@ -8,11 +8,31 @@ decides what to publish: the prior (a model identified beforehand on a static re
 ``imuflow allan --json``) at the start, then its own model once it rests on at least
 ``min_static_s`` of static data and on more samples than the prior. Each guard warning is
 passed on once per code and axis.
+
+The rate. The streaming estimator assumes even sampling at a known rate. A stream that states
+no nominal rate (live MAVLink telemetry: 4-50 Hz, jittered, with gaps) gets it from its data:
+the median interval of its first ``rate_samples`` samples, the robust spread of the intervals
+(1.4826 MAD / median, the normal-consistent scale of Rousseeuw & Croux 1993) stated in the
+status. The analysis is then declared not meaningful, once, with the reason, and nothing is
+published (a fusion keeps its configured noise model), when
+
+- the cluster at tau = 1 s, where IEEE Std 952 reads the white noise N (C.1), holds fewer than
+  ``min_cluster_samples`` samples (8: three octaves of tau below 1 s to see the -1/2 slope
+  apart from quantization's -1), e.g. telemetry at 4 Hz; or
+- the spread of the intervals exceeds ``max_jitter`` (0.2: beyond it more than about 0.6 % of
+  normal intervals pass the 1.5-period gap rule and the record falls apart into segments).
+
+Telemetry samples are instantaneous values of a sensor sampled much faster: their white
+noise is the sensor's folded into the telemetry band, so a model identified on them describes
+the stream the fusion receives, not the sensor's data sheet.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from imuflow.allan.result import AllanResult
 from imuflow.allan.streaming import AllanMonitor as _Monitor
@@ -35,6 +55,13 @@ class AllanMonitorParams:
     recent_s: float
     departure_factor: float
     max_overlap: int
+    rate_samples: int
+    min_cluster_samples: int
+    max_jitter: float
+
+
+MAD_TO_SIGMA = 1.4826
+"""Scale of the median absolute deviation to a normal standard deviation (1 / Phi^-1(3/4))."""
 
 
 class AllanMonitor:
@@ -63,6 +90,8 @@ class AllanMonitor:
         self.result: AllanResult | None = None
         self.published = 0
         self._warned: set = set()
+        self._probe: list[ImuSamples] = []   # batches held while the rate is measured
+        self.unusable = ""                   # why the analysis is not meaningful, once known
 
     @classmethod
     def from_params(cls, params=None, report=None) -> "AllanMonitor":
@@ -80,18 +109,82 @@ class AllanMonitor:
     def process(self, samples: ImuSamples) -> dict | None:
         """Take one batch; returns a model when an update is due and may be published."""
         if self.monitor is None:
-            if not samples.rate_hz:
-                self.report.count("batches_without_rate")
-                if self.report.counters["batches_without_rate"] == 1:
-                    self.report.warn("input has no nominal rate: cannot compute Allan deviations")
+            if self.unusable:
+                self.report.count("samples_not_analysed", len(samples))
                 return None
-            p = self.params
-            self.monitor = _Monitor(samples.rate_hz, update_interval_s=p.update_interval_s,
-                                    assume_static=p.assume_static, max_overlap=p.max_overlap,
-                                    baseline_s=p.baseline_s, recent_s=p.recent_s,
-                                    departure_factor=p.departure_factor)
+            samples = self._start(samples)
+            if samples is None:
+                return None
         res = self.monitor.process(samples.t_ns, samples.gyro, samples.accel)
         return None if res is None else self._take(res)
+
+    def _start(self, samples: ImuSamples | None, final: bool = False) -> ImuSamples | None:
+        """The nominal rate, stated or measured (module docstring); builds the monitor when
+        the analysis is meaningful at it. Returns the samples to analyse now (those held
+        while measuring included), or None."""
+        if samples is not None and samples.rate_hz and not self._probe:
+            fs = float(samples.rate_hz)
+            self.report.info["rate"] = f"{fs:.6g} Hz as the stream states"
+            reason = self._cluster_reason(fs)
+        else:
+            if samples is not None:
+                self.report.count("batches_without_rate")
+                if len(samples):
+                    self._probe.append(samples)
+            held = sum(len(b) for b in self._probe)
+            if held < self.params.rate_samples and not (final and held > 2):
+                return None
+            t = np.concatenate([b.t_ns for b in self._probe])
+            fs, reason = self._measure(t)
+            samples = ImuSamples(t, np.concatenate([b.gyro for b in self._probe]),
+                                 np.concatenate([b.accel for b in self._probe]), fs,
+                                 self._probe[0].sensor_id, self._probe[0].frame)
+            self._probe = []
+        if reason:
+            self.unusable = reason
+            self.report.info["analysis"] = f"not meaningful: {reason}"
+            self.report.warn(f"Allan analysis not meaningful: {reason}; no model published "
+                             "(a fusion keeps its configured noise model)",
+                             t_ns=int(samples.t_ns[0]) if len(samples) else None)
+            self.report.count("samples_not_analysed", len(samples))
+            return None
+        p = self.params
+        self.monitor = _Monitor(fs, update_interval_s=p.update_interval_s,
+                                assume_static=p.assume_static, max_overlap=p.max_overlap,
+                                baseline_s=p.baseline_s, recent_s=p.recent_s,
+                                departure_factor=p.departure_factor)
+        return samples
+
+    def _measure(self, t_ns: np.ndarray) -> tuple[float, str]:
+        """Rate (Hz) from the median sample interval of ``t_ns``, its spread stated in the
+        report, and the reason the analysis is not meaningful ("" when it is)."""
+        d = np.diff(t_ns)
+        d = d[d > 0]
+        if not d.size:
+            return 0.0, "the time stamps do not advance: no sample interval to take a rate from"
+        med = float(np.median(d))
+        spread = MAD_TO_SIGMA * float(np.median(np.abs(d - med))) / med
+        lo, hi = np.percentile(d, [5, 95]) / 1e6
+        fs = 1e9 / med
+        self.report.info["rate"] = (
+            f"{fs:.4g} Hz from the data (the stream states none): median interval "
+            f"{med / 1e6:.4g} ms of {d.size} intervals, spread {100 * spread:.3g} % "
+            f"(1.4826 MAD / median), 5-95 % {lo:.4g}-{hi:.4g} ms")
+        if spread > self.params.max_jitter:
+            return fs, (f"the sample intervals spread {100 * spread:.3g} % (1.4826 MAD / median), "
+                        f"above the {100 * self.params.max_jitter:.3g} % bound: Allan variance "
+                        "assumes even sampling")
+        return fs, self._cluster_reason(fs)
+
+    def _cluster_reason(self, fs_hz: float) -> str:
+        """Why the cluster at tau = 1 s is too small at ``fs_hz`` ("" when it is not)."""
+        need = self.params.min_cluster_samples
+        if fs_hz * 1.0 >= need:
+            return ""
+        octaves = math.log2(need)
+        return (f"at {fs_hz:.3g} Hz the cluster at tau = 1 s holds {fs_hz:.3g} samples; reading "
+                f"the white noise N there (IEEE Std 952, C.1) needs at least {need} "
+                f"({octaves:.3g} octaves of tau below 1 s)")
 
     def _take(self, res: AllanResult) -> dict | None:
         self.result = res
@@ -118,8 +211,13 @@ class AllanMonitor:
 
     def finish(self) -> dict | None:
         """End of stream: the model from all the data, if it may be published."""
+        if self.monitor is None and self._probe and not self.unusable:
+            samples = self._start(None, final=True)    # a stream shorter than rate_samples
+            if samples is not None:
+                self.monitor.process(samples.t_ns, samples.gyro, samples.accel)
         if self.monitor is None:
-            self.report.info["summary"] = f"{self.published} model(s) published"
+            why = f"; Allan analysis {self.report.info['analysis']}" if self.unusable else ""
+            self.report.info["summary"] = f"{self.published} model(s) published{why}"
             return None
         res = self.monitor.snapshot(self.monitor.last_time_ns)
         self.result = res

@@ -123,6 +123,11 @@ class Fusion(Checked):
             raise ParamError("noise", f"unknown ImuNoise field(s) {', '.join(unknown)}; accepted: "
                                       f"{', '.join(names)}")
         self.noise = ImuNoise(**{**{f: getattr(base, f) for f in names}, **p.noise})
+        # which noise model is in use, until (and unless) an Allan model replaces it
+        self.report.info["noise_model"] = (
+            f"configured: preset {p.noise_preset}{' with params.noise' if p.noise else ''}, "
+            f"gyro ARW {np.mean(self.noise.gyro_arw):.3g} rad/sqrt(s), accel VRW "
+            f"{np.mean(self.noise.accel_vrw):.3g} m/s/sqrt(s)")
         cfg = ekf.EkfConfig(lever_arm_m=tuple(p.lever_arm_m), gate_probability=p.gate_probability,
                             cov_interval_s=p.cov_interval_s, max_delay_s=p.max_delay_s,
                             align=p.align, heading_rad=math.radians(p.heading_deg))

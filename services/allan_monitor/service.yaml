@@ -15,6 +15,9 @@ params:
   recent_s: {type: float, default: 60.0, min: 1, unit: s, help: "window of the recent estimate compared with the baseline"}
   departure_factor: {type: float, default: 2.0, min: 1, help: "warn when the recent ADEV at the reference tau is this many times the baseline (e.g. ARW doubling with vibration)"}
   max_overlap: {type: int, default: 256, min: 1, help: "overlap cap of the streaming estimator (memory about 16 x this bytes per octave and axis)"}
+  rate_samples: {type: int, default: 64, min: 3, help: "a stream that states no nominal rate (live telemetry): the median interval of its first this many samples gives the rate, its spread stated in the status"}
+  min_cluster_samples: {type: int, default: 8, min: 1, help: "samples the cluster at tau = 1 s (where IEEE Std 952 reads N) must hold; at a lower rate (telemetry at 4 Hz) the analysis is not meaningful: said once, no model published"}
+  max_jitter: {type: float, default: 0.2, min: 0, help: "spread of the sample intervals (1.4826 MAD / median) above which the analysis is not meaningful (Allan variance assumes even sampling)"}
 example: |
   - id: allan
     service: allan_monitor
