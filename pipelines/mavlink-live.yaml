@@ -1,6 +1,10 @@
 # Live telemetry from a vehicle (or `imuflow mavlink-emulate --udp-out 127.0.0.1:14550 --scenario level`)
 # through the paper's pre-processing and the fusion. Telemetry radios carry the IMU at a few Hz
 # to 50 Hz: set the prefilter edges below the stream's Nyquist rate (the check uses fs_hz).
+# The Allan monitor takes the rate from the data; below 8 Hz it says why it publishes nothing
+# and the fusion keeps its configured noise model (its status says which). The evaluation
+# compares with the simulator's truth where the vehicle is a SITL (SIMSTATE), and always with
+# the autopilot's own estimate (GLOBAL_POSITION_INT): a difference, not an error.
 name: mavlink-live
 rerun: {save: "recordings/runs/{run}/pipeline.rrd"}
 record: {path: "recordings/runs/{run}/topics.mcap", topics: ["**"]}
@@ -19,3 +23,6 @@ nodes:
     service: gnss_fusion
     inputs: {imu: lpf/imu, gnss: mav/gnss, noise: allan/model}
     params: {gnss_wait_s: 0.0, wait_for_model: false}
+  - id: eval
+    service: nav_eval
+    inputs: {nav: ins/nav, truth: mav/truth, reference: mav/reference}

@@ -14,7 +14,9 @@
 #   estimate equals its SIMSTATE there);
 # - GPS_RAW_INT in this log states no accuracy (h_acc 0 = unknown) but HDOP 1.21 throughout:
 #   1-sigma 2 m x HDOP = 2.42 m horizontal (default_h_acc_m), twice that vertical.
-# SIMSTATE carries no altitude: nav_eval compares horizontally only and says so.
+# SIMSTATE carries no altitude: nav_eval compares horizontally only and says so. Besides the
+# error against SIMSTATE it reports the difference from the autopilot's own estimate
+# (GLOBAL_POSITION_INT, mav/reference) under "reference" in nav_eval.json.
 name: sitl-tlog
 rerun: {save: "recordings/runs/{run}/pipeline.rrd"}
 record: {path: "recordings/runs/{run}/topics.mcap", topics: ["**"]}
@@ -34,4 +36,4 @@ nodes:
       default_h_acc_m: 2.42
   - id: eval
     service: nav_eval
-    inputs: {nav: ins/nav, truth: mav/reference}
+    inputs: {nav: ins/nav, truth: mav/truth, reference: mav/reference}

@@ -194,11 +194,12 @@ def test_stream_request_handshake_is_answered_and_sets_the_rate(emulators, links
     summary = run_to_end(link, emu, parts)
     req = link.status()["stream_request"]
     assert req["method"] == "SET_MESSAGE_INTERVAL" and req["state"] == "done"
-    assert set(req["accepted"]) == {"HIGHRES_IMU", "GPS_RAW_INT", "ATTITUDE", "SIMSTATE"}
+    assert set(req["accepted"]) == {"HIGHRES_IMU", "GPS_RAW_INT", "ATTITUDE", "SIMSTATE",
+                                    "GLOBAL_POSITION_INT"}
     assert req["rejected"]["RAW_IMU"] == mavlink2.MAV_RESULT_DENIED
     st = summary["stats"]
     assert st["message_interval_requests"] == len(mv.DEFAULT_MESSAGES)
-    assert st["acks_accepted"] == 4
+    assert st["acks_accepted"] == 5
     b = mv.concat_batches(parts)
     assert len(b["imu0"]["t_ns"]) == summary["sent"]["HIGHRES_IMU"]
     assert 40 <= summary["sent"]["HIGHRES_IMU"] <= 51          # 100 Hz decimated to 25 Hz
@@ -384,6 +385,52 @@ def test_link_lost_after_timeout_and_recovered_when_packets_return(emulators, li
     assert summary["stats"]["paused_packets"] > 0
 
 
+def test_a_tcp_server_that_closes_and_comes_back_is_reconnected(emulators, links):
+    emu = emulators("--tcp-listen", "0", "--scenario", "static", "--rate", "50", "--duration", "6",
+                    "--speed", "1", "--drop-at", "2", "--drop-for", "1.5")
+    port = emu.ready()["port"]
+    link = links(f"tcp:127.0.0.1:{port}")
+    parts = []
+    summary = run_to_end(link, emu, parts)
+    assert summary["reason"] == "finished" and summary["stats"]["tcp_drops"] == 1
+    st = link.status()
+    events = [e for _, e in st["events"]]
+    i_lost = events.index("link lost: tcp connection closed")
+    assert events.index("tcp reconnected") > i_lost and events.index("link recovered") > i_lost
+    assert st["reconnect_count"] == 1 and st["recovered_count"] == 1
+    assert st["stream_request"]["rounds"] == 2                 # streams requested again
+    # every packet sent arrived, before the drop and after it; the sensor time runs on
+    b = mv.concat_batches(parts)["imu0"]
+    assert len(b["t_ns"]) == summary["sent"]["HIGHRES_IMU"] > 200
+    assert summary["stats"]["dropped_packets"] > 0
+    gap = np.diff(b["t_ns"]).max()
+    assert 1.4e9 <= gap <= 1.6e9 and np.all(np.diff(b["t_ns"]) > 0)
+    assert np.count_nonzero(b["flags"] & mv.FLAG_AFTER_GAP) == 1
+
+
+def test_a_reboot_restarts_the_vehicle_clock_and_the_stream_requests(emulators, links):
+    link, port = udp_link(links)
+    emu = emulators("--udp-out", f"127.0.0.1:{port}", "--scenario", "static", "--rate", "50",
+                    "--duration", "12", "--speed", "2", "--reboot-at", "7", "--reboot-for", "1")
+    emu.ready()
+    parts = []
+    summary = run_to_end(link, emu, parts)
+    assert summary["stats"]["reboots"] == 1
+    assert link.decoder.reboots == 1
+    before, after, t_out = link.decoder.last_reboot
+    # the last HIGHRES_IMU before the reboot at 8 s of vehicle time (boot at 1 s + 7 s), the
+    # first after it 1 s into the new boot; the time axis goes on from the old one
+    assert before == 7_980_000_000 and after == 1_000_000_000
+    b = mv.concat_batches(parts)["imu0"]
+    assert len(b["t_ns"]) == summary["sent"]["HIGHRES_IMU"]
+    assert np.all(np.diff(b["t_ns"]) > 0)
+    (first,) = np.flatnonzero(b["flags"] & mv.FLAG_REBOOT)
+    assert b["t_ns"][first] == t_out and b["flags"][first] & mv.FLAG_AFTER_GAP
+    # an autopilot forgets SET_MESSAGE_INTERVAL at a reboot: the link asked again
+    assert summary["stats"]["message_interval_requests"] == 2 * len(mv.DEFAULT_MESSAGES)
+    assert "vehicle rebooted: its boot time went back" in [e for _, e in link.status()["events"]]
+
+
 # ---------------------------------------------------------------------------- command line
 def test_emulator_help_lists_the_options(capsys):
     with pytest.raises(SystemExit) as e:
@@ -391,7 +438,8 @@ def test_emulator_help_lists_the_options(capsys):
     assert e.value.code == 0
     out = capsys.readouterr().out
     for opt in ("--udp-out", "--tcp-listen", "--tlog", "--speed", "--scenario", "--rate",
-                "--duration", "--wait-request", "--signing-key", "examples:"):
+                "--duration", "--wait-request", "--signing-key", "--drop-at", "--reboot-at",
+                "examples:"):
         assert opt in out
 
 

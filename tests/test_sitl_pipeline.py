@@ -1,7 +1,8 @@
 """pipelines/sitl-tlog.yaml end to end: a real ArduPilot SITL telemetry log through
 source_mavlink -> gnss_fusion -> nav_eval, the fused track checked against the simulator's own
 truth (SIMSTATE) and against the GNSS fixes' error on the same reference, computed here from the
-recorded topics (not by nav_eval)."""
+recorded topics (not by nav_eval); nav_eval's difference from the autopilot's own estimate
+(GLOBAL_POSITION_INT) checked against the same computation."""
 
 import json
 import math
@@ -70,7 +71,7 @@ def test_sitl_log_fused_against_simstate_does_not_diverge(pipeline_run):
     assert math.isnan(rep["rms_ned_gnss_m"][2])
 
     got = recorded(run.run_dir / "topics.mcap")
-    t_ref, lat_ref, lon_ref = cat(got["mav/reference"], "sensor_time_ns", "lat_deg", "lon_deg")
+    t_ref, lat_ref, lon_ref = cat(got["mav/truth"], "sensor_time_ns", "lat_deg", "lon_deg")
     t_nav, lat, lon = cat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg")
     t_fix, flat, flon = cat(got["mav/gnss"], "sensor_time_ns", "lat_deg", "lon_deg")
     e_nav = horizontal_error(t_nav, lat, lon, t_ref, lat_ref, lon_ref)
@@ -97,3 +98,18 @@ def test_sitl_log_fused_against_simstate_does_not_diverge(pipeline_run):
     # nav_eval (interpolating the reference its own way, leaving out flagged outages and
     # the first 10 s) agrees with this computation
     assert rep["rms_horizontal_gnss_m"] < 1.2 * rms_nav + 0.5
+    # the autopilot's own estimate: compared as a difference, labelled so, horizontally (its
+    # altitude is MSL), and close to what the recorded topics give
+    d = rep["reference"]
+    assert rep["label"] == "error against the truth"
+    assert d["compared_with"] == "reference" and d["label"] == "difference from the autopilot's estimate"
+    assert d["vertical"].startswith("not compared")
+    t_ap, lat_ap, lon_ap = cat(got["mav/reference"], "sensor_time_ns", "lat_deg", "lon_deg")
+    e_ap = horizontal_error(t_nav, lat, lon, t_ap, lat_ap, lon_ap)
+    rms_ap = math.sqrt(np.nanmean(e_ap ** 2))
+    print(f"difference from the autopilot's estimate: RMS {rms_ap:.2f} m; nav_eval (GNSS valid) "
+          f"{d['rms_horizontal_gnss_m']:.2f} m")
+    assert d["rms_horizontal_gnss_m"] < 1.2 * rms_ap + 0.5
+    assert s["nodes"]["eval"]["info"]["reference_summary"].startswith(
+        "difference from the autopilot's estimate")
+

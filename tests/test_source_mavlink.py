@@ -1,6 +1,9 @@
-"""source_mavlink in a pipeline: the real SITL log from a file, and live over real UDP from the
-emulator process; counts equal what pymavlink reads from the file directly."""
+"""source_mavlink in a pipeline: the real SITL log from a file, and live over real UDP and TCP
+from the emulator process; counts equal what pymavlink reads from the file directly; the faults
+of a live link (a TCP server that closes and comes back, a 3 s radio silence, an autopilot
+reboot) are survived, counted and warned about once each, and the run ends cleanly."""
 
+import json
 import os
 import signal
 import socket
@@ -10,12 +13,12 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import SHARED_DATA
+from conftest import REPO, SHARED_DATA
 from imuflow.io.mcap_io import iter_messages
 from imuflow.msg.codec import codec
 
 TLOG = SHARED_DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
-pytestmark = pytest.mark.skipif(not TLOG.exists(), reason=f"reference log {TLOG} not present "
+needs_tlog = pytest.mark.skipif(not TLOG.exists(), reason=f"reference log {TLOG} not present "
                                 "(it lives in ../shared/data beside the checkout)")
 
 
@@ -49,7 +52,10 @@ def check_counts(got, want):
     assert n("imu") == want["RAW_IMU"]
     assert n("imu1") == want["SCALED_IMU2"]
     assert n("gnss") == want["GPS_RAW_INT"]
-    assert n("reference") == want["SIMSTATE"]
+    assert n("truth") == want["SIMSTATE"]
+    assert n("reference") == want["GLOBAL_POSITION_INT"]
+    assert {m.fields.kind for m in got["truth"]} == {"truth"}
+    assert {m.fields.kind for m in got["reference"] + got["attitude"]} == {"reference"}
     assert n("attitude") == want["ATTITUDE"]
     accel = np.concatenate([m.stack("accel_x", "accel_y", "accel_z") for m in got["imu"]])
     g = np.linalg.norm(accel[:20], axis=1)          # at rest before take-off
@@ -58,6 +64,7 @@ def check_counts(got, want):
     assert abs(fix["lat_deg"][0] + 35.363) < 0.01 and abs(fix["lon_deg"][0] - 149.165) < 0.01
 
 
+@needs_tlog
 def test_tlog_file_through_the_pipeline(pipeline_run):
     run = pipeline_run(mav_pipeline(str(TLOG)))
     with run:
@@ -72,6 +79,7 @@ def free_udp_port():
         return s.getsockname()[1]
 
 
+@needs_tlog
 def test_emulator_replaying_the_log_over_udp_to_the_live_source(pipeline_run):
     port = free_udp_port()
     run = pipeline_run(mav_pipeline(f"udpin:127.0.0.1:{port}"))
@@ -87,3 +95,114 @@ def test_emulator_replaying_the_log_over_udp_to_the_live_source(pipeline_run):
         code, out = run.wait()
     assert code == 0, out
     check_counts(recorded(run.tmp / "run" / "topics.mcap"), direct_counts())
+
+
+# ---------------------------------------------------------------------------- live link faults
+def live_pipeline(url, **params):
+    """The source, the fusion and the evaluation, as pipelines/mavlink-live.yaml wires them
+    (aligned at the first fix with the scenario's heading: GPS_RAW_INT gives no down velocity,
+    so the default alignment on the GNSS velocity would wait for ever)."""
+    return {"name": "live", "rerun": {"enabled": False},
+            "nodes": [{"id": "mav", "service": "source_mavlink", "params": {"url": url, **params}},
+                      {"id": "ins", "service": "gnss_fusion",
+                       "inputs": {"imu": "mav/imu", "gnss": "mav/gnss"},
+                       "params": {"gnss_wait_s": 0.0, "align": "gnss", "heading_deg": 0.0}},
+                      {"id": "eval", "service": "nav_eval",
+                       "inputs": {"nav": "ins/nav", "truth": "mav/truth",
+                                  "reference": "mav/reference"}}]}
+
+
+def emulator(*args):
+    return subprocess.Popen([sys.executable, "-m", "imuflow.io.emulator", *args], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish_live(run, emu, lost):
+    """Wait for the emulator's end, for every packet it sent to be decoded and for the link
+    loss at its end to be seen (``lost`` losses in all), then stop the run (Ctrl-C); returns
+    (exit code, output, the emulator's summary, the run summary)."""
+    try:
+        out, err = emu.communicate(timeout=300)
+    finally:
+        if emu.poll() is None:
+            emu.kill()
+            emu.communicate()
+    done = json.loads(out.splitlines()[-1])
+    assert done["event"] == "done" and done["reason"] == "finished", (out, err)
+    sent = done["sent_total"]
+    run.wait_status("mav", lambda st: st.counters.get("mav_decoded", 0) >= sent and
+                    st.counters.get("link_lost", 0) >= lost, what=f"{sent} packets, {lost} losses")
+    run.proc.send_signal(signal.SIGINT)
+    code, output = run.wait()
+    return code, output, done, run.summary()
+
+
+def warnings_with(node, text):
+    return [w for w in node["warnings"] if text in w]
+
+
+def test_a_tcp_server_that_closes_and_comes_back_is_survived_and_the_run_ends_cleanly(pipeline_run):
+    emu = emulator("--tcp-listen", "0", "--scenario", "level", "--rate", "50", "--duration", "20",
+                   "--drop-at", "6", "--drop-for", "2", "--connect-timeout", "120")
+    try:
+        port = json.loads(emu.stdout.readline())["port"]
+        run = pipeline_run(live_pipeline(f"tcp:127.0.0.1:{port}"))
+        with run:
+            code, out, done, s = finish_live(run, emu, lost=2)   # the drop, and the end
+    finally:
+        if emu.poll() is None:
+            emu.kill()
+    assert code == 0, out
+    assert {n: v["state"] for n, v in s["nodes"].items()} == dict.fromkeys(("mav", "ins", "eval"),
+                                                                          "finished"), s["nodes"]
+    mav = s["nodes"]["mav"]
+    assert done["stats"]["tcp_drops"] == 1 and done["stats"]["dropped_packets"] > 0
+    assert mav["counters"]["reconnects"] == 1 and mav["counters"]["link_lost"] == 2
+    assert mav["counters"]["mav_samples_imu"] == done["sent"]["HIGHRES_IMU"]
+    # one warning per event: lost (twice: the drop and the end), recovered once
+    assert len(warnings_with(mav, "lost (tcp connection closed)")) == 2, mav["warnings"]
+    (back,) = warnings_with(mav, "recovered")
+    assert "TCP connection made again" in back
+    # every fix sent reached the fusion, before the drop and after it
+    assert s["nodes"]["ins"]["counters"]["ekf_fixes_received"] == done["sent"]["GPS_RAW_INT"]
+
+
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def test_a_3_s_udp_silence_and_an_autopilot_reboot_are_survived_and_evaluated(pipeline_run):
+    port = free_udp_port()
+    run = pipeline_run(live_pipeline(f"udpin:127.0.0.1:{port}", link_timeout_s=1.5))
+    emu = None
+    try:
+        with run:
+            run.wait_status("mav", lambda st: st.state == "running", what="the MAVLink source")
+            # silent for 3 s from 6 s, rebooting (silent 0.3 s, below the link timeout) at 14 s
+            emu = emulator("--udp-out", f"127.0.0.1:{port}", "--scenario", "level", "--rate", "50",
+                           "--duration", "24", "--pause-at", "6", "--pause-for", "3",
+                           "--reboot-at", "14", "--reboot-for", "0.3")
+            code, out, done, s = finish_live(run, emu, lost=2)   # the silence, and the end
+    finally:
+        if emu is not None and emu.poll() is None:
+            emu.kill()
+    assert code == 0, out
+    assert all(v["state"] == "finished" for v in s["nodes"].values()), s["nodes"]
+    mav = s["nodes"]["mav"]
+    c = mav["counters"]
+    assert done["stats"]["reboots"] == 1 and done["stats"]["paused_packets"] > 0
+    assert c["reboots"] == 1 and c["link_lost"] == 2 and c["reconnects"] == 0
+    assert c["mav_samples_imu"] == done["sent"]["HIGHRES_IMU"]
+    assert len(warnings_with(mav, "lost (no packet for 1.5 s)")) == 2, mav["warnings"]
+    assert len(warnings_with(mav, "recovered")) == 1, mav["warnings"]
+    (boot,) = warnings_with(mav, "the autopilot rebooted")
+    assert "boot time went back" in boot and "flagged REBOOT" in boot
+    # the emulated SITL sends its truth and the autopilot's estimate: both compared, each named
+    rep = json.loads((run.run_dir / "nav_eval.json").read_text())
+    assert rep["compared_with"] == "truth" and rep["label"] == "error against the truth"
+    assert rep["reference"]["label"] == "difference from the autopilot's estimate"
+    info = s["nodes"]["eval"]["info"]
+    assert info["reference_summary"].startswith("difference from the autopilot's estimate")
+

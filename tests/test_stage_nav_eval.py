@@ -1,5 +1,6 @@
 """The evaluation stage in-process (imuflow/stages/nav_eval.py): known offsets against a
-truth give known errors, RMS, outage-end error and NEES; rows it cannot compare are counted."""
+truth give known errors, RMS, outage-end error and NEES; rows it cannot compare are counted;
+against the autopilot's estimate (a reference) the same offsets are differences, named so."""
 
 import numpy as np
 import pytest
@@ -74,3 +75,59 @@ def test_nothing_to_compare_is_a_warning():
     sol.t_ns = sol.t_ns + 10**12                         # long after the truth
     run = harness.run(NavEval, [("truth", tr), ("nav", NavRows(sol, std, np.zeros(100, np.uint32)))])
     assert run.final is None and "nothing to evaluate" in run.report.warnings[0].message
+
+
+def moved(tr, north_m, east_m=0.0):
+    """``tr`` moved north and east by the given metres (a reference that is not the truth)."""
+    rm, rn = radii(LAT0)
+    sol = tr.take(slice(None))
+    sol.lat_rad = tr.lat_rad + north_m / (rm + 100.0)
+    sol.lon_rad = tr.lon_rad + east_m / ((rn + 100.0) * np.cos(LAT0))
+    return sol
+
+
+def test_against_the_autopilots_estimate_the_offsets_are_differences_never_errors():
+    ref = truth(500, alt=False)          # GLOBAL_POSITION_INT: no height above the ellipsoid
+    ref.quat = np.full((500, 4), np.nan)  # ... and no attitude
+    sol, std = estimate(ref, np.full(500, 2.0))
+    run = harness.run(NavEval, [("reference", ref), ("nav", NavRows(sol, std, np.zeros(500, np.uint32)))])
+    s = run.final
+    assert s["compared_with"] == "reference" and s["label"] == "difference from the autopilot's estimate"
+    assert s["rms_horizontal_gnss_m"] == pytest.approx(2.0, abs=1e-3)
+    assert "reference has no height" in s["vertical"]
+    info = run.report.info
+    assert info["summary"].startswith("difference from the autopilot's estimate")
+    assert "error" not in info["summary"] and "rms_horizontal_gnss_m" not in info
+    assert float(info["difference_rms_horizontal_gnss_m"]) == pytest.approx(2.0, abs=1e-3)
+    assert all(e.kind == "reference" for e in run.stage.evaluated)
+    assert np.isnan(np.concatenate([e.errors.att for e in run.stage.evaluated])).all()
+
+
+def test_with_a_truth_and_a_reference_the_truth_leads_and_the_difference_is_added():
+    tr = truth(600)
+    ref = moved(truth(600, alt=False), 0.0, 1.0)      # the autopilot 1 m east of the truth
+    sol, std = estimate(tr, np.full(600, 3.0))        # the filter 3 m north of it
+    run = harness.run(NavEval, [("truth", tr), ("reference", ref),
+                                ("nav", NavRows(sol, std, np.zeros(600, np.uint32)))])
+    s = run.final
+    assert s["compared_with"] == "truth" and s["rms_horizontal_gnss_m"] == pytest.approx(3.0, abs=1e-3)
+    d = s["reference"]
+    assert d["label"] == "difference from the autopilot's estimate"
+    assert d["rms_horizontal_gnss_m"] == pytest.approx(np.hypot(3.0, 1.0), abs=1e-3)
+    assert d["rms_ned_gnss_m"][1] == pytest.approx(1.0, abs=1e-3)
+    info = run.report.info
+    assert info["rms_horizontal_gnss_m"] == "3.000"
+    assert info["reference_summary"].startswith("difference from the autopilot's estimate")
+
+
+def test_the_kind_the_sender_states_decides_what_a_batch_is_compared_as():
+    tr = truth(300)
+    sol, std = estimate(tr, np.full(300, 1.5))
+    stage = NavEval.from_params()
+    stage.process(tr, "truth", kind="reference")       # the autopilot's estimate on `truth`
+    stage.process(NavRows(sol, std, np.zeros(300, np.uint32)), "nav")
+    s = stage.finish()
+    assert s["compared_with"] == "reference" and set(stage.bases) == {"reference"}
+    (note,) = stage.report.notes
+    assert "kind 'reference'" in note.message and "difference" in note.message
+

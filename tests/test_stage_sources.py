@@ -34,7 +34,7 @@ def test_the_simulator_sends_its_offline_run_batch_by_batch_with_watermarks():
 
 
 @pytest.mark.skipif(not TLOG.exists(), reason="needs ../shared/data (the SITL tlog)")
-def test_a_real_sitl_tlog_gives_imu_gnss_and_the_simulator_reference():
+def test_a_real_sitl_tlog_gives_imu_gnss_the_simulator_truth_and_the_autopilot_estimate():
     run = harness.run_source(MavlinkSource, {"url": str(TLOG)})
     imu = [b for b in run.outputs["imu"] if len(b)]
     assert imu and imu[0].rate_hz > 0
@@ -45,7 +45,12 @@ def test_a_real_sitl_tlog_gives_imu_gnss_and_the_simulator_reference():
     # a vehicle on the ground or hovering: specific force about g, up (FRD: -z)
     assert np.median(np.linalg.norm(a, axis=1)) == pytest.approx(9.8, abs=0.5)
     assert sum(len(g["t_ns"]) for g in run.outputs["gnss"]) > 10
-    assert run.outputs["reference"]
+    # the simulator's truth (SIMSTATE) and the autopilot's position estimate (GLOBAL_POSITION_INT)
+    assert sum(len(b["t_ns"]) for b in run.outputs["truth"]) > 800
+    ref = run.outputs["reference"]
+    assert sum(len(b["t_ns"]) for b in ref) == 807 and np.isfinite(ref[0]["lat_deg"]).all()
+    assert MavlinkSource.NAV_KINDS == {"truth": "truth", "reference": "reference",
+                                       "attitude": "reference"}
     assert run.report.counters["mav_decoded"] > 1000
 
 

@@ -5,8 +5,9 @@ It either flies a scenario given as plain arrays (IMU, GNSS, attitude; :func:`st
 and :func:`level_scenario` build small ones, and any simulator's output in the same layout can
 be passed), or replays a ``.tlog`` at its recorded pace times a speed factor. It sends
 HEARTBEAT at 1 Hz of vehicle time, the IMU as HIGHRES_IMU (SI floats), RAW_IMU or SCALED_IMU
-(ArduPilot's mG and mrad/s), GPS_RAW_INT, ATTITUDE and, as an ArduPilot SITL does, SIMSTATE
-(the truth). It answers stream requests like ArduPilot: MAV_CMD_SET_MESSAGE_INTERVAL in a
+(ArduPilot's mG and mrad/s), GPS_RAW_INT, ATTITUDE, GLOBAL_POSITION_INT (the autopilot's
+position estimate: here the scenario's own position, a perfect estimator) and, as an ArduPilot
+SITL does, SIMSTATE (the truth). It answers stream requests like ArduPilot: MAV_CMD_SET_MESSAGE_INTERVAL in a
 COMMAND_LONG gets a COMMAND_ACK (ACCEPTED, or DENIED for a message it cannot produce, or
 UNSUPPORTED with ``message_interval=False`` to exercise a ground station's fallback), and
 REQUEST_DATA_STREAM switches ArduPilot's stream groups (RAW_SENSORS, EXTENDED_STATUS,
@@ -16,7 +17,14 @@ with interval -1).
 
 Transports: ``udpout:HOST:PORT`` (sends to a ground station listening there, like SITL's
 ``--out``) or ``tcpin:HOST:PORT`` (listens, like SITL's port 5760; port 0 picks a free one,
-reported on stdout). Optional MAVLink 2 signing. The command line (:func:`main`) prints one
+reported on stdout). Optional MAVLink 2 signing.
+
+Faults, at a set vehicle time: a radio dropout (``pause``: silent and deaf for a while), a TCP
+server that goes away (``drop``: the connection and the listening socket closed, reopened on
+the same port after a while, the ground station expected to connect again), and an autopilot
+reboot (``reboot``: silent for the boot time, then the vehicle clock restarts from 0, packet
+sequence numbers from 0, and stream requests are forgotten, as ArduPilot forgets
+SET_MESSAGE_INTERVAL at a reboot). The command line (:func:`main`) prints one
 JSON line when ready (``{"event": "ready", ...}``) and one summary line at the end
 (``{"event": "done", "sent": {...}, "received": {...}, ...}``), so a test or script can check
 what was sent against what arrived.
@@ -236,6 +244,10 @@ class VehicleEmulator:
     skip_systems : do not replay packets from these system ids (ground stations' own packets)
     pause : (start_s, length_s) of vehicle time during which nothing is sent or heard (a radio
         dropout)
+    drop : tcpin: (start_s, length_s) of vehicle time: the TCP server closes at start_s and
+        listens again on the same port after length_s (what was due meanwhile is not sent)
+    reboot : scenario: (start_s, length_s): the autopilot reboots at start_s, silent for
+        length_s, then its clock restarts (vehicle time = length_s at the first message)
     duration_s : stop after this much vehicle/recorded time, s
     connect_timeout_s : tcpin: wait this long for the ground station; wait_request: this long
         for a request, s
@@ -247,6 +259,8 @@ class VehicleEmulator:
                  message_interval: bool = True, command_ack: bool = True,
                  signing_key: bytes | str | None = None,
                  replay_types=None, skip_systems=(255,), pause: tuple[float, float] | None = None,
+                 drop: tuple[float, float] | None = None,
+                 reboot: tuple[float, float] | None = None,
                  duration_s: float | None = None, connect_timeout_s: float = 30.0, log=None):
         if (scenario is None) == (tlog is None):
             raise ValueError("give exactly one of scenario= or tlog=")
@@ -272,8 +286,16 @@ class VehicleEmulator:
         self.command_ack = command_ack
         self.replay_ids = None if not replay_types else {_id_of(n) for n in replay_types}
         self.skip_systems = set(skip_systems or ())
-        self.pause_ns = None if not pause else (int(pause[0] * units.S),
-                                                int((pause[0] + pause[1]) * units.S))
+        self.pause_ns = _window_ns(pause)
+        self.drop_ns = _window_ns(drop)
+        self.reboot_ns = _window_ns(reboot)
+        if self.drop_ns is not None and self.kind != "tcp":
+            raise ValueError("drop is a TCP server fault: use it with tcpin:HOST:PORT")
+        if self.reboot_ns is not None and self.scenario is None:
+            raise ValueError("reboot needs a scenario (a replayed tlog keeps its own clock)")
+        self.boot_ns = 0            # scenario time of the last boot (vehicle time 0)
+        self._fault = {"drop": 0, "reboot": 0}   # 0 before, 1 during, 2 after
+        self.stall_s = 0.0          # wall time spent waiting for a reconnecting client
         self.duration_ns = None if duration_s is None else int(duration_s * units.S)
         self.connect_timeout = float(connect_timeout_s)
         self.log = log or (lambda s: print(s, file=sys.stderr, flush=True))
@@ -296,6 +318,8 @@ class VehicleEmulator:
                 names.add("GPS_RAW_INT")
             if "attitude" in self.scenario:
                 names.add("ATTITUDE")
+                if "lat_deg" in self.scenario["attitude"]:
+                    names.add("GLOBAL_POSITION_INT")
                 if autopilot == "ardupilot":
                     names.add("SIMSTATE")
             self.available = {_id_of(n) for n in names}
@@ -309,7 +333,8 @@ class VehicleEmulator:
         self.received: dict[str, int] = {}
         self.stats = {"ignored_commands": 0, "message_interval_requests": 0, "acks_accepted": 0, "acks_denied": 0,
                       "acks_unsupported": 0, "data_stream_requests": 0, "paused_packets": 0,
-                      "unsent": 0, "decimated": 0, "skipped_systems": 0}
+                      "unsent": 0, "decimated": 0, "skipped_systems": 0, "dropped_packets": 0,
+                      "tcp_drops": 0, "reboot_packets": 0, "reboots": 0}
         self.client_gone = False
 
     # ---------------------------------------------------------------- transport
@@ -457,32 +482,33 @@ class VehicleEmulator:
 
     def _send_scenario(self, kind: int, i: int, t_ns: int) -> None:
         sc = self.scenario
+        vt = t_ns - self.boot_ns        # the vehicle's clock: since its last (re)boot
         if kind == 3:
             self._heartbeat()
             return
         if kind == 0:
             mid = _id_of(self.imu_message)
-            if not self._wanted(mid, t_ns):
+            if not self._wanted(mid, vt):
                 return
             d = sc["imu"]
             g, a = d["gyro"][i], d["accel"][i]
             temp = float(d["temperature_c"][i]) if "temperature_c" in d else float("nan")
             if self.imu_message == "HIGHRES_IMU":
-                self.mav.highres_imu_send(t_ns // units.US, a[0], a[1], a[2], g[0], g[1], g[2],
+                self.mav.highres_imu_send(vt // units.US, a[0], a[1], a[2], g[0], g[1], g[2],
                                           0.0, 0.0, 0.0, 0.0, 0.0, 0.0, temp, 0x103F, 0)
             else:
                 gi = [int(np.clip(round(x / units.MRAD_PER_S), -32768, 32767)) for x in g]
                 ai = [int(np.clip(round(x / units.MG), -32768, 32767)) for x in a]
                 ct = 0 if math.isnan(temp) else int(round(temp / units.CENTI)) or 1
                 if self.imu_message == "RAW_IMU":
-                    self.mav.raw_imu_send(t_ns // units.US, ai[0], ai[1], ai[2], gi[0], gi[1],
+                    self.mav.raw_imu_send(vt // units.US, ai[0], ai[1], ai[2], gi[0], gi[1],
                                           gi[2], 0, 0, 0, 0, ct)
                 else:
-                    self.mav.scaled_imu_send((t_ns // units.MS) & 0xFFFFFFFF, ai[0], ai[1], ai[2],
+                    self.mav.scaled_imu_send((vt // units.MS) & 0xFFFFFFFF, ai[0], ai[1], ai[2],
                                              gi[0], gi[1], gi[2], 0, 0, 0, ct)
             self._count(self.imu_message)
         elif kind == 1:
-            if not self._wanted(mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, t_ns):
+            if not self._wanted(mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT, vt):
                 return
             d = sc["gnss"]
             vel = d["vel_ned"][i] if "vel_ned" in d else (np.nan, np.nan, np.nan)
@@ -496,7 +522,7 @@ class VehicleEmulator:
             lat = int(round(d["lat_deg"][i] / units.DEG_E7_TO_DEG))
             lon = int(round(d["lon_deg"][i] / units.DEG_E7_TO_DEG))
             alt = int(round(d["alt_m"][i] / units.MM))
-            self.mav.gps_raw_int_send(t_ns // units.US, fix, lat, lon, alt, 121, 200,
+            self.mav.gps_raw_int_send(vt // units.US, fix, lat, lon, alt, 121, 200,
                                       int(round(spd / units.CM)) if np.isfinite(spd) else 0xFFFF,
                                       int(round(cog * 100)) % 36000, sats, alt,
                                       acc("h_acc_m", units.MM), acc("v_acc_m", units.MM),
@@ -508,16 +534,34 @@ class VehicleEmulator:
             imu = sc["imu"]
             j = min(int(np.searchsorted(imu["t_ns"], t_ns)), len(imu["t_ns"]) - 1)
             g, a = imu["gyro"][j], imu["accel"][j]
-            if self._wanted(mavlink2.MAVLINK_MSG_ID_ATTITUDE, t_ns):
-                self.mav.attitude_send((t_ns // units.MS) & 0xFFFFFFFF, e[0], e[1], e[2],
+            if self._wanted(mavlink2.MAVLINK_MSG_ID_ATTITUDE, vt):
+                self.mav.attitude_send((vt // units.MS) & 0xFFFFFFFF, e[0], e[1], e[2],
                                        g[0], g[1], g[2])
                 self._count("ATTITUDE")
-            if self.autopilot == "ardupilot" and self._wanted(mavlink2.MAVLINK_MSG_ID_SIMSTATE, t_ns):
+            if "lat_deg" in d and self._wanted(mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, vt):
+                self._global_position(d, i, t_ns, vt, e[2])
+            if self.autopilot == "ardupilot" and self._wanted(mavlink2.MAVLINK_MSG_ID_SIMSTATE, vt):
                 lat = int(round(d["lat_deg"][i] / units.DEG_E7_TO_DEG)) if "lat_deg" in d else 0
                 lon = int(round(d["lon_deg"][i] / units.DEG_E7_TO_DEG)) if "lon_deg" in d else 0
                 self.mav.simstate_send(e[0], e[1], e[2], a[0], a[1], a[2], g[0], g[1], g[2],
                                        lat, lon)
                 self._count("SIMSTATE")
+
+    def _global_position(self, d: dict, i: int, t_ns: int, vt: int, yaw: float) -> None:
+        """GLOBAL_POSITION_INT: the scenario's position and the GNSS velocity nearest in time
+        (1e-7 deg, mm MSL, cm/s NED, heading cdeg)."""
+        vel = (0.0, 0.0, 0.0)
+        g = self.scenario.get("gnss")
+        if g is not None and "vel_ned" in g and len(g["t_ns"]):
+            j = min(int(np.searchsorted(g["t_ns"], t_ns)), len(g["t_ns"]) - 1)
+            vel = np.nan_to_num(g["vel_ned"][j])
+        alt = d["alt_m"][i] if "alt_m" in d else 0.0
+        cm = [int(round(v / units.CM)) for v in vel]
+        self.mav.global_position_int_send(
+            (vt // units.MS) & 0xFFFFFFFF, int(round(d["lat_deg"][i] / units.DEG_E7_TO_DEG)),
+            int(round(d["lon_deg"][i] / units.DEG_E7_TO_DEG)), int(round(alt / units.MM)), 0,
+            cm[0], cm[1], cm[2], int(round(math.degrees(yaw) * 100)) % 36000)
+        self._count("GLOBAL_POSITION_INT")
 
     def _send_frame(self, frame: bytes, t_ns: int) -> None:
         v2 = frame[0] == 0xFD
@@ -619,6 +663,17 @@ class VehicleEmulator:
             if self._paused(rel):
                 self.stats["paused_packets"] += 1
                 continue
+            if self.drop_ns is not None:
+                down = self._dropped(rel)
+                wall0 += self.stall_s       # the wait for the client is not vehicle time
+                self.stall_s = 0.0
+                if self.client_gone:
+                    reason = "ground station did not come back after the drop"
+                    break
+                if down:
+                    continue
+            if self.reboot_ns is not None and self._rebooting(rel, start_t):
+                continue
             if frame is not None:
                 self._send_frame(frame, t_ns)
             else:
@@ -628,6 +683,68 @@ class VehicleEmulator:
 
     def _paused(self, rel_ns: int) -> bool:
         return self.pause_ns is not None and self.pause_ns[0] <= rel_ns < self.pause_ns[1]
+
+    def _phase(self, name: str, window: tuple[int, int], rel_ns: int) -> int:
+        """Advance fault ``name`` to its phase at ``rel_ns``; returns the new phase if it
+        changed (1: started, 2: ended), else 0."""
+        now = 0 if rel_ns < window[0] else 1 if rel_ns < window[1] else 2
+        if now <= self._fault[name]:
+            return 0
+        self._fault[name] = now
+        return now
+
+    def _dropped(self, rel_ns: int) -> bool:
+        """The TCP server's drop: True while it is down (the event is not sent)."""
+        change = self._phase("drop", self.drop_ns, rel_ns)
+        if change and not self.stats["tcp_drops"]:
+            self.stats["tcp_drops"] += 1
+            self.log("emulator: TCP server closing")
+            self._listen_addr = self.conn.listen.getsockname()   # the port chosen for port 0
+            for sock in (self.conn.port, self.conn.listen):
+                if sock is not None:
+                    sock.close()
+            self.conn.port = None
+        if change == 2:
+            self.log("emulator: TCP server listening again")
+            self._listen_again()
+        if self._fault["drop"] == 1:
+            self.stats["dropped_packets"] += 1
+            return True
+        return False
+
+    def _listen_again(self) -> None:
+        """Listen on the same address again and wait for the ground station to reconnect."""
+        import socket as _socket
+
+        lst = _socket.socket(_socket.AF_INET, _socket.SOCK_STREAM)
+        lst.setsockopt(_socket.SOL_SOCKET, _socket.SO_REUSEADDR, 1)
+        lst.bind(self._listen_addr)
+        lst.listen(1)
+        lst.setblocking(False)
+        self.conn.listen = lst
+        self.conn.fd = lst.fileno()
+        t0 = time.monotonic()
+        if not self._wait_client():
+            self.client_gone = True
+        self.stall_s += time.monotonic() - t0
+
+    def _rebooting(self, rel_ns: int, start_t: int) -> bool:
+        """The autopilot's reboot: True while it boots (silent, deaf); at its end the clock,
+        the sequence numbers and the stream requests start again."""
+        change = self._phase("reboot", self.reboot_ns, rel_ns)
+        if change and not self.stats["reboots"]:
+            self.stats["reboots"] += 1
+            self.log("emulator: rebooting")
+        if change == 2:
+            self.boot_ns = start_t + self.reboot_ns[0]
+            self.mav.seq = 0
+            self.interval.clear()
+            self.last_sent.clear()
+            self.log("emulator: booted")
+        if self._fault["reboot"] == 1:
+            self.stats["reboot_packets"] += 1
+            return True
+        return False
 
     def _summary(self, reason: str, t_wall0: float) -> dict:
         sg = self.mav.signing
@@ -648,6 +765,16 @@ def _key(value) -> bytes:
     return signing_key(value)
 
 
+def _window_ns(window) -> tuple[int, int] | None:
+    """(start, end) ns of a (start_s, length_s) fault window, or None."""
+    if not window:
+        return None
+    start, length = float(window[0]), float(window[1])
+    if not (start >= 0 and length > 0):
+        raise ValueError(f"a fault window needs start >= 0 s and length > 0 s, got {window!r}")
+    return int(start * units.S), int((start + length) * units.S)
+
+
 # ====================================================================== command line
 def _hostport(value: str, default_host: str | None = None) -> tuple[str, int]:
     hp = host_port(value, default_host)
@@ -655,6 +782,17 @@ def _hostport(value: str, default_host: str | None = None) -> tuple[str, int]:
         raise argparse.ArgumentTypeError(f"expected HOST:PORT{' or PORT' if default_host else ''}, "
                                          f"got {value!r}")
     return hp
+
+
+FAULTS = (
+    ("pause", 1.0, "go silent at S s of vehicle time (a radio dropout)", "length of the silence"),
+    ("drop", 2.0, "--tcp-listen: close the TCP server at S s of vehicle time, and listen again "
+                  "on the same port after --drop-for", "how long the TCP server stays away"),
+    ("reboot", 2.0, "scenario: reboot the autopilot at S s of vehicle time (its clock restarts "
+                    "from 0, stream requests are forgotten)",
+     "boot time during which the vehicle is silent"),
+)
+"""The command line's faults: (name, default length s, help of --NAME-at, of --NAME-for)."""
 
 
 def build_parser(prog: str = "imuflow mavlink-emulate") -> argparse.ArgumentParser:
@@ -716,10 +854,11 @@ def build_parser(prog: str = "imuflow mavlink-emulate") -> argparse.ArgumentPars
                    help="tlog replay: only these comma-separated message types")
     p.add_argument("--signing-key", metavar="KEY", default=None,
                    help="MAVLink 2 signing key: 64 hex digits or a passphrase (SHA-256)")
-    p.add_argument("--pause-at", type=float, default=None, metavar="S",
-                   help="go silent at S s of vehicle time (a radio dropout)")
-    p.add_argument("--pause-for", type=float, default=1.0, metavar="S",
-                   help="length of the silence, s (default 1)")
+    # the faults, each at a vehicle time and for a while
+    for fault, length, what, lasting in FAULTS:
+        p.add_argument(f"--{fault}-at", type=float, default=None, metavar="S", help=what)
+        p.add_argument(f"--{fault}-for", type=float, default=length, metavar="S",
+                       help=f"{lasting}, s (default {length:g})")
     p.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
                    help="wait this long for a TCP client or a stream request, s (default 30)")
     return p
@@ -752,7 +891,8 @@ def main(argv: list[str] | None = None) -> int:
             command_ack=not args.no_command_ack,
             signing_key=args.signing_key,
             replay_types=[s.strip() for s in args.types.split(",") if s.strip()] if args.types else None,
-            pause=None if args.pause_at is None else (args.pause_at, args.pause_for),
+            **{f: None if getattr(args, f"{f}_at") is None else
+               (getattr(args, f"{f}_at"), getattr(args, f"{f}_for")) for f, *_ in FAULTS},
             duration_s=args.duration if args.tlog else None,
             connect_timeout_s=args.connect_timeout)
     except (ValueError, OSError) as e:

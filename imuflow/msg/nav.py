@@ -1,8 +1,8 @@
 """``NavState`` messages <-> the INS library's :class:`~imuflow.ins.strapdown.NavSolution`.
 
-The message is a batch of navigation rows (``kind`` says whose: ``estimate``, ``truth`` or
-``reference``); latitude and longitude travel in degrees, so radians become degrees here and
-nowhere else. ``std`` holds the 1-sigma of the filter's 15 error states per row, ``flags``
+The message is a batch of navigation rows (``kind`` says whose: ``estimate`` a filter's,
+``truth`` a simulator's, ``reference`` another estimator's, e.g. the autopilot's); latitude
+and longitude travel in degrees, so radians become degrees here and nowhere else. ``std`` holds the 1-sigma of the filter's 15 error states per row, ``flags``
 :class:`imuflow.msg.flags.NavFlag` bits.
 """
 
@@ -22,18 +22,22 @@ def _triple(a: dict, prefix: str, n: int, names: str = "xyz"):
     return np.column_stack(cols)
 
 
+def _column(a: dict, name: str, n: int) -> np.ndarray:
+    c = a.get(name)
+    return np.asarray(c, dtype=float) if c is not None and c.size == n else np.full(n, np.nan)
+
+
 def solution_from_arrays(a: dict) -> NavSolution:
     """A NavSolution from NavState arrays (``lat_deg``..., ``quat_w``..., optional biases);
-    a missing attitude is the identity, a missing velocity NaN."""
+    what the message does not carry (a reference's attitude, velocity or height) is NaN."""
     n = len(a["sensor_time_ns"])
     quat = _triple(a, "quat_", n, "wxyz")
-    if quat is None:
-        quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     vel = _triple(a, "vel_", n, "ned")
     return NavSolution(t_ns=np.asarray(a["sensor_time_ns"], dtype=np.int64),
-                       lat_rad=np.radians(a["lat_deg"]), lon_rad=np.radians(a["lon_deg"]),
-                       alt_m=np.asarray(a["alt_m"], dtype=float),
-                       vel_ned=vel if vel is not None else np.full((n, 3), np.nan), quat=quat,
+                       lat_rad=np.radians(_column(a, "lat_deg", n)),
+                       lon_rad=np.radians(_column(a, "lon_deg", n)), alt_m=_column(a, "alt_m", n),
+                       vel_ned=vel if vel is not None else np.full((n, 3), np.nan),
+                       quat=quat if quat is not None else np.full((n, 4), np.nan),
                        gyro_bias=_triple(a, "gyro_bias_", n), accel_bias=_triple(a, "accel_bias_", n))
 
 
@@ -76,11 +80,17 @@ def truth_arrays(truth: dict) -> dict:
 
 
 def reference_arrays(b: dict) -> dict:
-    """NavState arrays of a MAVLink reference batch (attitude ``quat``, and the position when
-    the message carried one: SIMSTATE)."""
+    """NavState arrays of a MAVLink reference batch (:mod:`imuflow.io.mavlink`): the attitude
+    ``quat``, the position (latitude, longitude, height above the ellipsoid) and the NED
+    velocity, each where the message carried it (SIMSTATE: attitude and position;
+    GLOBAL_POSITION_INT: position and velocity, its MSL altitude left out)."""
+    out = {"sensor_time_ns": b["t_ns"]}
     q = b["quat"]
-    out = {"sensor_time_ns": b["t_ns"], "quat_w": q[:, 0], "quat_x": q[:, 1], "quat_y": q[:, 2],
-           "quat_z": q[:, 3]}
+    if np.isfinite(q).any():
+        out.update(quat_w=q[:, 0], quat_x=q[:, 1], quat_y=q[:, 2], quat_z=q[:, 3])
     if "lat_deg" in b and np.isfinite(b["lat_deg"]).any():
         out.update(lat_deg=b["lat_deg"], lon_deg=b["lon_deg"], alt_m=b["alt_m"])
+    v = b.get("vel_ned")
+    if v is not None and np.isfinite(v).any():
+        out.update(vel_n=v[:, 0], vel_e=v[:, 1], vel_d=v[:, 2])
     return out

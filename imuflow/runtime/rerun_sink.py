@@ -38,17 +38,19 @@ def verify(path: Path) -> tuple[bool, str]:
 # colours of the stages overlaid in one overview plot, in graph order (raw first)
 STAGE_COLORS = [((150, 150, 150), "grey"), ((255, 140, 0), "orange"), ((40, 140, 255), "blue"),
                 ((60, 200, 90), "green"), ((220, 50, 80), "red"), ((190, 90, 230), "violet")]
-ROLE_ORDER = ["signal", "error", "allan", "map", "accel", "spectrum"]
+ROLE_ORDER = ["signal", "error", "difference", "allan", "map", "accel", "spectrum"]
 
 
 def blueprint(pipe):
     """The default layout: an overview tab, then one tab per node.
 
     A service's manifest may list ``rerun_views`` (``{kind: timeseries|map|spatial2d|text,
-    origin: path, name: title, role: ROLE}``). Views with the same ``role`` from different
+    origin: path, name: title, role: ROLE, input: NAME}``; with ``input`` only where the node
+    has that input wired). Views with the same ``role`` from different
     nodes are overlaid in one overview view, in graph order: ``signal`` (raw, low-passed and
     de-noised gyro on one plot), ``map`` (truth, GNSS and fused track), ``error`` (position
-    errors with their 3-sigma bounds), ``allan`` (Allan deviation), ``spectrum``.
+    errors with their 3-sigma bounds), ``difference`` (the same from the autopilot's estimate,
+    not an error), ``allan`` (Allan deviation), ``spectrum``.
 
     In the overview the overlaid signals (``signal``, ``accel``) get one colour per stage, named
     in the title, and show their x axis (y and z are in the legend, one click away; each
@@ -65,6 +67,8 @@ def blueprint(pipe):
     titles = {"signal": "gyro x (rad/s)", "accel": "accel x (m/s²)",
               "map": "track: truth green, GNSS orange, fused blue",
               "error": "error (m): horizontal red, |down| blue, 3σ thin",
+              "difference": "difference from the autopilot's estimate (m): horizontal red, "
+                            "|down| blue, the filter's 3σ thin",
               "allan": "Allan deviation (log-log)",
               "spectrum": "spectrogram"}
     whole = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
@@ -75,6 +79,8 @@ def blueprint(pipe):
         n = pipe.nodes[nid]
         views = []
         for v in n.manifest.rerun_views or []:
+            if v.get("input") and v["input"] not in n.inputs:
+                continue        # a view of what an unwired input would have brought
             cls = kinds.get(v.get("kind", "timeseries"), rrb.TimeSeriesView)
             origin = f"/{n.id}/{v.get('origin', '')}".rstrip("/")
             extra = {"axis_x": whole} if cls is rrb.TimeSeriesView else {}

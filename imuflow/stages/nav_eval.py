@@ -1,15 +1,27 @@
-"""The navigation evaluation stage: errors of estimated rows against a truth (the simulator)
-or a reference (MAVLink SIMSTATE), streamed, with an end-of-run summary.
+"""The navigation evaluation stage: estimated rows compared with a *truth* (a simulator's,
+MAVLink SIMSTATE, a ULog's ground-truth topics) and with a *reference* (another estimator's
+solution: the autopilot's own, MAVLink GLOBAL_POSITION_INT, PX4 EKF2's outputs), streamed,
+with an end-of-run summary.
 
-Errors are :func:`imuflow.ins.evaluate.compare` (position N/E/D, horizontal, 3D, velocity,
-attitude; the truth interpolated to each row), NEES with the diagonal of the covariance (the
-rows carry no cross terms) over the position and, where the truth has them, velocity states
-(Bar-Shalom et al. 2001, 5.4.2). A row is compared once a truth sample at or after it has
-arrived; rows farther than ``max_truth_gap_s`` from any truth sample, and rows before the
-filter has aligned (NaN), are counted and left out. A truth without altitude (SIMSTATE) is
-compared horizontally only. The summary (:func:`imuflow.ins.evaluate.summarize`) gives the RMS
-while GNSS is valid after ``settle_s``, and the error at the end of each outage (runs of rows
-flagged ``GNSS_OUTAGE``).
+Against a truth the comparison gives the estimate's errors. A reference is itself an estimate
+with errors of its own, so against it the comparison gives *differences*, and the stage says
+so in its summary (``compared_with``, ``label``), its status and its views, never "error".
+Which one a batch is comes from the ``NavState`` ``kind`` the sender stated (``truth`` or
+``reference``), whatever input it arrived on. The summary is the truth's where one was
+compared, otherwise the reference's; with both, the reference's difference is added under
+``reference``.
+
+Each comparison is :func:`imuflow.ins.evaluate.compare` (position N/E/D, horizontal, 3D,
+velocity, attitude; the truth or reference interpolated to each row), with NEES from the
+diagonal of the covariance (the rows carry no cross terms) over the position and, where the
+truth has them, velocity states (Bar-Shalom et al. 2001, 5.4.2). A row is compared once a
+sample at or after it has arrived; rows farther than ``max_truth_gap_s`` from any sample, and
+rows before the filter has aligned (NaN), are counted and left out. What the truth or reference
+does not carry is not compared: a height above the ellipsoid (SIMSTATE has none; MAVLink's
+GLOBAL_POSITION_INT gives MSL only) leaves the vertical out, an attitude (GLOBAL_POSITION_INT)
+the attitude, a velocity (SIMSTATE) the velocity. The summary
+(:func:`imuflow.ins.evaluate.summarize`) gives the RMS while GNSS is valid after ``settle_s``,
+and the value at the end of each outage (runs of rows flagged ``GNSS_OUTAGE``).
 """
 
 from __future__ import annotations
@@ -24,7 +36,15 @@ from imuflow.ins.strapdown import NavSolution
 from imuflow.msg.flags import NavFlag
 from imuflow.stages.base import Report, stage_params
 
-__all__ = ["NavEval", "NavEvalParams", "Evaluated"]
+__all__ = ["NavEval", "NavEvalParams", "Evaluated", "LABELS"]
+
+LABELS = {"truth": "error against the truth",
+          "reference": "difference from the autopilot's estimate"}
+"""What a comparison with each kind of basis is called."""
+
+RECENT_NS = 30_000_000_000
+"""Rows kept for a truth or reference that has not started yet (its first samples may arrive
+after rows they cover), ns of sensor time."""
 
 
 @dataclass(frozen=True)
@@ -37,75 +57,54 @@ class NavEvalParams:
 
 @dataclass
 class Evaluated:
-    """Rows compared in one call: their errors and the filter's 1-sigma (n, 15)."""
+    """Rows compared in one call against one basis (``kind`` ``"truth"``: errors;
+    ``"reference"``: differences) and the filter's 1-sigma (n, 15)."""
 
     errors: evaluate.NavErrors
     std: np.ndarray
     flags: np.ndarray
+    kind: str = "truth"
 
     def __len__(self) -> int:
         return len(self.errors.t_ns)
 
 
-class NavEval:
-    """Errors of navigation rows against a truth (see the module docstring).
+class _Basis:
+    """One thing the rows are compared with: its samples, the rows waiting for it, the rows
+    compared, and its counters (``nav_before_<kind>``, ``nav_without_<kind>``,
+    ``<kind>_without_position``)."""
 
-    ``process(rows, "nav")`` takes :class:`~imuflow.ins.rows.NavRows`,
-    ``process(solution, "truth")`` a :class:`~imuflow.ins.strapdown.NavSolution`; both return
-    the rows compared in that call (:class:`Evaluated`) or None; :meth:`finish` returns the
-    summary dict (None when nothing could be compared).
-    """
-
-    INPUTS = ("nav", "truth")
-    OUTPUTS = ()
-
-    def __init__(self, params: NavEvalParams, report=None):
-        self.params = params
-        self.report = report if report is not None else Report()
-        self.truth_has_alt = False
-        self.truth_has_vel = False
+    def __init__(self, kind: str, params: NavEvalParams, report):
+        self.kind, self.params, self.report = kind, params, report
+        self.has_alt = False
+        self.has_vel = False
+        self.samples: list[NavSolution] = []
+        self.pending: list[NavRows] = []        # rows not compared yet
         self.evaluated: list[Evaluated] = []
-        self._truth: list[NavSolution] = []
-        self._nav: list[NavRows] = []         # rows not compared yet
         self._last_nav_ns = -(1 << 62)
+        self._not_aligned = "nav_not_aligned" if kind == "truth" else f"nav_not_aligned_{kind}"
 
-    @classmethod
-    def from_params(cls, params=None, report=None) -> "NavEval":
-        return cls(stage_params(NavEvalParams, "nav_eval", params), report)
-
-    def process(self, batch, input: str = "nav") -> Evaluated | None:
-        if not len(batch):
-            return None
-        if input == "truth":
-            if not self._take_truth(batch):
-                return None
-        elif input == "nav":
-            self._nav.append(batch)
-        else:
-            raise ValueError(f"unknown input {input!r}; inputs: {', '.join(self.INPUTS)}")
-        return self._compare()
-
-    def _take_truth(self, sol: NavSolution) -> bool:
+    def take(self, sol: NavSolution) -> bool:
         if not np.isfinite(sol.lat_rad).any():
-            self.report.count("truth_without_position", len(sol))
+            self.report.count(f"{self.kind}_without_position", len(sol))
             return False
-        self.truth_has_alt |= bool(np.isfinite(sol.alt_m).any())
-        self.truth_has_vel |= bool(np.isfinite(sol.vel_ned).any())
+        self.has_alt |= bool(np.isfinite(sol.alt_m).any())
+        self.has_vel |= bool(np.isfinite(sol.vel_ned).any())
         if not np.isfinite(sol.alt_m).any():
-            # no altitude (SIMSTATE): height 0 in the radii of curvature only, a relative
-            # error of h / 6.4e6 in the horizontal error; the vertical is not compared
+            # no height above the ellipsoid: height 0 in the radii of curvature only, a
+            # relative error of h / 6.4e6 in the horizontal; the vertical is not compared
             sol.alt_m = np.zeros(len(sol))
-        self._truth.append(sol)
+        self.samples.append(sol)
         return True
 
-    def _compare(self, final: bool = False) -> Evaluated | None:
-        if not self._truth or not self._nav:
+    def compare(self, final: bool = False) -> Evaluated | None:
+        if not self.samples or not self.pending:
             return None
-        truth = NavSolution.concatenate(self._truth)
-        self._truth = [truth]
+        truth = NavSolution.concatenate(self.samples)
+        self.samples = [truth]
         t_end = truth.t_ns[-1]
         keep, done = [], []
-        for rows in self._nav:
+        for rows in self.pending:
             t = rows.solution.t_ns
             ready = t <= t_end
             if not ready.all() and not final:
@@ -113,22 +112,23 @@ class NavEval:
             idx = np.flatnonzero(ready & (t >= truth.t_ns[0]))
             skipped = int(ready.sum()) - idx.size
             if skipped:
-                self.report.count("nav_before_truth", skipped)
+                self.report.count(f"nav_before_{self.kind}", skipped)
             if idx.size:
                 self._last_nav_ns = int(t[idx[-1]])
                 e = self._one(rows.take(idx), truth)
                 if e is not None:
                     done.append(e)
-        self._nav = keep
-        # truth older than the rows still to come is no longer needed (rows come in order)
+        self.pending = keep
+        # samples older than the rows still to come are no longer needed (rows come in order)
         t_min = min((r.solution.t_ns[0] for r in keep), default=self._last_nav_ns)
         k = int(np.searchsorted(truth.t_ns, t_min)) - 1
         if k > 0:
-            self._truth = [truth.take(slice(k, None))]
+            self.samples = [truth.take(slice(k, None))]
         if not done:
             return None
         return Evaluated(evaluate.NavErrors.concatenate([d.errors for d in done]),
-                         np.concatenate([d.std for d in done]), np.concatenate([d.flags for d in done]))
+                         np.concatenate([d.std for d in done]),
+                         np.concatenate([d.flags for d in done]), self.kind)
 
     def _one(self, rows: NavRows, truth: NavSolution) -> Evaluated | None:
         t = rows.solution.t_ns
@@ -136,50 +136,48 @@ class NavEval:
         gap = np.minimum(np.abs(truth.t_ns[j] - t), np.abs(truth.t_ns[j - 1] - t))
         near = gap <= self.params.max_truth_gap_s * 1e9
         if not near.all():
-            self.report.count("nav_without_truth", int((~near).sum()))
+            self.report.count(f"nav_without_{self.kind}", int((~near).sum()))
             rows = rows.take(near)
         sol = rows.solution
         aligned = np.isfinite(sol.lat_rad) & np.isfinite(sol.lon_rad)
         if not aligned.all():       # the filter publishes NaN until it has aligned
-            self.report.count("nav_not_aligned", int((~aligned).sum()))
+            self.report.count(self._not_aligned, int((~aligned).sum()))
             rows = rows.take(aligned)
         if not len(rows):
             return None
         err = evaluate.compare(rows.solution, truth)
-        if not self.truth_has_alt:
+        if not self.has_alt:
             err.ned[:, 2] = np.nan
             err.d3[:] = np.nan
-        e = Evaluated(err, rows.std, rows.flags)
+        e = Evaluated(err, rows.std, rows.flags, self.kind)
         self.evaluated.append(e)
         return e
 
-    def finish(self) -> dict | None:
-        """Compare what is left; the summary (see :func:`imuflow.ins.evaluate.summarize`),
-        with outage times in absolute sensor time as the user knows the scenario."""
-        self._compare(final=True)
+    def summary(self) -> dict | None:
+        """The summary of what was compared (None if nothing), outage times in absolute
+        sensor time as the user knows the scenario."""
         if not self.evaluated:
-            self.report.warn("nothing to evaluate: no estimate overlapped the truth")
             return None
         err = evaluate.NavErrors.concatenate([e.errors for e in self.evaluated])
         std = np.concatenate([e.std for e in self.evaluated])
         flags = np.concatenate([e.flags for e in self.evaluated])
         outages = evaluate.outage_intervals(err.t_ns, (flags & NavFlag.GNSS_OUTAGE) != 0)
-        if not self.truth_has_alt:
-            # a reference without altitude (MAVLink SIMSTATE): compare horizontally only
+        if not self.has_alt:
+            # no height above the ellipsoid (SIMSTATE, GLOBAL_POSITION_INT): horizontal only
             ned = err.ned.copy()
             ned[:, 2] = 0.0
             err = evaluate.NavErrors(err.t_ns, ned, err.horizontal, err.horizontal, err.vel, err.att)
-        cols = [0, 1] + ([2] if self.truth_has_alt else []) + ([3, 4, 5] if self.truth_has_vel else [])
+        cols = [0, 1] + ([2] if self.has_alt else []) + ([3, 4, 5] if self.has_vel else [])
         e6 = np.column_stack([err.ned, err.vel])
         with np.errstate(invalid="ignore", divide="ignore"):
             nees = np.sum((e6[:, cols] / std[:, cols]) ** 2, axis=1)
         s = evaluate.summarize(err, outages, nees, self.params.settle_s)
-        if not self.truth_has_alt:
+        if not self.has_alt:
             s["rms_3d_gnss_m"] = s["max_3d_m"] = float("nan")
             s["rms_ned_gnss_m"][2] = float("nan")
             for o in s["outages"]:
                 o["ned_m"][2] = o["d3_m"] = float("nan")
-            s["vertical"] = "not compared: the reference has no altitude"
+            s["vertical"] = f"not compared: the {self.kind} has no height above the ellipsoid"
         t0 = err.t_ns[0] / 1e9
         for o in s["outages"]:
             o["start_s"] += t0
@@ -187,9 +185,122 @@ class NavEval:
         s["first_estimate_s"] = t0
         s["nees_states"] = (" ".join(["pN", "pE", "pD", "vN", "vE", "vD"][c] for c in cols)
                             + f" ({len(cols)}), diagonal covariance")
-        info = self.report.info
-        info["summary"] = evaluate.format_summary(s).replace("\n", "; ")
-        for i, o in enumerate(s["outages"]):
-            info[f"outage_{i}_ned_m"] = ",".join(f"{v:.3f}" for v in o["ned_m"])
-        info["rms_horizontal_gnss_m"] = f"{s['rms_horizontal_gnss_m']:.3f}"
+        s["compared_with"] = self.kind
+        s["label"] = LABELS[self.kind]
         return s
+
+
+class NavEval:
+    """Navigation rows compared with a truth and/or a reference (see the module docstring).
+
+    ``process(rows, "nav")`` takes :class:`~imuflow.ins.rows.NavRows`, ``process(solution,
+    "truth")`` and ``process(solution, "reference")`` a
+    :class:`~imuflow.ins.strapdown.NavSolution` (``kind``, the sender's NavState kind, wins
+    over the input's name); each returns the rows compared in that call, a tuple of
+    :class:`Evaluated` (one per basis), or None; :meth:`finish` returns the summary dict
+    (None when nothing could be compared).
+
+    Attributes
+    ----------
+    bases : dict
+        ``"truth"`` and/or ``"reference"``: what has been received to compare with.
+    """
+
+    INPUTS = ("nav", "truth", "reference")
+    OUTPUTS = ()
+
+    def __init__(self, params: NavEvalParams, report=None):
+        self.params = params
+        self.report = report if report is not None else Report()
+        self.bases: dict[str, _Basis] = {}
+        self._recent: list[NavRows] = []
+        self._renamed: set = set()
+
+    @classmethod
+    def from_params(cls, params=None, report=None) -> "NavEval":
+        return cls(stage_params(NavEvalParams, "nav_eval", params), report)
+
+    @property
+    def evaluated(self) -> list[Evaluated]:
+        """The rows compared with the summary's basis (the truth if any was compared)."""
+        b = self._primary()
+        return b.evaluated if b is not None else []
+
+    def process(self, batch, input: str = "nav", kind: str | None = None):
+        if input not in self.INPUTS:
+            raise ValueError(f"unknown input {input!r}; inputs: {', '.join(self.INPUTS)}")
+        if not len(batch):
+            return None
+        if input == "nav":
+            self._take_rows(batch)
+        elif not self._take_basis(batch, input, kind):
+            return None
+        done = tuple(e for e in (b.compare() for b in self.bases.values()) if e is not None)
+        return done or None
+
+    def _take_rows(self, rows: NavRows) -> None:
+        for b in self.bases.values():
+            b.pending.append(rows)
+        self._recent.append(rows)
+        newest = int(rows.solution.t_ns[-1])
+        while self._recent and self._recent[0].solution.t_ns[-1] < newest - RECENT_NS:
+            old = self._recent.pop(0)
+            if not self.bases:
+                self.report.count("nav_before_truth_or_reference", len(old))
+
+    def _take_basis(self, sol: NavSolution, input: str, kind: str | None) -> bool:
+        what = kind if kind in LABELS else input
+        if what != input and input not in self._renamed:
+            self._renamed.add(input)
+            self.report.note(f"input {input} carries NavState kind {kind!r}: compared as the "
+                             f"{LABELS[what]}")
+        b = self.bases.get(what)
+        if b is None:
+            b = _Basis(what, self.params, self.report)
+            if not b.take(sol):
+                return False
+            b.pending = list(self._recent)
+            self.bases[what] = b
+            return True
+        return b.take(sol)
+
+    def _primary(self) -> _Basis | None:
+        for kind in LABELS:
+            b = self.bases.get(kind)
+            if b is not None and b.evaluated:
+                return b
+        return None
+
+    def finish(self) -> dict | None:
+        """Compare what is left; the summary (module docstring; see
+        :func:`imuflow.ins.evaluate.summarize` for its keys)."""
+        for b in self.bases.values():
+            b.compare(final=True)
+        primary = self._primary()
+        if primary is None:
+            self.report.warn("nothing to evaluate: no estimate overlapped a truth or a reference")
+            return None
+        s = primary.summary()
+        self._describe(s, "")
+        other = self.bases.get("reference")
+        if primary.kind == "truth" and other is not None and other.evaluated:
+            s["reference"] = other.summary()
+            self._describe(s["reference"], "reference_")
+        return s
+
+    def _describe(self, s: dict, prefix: str) -> None:
+        """The status lines of a summary; a reference's in words of differences."""
+        info = self.report.info
+        text = evaluate.format_summary(s).replace("\n", "; ")
+        if s["compared_with"] == "truth":
+            info["summary"] = text
+            info["rms_horizontal_gnss_m"] = f"{s['rms_horizontal_gnss_m']:.3f}"
+            for i, o in enumerate(s["outages"]):
+                info[f"outage_{i}_ned_m"] = ",".join(f"{v:.3f}" for v in o["ned_m"])
+            return
+        info[f"{prefix}summary"] = (f"{LABELS['reference']} (itself an estimate, not the "
+                                    f"truth): "
+                                    + text.replace("error at its end", "difference at its end"))
+        info["difference_rms_horizontal_gnss_m"] = f"{s['rms_horizontal_gnss_m']:.3f}"
+        for i, o in enumerate(s["outages"]):
+            info[f"difference_outage_{i}_ned_m"] = ",".join(f"{v:.3f}" for v in o["ned_m"])

@@ -1,6 +1,7 @@
 """MAVLink telemetry or a flight log as a source stage, through the decoder of
-:mod:`imuflow.io.mavlink`: ``imu``/``imu1``/``imu2``, ``gnss``, ``reference`` (SIMSTATE) and
-``attitude`` (the autopilot's estimate)."""
+:mod:`imuflow.io.mavlink`: ``imu``/``imu1``/``imu2``, ``gnss``, ``truth`` (a simulator's
+SIMSTATE), ``reference`` (the autopilot's position estimate, GLOBAL_POSITION_INT) and
+``attitude`` (the autopilot's attitude estimate, ATTITUDE / DataFlash ATT)."""
 
 from __future__ import annotations
 
@@ -35,15 +36,24 @@ IMU_OUTPUTS = {"imu0": "imu", "imu1": "imu1", "imu2": "imu2"}
 
 
 class MavlinkSource(Source):
-    """MAVLink telemetry or a flight log as ``imu``/``imu1``/``imu2``, ``gnss``, ``reference``
-    (SIMSTATE) and ``attitude`` (the autopilot's estimate) outputs.
+    """MAVLink telemetry or a flight log as ``imu``/``imu1``/``imu2``, ``gnss``, ``truth``
+    (SIMSTATE), ``reference`` (GLOBAL_POSITION_INT) and ``attitude`` (ATTITUDE) outputs; the
+    last three are navigation states of the kind :attr:`NAV_KINDS` names.
 
     A file is read as fast as ``speed`` allows; a live link is polled until ``duration_s``
-    (0: until :meth:`stop`), reporting link loss and recovery as warnings. GLOBAL_POSITION_INT
-    stands in for GNSS (flagged ``fallback``) only while no receiver message has come.
+    (0: until :meth:`stop`). The faults of a live link (silence, a TCP connection the vehicle
+    closed, an autopilot reboot) end nothing: each is counted (``link_lost``, ``reconnects``,
+    ``reboots``) and warned about once, and the link recovers by itself (see
+    :mod:`imuflow.io.mavlink.link`). GLOBAL_POSITION_INT stands in for GNSS (flagged
+    ``fallback``) only while no receiver message has come.
     """
 
-    OUTPUTS = ("imu", "imu1", "imu2", "gnss", "reference", "attitude")
+    OUTPUTS = ("imu", "imu1", "imu2", "gnss", "truth", "reference", "attitude")
+    NAV_KINDS = {"truth": "truth", "reference": "reference", "attitude": "reference"}
+    """Navigation outputs -> the NavState ``kind`` they carry: a simulator's truth, or an
+    estimate of the autopilot's (compared as a "difference", never as an "error")."""
+    _NAV_STREAMS = {"ref_simstate": "truth", "ref_global_position_int": "reference",
+                    "ref_attitude": "attitude"}
 
     def __init__(self, params: MavlinkParams, report=None):
         from imuflow.io import mavlink
@@ -66,7 +76,8 @@ class MavlinkSource(Source):
                 request_streams=p.request_streams, link_timeout_s=p.link_timeout_s,
                 signing_key=p.signing_key or None)
         self.gnss_seen = False
-        self.link_state = None
+        self._seen = {"lost": 0, "recovered": 0, "reconnects": 0, "reboots": 0}
+        self._lost_at: float | None = None
 
     @classmethod
     def from_params(cls, params=None, report=None) -> "MavlinkSource":
@@ -90,6 +101,8 @@ class MavlinkSource(Source):
                 yield self._outputs(self.link.drain())
                 self._watch_link()
             yield self._outputs(self.link.drain(final=True))
+            self._watch_link()
+            self.link.close()
         self._counters()
 
     def _outputs(self, batches: dict) -> SourceBatch:
@@ -107,24 +120,35 @@ class MavlinkSource(Source):
             elif name == "gnss0" or (name == "gnss_fallback" and not self.gnss_seen):
                 self.gnss_seen |= name == "gnss0"
                 out["gnss"] = dict(b, sensor_id=sensor_id, fallback=name == "gnss_fallback")
-            elif name == "ref_simstate":
-                out["reference"] = b
-            elif name == "ref_attitude":
-                out["attitude"] = b
+            elif name in self._NAV_STREAMS:
+                out[self._NAV_STREAMS[name]] = b
             else:
                 self.report.count(f"unpublished_{name}", len(b["t_ns"]))
         return SourceBatch(out)
 
     def _watch_link(self) -> None:
-        st = self.link.status()
-        if st["state"] != self.link_state:
-            if st["state"] == "lost":
-                self.report.warn(f"link lost: no packets from {self.params.url} for "
-                                 f"{self.params.link_timeout_s:g} s")
-            elif st["state"] == "up" and self.link_state == "lost":
-                self.report.warn("link recovered")
-            self.link_state = st["state"]
-            self.report.info["link"] = st["state"]
+        """One warning per fault event of the link since the last look (module docstring)."""
+        link, seen, url = self.link, self._seen, self.params.url
+        if link.lost_count > seen["lost"]:
+            seen["lost"] = link.lost_count
+            self._lost_at = time.monotonic()
+            why = next((e[len("link lost: "):] for _, e in reversed(link.events)
+                        if e.startswith("link lost: ")), "no packets")
+            self.report.warn(f"link to {url} lost ({why}); waiting for it to come back")
+        if link.recovered_count > seen["recovered"]:
+            seen["recovered"] = link.recovered_count
+            how = " (TCP connection made again)" if link.reconnect_count > seen["reconnects"] else ""
+            after = f" after {time.monotonic() - self._lost_at:.1f} s" if self._lost_at else ""
+            self.report.warn(f"link to {url} recovered{after}{how}")
+        seen["reconnects"] = link.reconnect_count
+        dec = self.decoder
+        if dec.reboots > seen["reboots"]:
+            seen["reboots"] = dec.reboots
+            before, after, t = dec.last_reboot
+            self.report.warn(f"the autopilot rebooted: its boot time went back from "
+                             f"{before / 1e9:.1f} s to {after / 1e9:.1f} s; sensor time continues "
+                             f"at {t / 1e9:.1f} s, the first samples after it flagged REBOOT", t_ns=t)
+        self.report.info["link"] = link.status()["state"]
         self._counters()
 
     def _counters(self) -> None:
@@ -132,6 +156,10 @@ class MavlinkSource(Source):
         c = self.report.counters
         for k, v in counters.items():
             c[f"mav_{k}"] = int(v)
+        c["reboots"] = self.decoder.reboots
+        if self.link is not None:
+            c["link_lost"] = self.link.lost_count
+            c["reconnects"] = self.link.reconnect_count
         self.report.info["summary"] = (
             f"{c.get('mav_decoded', 0)} MAVLink messages decoded, bad CRC {c.get('mav_bad_crc', 0)}, "
             f"garbage bytes {c.get('mav_garbage_bytes', 0)}, clipped {c.get('mav_clipped', 0)}, "

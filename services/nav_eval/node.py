@@ -1,5 +1,6 @@
 """Navigation evaluation service: the evaluation stage (imuflow/stages/nav_eval.py) on the
-fused rows and the truth; writes the summary to the run folder."""
+fused rows, the truth and the reference (each NavState's ``kind`` says which it is); writes the
+summary to the run folder."""
 
 import json
 from pathlib import Path
@@ -13,7 +14,7 @@ from .views import NavEvalViews
 
 def decode(name, msg):
     sol = nav_msg.solution_from_arrays(msg.arrays)
-    if name == "truth":
+    if name != "nav":
         return sol
     n = len(sol)
     return NavRows(sol, nav_msg.std_from_arrays(msg.arrays, n), nav_msg.flags_from_arrays(msg.arrays, n))
@@ -29,9 +30,10 @@ class NavEval:
         if not len(msg):
             return
         value = decode(name, msg)
-        if name == "truth":
-            self.views.truth(value)
-        self.views.draw(self.stage.process(value, name))
+        kind = msg.fields.kind if name != "nav" else None
+        if name != "nav":
+            self.views.track(value, kind if kind in ("truth", "reference") else name)
+        self.views.draw(self.stage.process(value, name, kind))
 
     def on_end(self):
         summary = self.stage.finish()

@@ -1,53 +1,72 @@
-"""What the evaluation draws in Rerun: position errors with their 3-sigma bounds, velocity and
-attitude errors, and the truth's track on the map."""
+"""What the evaluation draws in Rerun: against a truth, the position errors with their 3-sigma
+bounds, velocity and attitude errors; against a reference (the autopilot's estimate), the same
+as *differences*, under their own names; and the truth's and the reference's tracks on the map."""
 
 import numpy as np
 
 NAMES = ["north", "east", "down", "+3σ N", "+3σ E", "+3σ D", "-3σ N", "-3σ E", "-3σ D"]
 BOUNDS = ["horizontal", "3σ horizontal: 3 sqrt(σN² + σE²)", "|down|", "3σ down"]
 NED_COLORS = [(235, 70, 70), (70, 200, 90), (70, 130, 245)]   # north red, east green, down blue
+TRACK_COLORS = {"truth": [40, 200, 40], "reference": [200, 120, 40]}
+
+# entity names of each kind of comparison: errors against a truth, differences from a reference
+ENTITIES = {
+    "truth": {"ned": "error", "bounds": "error_bounds", "horizontal": "horizontal",
+              "velocity": "velocity_error", "attitude": "attitude_error_deg"},
+    "reference": {"ned": "difference", "bounds": "difference_bounds",
+                  "horizontal": "difference_horizontal", "velocity": "velocity_difference",
+                  "attitude": "attitude_difference_deg"},
+}
 
 
 class NavEvalViews:
     def __init__(self, node):
         self.node = node
-        self.styled = False
-        self.truth_track: list = []
+        self.styled: set = set()
+        self.tracks: dict[str, list] = {}
 
-    def truth(self, sol):
+    def track(self, sol, kind):
+        """Collect the map track of a truth or a reference (drawn at the end)."""
         if self.node.rr is not None and np.isfinite(sol.lat_rad).any():
-            self.truth_track.append(np.degrees(np.column_stack([sol.lat_rad[::10], sol.lon_rad[::10]])))
+            ok = np.isfinite(sol.lat_rad[::10])
+            self.tracks.setdefault(kind, []).append(
+                np.degrees(np.column_stack([sol.lat_rad[::10][ok], sol.lon_rad[::10][ok]])))
 
-    def style(self):
-        """Each axis's 3-sigma bounds thin, in its colour (logged once)."""
+    def style(self, names):
+        """Each axis's 3-sigma bounds thin, in its colour (logged once per kind)."""
         rr, c = self.node.rr, NED_COLORS
-        self.styled = True
-        rr.log(self.node.entity("error"), rr.SeriesLines(
+        rr.log(self.node.entity(names["ned"]), rr.SeriesLines(
             names=NAMES, colors=c + [x + (150,) for x in c] * 2, widths=[2.0] * 3 + [1.0] * 6), static=True)
-        rr.log(self.node.entity("error_bounds"), rr.SeriesLines(
+        rr.log(self.node.entity(names["bounds"]), rr.SeriesLines(
             names=BOUNDS, colors=[c[0], c[0] + (150,), c[2], c[2] + (150,)],
             widths=[2.0, 1.0, 2.0, 1.0]), static=True)
 
-    def draw(self, ev):
-        if ev is None:
-            return
+    def draw(self, evaluated):
+        for ev in evaluated or ():
+            self._draw(ev)
+
+    def _draw(self, ev):
         node, err, std = self.node, ev.errors, ev.std
+        names = ENTITIES[ev.kind]
         t = err.t_ns
-        node.plot("error", t, np.column_stack([err.ned, 3 * std[:, :3], -3 * std[:, :3]]), names=NAMES)
-        if node.rr is not None and not self.styled:
-            self.style()
-        node.plot("horizontal", t, np.column_stack([err.horizontal, err.d3]), names=["horizontal", "3D"])
-        # the overview's error plot: magnitudes against their 3-sigma bounds, all >= 0 (a
+        node.plot(names["ned"], t, np.column_stack([err.ned, 3 * std[:, :3], -3 * std[:, :3]]), names=NAMES)
+        if node.rr is not None and ev.kind not in self.styled:
+            self.styled.add(ev.kind)
+            self.style(names)
+        node.plot(names["horizontal"], t, np.column_stack([err.horizontal, err.d3]), names=["horizontal", "3D"])
+        # the overview's plot: magnitudes against their 3-sigma bounds, all >= 0 (a
         # symmetric +-range of tens of metres gets a single y label in Rerun's plots)
-        node.plot("error_bounds", t, np.column_stack([
+        node.plot(names["bounds"], t, np.column_stack([
             err.horizontal, 3 * np.hypot(std[:, 0], std[:, 1]), np.abs(err.ned[:, 2]), 3 * std[:, 2]]),
             names=BOUNDS)
-        node.plot("velocity_error", t, err.vel, names=["v north", "v east", "v down"])
-        node.plot("attitude_error_deg", t, np.degrees(err.att), names=["roll", "pitch", "yaw"])
+        node.plot(names["velocity"], t, err.vel, names=["v north", "v east", "v down"])
+        node.plot(names["attitude"], t, np.degrees(err.att), names=["roll", "pitch", "yaw"])
 
     def finish(self):
         rr = self.node.rr
-        if rr is not None and self.truth_track:
-            rr.log(self.node.entity("map/truth"), rr.GeoLineStrings(
-                lat_lon=[np.concatenate(self.truth_track)], colors=[40, 200, 40],
+        if rr is None:
+            return
+        for kind, parts in self.tracks.items():
+            rr.log(self.node.entity(f"map/{kind}"), rr.GeoLineStrings(
+                lat_lon=[np.concatenate(parts)], colors=TRACK_COLORS.get(kind, [150, 150, 150]),
                 radii=rr.Radius.ui_points(4.0)), static=True)

@@ -19,8 +19,9 @@ class MavlinkSource:
                 if output == "gnss":
                     fields, arrays = gnss_msg.message_parts(value)
                     node.send(output, arrays, fields)
-                elif output in ("reference", "attitude"):
-                    node.send(output, nav_msg.reference_arrays(value), {"kind": "reference"})
+                elif output in Stage.NAV_KINDS:
+                    node.send(output, nav_msg.reference_arrays(value),
+                              {"kind": Stage.NAV_KINDS[output]})
                 else:
                     fields, arrays = imu_msg.message_parts(value)
                     node.send(output, arrays, fields)

@@ -1,5 +1,5 @@
 name: source_mavlink
-summary: MAVLink telemetry (UDP, TCP, serial) or a flight log (.tlog, ArduPilot DataFlash .bin) as IMU, GNSS and reference streams in SI units.
+summary: MAVLink telemetry (UDP, TCP, serial) or a flight log (.tlog, ArduPilot DataFlash .bin) as IMU, GNSS, truth (SIMSTATE) and the autopilot's estimates in SI units; survives link loss, TCP reconnection and autopilot reboots.
 entry: node.py:MavlinkSource
 stage: imuflow.stages.source_mavlink:MavlinkSource
 source: true
@@ -8,8 +8,9 @@ outputs:
   imu1: {schema: ImuBatch, help: "IMU instance 1 (SCALED_IMU2, DataFlash IMU2)"}
   imu2: {schema: ImuBatch, help: "IMU instance 2 (SCALED_IMU3, DataFlash IMU3)"}
   gnss: {schema: GnssFix, help: "GNSS receiver 0 (GPS_RAW_INT, DataFlash GPS); GLOBAL_POSITION_INT only as a flagged fallback when no receiver message arrives"}
-  reference: {schema: NavState, help: "simulator truth (SIMSTATE) where present"}
-  attitude: {schema: NavState, help: "the autopilot's attitude estimate (ATTITUDE / DataFlash ATT)"}
+  truth: {schema: NavState, help: "a simulator's truth (SIMSTATE, ArduPilot SITL): attitude and position, kind truth"}
+  reference: {schema: NavState, help: "the autopilot's position and velocity estimate (GLOBAL_POSITION_INT), kind reference: compared as a difference, not an error"}
+  attitude: {schema: NavState, help: "the autopilot's attitude estimate (ATTITUDE / DataFlash ATT), kind reference"}
 params:
   url: {type: str, default: "udpin:0.0.0.0:14550", help: "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, a serial device (/dev/ttyACM0), or a .tlog / .bin file"}
   baud: {type: int, default: 57600, min: 1, help: "serial baud rate"}

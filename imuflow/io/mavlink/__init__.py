@@ -29,7 +29,8 @@ Streams and batch keys
 ----------------------
 One stream per IMU instance (``imu0``, ``imu1``, ``imu2``), per GNSS receiver (``gnss0``,
 ``gnss1``), one labelled fallback (``gnss_fallback``) and one per reference source
-(``ref_attitude``, ``ref_attitude_quaternion``, ``ref_ahrs2``, ``ref_simstate``).
+(``ref_attitude``, ``ref_attitude_quaternion``, ``ref_ahrs2``, ``ref_simstate``,
+``ref_global_position_int``: the autopilot's position estimate).
 :attr:`MavlinkDecoder.streams` holds a :class:`StreamInfo` per stream (kind, source message,
 instance, sensor id, clock, label).
 
@@ -47,8 +48,10 @@ instance, sensor id, clock, label).
 - ``reference``: ``t_ns``, ``arrival_ns``; ``quat`` (n, 4) [w, x, y, z] rotating body to NED
   (made from Euler angles it has the sign of the half-angle product, so ``w`` may be negative);
   ``euler`` (n, 3) roll, pitch, yaw in rad (ZYX); ``gyro`` (n, 3) body rate rad/s; ``accel``
-  (n, 3) specific force m/s^2 (SIMSTATE only); ``lat_deg``, ``lon_deg`` (SIMSTATE, AHRS2),
-  ``alt_m`` (AHRS2, MSL); ``flags``. A quantity a source does not give is NaN.
+  (n, 3) specific force m/s^2 (SIMSTATE only); ``lat_deg``, ``lon_deg`` (SIMSTATE, AHRS2,
+  GLOBAL_POSITION_INT); ``alt_m`` height above the ellipsoid (no MAVLink reference gives it);
+  ``alt_msl_m`` (AHRS2, GLOBAL_POSITION_INT); ``vel_ned`` (n, 3) m/s (GLOBAL_POSITION_INT);
+  ``flags``. A quantity a source does not give is NaN.
 
 Units (converted here and only here, through :mod:`imuflow.units`)
 -------------------------------------------------------------------
@@ -62,7 +65,8 @@ RAW_IMU, PX4 / generic    raw ADC counts of unknown scale: *not convertible*. Sa
                           gives (rad/s per count, m/s^2 per count)
 GPS_RAW_INT / GPS2_RAW    lat/lon 1e-7 deg, alt and alt_ellipsoid mm, vel cm/s, cog cdeg,
                           eph/epv DOP*100, h_acc/v_acc mm, vel_acc mm/s (0 = unknown)
-GLOBAL_POSITION_INT       lat/lon 1e-7 deg, alt mm MSL, vx/vy/vz cm/s NED (fallback only)
+GLOBAL_POSITION_INT       lat/lon 1e-7 deg, alt mm MSL, vx/vy/vz cm/s NED, hdg cdeg (the
+                          autopilot's estimate: a reference, and the GNSS fallback)
 ATTITUDE / AHRS2          rad, rad/s; AHRS2 lat/lng 1e-7 deg (0, 0 = none), altitude m
 SIMSTATE                  rad, m/s^2, rad/s, lat/lng 1e-7 deg (a simulator's truth)
 DataFlash IMU             GyrX.. rad/s, AccX.. m/s^2, T degC, TimeUS us

@@ -44,7 +44,7 @@ class _Clock:
     """The vehicle clock of one source: unwrap, reboots, and the latest times (ns)."""
 
     __slots__ = ("backstep", "last", "offset", "max_out", "last_arr", "recent_out", "recent_arr",
-                 "epoch", "reboots", "wraps")
+                 "epoch", "reboots", "wraps", "last_reboot")
 
     def __init__(self, backstep_ns: int):
         self.backstep = backstep_ns
@@ -57,6 +57,7 @@ class _Clock:
         self.epoch = 0
         self.reboots = 0
         self.wraps = 0
+        self.last_reboot = None   # (vehicle time before, vehicle time after, output time) ns
 
     def boot_ms(self, ms: int, arr: int, recent: bool = True) -> int:
         last = self.last
@@ -91,11 +92,14 @@ class _Clock:
 
     def _reboot(self, v_raw: int, arr: int) -> int:
         gap = max(arr - self.last_arr, _NS_PER_US)
+        before = self.last
         self.offset = self.max_out + gap - v_raw
         self.last = None
         self.epoch += 1
         self.reboots += 1
-        return self._out(v_raw, arr, True)
+        t = self._out(v_raw, arr, True)
+        self.last_reboot = (before, v_raw, t)
+        return t
 
     def infer(self, arr: int) -> int | None:
         if self.recent_out is None:
@@ -192,6 +196,17 @@ class MavlinkDecoder:
         c["reboots"] = self._clock.reboots
         c["clock_wraps"] = self._clock.wraps
         return c
+
+    @property
+    def reboots(self) -> int:
+        """Vehicle reboots seen so far (its boot time went back)."""
+        return self._clock.reboots
+
+    @property
+    def last_reboot(self) -> tuple[int, int, int] | None:
+        """The latest reboot: (vehicle time before it, vehicle time after it, the sensor time
+        the axis continues at) ns; None before any."""
+        return self._clock.last_reboot
 
     def feed(self, msg, arrival_ns: int | None = None) -> None:
         """Take one pymavlink message object (MAVLink or BAD_DATA).

@@ -7,6 +7,13 @@ requests the streams (MAV_CMD_SET_MESSAGE_INTERVAL, falling back to REQUEST_DATA
 the vehicle does not acknowledge it), reports link loss and recovery, reconnects a TCP link
 the vehicle closed, and optionally signs and verifies MAVLink 2 packets.
 
+Faults it survives, each counted and recorded in :attr:`MavlinkLink.events`: silence (no
+packet for ``link_timeout_s``: link lost, recovered at the next packet, streams requested
+again), a TCP server that closes (link lost at once; one connection attempt a second, each
+bounded by ``connect_timeout_s``, until it listens again: ``reconnects``; recovered, and the
+streams requested again, at the first packet), and an autopilot reboot (the decoder sees its boot time go back; streams requested
+again, since an autopilot forgets SET_MESSAGE_INTERVAL when it reboots).
+
 References: MAV_CMD_SET_MESSAGE_INTERVAL, COMMAND_ACK and REQUEST_DATA_STREAM in the MAVLink
 common message set (mavlink.io/en/messages/common.html), MAVLink 2 packet signing
 (mavlink.io/en/guide/message_signing.html), ArduPilot's GCS_MAVLink stream groups for
@@ -33,7 +40,7 @@ from imuflow.io.mavlink.endpoint import ACCEPTED_DEVICES, LinkError, parse_endpo
 
 IMU_MESSAGES = ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU2", "SCALED_IMU3")
 GNSS_MESSAGES = ("GPS_RAW_INT", "GPS2_RAW")
-REFERENCE_MESSAGES = ("ATTITUDE", "AHRS2", "SIMSTATE")
+REFERENCE_MESSAGES = ("ATTITUDE", "AHRS2", "SIMSTATE", "GLOBAL_POSITION_INT")
 DEFAULT_MESSAGES = IMU_MESSAGES + GNSS_MESSAGES + REFERENCE_MESSAGES
 
 # how the link reads each network scheme (udpin and udpout are the same socket kind)
@@ -43,7 +50,7 @@ _KIND = {"udpin": "udp", "udpout": "udp", "tcp": "tcp", "tcpin": "tcpin"}
 _DATA_STREAMS = (
     (mavlink2.MAV_DATA_STREAM_RAW_SENSORS, "imu"),      # RAW_IMU, SCALED_IMU2/3
     (mavlink2.MAV_DATA_STREAM_EXTENDED_STATUS, "gnss"),  # GPS_RAW_INT, GPS2_RAW
-    (mavlink2.MAV_DATA_STREAM_POSITION, "gnss"),         # GLOBAL_POSITION_INT
+    (mavlink2.MAV_DATA_STREAM_POSITION, "reference"),    # GLOBAL_POSITION_INT
     (mavlink2.MAV_DATA_STREAM_EXTRA1, "reference"),      # ATTITUDE, SIMSTATE, AHRS2
     (mavlink2.MAV_DATA_STREAM_EXTRA3, "reference"),      # AHRS, SYSTEM_TIME, VIBRATION
 )
@@ -87,6 +94,7 @@ class MavlinkLink:
         (and again after every link recovery)
     heartbeat_hz : ground-station HEARTBEAT rate, Hz (0: none)
     link_timeout_s : no packet for this long means "link lost", s
+    connect_timeout_s : a TCP reconnection attempt gives up after this long, s
     ack_timeout_s, ack_retries : COMMAND_ACK wait per request, s, and resends; a first request
         that is never acknowledged means SET_MESSAGE_INTERVAL is not supported: fall back
     signing_key : MAVLink 2 signing key (32 bytes, 64 hex digits or passphrase): outgoing
@@ -100,7 +108,8 @@ class MavlinkLink:
                  messages: Iterable[str] = DEFAULT_MESSAGES, rate_hz: float = 50.0,
                  gnss_rate_hz: float = 5.0, reference_rate_hz: float = 10.0,
                  request_streams: bool = True, heartbeat_hz: float = 1.0,
-                 link_timeout_s: float = 5.0, ack_timeout_s: float = 1.0, ack_retries: int = 2,
+                 link_timeout_s: float = 5.0, connect_timeout_s: float = 1.0,
+                 ack_timeout_s: float = 1.0, ack_retries: int = 2,
                  signing_key: bytes | str | None = None,
                  allow_unsigned: Iterable[str] = ("RADIO_STATUS",),
                  source_system: int = 255, source_component: int = 190,
@@ -109,7 +118,7 @@ class MavlinkLink:
             raise LinkError(f"no MAVLink link given; accepted: {ACCEPTED_DEVICES}")
         for name, v in (("rate_hz", rate_hz), ("gnss_rate_hz", gnss_rate_hz),
                         ("reference_rate_hz", reference_rate_hz), ("link_timeout_s", link_timeout_s),
-                        ("ack_timeout_s", ack_timeout_s)):
+                        ("ack_timeout_s", ack_timeout_s), ("connect_timeout_s", connect_timeout_s)):
             if not v > 0:
                 raise ValueError(f"{name} must be > 0, got {v!r}")
         self.device = device
@@ -121,6 +130,7 @@ class MavlinkLink:
         self.request_streams = request_streams
         self.heartbeat_period = 1.0 / heartbeat_hz if heartbeat_hz > 0 else None
         self.link_timeout = float(link_timeout_s)
+        self.connect_timeout = float(connect_timeout_s)
         self.ack_timeout = float(ack_timeout_s)
         self.ack_retries = int(ack_retries)
         self._kind = None
@@ -142,6 +152,8 @@ class MavlinkLink:
         self.ever_up = False
         self.lost_count = 0
         self.recovered_count = 0
+        self.reconnect_count = 0    # TCP connections made again after the vehicle closed one
+        self._reboots_seen = 0
         self.events: deque = deque(maxlen=100)
         self.packets = 0
         self._last_packet = None
@@ -211,8 +223,10 @@ class MavlinkLink:
         deadline = time.monotonic() + max(0.0, timeout_s)
         total = 0
         while True:
-            self._service()
+            # read before judging the link: after a stall of this process the packets that
+            # arrived meanwhile are waiting, and the link was not silent
             got = self._read_available()
+            self._service()
             total += got
             now = time.monotonic()
             if got:
@@ -248,6 +262,8 @@ class MavlinkLink:
             "state": "up" if self.link_up else ("lost" if self.ever_up else "waiting"),
             "lost_count": self.lost_count,
             "recovered_count": self.recovered_count,
+            "reconnect_count": self.reconnect_count,
+            "reboots": self.decoder.reboots,
             "last_packet_age_s": None if self._last_packet is None else now - self._last_packet,
             "packets": self.packets,
             "target": self.target,
@@ -324,9 +340,7 @@ class MavlinkLink:
                 except BlockingIOError:
                     return b""
                 if not data:
-                    self._tcp_closed = True
-                    self._next_reconnect = time.monotonic() + 1.0
-                    self._event("tcp connection closed by the vehicle")
+                    self._tcp_lost("tcp connection closed by the vehicle")
                 return data
             if k == "tcpin":
                 port = self.conn.port
@@ -350,29 +364,46 @@ class MavlinkLink:
             if e.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED, errno.EINTR):
                 return b""
             if k == "tcp":
-                self._tcp_closed = True
-                self._next_reconnect = time.monotonic() + 1.0
-                self._event(f"tcp error: {e}")
+                self._tcp_lost(f"tcp error: {e}")
                 return b""
             raise
 
+    def _tcp_lost(self, why: str) -> None:
+        """The vehicle's TCP connection is gone: the link is lost at once (no timeout to wait
+        for), the socket dropped (a write then does nothing) and a reconnection due in 1 s."""
+        try:
+            self.conn.port.close()
+        except (AttributeError, OSError):
+            pass
+        self.conn.port = None
+        self._tcp_closed = True
+        self._next_reconnect = time.monotonic() + 1.0
+        self._event(why)
+        if self.link_up:
+            self.link_up = False
+            self.lost_count += 1
+            self._event("link lost: tcp connection closed")
+
     def _tcp_reconnect(self) -> None:
+        """One connection attempt (at most ``connect_timeout_s``), a second apart."""
         now = time.monotonic()
         if now < self._next_reconnect:
             return
         self._next_reconnect = now + 1.0
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.settimeout(self.connect_timeout)
         try:
-            self.conn.port.close()
+            sock.connect(self.conn.destination_addr)
         except OSError:
-            pass
-        try:
-            self.conn.retries = 0
-            self.conn.do_connect()           # one attempt, non-blocking socket afterwards
-        except OSError:
+            sock.close()
             return
-        self.conn.fd = self.conn.port.fileno()
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.conn.port = sock
+        self.conn.fd = sock.fileno()
         self._tcp_closed = False
-        self._event("tcp reconnected")
+        self.reconnect_count += 1
+        self._event("tcp reconnected")   # the first packet then recovers the link (and requests)
 
     def _read_available(self, budget: int = 2000) -> int:
         n = 0
@@ -400,6 +431,13 @@ class MavlinkLink:
         mtype = m._type
         if mtype == "BAD_DATA":
             return
+        if self.decoder.reboots != self._reboots_seen:
+            self._reboots_seen = self.decoder.reboots
+            self._event("vehicle rebooted: its boot time went back")
+            # a round already running (begun when the rebooted vehicle's packets came back)
+            # requests everything; restarting it would pair its late ACKs with new requests
+            if self.request_streams and self._req["state"] != "set_message_interval":
+                self._restart_requests()
         now = time.monotonic()
         self.packets += 1
         self._last_packet = now
@@ -457,7 +495,7 @@ class MavlinkLink:
 
     def _interval_us(self, name: str) -> float:
         kind = "imu" if name in IMU_MESSAGES or name == "SCALED_IMU" else \
-            "gnss" if name in GNSS_MESSAGES or name == "GLOBAL_POSITION_INT" else "reference"
+            "gnss" if name in GNSS_MESSAGES else "reference"
         return 1e6 / self.rates[kind]
 
     def _start_requests(self) -> None:
