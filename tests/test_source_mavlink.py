@@ -20,6 +20,10 @@ from imuflow.msg.codec import codec
 TLOG = SHARED_DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
 needs_tlog = pytest.mark.skipif(not TLOG.exists(), reason=f"reference log {TLOG} not present "
                                 "(it lives in ../shared/data beside the checkout)")
+BIN = SHARED_DATA / "ardupilot" / "test.BIN"
+needs_bin = pytest.mark.skipif(not BIN.exists(), reason=f"DataFlash log {BIN} not present "
+                               "(it lives in ../shared/data beside the checkout)")
+DATAFLASH_OUTPUTS = {"IMU": "imu", "IMU2": "imu1", "GPS": "gnss", "ATT": "attitude"}
 
 
 def direct_counts():
@@ -97,6 +101,45 @@ def test_emulator_replaying_the_log_over_udp_to_the_live_source(pipeline_run):
     check_counts(recorded(run.tmp / "run" / "topics.mcap"), direct_counts())
 
 
+# ---------------------------------------------------------------------------- DataFlash
+def dfreader_counts():
+    """Messages of each DataFlash type in test.BIN as pymavlink's DFReader reads them."""
+    from pymavlink import mavutil
+
+    counts = {}
+    for mtype in DATAFLASH_OUTPUTS:
+        m = mavutil.mavlink_connection(str(BIN))
+        n = 0
+        while m.recv_match(type=mtype) is not None:
+            n += 1
+        m.close()
+        counts[mtype] = n
+    return counts
+
+
+@needs_bin
+def test_dataflash_log_in_process_gives_the_dfreader_counts():
+    from imuflow.stages import MavlinkSource, harness
+
+    want = dfreader_counts()
+    run = harness.run_source(MavlinkSource, {"url": str(BIN)})
+    for mtype, output in DATAFLASH_OUTPUTS.items():
+        got = sum(len(b) if hasattr(b, "gyro") else len(b["t_ns"]) for b in run.outputs[output])
+        assert got == want[mtype] > 0, (mtype, got, want)
+
+
+@needs_bin
+def test_dataflash_log_through_the_pipeline_gives_the_dfreader_counts(pipeline_run):
+    want = dfreader_counts()
+    run = pipeline_run(mav_pipeline(str(BIN)))
+    with run:
+        code, out = run.wait()
+    assert code == 0, out
+    got = recorded(run.tmp / "run" / "topics.mcap")
+    for mtype, output in DATAFLASH_OUTPUTS.items():
+        assert sum(len(m) for m in got.get(output, [])) == want[mtype] > 0, (mtype, want)
+
+
 # ---------------------------------------------------------------------------- live link faults
 def live_pipeline(url, **params):
     """The source, the fusion and the evaluation, as pipelines/mavlink-live.yaml wires them
@@ -165,12 +208,6 @@ def test_a_tcp_server_that_closes_and_comes_back_is_survived_and_the_run_ends_cl
     assert "TCP connection made again" in back
     # every fix sent reached the fusion, before the drop and after it
     assert s["nodes"]["ins"]["counters"]["ekf_fixes_received"] == done["sent"]["GPS_RAW_INT"]
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def test_a_3_s_udp_silence_and_an_autopilot_reboot_are_survived_and_evaluated(pipeline_run):
