@@ -60,6 +60,7 @@ def test_ros2_bag_replays_with_values_converted_to_frd(pipeline_run, tmp_path):
         w = Writer(f)
         s_imu = w.register_msgdef(ros2.IMU_TYPE, ros2.IMU_MSGDEF)
         s_fix = w.register_msgdef(ros2.NAVSATFIX_TYPE, ros2.NAVSATFIX_MSGDEF)
+        s_vel = w.register_msgdef(ros2.TWIST_COV_TYPE, ros2.TWIST_COV_MSGDEF)
         for i in range(n):
             w.write_message("/imu/data", s_imu, {
                 "header": {"stamp": {"sec": int(t[i] // 10**9), "nanosec": int(t[i] % 10**9)}, "frame_id": "imu"},
@@ -73,6 +74,11 @@ def test_ros2_bag_replays_with_values_converted_to_frd(pipeline_run, tmp_path):
                     "status": {"status": 0, "service": 1}, "latitude": 40.0, "longitude": 120.0, "altitude": 5000.0,
                     "position_covariance": [4.0, 0, 0, 0, 4.0, 0, 0, 0, 9.0], "position_covariance_type": 2},
                     log_time=int(t[i]), publish_time=int(t[i]))
+                # the receiver's velocity, ENU (REP 103): east 1, north 2, up 0.5 m/s
+                w.write_message("/fix_velocity", s_vel, {
+                    "header": {"stamp": {"sec": int(t[i] // 10**9), "nanosec": int(t[i] % 10**9)}, "frame_id": "gps"},
+                    "twist": {"twist": {"linear": {"x": 1.0, "y": 2.0, "z": 0.5}, "angular": {"x": 0, "y": 0, "z": 0}},
+                              "covariance": [0.0] * 36}}, log_time=int(t[i]), publish_time=int(t[i]))
         w.finish()
     run = pipeline_run({"name": "r", "rerun": {"enabled": False}, "record": {"path": "run/topics.mcap"},
                         "nodes": [{"id": "replay", "service": "source_mcap",
@@ -88,6 +94,9 @@ def test_ros2_bag_replays_with_values_converted_to_frd(pipeline_run, tmp_path):
     fix = got["imuflow/r/replay/gnss"]
     assert fix["lat_deg"].tolist() == [40.0, 40.0] and np.allclose(fix["h_acc_m"], 2.0)
     assert np.allclose(fix["v_acc_m"], 3.0) and fix["fix_type"].tolist() == [3, 3]
+    # the fix_velocity of the same stamps, in NED
+    assert fix["vel_n"].tolist() == [2.0, 2.0] and fix["vel_e"].tolist() == [1.0, 1.0]
+    assert fix["vel_d"].tolist() == [-0.5, -0.5]
 
 
 def test_truncated_recording_replays_what_is_readable_and_says_where(pipeline_run, tmp_path):

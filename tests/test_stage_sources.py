@@ -1,6 +1,7 @@
 """The sources as stages in-process (imuflow/stages/source_*.py): the simulator's batches
 against its offline run, a real ArduPilot SITL log, a ROS 2 bag read with mcap-ros2 in the
-test, the synthetic source's noise, and the pacing."""
+test, a ROS 2 bag with a receiver's fix_velocity written with mcap-ros2 here, the synthetic
+source's noise, and the pacing."""
 
 import numpy as np
 import pytest
@@ -69,6 +70,78 @@ def test_a_ros2_bag_is_batched_and_turned_from_flu_to_frd():
     np.testing.assert_array_equal(gyro, ref)
     assert imu[0].rate_hz == pytest.approx(100.0, rel=0.01)
     assert len(run.outputs["gnss"]) > 10
+
+
+def ublox_bag(path, n_fix=10, missing=(6,), frame_id="gps"):
+    """A ROS 2 bag as ublox_gps records one: /imu/data at 100 Hz, /ublox/fix and
+    /ublox/fix_velocity (ENU) at 5 Hz with the same stamps, the velocity written before its
+    fix for even fixes and after it for odd ones, none for the fixes in ``missing``. Returns
+    the fix stamps and the velocities written (ENU x, y, z)."""
+    from mcap_ros2.writer import Writer
+
+    from imuflow.io import ros2
+
+    t0 = 1_700_000_000_000_000_000
+    t_fix = t0 + np.arange(n_fix) * 200_000_000
+    enu = np.column_stack([np.arange(n_fix) + 0.5, -np.arange(n_fix) * 0.25, np.full(n_fix, 0.1)])
+
+    def stamp(t):
+        return {"sec": int(t // 10**9), "nanosec": int(t % 10**9)}
+
+    with open(path, "wb") as f:
+        w = Writer(f)
+        s_imu = w.register_msgdef(ros2.IMU_TYPE, ros2.IMU_MSGDEF)
+        s_fix = w.register_msgdef(ros2.NAVSATFIX_TYPE, ros2.NAVSATFIX_MSGDEF)
+        s_vel = w.register_msgdef(ros2.TWIST_COV_TYPE, ros2.TWIST_COV_MSGDEF)
+        for k, t in enumerate(t0 + np.arange(n_fix * 20) * 10_000_000):
+            w.write_message("/imu/data", s_imu, next(ros2.imu_messages([t], [[0, 0, 0]], [[0, 0, -9.8]])),
+                            log_time=int(t), publish_time=int(t))
+            if k % 20:
+                continue
+            i = k // 20
+            cov = [0.0] * 36
+            cov[0] = cov[7] = 0.04
+            vel = {"header": {"stamp": stamp(t), "frame_id": frame_id},
+                   "twist": {"twist": {"linear": dict(zip("xyz", enu[i])),
+                                       "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}, "covariance": cov}}
+            fix = {"header": {"stamp": stamp(t), "frame_id": "gps"}, "status": {"status": 0, "service": 1},
+                   "latitude": 40.0, "longitude": 120.0, "altitude": 50.0,
+                   "position_covariance": [1.0, 0, 0, 0, 1.0, 0, 0, 0, 4.0], "position_covariance_type": 2}
+            order = [("/ublox/fix_velocity", s_vel, vel), ("/ublox/fix", s_fix, fix)]
+            for topic, sch, msg in (order if i % 2 == 0 else order[::-1]):
+                if topic.endswith("velocity") and i in missing:
+                    continue
+                w.write_message(topic, sch, msg, log_time=int(t), publish_time=int(t))
+        w.finish()
+    return t_fix, enu
+
+
+def test_a_ros2_bag_with_fix_velocity_attaches_it_to_its_fixes_in_ned(tmp_path):
+    t_fix, enu = ublox_bag(tmp_path / "ublox.mcap")
+    run = harness.run_source(McapReplay, {"path": str(tmp_path / "ublox.mcap")})
+    fixes = run.outputs["gnss"]
+    assert [int(f["t_ns"][0]) for f in fixes] == t_fix.tolist()       # every fix, in order
+    with_vel = [i for i, f in enumerate(fixes) if "vel_ned" in f]
+    assert with_vel == [i for i in range(len(t_fix)) if i != 6]
+    # ENU (x east, y north, z up; REP 103) is NED (north, east, down) = (y, x, -z)
+    got = np.concatenate([fixes[i]["vel_ned"] for i in with_vel])
+    np.testing.assert_array_equal(got, enu[with_vel][:, [1, 0, 2]] * [1, 1, -1])
+    np.testing.assert_allclose(np.concatenate([fixes[i]["s_acc_mps"] for i in with_vel]), 0.2)
+    c = run.report.counters
+    assert c["fixes_with_velocity"] == 9 and c["fixes_without_velocity"] == 1
+    (w,) = run.report.warnings
+    assert "1 of 10 fixes had no velocity on /ublox/fix_velocity" in w.message
+    assert run.report.info["gnss_velocity"].startswith("/ublox/fix_velocity (ENU)")
+
+
+def test_a_fix_velocity_in_a_frame_named_ned_is_taken_as_ned(tmp_path):
+    t_fix, enu = ublox_bag(tmp_path / "ned.mcap", missing=(), frame_id="gps_ned")
+    run = harness.run_source(McapReplay, {"path": str(tmp_path / "ned.mcap")})
+    got = np.concatenate([f["vel_ned"] for f in run.outputs["gnss"]])
+    np.testing.assert_array_equal(got, enu)
+    forced = harness.run_source(McapReplay, {"path": str(tmp_path / "ned.mcap"), "velocity_frame": "enu"})
+    np.testing.assert_array_equal(np.concatenate([f["vel_ned"] for f in forced.outputs["gnss"]]),
+                                  enu[:, [1, 0, 2]] * [1, 1, -1])
 
 
 def test_an_imuflow_recording_is_passed_on_as_recorded():

@@ -36,7 +36,8 @@ class ReplayPlan:
     _decoders: dict = field(default_factory=dict)
 
     @classmethod
-    def from_file(cls, path: str, imu_topic="auto", gnss_topic="auto", truth_topic="auto"):
+    def from_file(cls, path: str, imu_topic="auto", gnss_topic="auto", truth_topic="auto",
+                  velocity_topic="auto"):
         import os
 
         if not os.path.exists(path):
@@ -59,6 +60,9 @@ class ReplayPlan:
             "imu": (imu_topic, [("ImuBatch", "/imu"), ("ImuBatch", ""), (ros2.IMU_TYPE, "")]),
             "gnss": (gnss_topic, [("GnssFix", ""), (ros2.NAVSATFIX_TYPE, "")]),
             "truth": (truth_topic, [("NavState", "/truth"), ("NavState", "/reference")]),
+            # a receiver's velocity beside its NavSatFix (ublox_gps: fix and fix_velocity);
+            # attached to the fixes, not an output of its own
+            "gnss_velocity": (velocity_topic, [(ros2.TWIST_COV_TYPE, "fix_velocity")]),
         }
         for out, (given, prefs) in choose.items():
             if given not in ("auto", ""):
@@ -70,6 +74,9 @@ class ReplayPlan:
                 topic = next((t for schema, suffix in prefs for t, (s, _, _) in topics.items()
                               if s == schema and t.endswith(suffix)), None)
             if topic is not None:
+                if out == "gnss_velocity" and topics[topic][0] != ros2.TWIST_COV_TYPE:
+                    raise ReplayError(f"{path}: topic {topic!r} is {topics[topic][0]}; a GNSS "
+                                      f"velocity topic must be {ros2.TWIST_COV_TYPE}")
                 plan.topic_of[out] = topic
                 plan.output_of[topic] = out
         if "imu" in plan.topic_of and topics[plan.topic_of["imu"]][0] == ros2.IMU_TYPE:

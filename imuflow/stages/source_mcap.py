@@ -1,5 +1,6 @@
 """An MCAP recording as a source stage: imuflow's own (messages passed on as recorded) or a
-ROS 2 bag (``sensor_msgs/msg/Imu`` batched, ``NavSatFix`` converted, FLU to FRD)."""
+ROS 2 bag (``sensor_msgs/msg/Imu`` batched, ``NavSatFix`` converted, FLU to FRD, and the
+receiver's ``fix_velocity`` attached to the fixes it belongs to: :class:`imuflow.io.ros2.FixVelocity`)."""
 
 from __future__ import annotations
 
@@ -23,6 +24,8 @@ class McapParams:
     imu_topic: str
     gnss_topic: str
     truth_topic: str
+    velocity_topic: str
+    velocity_frame: str
     batch: int
     start_s: float
     end_s: float
@@ -46,8 +49,15 @@ class McapReplay(Source):
 
         self.params = p = params
         self.report = report if report is not None else Report()
-        self.plan = ReplayPlan.from_file(p.path, p.imu_topic, p.gnss_topic, p.truth_topic)
+        self.plan = ReplayPlan.from_file(p.path, p.imu_topic, p.gnss_topic, p.truth_topic,
+                                         p.velocity_topic)
         self._ros_imu: list = []
+        self._velocity = None
+        if "gnss_velocity" in self.plan.topic_of:
+            from imuflow.io.ros2 import FixVelocity
+
+            self._velocity = FixVelocity()
+            self._frames: set = set()
         self.messages = self.samples = 0
 
     @classmethod
@@ -68,6 +78,9 @@ class McapReplay(Source):
         last = self._ros_imu_batch(0)
         if last is not None:
             yield last
+        if self._velocity is not None:
+            yield from self._fix_batches(self._velocity.flush())
+            self._velocity_report()
 
     def _once(self, shift_ns: int):
         from imuflow.io import ros2
@@ -103,8 +116,16 @@ class McapReplay(Source):
                         batch = self._ros_imu_batch(shift_ns)
                         out.update(batch.outputs)
                 elif schema == ros2.NAVSATFIX_TYPE:
-                    s = ros2.navsat_sample(plan.decode(topic, data))
-                    out["gnss"] = _navsat_fixes(s, shift_ns, topic)
+                    fix = _navsat_fixes(ros2.navsat_sample(plan.decode(topic, data)), shift_ns, topic)
+                    if self._velocity is None:
+                        out["gnss"] = fix
+                    else:
+                        yield from self._fix_batches(self._velocity.fix(fix))
+                elif schema == ros2.TWIST_COV_TYPE:
+                    t, vel, s_acc, frame = ros2.velocity_sample(plan.decode(topic, data),
+                                                                p.velocity_frame)
+                    self._frames.add(frame)
+                    yield from self._fix_batches(self._velocity.velocity(t + shift_ns, vel, s_acc))
             except (CodecError, ros2.RosDecodeError) as e:
                 self.report.count("decode_errors")
                 self.report.warn(f"{p.path}: topic {topic}: {e}; message skipped")
@@ -113,6 +134,24 @@ class McapReplay(Source):
         if not report.complete:
             self.report.count("truncated_files")
             self.report.warn(f"replay stopped early: {report.error}")
+
+    def _fix_batches(self, fixes: list):
+        for fix in fixes:
+            yield SourceBatch({"gnss": fix})
+
+    def _velocity_report(self) -> None:
+        from imuflow.io.ros2 import VELOCITY_MAX_GAP_NS
+
+        v, topic = self._velocity, self.plan.topic_of["gnss_velocity"]
+        self.report.counters["fixes_with_velocity"] = v.attached
+        self.report.counters["fixes_without_velocity"] = v.without
+        frames = "/".join(sorted(f.upper() for f in self._frames)) or "none read"
+        self.report.info["gnss_velocity"] = (f"{topic} ({frames}) attached to {v.attached} of "
+                                             f"{v.attached + v.without} fixes")
+        if v.without:
+            self.report.warn(f"{v.without} of {v.attached + v.without} fixes had no velocity on "
+                             f"{topic} within {VELOCITY_MAX_GAP_NS / 1e6:g} ms of their stamp: "
+                             "sent without one")
 
     def _ros_imu_batch(self, shift_ns: int) -> SourceBatch | None:
         if not self._ros_imu:
@@ -125,6 +164,7 @@ class McapReplay(Source):
                                               sensor_id=f"ros2:{self.plan.topic_of['imu']}",
                                               frame="FRD")})
 
+
 def _navsat_fixes(s: dict, shift_ns: int, topic: str) -> dict:
     """A one-row fix table from :func:`imuflow.io.ros2.navsat_sample`'s GnssFix arrays."""
     one = {k: np.array([v]) for k, v in s.items()}
@@ -133,3 +173,4 @@ def _navsat_fixes(s: dict, shift_ns: int, topic: str) -> dict:
         if k in one:
             fixes[k] = one[k]
     return fixes
+

@@ -5,7 +5,7 @@ stage: imuflow.stages.source_mcap:McapReplay
 source: true
 outputs:
   imu: {schema: ImuBatch, help: "IMU batches (a ROS Imu topic is batched; FLU converted to FRD)"}
-  gnss: {schema: GnssFix, help: "GNSS fixes (ROS NavSatFix converted)"}
+  gnss: {schema: GnssFix, help: "GNSS fixes (ROS NavSatFix converted, with the fix_velocity of the same stamp where the bag has one)"}
   truth: {schema: NavState, help: "truth/reference states, if recorded"}
 params:
   path: {type: str, default: "", required: true, help: "MCAP file to replay"}
@@ -13,6 +13,8 @@ params:
   imu_topic: {type: str, default: auto, help: "recorded topic for the imu output; auto: the first ImuBatch topic ending in /imu, else the first sensor_msgs/msg/Imu topic"}
   gnss_topic: {type: str, default: auto, help: "recorded topic for the gnss output; auto: first GnssFix topic, else first NavSatFix"}
   truth_topic: {type: str, default: auto, help: "recorded topic for the truth output; auto: a NavState topic ending in /truth or /reference"}
+  velocity_topic: {type: str, default: auto, help: "ROS 2 bag: the receiver's velocity (geometry_msgs/msg/TwistWithCovarianceStamped) attached to the NavSatFix fixes of the same stamp; auto: a topic of that type ending in fix_velocity"}
+  velocity_frame: {type: str, default: auto, choices: [auto, enu, ned], help: "frame of the velocity topic; auto: NED where its frame_id names ned, else ENU (REP 103/105)"}
   batch: {type: int, default: 200, min: 1, help: "samples per message when batching per-sample ROS messages"}
   start_s: {type: float, default: 0.0, min: 0, unit: s, help: "skip this much of the recording (from its first message)"}
   end_s: {type: float, default: 0.0, min: 0, unit: s, help: "stop at this offset (0: the end)"}
