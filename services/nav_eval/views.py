@@ -59,8 +59,12 @@ class NavEvalViews:
         node.plot(names["bounds"], t, np.column_stack([
             err.horizontal, 3 * np.hypot(std[:, 0], std[:, 1]), np.abs(err.ned[:, 2]), 3 * std[:, 2]]),
             names=BOUNDS)
-        node.plot(names["velocity"], t, err.vel, names=["v north", "v east", "v down"])
-        node.plot(names["attitude"], t, np.degrees(err.att), names=["roll", "pitch", "yaw"])
+        # what the truth or reference does not carry (SIMSTATE: velocity; GLOBAL_POSITION_INT:
+        # attitude) is not compared: no plot of NaN
+        if np.isfinite(err.vel).any():
+            node.plot(names["velocity"], t, err.vel, names=["v north", "v east", "v down"])
+        if np.isfinite(err.att).any():
+            node.plot(names["attitude"], t, np.degrees(err.att), names=["roll", "pitch", "yaw"])
 
     def finish(self):
         rr = self.node.rr
