@@ -4,8 +4,8 @@ entry: node.py:NavEval
 stage: imuflow.stages.nav_eval:NavEval
 inputs:
   nav: {schema: NavState, help: "estimated states (gnss_fusion/nav)"}
-  truth: {schema: NavState, help: "truth (source_sim/truth, source_mavlink/truth: SIMSTATE); a message of kind reference is compared as a reference"}
-  reference: {schema: NavState, help: "the autopilot's estimate (source_mavlink/reference: GLOBAL_POSITION_INT), compared as a difference; used for the summary where no truth arrives"}
+  truth: {schema: NavState, required: false, help: "truth (source_sim/truth, source_mavlink/truth: SIMSTATE); a message of kind reference is compared as a reference"}
+  reference: {schema: NavState, required: false, help: "the autopilot's estimate (source_mavlink/reference: GLOBAL_POSITION_INT), compared as a difference; used for the summary where no truth arrives. Wire a truth, a reference or both"}
 params:
   settle_s: {type: float, default: 10.0, min: 0, unit: s, help: "left out of the GNSS-valid RMS after the first estimate (filter convergence)"}
   max_truth_gap_s: {type: float, default: 1.0, min: 0, unit: s, help: "an estimate farther than this from any truth (or reference) sample is not compared"}
