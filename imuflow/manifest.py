@@ -16,6 +16,7 @@ A service is a folder with ``service.yaml``::
       imu: {schema: ImuBatch, help: "filtered IMU, timestamps compensated for the delay"}
     params:
       passband_hz: {type: float, default: 10.0, unit: Hz, min: 0, help: "motion band edge"}
+      path: {type: str, default: "", file: in, help: "a file to read (relative to the pipeline file)"}
       method: {type: str, default: remez, choices: [remez, firls], help: "design method"}
     example: |
       - id: lpf
@@ -34,6 +35,7 @@ import functools
 import importlib
 import importlib.metadata
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -74,6 +76,16 @@ class Param:
     min: float | None = None
     max: float | None = None
     required: bool = False
+    file: str | None = None       # "in": names a file that must exist; "out": one written
+
+    def names_file(self, value) -> bool:
+        """True if ``value`` of this param is a file path (not a link such as
+        ``udpin:host:port``, not a device, not a built-in name without a suffix)."""
+        if not self.file or not isinstance(value, str) or not value:
+            return False
+        if re.match(r"^[A-Za-z][A-Za-z0-9+.-]*:", value) or value.startswith("/dev/"):
+            return False
+        return bool(Path(value).suffix) or "/" in value
 
     def accepted(self) -> str:
         """Human description of the accepted values."""

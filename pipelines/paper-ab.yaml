@@ -40,7 +40,7 @@ nodes:
   - id: allan
     service: allan_monitor
     inputs: {imu: sim/imu}
-    params: {prior: recordings/paper-static/allan_model.json}
+    params: {prior: ../recordings/paper-static/allan_model.json}
   - id: ins_pre
     service: gnss_fusion
     inputs: {imu: wden/imu, gnss: sim/gnss, noise: allan/model}

@@ -5,7 +5,7 @@ rerun: {save: "recordings/runs/{run}/pipeline.rrd"}
 nodes:
   - id: replay
     service: source_mcap
-    params: {path: recordings/paper-flight/topics.mcap, speed: 0}
+    params: {path: ../recordings/paper-flight/topics.mcap, speed: 0}
   - id: lpf
     service: prefilter
     inputs: {imu: replay/imu}

@@ -21,7 +21,7 @@ record: {path: "recordings/runs/{run}/topics.mcap", topics: ["**"]}
 nodes:
   - id: mav
     service: source_mavlink
-    params: {url: ../shared/data/mavlink/vtol-quadplane-sitl.tlog}
+    params: {url: ../../shared/data/mavlink/vtol-quadplane-sitl.tlog}
   - id: ins
     service: gnss_fusion
     inputs: {imu: mav/imu, gnss: mav/gnss}

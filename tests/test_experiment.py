@@ -112,13 +112,16 @@ def test_runner_runs_the_pipelines_nodes_with_their_parameters():
         d.update(nodes[node].get("params", {}))
         return d
 
-    for node in ("lpf", "wden", "ins_direct", "ins_pre", "eval_pre", "allan"):
+    for node in ("lpf", "wden", "ins_direct", "ins_pre", "eval_pre"):
         assert C.node_params(node) == params(node), node
+    # a file named in a pipeline is relative to the pipeline file
+    prior = (ROOT / "pipelines" / nodes["allan"]["params"]["prior"]).resolve()
+    assert C.node_params("allan") == dict(params("allan"), prior=str(prior))
     assert C.PREFILTER == params("lpf") and C.WAVELET == params("wden")
     assert nodes["ins_pre"]["inputs"] == {"imu": "wden/imu", "gnss": "sim/gnss", "noise": "allan/model"}
     assert C.CHAINS["B"].fusion == "ins_pre" and C.CHAINS["B"].noise == "allan"
     assert C.CHAINS["A"].fusion == "ins_direct" and C.CHAINS["A"].noise == "datasheet"
-    assert Path(ROOT / nodes["allan"]["params"]["prior"]).resolve() == C.PRIOR_MODEL.resolve()
+    assert prior == C.PRIOR_MODEL.resolve() and prior.is_file()
     # the prior the allan node publishes is the model file's, marked as the prior
     prior = C.prior_model()
     assert prior["origin"] == "prior"

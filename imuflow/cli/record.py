@@ -1,6 +1,7 @@
 """``imuflow record PIPELINE -o OUT.mcap``: record a running pipeline's topics."""
 
 import fnmatch
+import os
 import tempfile
 from pathlib import Path
 
@@ -22,15 +23,19 @@ def register(sub):
 
 def main(args):
     from imuflow.cli.run import load_pipeline
-    from imuflow.cli.status import newest_endpoint
+    from imuflow.cli.status import join, live_nodes, newest_endpoint
     from imuflow.runtime.graph import NodeSpec
     from imuflow.manifest import resolve
     from imuflow.runtime.runner import Runner
 
     pipe = load_pipeline(args.pipeline)
-    endpoint = args.connect or newest_endpoint()
-    if not endpoint:
-        raise UserError("no --connect endpoint and no run folder with router.json")
+    session = join(args)            # a running pipeline is there, or one clear message
+    try:
+        if not live_nodes(session, pipe.name):
+            raise UserError(f"no pipeline {pipe.name!r} running: no live node answered")
+    finally:
+        session.close()
+    endpoint = args.connect or newest_endpoint()[0]
     inputs = {f"{n.id}.{o}": (n.id, o) for n in pipe.nodes.values() for o in n.manifest.outputs
               if any(p == "**" or fnmatch.fnmatch(f"{n.id}/{o}", p) for p in args.topics)}
     if not inputs:
@@ -39,9 +44,11 @@ def main(args):
     params = dict(manifest.defaults(), path=str(Path(args.output).resolve()))
     schemas = {f"{n.id}.{o}": n.manifest.outputs[o].schema for n in pipe.nodes.values()
                for o in n.manifest.outputs}
-    # the recorded nodes run elsewhere; only the recorder runs here
-    pipe.nodes = {"record": NodeSpec("record", "recorder", manifest, params, inputs,
-                                     restart="never", input_schemas=schemas)}
+    # the recorded nodes run elsewhere; only the recorder runs here, under an id of its own
+    # (the pipeline's own recorder is called "record": its status would be taken for ours)
+    rid = f"record-cli-{os.getpid()}"
+    pipe.nodes = {rid: NodeSpec(rid, "recorder", manifest, params, inputs,
+                                restart="never", input_schemas=schemas)}
     pipe.zenoh = {"router": False, "connect": [endpoint]}
     pipe.record = None
     with tempfile.TemporaryDirectory() as tmp:

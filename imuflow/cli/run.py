@@ -1,5 +1,6 @@
 """``imuflow run [pipeline.yaml]``: run a pipeline to its end."""
 
+import os
 import sys
 from pathlib import Path
 
@@ -58,6 +59,11 @@ def main(args):
     pipe = load_pipeline(args.pipeline, parse_set(args.set), only)
     from imuflow.runtime.runner import Runner
 
+    if args.viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        print("imuflow: --viewer needs a display (neither DISPLAY nor WAYLAND_DISPLAY is set): "
+              "saving the recording instead; open it with `rerun FILE`, or stream to a viewer "
+              "elsewhere with --connect URL", file=sys.stderr)
+        args.viewer = False
     mode = "off" if args.no_rerun else "spawn" if args.viewer else "connect" if args.connect else None
     runner = Runner(pipe, out_dir=args.out, rerun_mode=mode, rerun_url=args.connect,
                     console=not args.quiet, run_id=args.run_id, quiet=args.quiet)
@@ -68,5 +74,8 @@ def main(args):
         s = json.loads((runner.run_dir / "summary.json").read_text())
         print(f"{'ok' if code == 0 else 'FAILED'}: {s['pipeline']} in {s['wall_s']:.1f} s; "
               f"{s['rrd'] or ''} {s['mcap'] or ''}".strip())
+        for nid, node in s["nodes"].items():
+            if node["state"] == "failed":
+                print(f"  {nid} failed: {node.get('last_error') or 'see its log'}")
     sys.stdout.flush()
     return code

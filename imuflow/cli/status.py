@@ -16,34 +16,56 @@ def register(sub):
         p.set_defaults(func=main, brief=(verb == "list"))
 
 
-def newest_endpoint() -> str | None:
+def newest_endpoint() -> tuple[str | None, str]:
+    """The router endpoint of the newest run folder under recordings/runs, and where it was
+    read (for messages)."""
     import json
     from pathlib import Path
 
     runs = sorted(Path("recordings/runs").glob("*/router.json"), key=lambda p: p.stat().st_mtime)
     if runs:
-        return json.loads(runs[-1].read_text())["endpoint"]
-    return None
+        return json.loads(runs[-1].read_text())["endpoint"], str(runs[-1])
+    return None, "recordings/runs/*/router.json"
+
+
+def join(args):
+    """A Zenoh client session on a running pipeline's router (``--connect`` or the newest run
+    folder's); UserError "no pipeline running" naming what was looked at."""
+    from imuflow.runtime import transport
+
+    endpoint, where = (args.connect, "--connect") if args.connect else newest_endpoint()
+    if not endpoint:
+        raise UserError(f"no pipeline running: no run folder with a router ({where}); start one "
+                        "with `imuflow run`, or give --connect ENDPOINT")
+    try:
+        return transport.open_session("client", [endpoint])
+    except Exception:
+        raise UserError(f"no pipeline running: nothing answers at {endpoint} (from {where})") from None
+
+
+def live_nodes(session, pipeline: str = "*", timeout: float = 3.0) -> list[tuple[str, str]]:
+    """(pipeline, node) of every live node (liveliness tokens)."""
+    from imuflow.runtime import transport
+
+    out = []
+    for reply in session.liveliness().get(transport.liveliness_key(pipeline), timeout=timeout):
+        if reply.ok:
+            _, _, pipe, node = str(reply.ok.key_expr).split("/", 3)
+            out.append((pipe, node))
+    return sorted(out)
 
 
 def main(args):
     from imuflow.runtime import transport
     from imuflow.v1 import status_pb2
 
-    endpoint = args.connect or newest_endpoint()
-    if not endpoint:
-        raise UserError("no --connect endpoint given and no run folder with router.json found")
-    session = transport.open_session("client", [endpoint])
+    session = join(args)
     try:
-        live = []
-        for reply in session.liveliness().get(transport.liveliness_key(args.pipeline), timeout=args.timeout):
-            if reply.ok:
-                live.append(str(reply.ok.key_expr))
+        live = live_nodes(session, args.pipeline, args.timeout)
         if not live:
-            print("no live nodes")
-            return 0
-        for key in sorted(live):
-            _, _, pipeline, node = key.split("/", 3)
+            raise UserError("no pipeline running: no live node answered"
+                            + (f" in pipeline {args.pipeline!r}" if args.pipeline != "*" else ""))
+        for pipeline, node in live:
             line = f"{pipeline}/{node}"
             if not args.brief:
                 for reply in session.get(transport.control_key(pipeline, node, "status"),

@@ -3,7 +3,7 @@
 import time
 
 from imuflow.cli import UserError
-from imuflow.cli.status import newest_endpoint
+from imuflow.cli.status import join, live_nodes
 
 
 def register(sub):
@@ -14,7 +14,8 @@ def register(sub):
         q = tsub.add_parser(action, help=text)
         q.add_argument("key", help="Zenoh key or pipeline-relative node/output, e.g. sim/imu "
                                    "with --pipeline, or imuflow/paper-flight/sim/imu")
-        q.add_argument("--pipeline", help="pipeline name for a relative key")
+        q.add_argument("--pipeline", help="pipeline name for a relative key (default: the only "
+                                          "running pipeline)")
         q.add_argument("--schema", default=None, help="schema (default: guessed from the output "
                                                       "name: imu, gnss, nav/truth, model)")
         q.add_argument("--connect", help="Zenoh endpoint of the router")
@@ -23,8 +24,19 @@ def register(sub):
         q.set_defaults(func=main)
 
 
+def _only_pipeline(session) -> str:
+    """The one running pipeline, for a relative key without --pipeline."""
+    names = sorted({p for p, _ in live_nodes(session)})
+    if not names:
+        raise UserError("no pipeline running: no live node answered")
+    if len(names) > 1:
+        raise UserError(f"several pipelines are running ({', '.join(names)}): give --pipeline NAME "
+                        "or the whole key imuflow/<pipeline>/<node>/<output>")
+    return names[0]
+
+
 GUESS = {"imu": "ImuBatch", "gnss": "GnssFix", "nav": "NavState", "truth": "NavState",
-         "reference": "NavState", "model": "AllanModel"}
+         "reference": "NavState", "attitude": "NavState", "model": "AllanModel", "mag": "MagBatch"}
 
 
 def main(args):
@@ -33,16 +45,18 @@ def main(args):
     from imuflow.runtime import transport
     from imuflow.msg.codec import CodecError, codec
 
-    key = args.key if args.key.startswith("imuflow/") or not args.pipeline else \
-        transport.pipeline_prefix(args.pipeline) + args.key
-    schema = args.schema or GUESS.get(key.rsplit("/", 1)[-1].rstrip("0123456789"))
+    schema = args.schema or GUESS.get(args.key.rsplit("/", 1)[-1].rstrip("0123456789"))
     if schema is None:
-        raise UserError(f"cannot guess the schema of {key}; give --schema")
-    endpoint = args.connect or newest_endpoint()
-    if not endpoint:
-        raise UserError("no --connect endpoint given and no run folder with router.json found")
+        raise UserError(f"cannot guess the schema of {args.key}; give --schema "
+                        f"({', '.join(sorted(set(GUESS.values())))})")
+    session = join(args)
+    try:
+        key = args.key if args.key.startswith("imuflow/") else \
+            transport.pipeline_prefix(args.pipeline or _only_pipeline(session)) + args.key
+    except UserError:
+        session.close()
+        raise
     q = queue.Queue()
-    session = transport.open_session("client", [endpoint])
     sub = session.declare_subscriber(key, lambda s: q.put((str(s.key_expr), s.payload.to_bytes())))
     c = codec(schema)
     seen = samples = 0

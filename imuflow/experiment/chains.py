@@ -43,8 +43,9 @@ PREFILTER = node_params("lpf")
 WAVELET = node_params("wden")
 FUSION = node_params("ins_pre")
 """``prefilter``, ``wavelet_denoise`` and (pre-processed) ``gnss_fusion`` params of the graph."""
-PRIOR_MODEL = PACKAGE / node_params("allan")["prior"]
-"""The Allan model the ``allan`` node publishes as its prior (path relative to the checkout)."""
+PRIOR_MODEL = Path(node_params("allan")["prior"])
+"""The Allan model the ``allan`` node publishes as its prior (the graph resolves it relative to
+the pipeline file)."""
 
 
 @dataclass(frozen=True)

@@ -227,6 +227,9 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
         spec = _check_node(nraw, ("nodes", i), nodes, defaults, base_dir, overrides, err)
         if spec is not None:
             nodes[spec.id] = spec
+    for nid in overrides:
+        if nid not in nodes and not any(isinstance(n, dict) and n.get("id") == nid for n in nodes_raw):
+            err(f"--set names no node {nid!r}; nodes: {', '.join(nodes)}", node=nid, fld="--set")
     _check_wiring(nodes, nodes_raw, only, err)
     cycle = _find_cycle(nodes)
     if cycle:
@@ -292,7 +295,7 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
         return None
     given = dict(nraw.get("params") or {})
     given.update(overrides.get(nid, {}))
-    params = _check_params(manifest, given, p, nid, err)
+    params = _check_params(manifest, given, p, nid, err, base_dir)
     inputs = _check_inputs(manifest, nraw.get("inputs") or {}, p, nid, err)
     restart = nraw.get("restart", defaults.get("restart", "on-failure"))
     if restart not in RESTART_POLICIES:
@@ -310,9 +313,12 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
     return spec
 
 
-def _check_params(manifest: mf.Manifest, given: dict, p: tuple, nid: str, err: _Errors) -> dict:
+def _check_params(manifest: mf.Manifest, given: dict, p: tuple, nid: str, err: _Errors,
+                  base_dir: Path) -> dict:
     """The manifest's defaults with the ``given`` params over them, each checked against its
-    spec (an int given for a float param becomes a float); required params must be there."""
+    spec (an int given for a float param becomes a float); required params must be there. A
+    param that names a file (``file: in|out`` in the manifest) is taken relative to the
+    pipeline file's folder, and one to read must exist."""
     params = manifest.defaults()
     for pname, value in given.items():
         spec = manifest.params.get(pname)
@@ -329,6 +335,14 @@ def _check_params(manifest: mf.Manifest, given: dict, p: tuple, nid: str, err: _
         if spec.required and params.get(pname) is None:
             err(f"required param missing: {spec.accepted()} — {spec.help}", *p, node=nid,
                 fld=f"params.{pname}")
+        value = params.get(pname)
+        if spec.names_file(value):
+            path = (base_dir / value) if not Path(value).is_absolute() else Path(value)
+            params[pname] = str(path.resolve())
+            if spec.file == "in" and not path.is_file():
+                where = "" if Path(value).is_absolute() else f" (relative to the pipeline file: {path.resolve()})"
+                err(f"no such file: {value}{where}", *p, "params", pname, node=nid,
+                    fld=f"params.{pname}")
     return params
 
 

@@ -277,6 +277,8 @@ class Runner:
 
     def _wait_live(self, ids: list[str], timeout: float) -> None:
         """Block until every node in ``ids`` has declared its liveliness token."""
+        if not ids:
+            return             # e.g. a pipeline of one source: nobody to wait for
         want = set(ids)
         seen: set[str] = set()
         ev = threading.Event()
@@ -541,7 +543,8 @@ class Runner:
         summary = {nid: {"state": p.state, "restarts": p.incarnation, "exit_codes": p.exit_codes,
                          "counters": dict(statuses[nid].counters) if nid in statuses else {},
                          "info": dict(statuses[nid].info) if nid in statuses else {},
-                         "warnings": list(statuses[nid].warnings) if nid in statuses else []}
+                         "warnings": list(statuses[nid].warnings) if nid in statuses else [],
+                         "last_error": statuses[nid].last_error if nid in statuses else ""}
                    for nid, p in self.procs.items()}
         (self.run_dir / "summary.json").write_text(json.dumps(
             {"run_id": self.run_id, "pipeline": self.pipe.name,

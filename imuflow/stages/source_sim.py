@@ -12,7 +12,7 @@ import yaml
 from imuflow.errors import UserInputError
 from imuflow.imu import ImuSamples
 from imuflow.ins.strapdown import NavSolution
-from imuflow.stages.base import ParamError, Report, stage_params
+from imuflow.stages.base import Checked, ParamError, Report, stage_params
 from imuflow.stages.source import Pacer, Source, SourceBatch
 
 __all__ = ["SimSource", "SimParams", "scenario_config", "truth_solution"]
@@ -42,6 +42,11 @@ def scenario_config(p: SimParams) -> dict:
             raise ParamError("scenario", f"no scenario file {name}")
         cfg = yaml.safe_load(path.read_text()) or {}
     else:
+        from imuflow.sim.scenario import BUILTIN_SCENARIOS
+
+        if name not in BUILTIN_SCENARIOS:
+            raise ParamError("scenario", f"unknown scenario {name!r}; accepted: "
+                                         f"{', '.join(BUILTIN_SCENARIOS)}, or a .yaml scenario file")
         cfg = {"scenario": name}
     cfg.update(p.overrides or {})
     cfg["seed"] = p.seed
@@ -61,7 +66,7 @@ def truth_solution(truth: dict) -> NavSolution:
                        truth["vel_ned"], truth["quat"], bias.get("gyro_bias"), bias.get("accel_bias"))
 
 
-class SimSource(Source):
+class SimSource(Checked, Source):
     """The flight simulator as a source: ``imu``, ``gnss`` and ``truth`` outputs."""
 
     OUTPUTS = ("imu", "gnss", "truth")
@@ -83,6 +88,21 @@ class SimSource(Source):
     @classmethod
     def from_params(cls, params=None, report=None) -> "SimSource":
         return cls(stage_params(SimParams, "source_sim", params), report)
+
+    @classmethod
+    def validate(cls, params=None) -> None:
+        """The scenario (a built-in name, or a file) and its configuration, without simulating."""
+        from imuflow.sim.scenario import ScenarioConfig
+
+        p = stage_params(SimParams, "source_sim", params)
+        cfg = scenario_config(p)
+        if p.duration_s and cfg.get("scenario") not in ("paper", "static"):
+            raise ParamError("duration_s", f"applies to the paper and static scenarios; "
+                                           f"{p.scenario!r} sets its own length")
+        try:
+            ScenarioConfig.from_dict(cfg)
+        except ValueError as e:
+            raise ParamError("overrides" if p.overrides else "scenario", str(e)) from None
 
     def batches(self):
         pacer = Pacer(self.params.speed)

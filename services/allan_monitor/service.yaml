@@ -9,7 +9,7 @@ outputs:
 params:
   update_interval_s: {type: float, default: 10.0, min: 0.01, unit: s, help: "sensor time between model updates"}
   assume_static: {type: bool, default: false, help: "use every sample (a static test) instead of detecting static periods"}
-  prior: {type: str, default: "", help: "Allan model JSON (from `imuflow allan FILE --json`) published at start, e.g. from a static test before the flight"}
+  prior: {type: str, default: "", file: in, help: "Allan model JSON (from `imuflow allan FILE --json`) published at start, e.g. from a static test before the flight"}
   min_static_s: {type: float, default: 60.0, min: 0, unit: s, help: "static data needed before the monitor publishes its own model (it must also rest on more samples than the prior)"}
   baseline_s: {type: float, default: 600.0, min: 0, unit: s, help: "static time after which the model becomes the baseline for departure warnings"}
   recent_s: {type: float, default: 60.0, min: 1, unit: s, help: "window of the recent estimate compared with the baseline"}

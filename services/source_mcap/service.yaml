@@ -8,7 +8,7 @@ outputs:
   gnss: {schema: GnssFix, help: "GNSS fixes (ROS NavSatFix converted)"}
   truth: {schema: NavState, help: "truth/reference states, if recorded"}
 params:
-  path: {type: str, default: "", required: true, help: "MCAP file to replay"}
+  path: {type: str, default: "", required: true, file: in, help: "MCAP file to replay"}
   speed: {type: float, default: 0.0, min: 0, help: "1 = real time, 2 = twice as fast, 0 = as fast as the pipeline takes it (backpressure, nothing lost)"}
   imu_topic: {type: str, default: auto, help: "recorded topic for the imu output; auto: the first ImuBatch topic ending in /imu, else the first sensor_msgs/msg/Imu topic"}
   gnss_topic: {type: str, default: auto, help: "recorded topic for the gnss output; auto: first GnssFix topic, else first NavSatFix"}

@@ -8,7 +8,7 @@ outputs:
   gnss: {schema: GnssFix, help: "GNSS fixes (1 Hz by default, with the scenario's outages)"}
   truth: {schema: NavState, help: "true position, velocity, attitude and sensor biases"}
 params:
-  scenario: {type: str, default: paper, help: "built-in scenario (paper, static, straight, turn, climb, accelerate) or a YAML scenario file (see imuflow/sim/scenario.py)"}
+  scenario: {type: str, default: paper, file: in, help: "built-in scenario (paper, static, straight, turn, climb, accelerate) or a YAML scenario file (see imuflow/sim/scenario.py)"}
   overrides: {type: dict, default: {}, help: "scenario keys over the chosen scenario, e.g. {imu: ideal} or {gnss: {outages_s: [[120, 150]]}}"}
   seed: {type: int, default: 1, help: "random seed of the IMU and GNSS errors"}
   rate_hz: {type: float, default: 0.0, min: 0, unit: Hz, help: "IMU rate (0: the scenario's, 100 Hz for the paper)"}
