@@ -63,6 +63,9 @@ CDEG = 0.01 * DEG                         # rad per centidegree (GPS_RAW_INT cog
 CENTI = 1e-2                              # unit per hundredth (cdegC -> degC, DOP*100 -> DOP)
 DEG_E7_TO_DEG = 1e-7                      # deg per 1e-7 deg (lat/lon kept in degrees: lat_deg)
 
+# magnetic flux density (issue 11: PX4 ULog magnetometers log gauss)
+GAUSS = 1e-4                              # T per gauss (CGS unit, 1 G = 1e-4 T exactly)
+
 
 def to_si(value, unit_constant):
     """Return ``value`` (in the unit named by ``unit_constant``) in SI."""

@@ -133,6 +133,26 @@ def pipeline_run(tmp_path):
             r.__exit__(None, None, None)
 
 
+def recorded_topics(path: Path) -> dict:
+    """``{"node/output": [Message, ...]}`` of the non-empty data messages of an MCAP file."""
+    from imuflow.io.mcap_io import iter_messages
+    from imuflow.msg.codec import codec
+
+    out: dict = {}
+    for topic, schema, _, data, _, _ in iter_messages(path):
+        msg = codec(schema).decode(data)
+        if len(msg):
+            out.setdefault("/".join(topic.split("/")[-2:]), []).append(msg)
+    return out
+
+
+def concat(msgs, *names):
+    """Each of the array fields ``names`` of the messages ``msgs`` joined in order."""
+    import numpy as np
+
+    return [np.concatenate([m[n] for m in msgs]) for n in names]
+
+
 def rrd_rows(path: Path) -> dict[str, int]:
     """Rows per entity path in a Rerun recording, read back with rerun's own reader."""
     from rerun.chunk import RrdReader

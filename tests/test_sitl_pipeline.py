@@ -10,28 +10,13 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import REPO, SHARED_DATA
-from imuflow.io.mcap_io import iter_messages
-from imuflow.msg.codec import codec
+from conftest import REPO, SHARED_DATA, concat, recorded_topics
 
 TLOG = SHARED_DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
 pytestmark = pytest.mark.skipif(not TLOG.exists(), reason=f"reference log {TLOG} not present "
                                 "(it lives in ../shared/data beside the checkout)")
 
 R_EARTH = 6_371_000.0   # m; a spherical Earth is ample for errors of metres over 1 km
-
-
-def recorded(path):
-    out = {}
-    for topic, schema, _, data, _, _ in iter_messages(path):
-        msg = codec(schema).decode(data)
-        if len(msg):
-            out.setdefault("/".join(topic.split("/")[-2:]), []).append(msg)
-    return out
-
-
-def cat(msgs, *names):
-    return [np.concatenate([m[n] for m in msgs]) for n in names]
 
 
 def horizontal_error(t, lat, lon, t_ref, lat_ref, lon_ref, max_gap_s=0.5):
@@ -69,10 +54,10 @@ def test_sitl_log_fused_against_simstate_does_not_diverge(pipeline_run):
     assert rep["vertical"].startswith("not compared")           # SIMSTATE has no altitude
     assert math.isnan(rep["rms_ned_gnss_m"][2])
 
-    got = recorded(run.run_dir / "topics.mcap")
-    t_ref, lat_ref, lon_ref = cat(got["mav/reference"], "sensor_time_ns", "lat_deg", "lon_deg")
-    t_nav, lat, lon = cat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg")
-    t_fix, flat, flon = cat(got["mav/gnss"], "sensor_time_ns", "lat_deg", "lon_deg")
+    got = recorded_topics(run.run_dir / "topics.mcap")
+    t_ref, lat_ref, lon_ref = concat(got["mav/reference"], "sensor_time_ns", "lat_deg", "lon_deg")
+    t_nav, lat, lon = concat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg")
+    t_fix, flat, flon = concat(got["mav/gnss"], "sensor_time_ns", "lat_deg", "lon_deg")
     e_nav = horizontal_error(t_nav, lat, lon, t_ref, lat_ref, lon_ref)
     e_fix = horizontal_error(t_fix, flat, flon, t_ref, lat_ref, lon_ref)
     last = t_nav[np.isfinite(e_nav)] > t_nav[-1] - 20e9

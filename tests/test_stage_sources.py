@@ -1,6 +1,6 @@
 """The sources as stages in-process (imuflow/stages/source_*.py): the simulator's batches
 against its offline run, a real ArduPilot SITL log, a ROS 2 bag read with mcap-ros2 in the
-test, the synthetic source's noise, and the pacing."""
+test, the synthetic source's noise, the pacing, and the MAVLink source refusing a PX4 ULog."""
 
 import numpy as np
 import pytest
@@ -92,3 +92,23 @@ def test_the_pacer_keeps_sensor_time_to_the_wall_clock():
     p.wait_until(10_000_000_000, start_ns=9_000_000_000)     # 1 s of sensor time at 2x: 0.5 s
     p.wait_until(11_000_000_000)
     assert slept == pytest.approx([0.5, 0.5])                  # due at 0.5 s, then at 1.0 s
+
+
+def test_the_mavlink_source_points_a_ulog_to_source_ulog(tmp_path):
+    from imuflow.runtime.graph import PipelineError, load
+    from imuflow.stages.base import ParamError
+
+    for url in ("flight.ulg", "logs/FLIGHT.ULG"):
+        with pytest.raises(ParamError) as e:
+            MavlinkSource.from_params({"url": url})
+        assert e.value.field == "url" and "source_ulog" in e.value.message
+        assert [f for f, _ in MavlinkSource.check({"url": url})] == ["url"]
+    assert list(MavlinkSource.check({"url": "udpin:0.0.0.0:14550"})) == []
+    # `imuflow check` names the node and the field, before anything opens the file
+    p = tmp_path / "p.yaml"
+    p.write_text("name: t\nnodes:\n  - id: mav\n    service: source_mavlink\n"
+                 "    params: {url: flight.ulg}\n")
+    with pytest.raises(PipelineError) as e:
+        load(p)
+    text = "\n".join(str(x) for x in e.value.errors)
+    assert "node 'mav'" in text and "field 'params.url'" in text and "source_ulog" in text

@@ -12,7 +12,8 @@ stage                  service                             module
 :class:`Fusion`        ``gnss_fusion``                     :mod:`.fusion`
 :class:`NavEval`       ``nav_eval``                        :mod:`.nav_eval`
 sources                ``source_sim``, ``source_mavlink``,  :mod:`.source_sim`, ...
-                       ``source_mcap``, ``source_synth``     (:mod:`.source`: shared)
+                       ``source_mcap``, ``source_ulog``,     (:mod:`.source`: shared)
+                       ``source_synth``
 =====================  ==================================  ===========================
 """
 
@@ -21,7 +22,7 @@ import importlib
 _HOME = {"AllanMonitor": "allan_monitor", "Denoise": "denoise", "Fusion": "fusion",
          "McapReplay": "source_mcap", "MavlinkSource": "source_mavlink", "NavEval": "nav_eval",
          "ParamError": "base", "Prefilter": "prefilter", "Report": "base", "SimSource": "source_sim",
-         "Spectrum": "spectrum", "SynthSource": "source_synth"}
+         "Spectrum": "spectrum", "SynthSource": "source_synth", "UlogSource": "source_ulog"}
 __all__ = sorted(_HOME)
 
 

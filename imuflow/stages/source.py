@@ -6,12 +6,14 @@ time up to which every output is complete where the source knows it); ``stop()``
 its next step; ``finish()`` puts its summary in the report. The service around it only
 encodes and sends. Output values are library values: IMU :class:`~imuflow.imu.ImuSamples`,
 GNSS a fix table (:mod:`imuflow.msg.gnss`) with ``sensor_id`` and ``fallback`` beside the
-columns, truth a :class:`~imuflow.ins.strapdown.NavSolution`, a MAVLink reference the
-decoder's batch dict, a recorded imuflow message a :class:`imuflow.msg.codec.Message`.
+columns, magnetometer :class:`~imuflow.imu.MagSamples`, truth (and a ULog's EKF2 reference) a
+:class:`~imuflow.ins.strapdown.NavSolution`, a MAVLink reference the decoder's batch dict, a
+recorded imuflow message a :class:`imuflow.msg.codec.Message`.
 
 The sources: :mod:`~imuflow.stages.source_sim` (the flight simulator),
 :mod:`~imuflow.stages.source_mavlink` (a live link or a ``.tlog`` / DataFlash ``.bin``),
 :mod:`~imuflow.stages.source_mcap` (imuflow recordings and ROS 2 bags),
+:mod:`~imuflow.stages.source_ulog` (PX4 ULog flight logs),
 :mod:`~imuflow.stages.source_synth` (a static IMU with white noise).
 """
 

@@ -8,7 +8,7 @@ import time
 from dataclasses import dataclass
 
 from imuflow.imu import ImuSamples
-from imuflow.stages.base import Report, stage_params
+from imuflow.stages.base import Checked, ParamError, Report, stage_params
 from imuflow.stages.source import Pacer, Source, SourceBatch
 
 __all__ = ["MavlinkSource", "MavlinkParams", "IMU_OUTPUTS"]
@@ -34,7 +34,16 @@ IMU_OUTPUTS = {"imu0": "imu", "imu1": "imu1", "imu2": "imu2"}
 """Decoder stream -> output of the IMU instances."""
 
 
-class MavlinkSource(Source):
+def check_url(url: str) -> None:
+    """Refuse what this source cannot read but another can (a PX4 ULog), by field."""
+    if url.lower().endswith(".ulg"):
+        raise ParamError("url", f"{url} is a PX4 ULog flight log, not MAVLink; source_mavlink "
+                                "reads links and .tlog / DataFlash .bin files: read it with "
+                                "the source_ulog service (service: source_ulog, params: "
+                                f"{{path: {url}}})")
+
+
+class MavlinkSource(Checked, Source):
     """MAVLink telemetry or a flight log as ``imu``/``imu1``/``imu2``, ``gnss``, ``reference``
     (SIMSTATE) and ``attitude`` (the autopilot's estimate) outputs.
 
@@ -48,6 +57,7 @@ class MavlinkSource(Source):
     def __init__(self, params: MavlinkParams, report=None):
         from imuflow.io import mavlink
 
+        check_url(params.url)
         self.params = p = params
         self.report = report if report is not None else Report()
         self.is_file = p.url.endswith((".tlog", ".bin", ".BIN"))
@@ -71,6 +81,11 @@ class MavlinkSource(Source):
     @classmethod
     def from_params(cls, params=None, report=None) -> "MavlinkSource":
         return cls(stage_params(MavlinkParams, "source_mavlink", params), report)
+
+    @classmethod
+    def validate(cls, params=None) -> None:
+        """What ``imuflow check`` verifies without opening the link or the file."""
+        check_url(stage_params(MavlinkParams, "source_mavlink", params).url)
 
     def batches(self):
         if self.link is None:

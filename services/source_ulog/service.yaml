@@ -1,0 +1,22 @@
+name: source_ulog
+summary: A PX4 ULog flight log (.ulg) as IMU per instance, GNSS, magnetometer, EKF2's estimate and the SITL ground truth, in SI, sent in time order with watermarks.
+entry: node.py:UlogSource
+stage: imuflow.stages.source_ulog:UlogSource
+source: true
+outputs:
+  imu: {schema: ImuBatch, help: "IMU instance 0 of imu_topic (sensor_combined: the IMU PX4 selected)"}
+  imu1: {schema: ImuBatch, help: "IMU instance 1 (vehicle_imu / sensor_accel+sensor_gyro only)"}
+  imu2: {schema: ImuBatch, help: "IMU instance 2 (vehicle_imu / sensor_accel+sensor_gyro only)"}
+  gnss: {schema: GnssFix, help: "vehicle_gps_position (else sensor_gps): height above the ellipsoid, no position without a fix"}
+  mag: {schema: MagBatch, help: "vehicle_magnetometer (else sensor_mag), tesla, body FRD"}
+  reference: {schema: NavState, help: "EKF2's estimate: vehicle_global_position or vehicle_local_position (about its origin), vehicle_attitude interpolated to its times"}
+  truth: {schema: NavState, help: "the simulator's truth (SITL *_groundtruth topics), where the log has it"}
+params:
+  path: {type: str, default: "", required: true, help: "the PX4 ULog file (.ulg)"}
+  speed: {type: float, default: 0.0, min: 0, help: "1 = real time, 2 = twice as fast, 0 = as fast as the pipeline takes it"}
+  imu_topic: {type: str, default: auto, choices: [auto, sensor_combined, vehicle_imu, "sensor_accel+sensor_gyro"], help: "where the IMU outputs come from; auto: the topic with the most samples (sensor_combined in PX4's default logging)"}
+  batch_s: {type: float, default: 0.2, min: 0.001, unit: s, help: "sensor time per batch (every output is complete up to its end)"}
+example: |
+  - id: px4
+    service: source_ulog
+    params: {path: flight.ulg}

@@ -1,0 +1,83 @@
+"""pipelines/px4-ulog.yaml end to end: the shared PX4 SITL ULog through source_ulog ->
+gnss_fusion -> nav_eval twice (against the simulator's truth and against EKF2), real
+`imuflow run` processes over Zenoh; the fused track checked against the truth and the GNSS
+fixes computed here from the recorded topics and pyulog, not by nav_eval."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+from pyulog import ULog
+
+from conftest import REPO, SHARED_DATA, concat, recorded_topics
+
+ULG = SHARED_DATA / "px4" / "sample_logging_tagged_and_default_params.ulg"
+pytestmark = pytest.mark.skipif(not ULG.exists(), reason=f"reference log {ULG} not present "
+                                "(it lives in ../shared/data beside the checkout)")
+
+R_EARTH = 6_371_000.0   # m; a sphere is ample for centimetres over metres
+
+
+def horizontal_m(lat, lon, lat_ref, lon_ref):
+    dn = np.radians(lat - lat_ref) * R_EARTH
+    de = np.radians(lon - lon_ref) * R_EARTH * np.cos(np.radians(lat_ref))
+    return np.hypot(dn, de)
+
+
+def test_the_px4_sitl_log_fused_matches_the_truth_and_ekf2(pipeline_run):
+    pipe = yaml.safe_load((REPO / "pipelines" / "px4-ulog.yaml").read_text())
+    pipe["record"] = {"path": "run/topics.mcap", "topics": ["**"]}
+    pipe["nodes"][0]["params"]["path"] = str(ULG)
+    run = pipeline_run(pipe, "--no-rerun")
+    with run:
+        code, out = run.wait(timeout=300)
+    assert code == 0, out
+    nodes = run.summary()["nodes"]
+    src, ins = nodes["px4"]["counters"], nodes["ins"]["counters"]
+    gps = ULog(str(ULG), ["vehicle_gps_position"]).get_dataset("vehicle_gps_position").data
+    fix = gps["fix_type"]
+    assert src["sent_imu"] == 2028 and src["sent_gnss"] == len(fix) == 190
+    # fixes without a position (fix_type 0/1) and 2D fixes are skipped, every 3D fix is used
+    assert ins["ekf_fixes_skipped_nan"] == int(np.sum(fix < 2))
+    assert ins["ekf_fixes_skipped_fix_type"] == int(np.sum(fix == 2))
+    assert ins["ekf_fixes_used"] + ins["ekf_fixes_used_for_alignment"] == int(np.sum(fix >= 3))
+
+    got = recorded_topics(run.run_dir / "topics.mcap")
+    t, lat, lon, vel_d, qw = concat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg",
+                                 "vel_d", "quat_w")
+    aligned = np.isfinite(lat)
+    t_align = t[aligned][0]
+    first_3d = int(gps["timestamp"][fix >= 3][0]) * 1000
+    assert first_3d <= t_align < first_3d + 200_000_000
+    # after the alignment every row is a finite navigation solution
+    assert aligned[t >= t_align].all() and np.isfinite(vel_d[aligned]).all()
+    assert np.isfinite(qw[aligned]).all()
+
+    # against the simulator's truth (interpolated here) and the fixes' own error
+    tt, tlat, tlon = concat(got["px4/truth"], "sensor_time_ns", "lat_deg", "lon_deg")
+    inside = aligned & (t <= tt[-1])
+    e_nav = horizontal_m(lat[inside], lon[inside], np.interp(t[inside], tt, tlat),
+                         np.interp(t[inside], tt, tlon))
+    tf, flat, flon = concat(got["px4/gnss"], "sensor_time_ns", "lat_deg", "lon_deg")
+    f3 = (tf >= first_3d) & (tf <= tt[-1])
+    e_fix = horizontal_m(flat[f3], flon[f3], np.interp(tf[f3], tt, tlat),
+                         np.interp(tf[f3], tt, tlon))
+    rms_nav, rms_fix = math.sqrt(np.mean(e_nav ** 2)), math.sqrt(np.mean(e_fix ** 2))
+    eph = gps["eph"][fix >= 3]
+    print(f"\nPX4 SITL: aligned at {t_align / 1e9:.3f} s (first 3D fix {first_3d / 1e9:.3f} s); "
+          f"fused vs truth RMS {rms_nav * 100:.1f} cm (max {e_nav.max() * 100:.1f} cm), GNSS "
+          f"vs truth {rms_fix * 100:.1f} cm, stated eph {eph.min():.2f}-{eph.max():.2f} m")
+    # the filter does not add error to the fixes' beyond its own noise: within twice theirs
+    # plus a centimetre, and far inside their stated 1-sigma
+    assert rms_nav < 2 * rms_fix + 0.01, (rms_nav, rms_fix)
+    assert e_nav.max() < eph.min()
+
+    rep = json.loads((run.run_dir / "nav_eval_truth.json").read_text())
+    assert rep["vertical"].startswith("not compared")          # the SITL truth has no altitude
+    assert rep["rms_horizontal_gnss_m"] == pytest.approx(rms_nav, rel=0.5, abs=0.005)
+    ekf2 = json.loads((run.run_dir / "nav_eval_ekf2.json").read_text())
+    # EKF2 has a global origin only from 10.0 s: the difference over its last second, in 3D
+    assert ekf2["first_estimate_s"] >= 10.0 and math.isfinite(ekf2["rms_3d_gnss_m"])
+    assert ekf2["max_3d_m"] < eph.min()
