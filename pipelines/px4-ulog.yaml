@@ -11,10 +11,12 @@
 #   9.5 s: the filter aligns at the first 3D fix and navigates for the last 1.5 s only, so the
 #   evaluations leave out 0.5 s to settle, not the default 10 s;
 # - the vehicle stands still: GNSS velocity gives no heading (align: gnss_velocity never
-#   aligns) and a MEMS gyro cannot gyrocompass (the data-sheet noise says so), so the static
-#   alignment levels on the IMU and takes the heading from heading_deg: 0, the direction PX4's
-#   SITL vehicle faces when it spawns (north). Once the fusion aligns on the magnetometer,
-#   wire `mag: px4/mag` and drop heading_deg: the heading then comes from the log itself;
+#   aligns) and a MEMS gyro cannot gyrocompass (the fusion's starting noise model, the data
+#   sheet, puts its bias far above the Earth's rate), so the static alignment levels on the
+#   IMU and takes the heading from heading_deg: 0, the direction PX4's SITL vehicle faces when
+#   it spawns (north). Once the fusion aligns on the magnetometer, wire `mag: px4/mag` and
+#   drop heading_deg: the heading then comes from the log itself (px4/mag holds
+#   vehicle_magnetometer, 48 uT here);
 # - the ground truth's altitude is not filled by this SITL (0 in every row): eval_truth
 #   compares horizontally only and says so; EKF2 has a global origin only from 10.0 s and
 #   never a valid horizontal position (xy_valid false: it was not fusing GNSS yet), so

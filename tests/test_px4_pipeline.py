@@ -45,6 +45,9 @@ def test_the_px4_sitl_log_fused_matches_the_truth_and_ekf2(pipeline_run):
     assert ins["ekf_fixes_used"] + ins["ekf_fixes_used_for_alignment"] == int(np.sum(fix >= 3))
 
     got = recorded_topics(run.run_dir / "topics.mcap")
+    assert sum(len(m) for m in got["px4/mag"]) == src["sent_mag"] == 159
+    assert {m.fields.kind for m in got["px4/truth"]} == {"truth"}
+    assert {m.fields.kind for m in got["px4/reference"]} == {"reference"}
     t, lat, lon, vel_d, qw = concat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg",
                                  "vel_d", "quat_w")
     aligned = np.isfinite(lat)

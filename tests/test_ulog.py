@@ -342,7 +342,7 @@ def test_describe_says_which_topic_feeds_each_output():
     for want in ("imu       <- sensor_combined[0] (2028 samples, 250.0 Hz)",
                  "gnss      <- vehicle_gps_position[0] (190 fixes",
                  "reference <- vehicle_local_position[0] + vehicle_attitude[0] (1268 rows)",
-                 "not published: vehicle_imu[0]"):
+                 "not published: vehicle_imu[0] (22), vehicle_imu[1] (22)"):
         assert want in text, text
 
 

@@ -210,7 +210,9 @@ class UlogRead:
             lines.append(f"  {out:<9} <- {self.source_of[out]} ({n} {what}"
                          + (f", {rate:.1f} Hz" if rate else "") + ")")
         if self.unused:
-            lines.append(f"  not published: {', '.join(self.unused)}")
+            count = {t.label: t.count for t in self.topics}
+            lines.append("  not published: " + ", ".join(f"{u} ({count[u]})" if u in count else u
+                                                         for u in self.unused))
         lines += [f"  warning: {w}" for w in self.warnings]
         return lines
 
@@ -244,12 +246,14 @@ class _Tracking:
 
     def __init__(self, path):
         self._f = open(path, "rb")   # noqa: SIM115 (closed by pyulog through close())
+        self._pos = 0                # kept here: the file's own tell() costs a system call
         self.short_at: int | None = None
         self._payload_of: int | None = None   # offset of the header whose payload is next
 
     def read(self, n=-1):
-        pos = self._f.tell()
+        pos = self._pos
         data = self._f.read(n)
+        self._pos += len(data)
         if n is not None and n > 0 and len(data) < n and self.short_at is None:
             if self._payload_of is not None:
                 self.short_at = self._payload_of
@@ -263,10 +267,11 @@ class _Tracking:
 
     def seek(self, *args):
         self._payload_of = None
-        return self._f.seek(*args)
+        self._pos = self._f.seek(*args)
+        return self._pos
 
     def tell(self):
-        return self._f.tell()
+        return self._pos
 
     def close(self):
         self._f.close()

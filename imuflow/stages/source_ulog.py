@@ -52,8 +52,6 @@ class UlogSource(Checked, Source):
     def __init__(self, params: UlogParams, report=None):
         self.params = p = params
         self.report = report if report is not None else Report()
-        if p.batch_s <= 0:
-            raise ParamError("batch_s", f"{p.batch_s:g} s; a positive duration of sensor time")
         try:
             self.log = read_ulog(p.path, p.imu_topic)
         except UlogError as e:
@@ -91,8 +89,6 @@ class UlogSource(Checked, Source):
     def validate(cls, params=None) -> None:
         """What ``imuflow check`` verifies without reading the log: the file is a ULog."""
         p = stage_params(UlogParams, "source_ulog", params)
-        if p.batch_s <= 0:
-            raise ParamError("batch_s", f"{p.batch_s:g} s; a positive duration of sensor time")
         try:
             check_ulog_file(p.path)
         except UlogError as e:

@@ -11,7 +11,7 @@ outputs:
   reference: {schema: NavState, help: "simulator truth (SIMSTATE) where present"}
   attitude: {schema: NavState, help: "the autopilot's attitude estimate (ATTITUDE / DataFlash ATT)"}
 params:
-  url: {type: str, default: "udpin:0.0.0.0:14550", help: "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, a serial device (/dev/ttyACM0), or a .tlog / .bin file"}
+  url: {type: str, default: "udpin:0.0.0.0:14550", help: "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, a serial device (/dev/ttyACM0), or a .tlog / .bin file (a PX4 .ulg is refused: read it with source_ulog)"}
   baud: {type: int, default: 57600, min: 1, help: "serial baud rate"}
   rate_hz: {type: float, default: 50.0, min: 0.1, unit: Hz, help: "IMU stream rate to request on a live link"}
   request_streams: {type: bool, default: true, help: "request streams (SET_MESSAGE_INTERVAL, falling back to REQUEST_DATA_STREAM)"}
