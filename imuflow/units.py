@@ -65,6 +65,9 @@ DEG_E7_TO_DEG = 1e-7                      # deg per 1e-7 deg (lat/lon kept in de
 GAUSS = 1e-4                              # T per gauss (HIGHRES_IMU xmag, ULog magnetometer_ga)
 MILLIGAUSS = 1e-7                         # T per milligauss (RAW_IMU / SCALED_IMU xmag, DataFlash MAG)
 
+# magnetic flux density (issue 11: PX4 ULog magnetometers log gauss)
+GAUSS = 1e-4                              # T per gauss (CGS unit, 1 G = 1e-4 T exactly)
+
 
 def to_si(value, unit_constant):
     """Return ``value`` (in the unit named by ``unit_constant``) in SI."""

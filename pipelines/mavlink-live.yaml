@@ -3,7 +3,11 @@
 # to 50 Hz: set the prefilter edges below the stream's Nyquist rate (the check uses fs_hz); a
 # stream slower than twice the passband edge (a 4 Hz tlog replay) passes it unfiltered. The
 # fusion aligns by itself (align: auto, with the vehicle's magnetometer) and adds the process
-# noise of a snapshot stream (see the ins node's status).
+# noise of a snapshot stream (see the ins node's status). The Allan monitor takes the rate
+# from the data; below 8 Hz it says why it publishes nothing and the fusion keeps its
+# configured noise model (its status says which). The evaluation compares with the
+# simulator's truth where the vehicle is a SITL (SIMSTATE), and always with the autopilot's
+# own estimate (GLOBAL_POSITION_INT): a difference, not an error.
 name: mavlink-live
 rerun: {save: "recordings/runs/{run}/pipeline.rrd"}
 record: {path: "recordings/runs/{run}/topics.mcap", topics: ["**"]}
@@ -24,3 +28,6 @@ nodes:
     # IMU waits (at most 1 s) for the fixes before it: a telemetry fix arrives after the IMU of
     # its time, and a row is made once the fixes before it are applied
     params: {gnss_wait_s: 1.0, wait_for_model: false}
+  - id: eval
+    service: nav_eval
+    inputs: {nav: ins/nav, truth: mav/truth, reference: mav/reference}

@@ -15,18 +15,21 @@
 #   1-sigma 2 m x HDOP = 2.42 m horizontal (default_h_acc_m), twice that vertical; no vertical
 #   velocity (ground speed and course only): the velocity is measured horizontally; no
 #   vel_acc: default_s_acc_mps; no alt_ellipsoid: heights above mean sea level throughout.
-# SIMSTATE carries no altitude: nav_eval compares horizontally only and says so.
+# SIMSTATE carries no altitude: nav_eval compares horizontally only and says so. Besides the
+# error against SIMSTATE it reports the difference from the autopilot's own estimate
+# (GLOBAL_POSITION_INT, mav/reference) under "reference" in nav_eval.json; its altitude is
+# above mean sea level too, so that difference includes the vertical.
 name: sitl-tlog
 rerun: {save: "recordings/runs/{run}/pipeline.rrd"}
 record: {path: "recordings/runs/{run}/topics.mcap", topics: ["**"]}
 nodes:
   - id: mav
     service: source_mavlink
-    params: {url: ../shared/data/mavlink/vtol-quadplane-sitl.tlog}
+    params: {url: ../../shared/data/mavlink/vtol-quadplane-sitl.tlog}
   - id: ins
     service: gnss_fusion
     inputs: {imu: mav/imu, gnss: mav/gnss, mag: mav/mag}
     params: {default_h_acc_m: 2.42}
   - id: eval
     service: nav_eval
-    inputs: {nav: ins/nav, truth: mav/reference}
+    inputs: {nav: ins/nav, truth: mav/truth, reference: mav/reference}

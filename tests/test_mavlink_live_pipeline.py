@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import REPO, SHARED_DATA
-from test_sitl_pipeline import cat, first_aligned_after_first_fix, horizontal_error, recorded
+from conftest import REPO, SHARED_DATA, concat, recorded_topics
+from test_sitl_pipeline import first_aligned_after_first_fix, horizontal_error
 from test_source_mavlink import free_udp_port
 
 TLOG = SHARED_DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
@@ -43,7 +43,7 @@ def fly(pipeline_run, emulator_args, **ins_params):
         run.proc.send_signal(2)   # SIGINT: stop the live source, drain
         code, out = run.wait()
     assert code == 0, out
-    return recorded(run.run_dir / "topics.mcap"), run.summary()
+    return recorded_topics(run.run_dir / "topics.mcap"), run.summary()
 
 
 @pytest.mark.parametrize("scenario", ["level", "turn"])
@@ -51,8 +51,8 @@ def test_emulated_flight_aligns_within_15_s(pipeline_run, scenario):
     got, summary = fly(pipeline_run, ["--scenario", scenario, "--duration", "30", "--speed", "3"])
     info = summary["nodes"]["ins"]["info"]
     assert info["alignment"].startswith("aligned (gnss_velocity chosen by auto)"), info
-    t_imu = cat(got["mav/imu"], "sensor_time_ns")[0]
-    t_nav, lat, lon, alt = cat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg", "alt_m")
+    t_imu = concat(got["mav/imu"], "sensor_time_ns")[0]
+    t_nav, lat, lon, alt = concat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg", "alt_m")
     finite = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt)
     assert finite.any()
     first = (t_nav[finite][0] - t_imu[0]) / 1e9
@@ -60,7 +60,7 @@ def test_emulated_flight_aligns_within_15_s(pipeline_run, scenario):
     assert first <= 15.0
     assert finite[np.argmax(finite):].all()      # finite from then on
     # it follows the GNSS track: the emulator's fixes have 1.5 m 1-sigma
-    t_fix, flat, flon = cat(got["mav/gnss"], "sensor_time_ns", "lat_deg", "lon_deg")
+    t_fix, flat, flon = concat(got["mav/gnss"], "sensor_time_ns", "lat_deg", "lon_deg")
     e = horizontal_error(t_nav[finite], lat[finite], lon[finite], t_fix, flat, flon)
     assert np.sqrt(np.nanmean(e ** 2)) < 3.0
 
@@ -79,8 +79,8 @@ def test_sitl_log_replayed_live_aligns_and_agrees_with_the_file(pipeline_run):
     assert ins["info"]["alignment"].startswith("aligned (mag chosen by auto)"), ins["info"]
     delay = first_aligned_after_first_fix(got)
     used = ins["counters"]["ekf_fixes_used"] / ins["counters"]["ekf_fixes_received"]
-    t_ref, lat_ref, lon_ref = cat(got["mav/reference"], "sensor_time_ns", "lat_deg", "lon_deg")
-    t_nav, lat, lon = cat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg")
+    t_ref, lat_ref, lon_ref = concat(got["mav/truth"], "sensor_time_ns", "lat_deg", "lon_deg")
+    t_nav, lat, lon = concat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg")
     e = horizontal_error(t_nav, lat, lon, t_ref, lat_ref, lon_ref)
     rms_live = math.sqrt(np.nanmean(e ** 2))
 
@@ -103,5 +103,5 @@ def test_sitl_log_replayed_live_aligns_and_agrees_with_the_file(pipeline_run):
     rms_diff = math.sqrt(np.nanmean(d ** 2))
     print(f"\nlive SITL replay: aligned {delay:.1f} s after the first 3D fix, fixes used "
           f"{100 * used:.1f} %, RMS vs SIMSTATE {rms_live:.2f} m; live vs file RMS {rms_diff:.2f} m")
-    assert 0 <= delay <= 10.0 and used >= 0.95 and rms_live <= 5.0
+    assert 0 <= delay <= 10.0 and used >= 0.95 and rms_live <= 5.0, (summary["nodes"]["mav"], ins)
     assert np.count_nonzero(np.isfinite(d)) > 600 and rms_diff <= 0.5

@@ -80,6 +80,34 @@ def test_navigation_rows_state_their_height_datum():
     assert nav_msg.datum_of(plain) == "ellipsoid"
 
 
+def test_the_autopilots_position_estimate_travels_above_mean_sea_level_without_attitude():
+    """A MAVLink GLOBAL_POSITION_INT batch (MSL altitude, velocity, no attitude) and a
+    SIMSTATE batch (attitude, no height): each NavState carries what its message gave and
+    states the datum of the height it carries."""
+    from imuflow.v1 import common_pb2
+
+    n, nan = 2, np.full(2, np.nan)
+    gpi = {"t_ns": np.array([1, 2], np.int64), "quat": np.full((n, 4), np.nan),
+           "lat_deg": np.array([-35.1, -35.2]), "lon_deg": np.array([149.1, 149.2]),
+           "alt_m": nan, "alt_msl_m": np.array([584.0, 585.0]),
+           "vel_ned": np.array([[1.0, 2.0, -0.5], [1.5, 2.5, 0.0]])}
+    fields, arrays = nav_msg.reference_parts(gpi, "reference")
+    ref = nav_pb2.NavState.FromString(codec("NavState").encode(Header(), fields, arrays))
+    assert ref.kind == "reference" and ref.alt_datum == common_pb2.ALT_MSL
+    assert list(ref.alt_m) == [584.0, 585.0] and list(ref.vel_d) == [-0.5, 0.0] and not ref.quat_w
+    msg = codec("NavState").decode(ref.SerializeToString())
+    sol = nav_msg.solution_from_arrays(msg.arrays, nav_msg.datum_of(msg))
+    assert sol.alt_datum == "msl" and np.isnan(sol.quat).all()
+
+    sim = {"t_ns": gpi["t_ns"], "quat": np.tile([1.0, 0, 0, 0], (n, 1)), "lat_deg": gpi["lat_deg"],
+           "lon_deg": gpi["lon_deg"], "alt_m": nan, "alt_msl_m": nan, "vel_ned": np.full((n, 3), np.nan)}
+    fields, arrays = nav_msg.reference_parts(sim, "truth")
+    assert fields == {"kind": "truth"} and "vel_n" not in arrays
+    msg = codec("NavState").decode(codec("NavState").encode(Header(), fields, arrays))
+    sol = nav_msg.solution_from_arrays(msg.arrays, nav_msg.datum_of(msg))
+    assert np.isnan(sol.alt_m).all() and np.isnan(sol.vel_ned).all() and sol.quat[0, 0] == 1.0
+
+
 def test_navigation_rows_travel_in_degrees():
     n = 3
     sol = NavSolution(np.arange(n, dtype=np.int64), np.radians([40.0, 40.5, 41.0]),

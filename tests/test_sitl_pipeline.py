@@ -1,7 +1,8 @@
 """pipelines/sitl-tlog.yaml end to end: a real ArduPilot SITL telemetry log through
 source_mavlink -> gnss_fusion -> nav_eval, the fused track checked against the simulator's own
 truth (SIMSTATE) and against the GNSS fixes' error on the same reference, computed here from the
-recorded topics (not by nav_eval)."""
+recorded topics (not by nav_eval); nav_eval's difference from the autopilot's own estimate
+(GLOBAL_POSITION_INT) checked against the same computation."""
 
 import json
 import math
@@ -10,28 +11,13 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import REPO, SHARED_DATA
-from imuflow.io.mcap_io import iter_messages
-from imuflow.msg.codec import codec
+from conftest import REPO, SHARED_DATA, concat, recorded_topics
 
 TLOG = SHARED_DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
 pytestmark = pytest.mark.skipif(not TLOG.exists(), reason=f"reference log {TLOG} not present "
                                 "(it lives in ../shared/data beside the checkout)")
 
 R_EARTH = 6_371_000.0   # m; a spherical Earth is ample for errors of metres over 1 km
-
-
-def recorded(path):
-    out = {}
-    for topic, schema, _, data, _, _ in iter_messages(path):
-        msg = codec(schema).decode(data)
-        if len(msg):
-            out.setdefault("/".join(topic.split("/")[-2:]), []).append(msg)
-    return out
-
-
-def cat(msgs, *names):
-    return [np.concatenate([m[n] for m in msgs]) for n in names]
 
 
 def horizontal_error(t, lat, lon, t_ref, lat_ref, lon_ref, max_gap_s=0.5):
@@ -49,8 +35,8 @@ def horizontal_error(t, lat, lon, t_ref, lat_ref, lon_ref, max_gap_s=0.5):
 
 def first_aligned_after_first_fix(got):
     """Seconds from the first 3D fix to the first finite navigation row of a run's topics."""
-    t_fix, fix_type = cat(got["mav/gnss"], "sensor_time_ns", "fix_type")
-    t_nav, lat = cat(got["ins/nav"], "sensor_time_ns", "lat_deg")
+    t_fix, fix_type = concat(got["mav/gnss"], "sensor_time_ns", "fix_type")
+    t_nav, lat = concat(got["ins/nav"], "sensor_time_ns", "lat_deg")
     return (t_nav[np.isfinite(lat)][0] - t_fix[fix_type >= 3][0]) / 1e9
 
 
@@ -84,11 +70,11 @@ def test_sitl_log_aligns_by_itself_and_follows_simstate(pipeline_run):
     assert rep["vertical"].startswith("not compared")           # SIMSTATE has no altitude
     assert math.isnan(rep["rms_ned_gnss_m"][2])
 
-    got = recorded(run.run_dir / "topics.mcap")
+    got = recorded_topics(run.run_dir / "topics.mcap")
     delay = first_aligned_after_first_fix(got)
-    t_ref, lat_ref, lon_ref = cat(got["mav/reference"], "sensor_time_ns", "lat_deg", "lon_deg")
-    t_nav, lat, lon = cat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg")
-    t_fix, flat, flon = cat(got["mav/gnss"], "sensor_time_ns", "lat_deg", "lon_deg")
+    t_ref, lat_ref, lon_ref = concat(got["mav/truth"], "sensor_time_ns", "lat_deg", "lon_deg")
+    t_nav, lat, lon = concat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg")
+    t_fix, flat, flon = concat(got["mav/gnss"], "sensor_time_ns", "lat_deg", "lon_deg")
     e_nav = horizontal_error(t_nav, lat, lon, t_ref, lat_ref, lon_ref)
     e_fix = horizontal_error(t_fix, flat, flon, t_ref, lat_ref, lon_ref)
     e_nav, e_fix = e_nav[np.isfinite(e_nav)], e_fix[np.isfinite(e_fix)]
@@ -108,3 +94,19 @@ def test_sitl_log_aligns_by_itself_and_follows_simstate(pipeline_run):
     # nav_eval (interpolating the reference its own way, leaving out flagged outages and
     # the first 10 s) agrees with this computation
     assert rep["rms_horizontal_gnss_m"] < 1.2 * rms_nav + 0.5
+    # the autopilot's own estimate: compared as a difference, labelled so, close to what the
+    # recorded topics give, and vertically too: its altitude is above mean sea level, as the
+    # fused heights are here (GPS_RAW_INT without alt_ellipsoid), so like is compared with like
+    d = rep["reference"]
+    assert rep["label"] == "error against the truth"
+    assert d["compared_with"] == "reference" and d["label"] == "difference from the autopilot's estimate"
+    assert "vertical" not in d and math.isfinite(d["rms_ned_gnss_m"][2]), d
+    t_ap, lat_ap, lon_ap = concat(got["mav/reference"], "sensor_time_ns", "lat_deg", "lon_deg")
+    e_ap = horizontal_error(t_nav, lat, lon, t_ap, lat_ap, lon_ap)
+    rms_ap = math.sqrt(np.nanmean(e_ap ** 2))
+    print(f"difference from the autopilot's estimate: RMS {rms_ap:.2f} m; nav_eval (GNSS valid) "
+          f"{d['rms_horizontal_gnss_m']:.2f} m horizontal, {d['rms_ned_gnss_m'][2]:.2f} m down")
+    assert d["rms_horizontal_gnss_m"] < 1.2 * rms_ap + 0.5
+    assert s["nodes"]["eval"]["info"]["reference_summary"].startswith(
+        "difference from the autopilot's estimate")
+

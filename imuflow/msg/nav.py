@@ -1,8 +1,8 @@
 """``NavState`` messages <-> the INS library's :class:`~imuflow.ins.strapdown.NavSolution`.
 
-The message is a batch of navigation rows (``kind`` says whose: ``estimate``, ``truth`` or
-``reference``); latitude and longitude travel in degrees, so radians become degrees here and
-nowhere else. ``std`` holds the 1-sigma of the filter's 15 error states per row, ``flags``
+The message is a batch of navigation rows (``kind`` says whose: ``estimate`` a filter's,
+``truth`` a simulator's, ``reference`` another estimator's, e.g. the autopilot's); latitude
+and longitude travel in degrees, so radians become degrees here and nowhere else. ``std`` holds the 1-sigma of the filter's 15 error states per row, ``flags``
 :class:`imuflow.msg.flags.NavFlag` bits.
 """
 
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from imuflow.ins.datum import fix_table_altitude
 from imuflow.ins.rows import N_ERROR_STATES
 from imuflow.ins.strapdown import NavSolution
 from imuflow.msg.gnss import DATUMS
@@ -23,6 +24,11 @@ def _triple(a: dict, prefix: str, n: int, names: str = "xyz"):
     if any(c is None or c.size != n for c in cols):
         return None
     return np.column_stack(cols)
+
+
+def _column(a: dict, name: str, n: int) -> np.ndarray:
+    c = a.get(name)
+    return np.asarray(c, dtype=float) if c is not None and c.size == n else np.full(n, np.nan)
 
 
 def nav_fields(sol: NavSolution, kind: str) -> dict:
@@ -40,17 +46,16 @@ def datum_of(msg) -> str:
 
 def solution_from_arrays(a: dict, alt_datum: str = "ellipsoid") -> NavSolution:
     """A NavSolution from NavState arrays (``lat_deg``..., ``quat_w``..., optional biases)
-    and the message's height datum; a missing attitude is the identity, a missing velocity
-    NaN."""
+    and the message's height datum; what the message does not carry (a reference's attitude,
+    velocity or height) is NaN."""
     n = len(a["sensor_time_ns"])
     quat = _triple(a, "quat_", n, "wxyz")
-    if quat is None:
-        quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     vel = _triple(a, "vel_", n, "ned")
     return NavSolution(t_ns=np.asarray(a["sensor_time_ns"], dtype=np.int64),
-                       lat_rad=np.radians(a["lat_deg"]), lon_rad=np.radians(a["lon_deg"]),
-                       alt_m=np.asarray(a["alt_m"], dtype=float),
-                       vel_ned=vel if vel is not None else np.full((n, 3), np.nan), quat=quat,
+                       lat_rad=np.radians(_column(a, "lat_deg", n)),
+                       lon_rad=np.radians(_column(a, "lon_deg", n)), alt_m=_column(a, "alt_m", n),
+                       vel_ned=vel if vel is not None else np.full((n, 3), np.nan),
+                       quat=quat if quat is not None else np.full((n, 4), np.nan),
                        gyro_bias=_triple(a, "gyro_bias_", n), accel_bias=_triple(a, "accel_bias_", n),
                        alt_datum=alt_datum)
 
@@ -93,12 +98,25 @@ def truth_arrays(truth: dict) -> dict:
     return nav_arrays(sol)
 
 
-def reference_arrays(b: dict) -> dict:
-    """NavState arrays of a MAVLink reference batch (attitude ``quat``, and the position when
-    the message carried one: SIMSTATE)."""
+def reference_parts(b: dict, kind: str) -> tuple[dict, dict]:
+    """``(fields, arrays)`` of the NavState of a MAVLink reference batch
+    (:mod:`imuflow.io.mavlink`) of the given ``kind``: the attitude ``quat``, the position and
+    the NED velocity, each where the message carried it (SIMSTATE: attitude and position, no
+    height; GLOBAL_POSITION_INT: position with its MSL altitude, and velocity). The height is
+    above the ellipsoid where the batch gives one, else above mean sea level, and the fields
+    state which (the rules of :func:`imuflow.ins.datum.fix_table_altitude`)."""
+    out = {"sensor_time_ns": b["t_ns"]}
+    fields = {"kind": kind}
     q = b["quat"]
-    out = {"sensor_time_ns": b["t_ns"], "quat_w": q[:, 0], "quat_x": q[:, 1], "quat_y": q[:, 2],
-           "quat_z": q[:, 3]}
+    if np.isfinite(q).any():
+        out.update(quat_w=q[:, 0], quat_x=q[:, 1], quat_y=q[:, 2], quat_z=q[:, 3])
     if "lat_deg" in b and np.isfinite(b["lat_deg"]).any():
-        out.update(lat_deg=b["lat_deg"], lon_deg=b["lon_deg"], alt_m=b["alt_m"])
-    return out
+        alt, datum, _ = fix_table_altitude({"alt_ellipsoid_m": b["alt_m"],
+                                            "alt_msl_m": b.get("alt_msl_m", np.full(len(b["alt_m"]), np.nan))})
+        out.update(lat_deg=b["lat_deg"], lon_deg=b["lon_deg"], alt_m=alt)
+        if datum != "ellipsoid":
+            fields["alt_datum"] = DATUMS[datum]
+    v = b.get("vel_ned")
+    if v is not None and np.isfinite(v).any():
+        out.update(vel_n=v[:, 0], vel_e=v[:, 1], vel_d=v[:, 2])
+    return fields, out

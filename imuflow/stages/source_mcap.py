@@ -1,6 +1,7 @@
 """An MCAP recording as a source stage: imuflow's own (messages passed on as recorded) or a
 ROS 2 bag (``sensor_msgs/msg/Imu`` and ``MagneticField`` batched, ``NavSatFix`` converted, FLU
-to FRD)."""
+to FRD, and the receiver's ``fix_velocity`` attached to the fixes it belongs to:
+:class:`imuflow.io.ros2.FixVelocity`)."""
 
 from __future__ import annotations
 
@@ -25,6 +26,8 @@ class McapParams:
     gnss_topic: str
     truth_topic: str
     mag_topic: str
+    velocity_topic: str
+    velocity_frame: str
     batch: int
     start_s: float
     end_s: float
@@ -51,9 +54,15 @@ class McapReplay(Source):
         self.params = p = params
         self.report = report if report is not None else Report()
         self.plan = ReplayPlan.from_file(p.path, p.imu_topic, p.gnss_topic, p.truth_topic,
-                                         p.mag_topic)
+                                         mag_topic=p.mag_topic, velocity_topic=p.velocity_topic)
         self._ros_imu: list = []
         self._ros_mag: list = []
+        self._velocity = None
+        if "gnss_velocity" in self.plan.topic_of:
+            from imuflow.io.ros2 import FixVelocity
+
+            self._velocity = FixVelocity()
+            self._frames: set = set()
         self.messages = self.samples = 0
 
     @classmethod
@@ -77,6 +86,9 @@ class McapReplay(Source):
         mag = self._ros_mag_batch(0)
         if mag:
             yield SourceBatch(mag)
+        if self._velocity is not None:
+            yield from self._fix_batches(self._velocity.flush())
+            self._velocity_report()
 
     def _once(self, shift_ns: int):
         from imuflow.io import ros2
@@ -117,8 +129,16 @@ class McapReplay(Source):
                     if len(self._ros_mag) >= p.batch:
                         out.update(self._ros_mag_batch(shift_ns))
                 elif schema == ros2.NAVSATFIX_TYPE:
-                    s = ros2.navsat_sample(plan.decode(topic, data))
-                    out["gnss"] = _navsat_fixes(s, shift_ns, topic)
+                    fix = _navsat_fixes(ros2.navsat_sample(plan.decode(topic, data)), shift_ns, topic)
+                    if self._velocity is None:
+                        out["gnss"] = fix
+                    else:
+                        yield from self._fix_batches(self._velocity.fix(fix))
+                elif schema == ros2.TWIST_COV_TYPE:
+                    t, vel, s_acc, frame = ros2.velocity_sample(plan.decode(topic, data),
+                                                                p.velocity_frame)
+                    self._frames.add(frame)
+                    yield from self._fix_batches(self._velocity.velocity(t + shift_ns, vel, s_acc))
             except (CodecError, ros2.RosDecodeError) as e:
                 self.report.count("decode_errors")
                 self.report.warn(f"{p.path}: topic {topic}: {e}; message skipped")
@@ -127,6 +147,24 @@ class McapReplay(Source):
         if not report.complete:
             self.report.count("truncated_files")
             self.report.warn(f"replay stopped early: {report.error}")
+
+    def _fix_batches(self, fixes: list):
+        for fix in fixes:
+            yield SourceBatch({"gnss": fix})
+
+    def _velocity_report(self) -> None:
+        from imuflow.io.ros2 import VELOCITY_MAX_GAP_NS
+
+        v, topic = self._velocity, self.plan.topic_of["gnss_velocity"]
+        self.report.counters["fixes_with_velocity"] = v.attached
+        self.report.counters["fixes_without_velocity"] = v.without
+        frames = "/".join(sorted(f.upper() for f in self._frames)) or "none read"
+        self.report.info["gnss_velocity"] = (f"{topic} ({frames}) attached to {v.attached} of "
+                                             f"{v.attached + v.without} fixes")
+        if v.without:
+            self.report.warn(f"{v.without} of {v.attached + v.without} fixes had no velocity on "
+                             f"{topic} within {VELOCITY_MAX_GAP_NS / 1e6:g} ms of their stamp: "
+                             "sent without one")
 
     def _ros_imu_batch(self, shift_ns: int) -> SourceBatch | None:
         if not self._ros_imu:
@@ -157,3 +195,4 @@ def _navsat_fixes(s: dict, shift_ns: int, topic: str) -> dict:
         if k in one:
             fixes[k] = one[k]
     return fixes
+

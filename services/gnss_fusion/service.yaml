@@ -6,7 +6,7 @@ inputs:
   imu: {schema: ImuBatch, help: "IMU (raw, or pre-processed by prefilter / wavelet_denoise)"}
   gnss: {schema: GnssFix, help: "GNSS fixes; applied at their own time even when they arrive late"}
   noise: {schema: AllanModel, required: false, help: "Allan noise model (allan_monitor/model): replaces the process noise from its arrival"}
-  mag: {schema: MagBatch, required: false, help: "magnetometer (source_mavlink/mag, source_mcap/mag): the heading of the alignment ('mag', and 'auto' when the vehicle is not moving fast enough for a GNSS course)"}
+  mag: {schema: MagBatch, required: false, help: "magnetometer (source_mavlink/mag, source_mcap/mag, source_ulog/mag): the heading of the alignment ('mag', and 'auto' when the vehicle is not moving fast enough for a GNSS course)"}
   attitude: {schema: NavState, required: false, help: "the autopilot's attitude (source_mavlink/attitude): the attitude of align: attitude"}
 outputs:
   nav: {schema: NavState, help: "estimated state with 1-sigma of the 15 error states, at output_rate_hz"}

@@ -23,8 +23,9 @@ class MavlinkSource:
                 elif output == "mag":
                     fields, arrays = mag_msg.message_parts(value)
                     node.send(output, arrays, fields)
-                elif output in ("reference", "attitude"):
-                    node.send(output, nav_msg.reference_arrays(value), {"kind": "reference"})
+                elif output in Stage.NAV_KINDS:
+                    fields, arrays = nav_msg.reference_parts(value, Stage.NAV_KINDS[output])
+                    node.send(output, arrays, fields)
                 else:
                     fields, arrays = imu_msg.message_parts(value)
                     node.send(output, arrays, fields)

@@ -1,5 +1,5 @@
 name: source_mavlink
-summary: MAVLink telemetry (UDP, TCP, serial) or a flight log (.tlog, ArduPilot DataFlash .bin) as IMU, magnetometer, GNSS and reference streams in SI units.
+summary: MAVLink telemetry (UDP, TCP, serial) or a flight log (.tlog, ArduPilot DataFlash .bin) as IMU, magnetometer, GNSS, truth (SIMSTATE) and the autopilot's estimates in SI units; survives link loss, TCP reconnection and autopilot reboots.
 entry: node.py:MavlinkSource
 stage: imuflow.stages.source_mavlink:MavlinkSource
 source: true
@@ -9,10 +9,11 @@ outputs:
   imu2: {schema: ImuBatch, help: "IMU instance 2 (SCALED_IMU3, DataFlash IMU3)"}
   mag: {schema: MagBatch, help: "magnetometer of IMU instance 0 (RAW_IMU / SCALED_IMU / HIGHRES_IMU xmag..zmag, DataFlash MAG), tesla, body FRD; absent when the vehicle sends none (all-zero fields)"}
   gnss: {schema: GnssFix, help: "GNSS receiver 0 (GPS_RAW_INT, DataFlash GPS); GLOBAL_POSITION_INT only as a flagged fallback when no receiver message arrives"}
-  reference: {schema: NavState, help: "simulator truth (SIMSTATE) where present"}
-  attitude: {schema: NavState, help: "the autopilot's attitude estimate (ATTITUDE / DataFlash ATT)"}
+  truth: {schema: NavState, help: "a simulator's truth (SIMSTATE, ArduPilot SITL): attitude and position, kind truth"}
+  reference: {schema: NavState, help: "the autopilot's position and velocity estimate (GLOBAL_POSITION_INT), its altitude above mean sea level (alt_datum msl), kind reference: compared as a difference, not an error"}
+  attitude: {schema: NavState, help: "the autopilot's attitude estimate (ATTITUDE / DataFlash ATT), kind reference"}
 params:
-  url: {type: str, default: "udpin:0.0.0.0:14550", help: "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, a serial device (/dev/ttyACM0), or a .tlog / .bin file"}
+  url: {type: str, default: "udpin:0.0.0.0:14550", file: in, help: "udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, a serial device (/dev/ttyACM0), or a .tlog / .bin file (a PX4 .ulg is refused: read it with source_ulog)"}
   baud: {type: int, default: 57600, min: 1, help: "serial baud rate"}
   rate_hz: {type: float, default: 50.0, min: 0.1, unit: Hz, help: "IMU stream rate to request on a live link"}
   request_streams: {type: bool, default: true, help: "request streams (SET_MESSAGE_INTERVAL, falling back to REQUEST_DATA_STREAM)"}
