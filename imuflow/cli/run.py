@@ -30,6 +30,17 @@ def load_pipeline(path, overrides=None, only=None):
         raise UserError(f"{len(e.errors)} problem(s) in the pipeline:\n" + str(e)) from None
 
 
+def _last_error_line(runner, nid: str) -> str:
+    """The last ERROR line of a node's log (its final status may not have reached the
+    runner before the process ended)."""
+    try:
+        lines = (runner.run_dir / "logs" / f"{nid}.log").read_text(errors="replace").splitlines()
+    except OSError:
+        return "see its log"
+    errors = [ln.split(" ERROR ", 1)[1] for ln in lines if " ERROR " in ln]
+    return errors[-1].split(": ", 1)[-1] if errors else f"see {runner.run_dir / 'logs' / (nid + '.log')}"
+
+
 def register(sub):
     p = sub.add_parser("run", help="run a pipeline (default: ./pipeline.yaml)",
                        description="Check the graph, host a Zenoh router on loopback, start every "
@@ -76,6 +87,6 @@ def main(args):
               f"{s['rrd'] or ''} {s['mcap'] or ''}".strip())
         for nid, node in s["nodes"].items():
             if node["state"] == "failed":
-                print(f"  {nid} failed: {node.get('last_error') or 'see its log'}")
+                print(f"  {nid} failed: {node.get('last_error') or _last_error_line(runner, nid)}")
     sys.stdout.flush()
     return code
