@@ -89,9 +89,12 @@ def test_sigint_stops_sources_first_and_every_file_is_complete(pipeline_run):
         code, out = run.wait()
         shutdown_s = time.monotonic() - t0
     assert code == 0, out
-    assert shutdown_s < 30, shutdown_s
     s = run.summary()
-    assert all(n["state"] == "finished" for n in s["nodes"].values()), s["nodes"]
+    # the drain ended by itself (every node finished), not by the runner's 30 s timeout; the
+    # wall-clock bound is loose: a busy 2-core machine stretches process exits
+    assert "drain timed out" not in out and "drained in" in out, out
+    assert all(n["state"] == "finished" for n in s["nodes"].values()), (s["nodes"], out)
+    assert shutdown_s < 120, (shutdown_s, s["stop"], out)
     # every sample the source sent reached the sink: the drain lost nothing
     assert s["nodes"]["sink"]["counters"]["samples_in"] == s["nodes"]["synth"]["counters"]["samples_out"]
     from mcap.reader import make_reader

@@ -68,6 +68,7 @@ class NodeProc:
     restart_at: float | None = None
     exit_codes: list = field(default_factory=list)
     pid: int | None = None
+    ended_at: float | None = None  # time.monotonic() when its last process was seen gone
 
     @property
     def alive(self) -> bool:
@@ -135,6 +136,7 @@ class Runner:
         self.procs: dict[str, NodeProc] = {}
         self.statuses: dict[str, object] = {}
         self.stop_requested = 0
+        self.t_stop: float | None = None   # time.monotonic() of the first stop request
         self.failed: list[str] = []
         self._lock = threading.Lock()
         self._tails: dict[str, int] = {}
@@ -314,6 +316,7 @@ class Runner:
             if p.state == "running" and not p.alive:
                 code = p.exitcode()
                 p.exit_codes.append(code)
+                p.ended_at = now
                 policy = p.spec.restart
                 if code == 0 and not (policy == "always" and not self.stop_requested):
                     p.state = "finished"
@@ -454,6 +457,10 @@ class Runner:
             self._supervise_once()
             self._eos_for_restarted()
             if all(p.state in ("finished", "failed") for p in self.procs.values()):
+                if self.t_stop is not None:
+                    last = max(self.procs.values(), key=lambda p: p.ended_at or 0.0)
+                    self._say("runner", f"drained in {time.monotonic() - self.t_stop:.2f} s "
+                                        f"(last to end: {last.spec.id})")
                 return
             if self.stop_requested:
                 if drain_deadline is None:
@@ -498,6 +505,7 @@ class Runner:
     def _on_signal(self, signum, frame) -> None:
         self.stop_requested += 1
         if self.stop_requested == 1:
+            self.t_stop = time.monotonic()
             self._say("runner", "stopping: sources first, then draining (Ctrl-C again to force)")
 
     def _spawn_viewer(self):
@@ -550,6 +558,10 @@ class Runner:
             {"run_id": self.run_id, "pipeline": self.pipe.name,
              "ready_s": (self.t_ready - self.t_start) if self.t_ready else None,
              "wall_s": time.monotonic() - self.t_start, "failed": self.failed,
+             "stop": None if self.t_stop is None else {
+                 "files_s": time.monotonic() - self.t_stop,
+                 "ended_s": {nid: round(p.ended_at - self.t_stop, 3) for nid, p in self.procs.items()
+                             if p.ended_at is not None}},
              "rrd": str(self.rrd_path) if self.rerun_mode == "save" else None,
              "mcap": str(self.record_path) if self.record_path else None,
              "nodes": summary}, indent=1))
