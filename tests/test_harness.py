@@ -52,8 +52,11 @@ def test_a_built_stage_keeps_its_report_and_empty_outputs_are_not_kept():
     report = Report()
     stage = Prefilter.from_params(report=report)
     run = harness.StageRun(stage)
-    t = np.arange(5, dtype=np.int64) * 10_000_000
-    assert run.feed("imu", ImuSamples(t, np.zeros((5, 3)), np.zeros((5, 3)), rate_hz=100.0)) is not None
+    t = np.arange(500, dtype=np.int64) * 10_000_000
+    assert run.feed("imu", ImuSamples(t, np.zeros((500, 3)), np.zeros((500, 3)), rate_hz=100.0)) is not None
     run.finish()                                  # a FIR flush emits nothing
     assert run.report is report and len(run.outputs["imu"]) == 1
-    assert report.counters["samples_in"] == report.counters["samples_out"] == 5
+    # out: all but the first (N-1)/2, timed before the start and dropped
+    dropped = report.counters["dropped_before_start"]
+    assert dropped > 0 and report.counters["samples_in"] == 500
+    assert report.counters["samples_out"] == 500 - dropped

@@ -43,7 +43,8 @@ def test_allan_refuses_a_missing_file_and_a_bad_csv_clearly(tmp_path):
     bad = tmp_path / "x.csv"
     bad.write_text("time,gx\n1,2\n")
     code, _, err = imuflow("allan", bad, "--quiet")
-    assert code == 2 and "t_s or t_ns" in err and "Traceback" not in err
+    assert code == 2 and "names no column for gyro_y, gyro_z, accel_x" in err
+    assert "columns found: time, gx" in err and "Traceback" not in err
 
 
 def test_csv_input_matches_the_closed_form_of_white_noise(tmp_path):

@@ -35,13 +35,17 @@ def test_stream_of_batches_equals_lfilter_with_steady_state_at_true_times():
     run = harness.run(Prefilter, batches(s, 37))
     t, y = joined(run)
     taps, ref = fir_reference(s.x, RATE)
-    assert len(y) == len(s)                                     # no sample lost, no FIR tail
-    close(y, ref)
-    assert np.array_equal(t, s.t_ns - (taps.size - 1) // 2 * 10_000_000)
+    d = (taps.size - 1) // 2
+    # the first d outputs (timed before the first input: the steady-state assumption) are
+    # dropped and counted; the rest is lfilter's output at the input times minus d samples
+    assert len(y) == len(s) - d and run.report.counters["dropped_before_start"] == d
+    close(y, ref[d:])
+    assert np.array_equal(t, s.t_ns[d:] - d * 10_000_000) and t[0] == s.t_ns[0]
     assert f"{taps.size} taps" in run.report.info["summary"]
+    assert f"first {d} outputs of each segment" in run.report.info["start"]
     # each output sample keeps the arrival time of the input sample it came from
     arrival = np.concatenate([o.arrival_ns for o in run.outputs["imu"]])
-    assert np.array_equal(arrival, s.arrival_ns)
+    assert np.array_equal(arrival, s.arrival_ns[d:])
 
 
 def test_a_gap_restarts_the_filter_and_nan_is_held():
@@ -50,13 +54,18 @@ def test_a_gap_restarts_the_filter_and_nan_is_held():
     x[50, 1] = np.nan
     s = ImuSamples(np.concatenate([a.t_ns, b.t_ns]), x[:, :3], x[:, 3:], rate_hz=RATE)
     run = harness.run(Prefilter, [("imu", s)])
-    _, y = joined(run)
+    t, y = joined(run)
     c = run.report.counters
     assert c["filter_resets"] == 1 and c["repaired_samples"] == 1
     assert "gap" in run.report.warnings[0].message and run.report.warnings[0].t_ns == b.t_ns[0]
     xh = hold(x)
-    close(y[:400], fir_reference(xh[:400], RATE)[1])
-    close(y[400:], fir_reference(xh[400:], RATE)[1])
+    taps, ref_a = fir_reference(xh[:400], RATE)
+    d = (taps.size - 1) // 2
+    # each segment loses its first d outputs: none is timed inside the gap, time only rises
+    assert c["dropped_before_start"] == 2 * d and np.all(np.diff(t) > 0)
+    assert t[400 - d] == b.t_ns[0]
+    close(y[:400 - d], ref_a[d:])
+    close(y[400 - d:], fir_reference(xh[400:], RATE)[1][d:])
 
 
 def test_a_change_of_rate_redesigns_at_the_new_rate():
@@ -64,7 +73,8 @@ def test_a_change_of_rate_redesigns_at_the_new_rate():
     run = harness.run(Prefilter, [("imu", a), ("imu", b)])
     assert "sample rate changed 100 -> 200 Hz" in run.report.warnings[0].message
     assert "at 200 Hz" in run.stage.design.describe()
-    close(run.outputs["imu"][-1].x, fir_reference(b.x, 200.0)[1])
+    taps, ref = fir_reference(b.x, 200.0)
+    close(run.outputs["imu"][-1].x, ref[(taps.size - 1) // 2:])
 
 
 def test_a_stream_without_a_rate_is_designed_at_fs_hz():

@@ -3,6 +3,7 @@
 from pathlib import Path
 
 from imuflow.cli import UserError
+from imuflow.cli._input import FORMATS_HELP, add_input_options, open_input, print_notes
 
 
 def register(sub):
@@ -12,10 +13,12 @@ def register(sub):
                                    "and Q, N, B, K, R by weighted non-negative least squares "
                                    "(IEEE 952 slope read-offs beside them). Prints a table in "
                                    "SI and in the units people use; writes JSON, a log-log PNG, "
-                                   "a Kalibr imu.yaml and a Rerun recording on request. CSV: a "
-                                   "header with t_s or t_ns, gyro_x..z (rad/s), accel_x..z (m/s^2).")
+                                   "a Kalibr imu.yaml and a Rerun recording on request. "
+                                   + FORMATS_HELP)
     p.add_argument("file")
-    p.add_argument("--topic", help="MCAP topic, or MAVLink stream (imu0, imu1, ...)")
+    p.add_argument("--topic", help="the IMU stream: an MCAP or bag topic, a MAVLink stream "
+                                   "(imu0, imu1, ...), a ULog output (imu, imu1); default the "
+                                   "first IMU stream (imuflow info lists them)")
     p.add_argument("--json", metavar="OUT", help="write the result (SI, people's units, Kalibr, EKF)")
     p.add_argument("--png", metavar="OUT", help="write a log-log plot")
     p.add_argument("--kalibr", metavar="OUT", help="write a Kalibr imu.yaml")
@@ -24,6 +27,7 @@ def register(sub):
     p.add_argument("--si", action="store_true", help="table in SI units only")
     p.add_argument("--max-overlap", type=int, default=1024, help="overlap cap of the estimator (power of two)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_input_options(p)
     p.set_defaults(func=main)
 
 
@@ -32,12 +36,11 @@ def main(args):
 
     from imuflow.allan import report
     from imuflow.allan.offline import analyse_stream
-    from imuflow.io.imu_files import estimate_samples, iter_imu_chunks
+    from imuflow.errors import UserInputError
     from imuflow.progress import Progress
 
-    if not Path(args.file).exists():
-        raise UserError(f"{args.file}: no such file")
-    bar = Progress(estimate_samples(args.file) or 0, "samples", "allan", args.quiet)
+    reader = open_input(args)
+    bar = Progress(reader.estimate_samples() or 0, "samples", "allan", args.quiet)
     state = {"done": 0}
 
     def progress(done):
@@ -45,11 +48,14 @@ def main(args):
         state["done"] = done
 
     try:
-        result = analyse_stream(iter_imu_chunks(args.file, args.topic), progress=progress,
+        result = analyse_stream(reader.imu_chunks(args.topic), progress=progress,
                                 max_overlap=args.max_overlap)
+    except UserInputError:
+        raise
     except ValueError as e:
         raise UserError(f"{args.file}: {e}") from None
     elapsed = bar.close()
+    print_notes(reader)
     print(report.table(result, people=not args.si))
     if args.paper:
         print()

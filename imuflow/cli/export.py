@@ -1,70 +1,73 @@
-"""``imuflow export ros2 IN.mcap OUT.mcap``: per-sample ROS 2 messages for ROS tools and Foxglove."""
+"""``imuflow export ros2|csv|mcap IN OUT``: any file imuflow reads, for other tools."""
 
-from pathlib import Path
-
-from imuflow.cli import UserError
+from imuflow.cli._input import FORMATS_HELP, add_input_options, open_input, print_notes
 
 
 def register(sub):
-    p = sub.add_parser("export", help="convert an imuflow recording for other tools")
+    p = sub.add_parser("export", help="convert any file imuflow reads for other tools "
+                                      "(ROS 2 bag, CSV, imuflow MCAP)")
     esub = p.add_subparsers(dest="format", metavar="FORMAT")
-    q = esub.add_parser("ros2", help="sensor_msgs/msg/Imu and NavSatFix per sample (CDR in MCAP)",
-                        description="Every ImuBatch topic becomes a sensor_msgs/msg/Imu topic "
-                                    "(one message per sample, FRD converted to ROS FLU) and every "
-                                    "GnssFix topic a sensor_msgs/msg/NavSatFix topic, on the same "
-                                    "name with the 'imuflow/<pipeline>' prefix replaced by '/'.")
-    q.add_argument("input")
-    q.add_argument("output")
-    q.set_defaults(func=main)
-
-
-def ros_topic(key: str) -> str:
-    parts = key.split("/")
-    return "/" + "/".join(parts[2:]) if len(parts) > 2 and parts[0] == "imuflow" else "/" + key
+    q = esub.add_parser(
+        "ros2", help="a ROS 2 bag: Imu per sample, NavSatFix, Odometry of the navigation",
+        description="Every IMU stream becomes sensor_msgs/msg/Imu (one message per sample, FRD "
+                    "converted to ROS FLU), every GNSS stream sensor_msgs/msg/NavSatFix, every "
+                    "navigation stream (the fusion's estimate, a truth, a reference with a "
+                    "position) nav_msgs/msg/Odometry (local ENU about the first position, "
+                    "REP 105) and NavSatFix on <topic>/fix. An imuflow key "
+                    "'imuflow/<pipeline>/a/b' becomes '/a/b'. Stamps are the sensor times (the "
+                    "source's clock); a time a ROS 2 stamp cannot hold (before 0) is dropped and "
+                    "counted. Covariances: IMU from the noise model (--noise, else the "
+                    "recording's AllanModel), GNSS from its accuracies, navigation from the "
+                    "filter's 1-sigma. OUT.mcap: one MCAP file as rosbag2 writes it (QoS "
+                    "metadata included); any other OUT: a bag folder (metadata.yaml and "
+                    "OUT_0.mcap) for ros2 bag play. " + FORMATS_HELP)
+    q.add_argument("--noise", metavar="JSON",
+                   help="IMU noise model for the covariances (imuflow allan --json)")
+    c = esub.add_parser("csv", help="one IMU or GNSS stream as CSV (t_ns, SI columns)",
+                        description="Writes t_ns and gyro_x..accel_z (rad/s, m/s^2, FRD) of an "
+                                    "IMU stream, or the fixes of a GNSS stream, with '#' lines "
+                                    "saying the source and the units. " + FORMATS_HELP)
+    m = esub.add_parser("mcap", help="an imuflow MCAP recording (for replay and the other verbs)",
+                        description="Every stream imuflow converts (IMU, GNSS, navigation, "
+                                    "magnetometer, noise models) as imuflow messages. "
+                                    + FORMATS_HELP)
+    for sp, many in ((q, True), (c, False), (m, True)):
+        sp.add_argument("input", metavar="IN", help="file or ROS 2 bag folder")
+        sp.add_argument("output", metavar="OUT")
+        if many:
+            sp.add_argument("--topic", action="append", metavar="STREAM",
+                            help="export only this stream (repeatable; default: every stream "
+                                 "imuflow converts; imuflow info lists them)")
+        else:
+            sp.add_argument("--topic", metavar="STREAM",
+                            help="the stream (default: the first IMU stream)")
+        add_input_options(sp)
+        sp.set_defaults(func=main)
+    p.set_defaults(func=lambda args: p.print_help() or 2)
 
 
 def main(args):
-    from mcap_ros2.writer import Writer
+    from pathlib import Path
 
-    from imuflow.io import ros2
-    from imuflow.io.mcap_io import ReadReport, iter_messages
-    from imuflow.msg.codec import CodecError, codec
+    from imuflow.cli import UserError
+    from imuflow.io import export
 
-    if not Path(args.input).exists():
-        raise UserError(f"{args.input}: no such file")
-    report = ReadReport()
-    counts = {}
-    with open(args.output, "wb") as f:
-        w = Writer(f)
-        imu_schema = w.register_msgdef(ros2.IMU_TYPE, ros2.IMU_MSGDEF)
-        fix_schema = w.register_msgdef(ros2.NAVSATFIX_TYPE, ros2.NAVSATFIX_MSGDEF)
-        for topic, schema, enc, data, log_ns, pub_ns in iter_messages(args.input, None, report):
-            if enc != "protobuf" or schema not in ("ImuBatch", "GnssFix"):
-                continue
-            try:
-                m = codec(schema).decode(data)
-            except CodecError as e:
-                print(f"imuflow: {topic}: {e}; skipped")
-                continue
-            if not len(m):
-                continue
-            out = ros_topic(topic)
-            if schema == "ImuBatch":
-                msgs = ros2.imu_messages(m["sensor_time_ns"], m.stack("gyro_x", "gyro_y", "gyro_z"),
-                                         m.stack("accel_x", "accel_y", "accel_z"),
-                                         m.fields.sensor_id or "imu_link")
-                sch = imu_schema
-            else:
-                msgs = ros2.navsat_messages(m.arrays, m.fields.sensor_id or "gnss")
-                sch = fix_schema
-            for i, msg in enumerate(msgs):
-                t = int(m["sensor_time_ns"][i])
-                w.write_message(out, sch, msg, log_time=t, publish_time=t)
-                counts[out] = counts.get(out, 0) + 1
-        w.finish()
-    for topic, n in counts.items():
-        print(f"{topic}: {n} messages")
-    if not report.complete:
-        print(f"imuflow: warning: {report.error}")
+    reader = open_input(args, args.input)
+    if Path(args.output).resolve() == Path(args.input).resolve():
+        raise UserError(f"{args.output}: the output must not be the input")
+    if args.format == "ros2":
+        noise = None
+        if args.noise:
+            from imuflow.io.allan_model import load_model_json
+
+            noise = load_model_json(args.noise)
+        report = export.export_ros2(reader, args.output, args.topic, noise)
+    elif args.format == "csv":
+        report = export.export_csv(reader, args.output, args.topic)
+    else:
+        report = export.export_mcap(reader, args.output, args.topic)
+    print_notes(reader)
+    for line in report.lines():
+        print(line)
     print(f"wrote {args.output}")
     return 0

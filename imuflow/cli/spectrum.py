@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 from imuflow.cli import UserError
+from imuflow.cli._input import FORMATS_HELP, add_input_options
 
 AXES = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
 
@@ -22,18 +23,19 @@ def register(sub):
                     "floor = median PSD over the upper half of the band) and the vibration lines "
                     "(narrow peaks --prominence-db over a running-median floor, with the "
                     "amplitude of the equivalent sinusoid). Prints a table; --png draws the PSDs. "
-                    "Formats: .mcap (ImuBatch or sensor_msgs/msg/Imu), .tlog, .bin, .csv (header "
-                    "t_s or t_ns, gyro_x..z rad/s, accel_x..z m/s^2). --paper-fig4: the paper's "
+                    + FORMATS_HELP + " --paper-fig4: the paper's "
                     "Fig. 4, a sum of sines 1..89 Hz every 2 Hz sampled at 200, 100 and 50 Hz: "
                     "FT, STFT (Hamming 4 and 512) and db5 CWT over scales 1..6, showing the "
                     "aliasing at 100 and 50 Hz.",
         epilog="Examples: imuflow spectrum run/topics.mcap --png psd.png;  imuflow spectrum "
                "--paper-fig4 --out figs --rrd")
-    p.add_argument("file", nargs="?", help="IMU record (.mcap, .tlog, .bin, .csv)")
-    p.add_argument("--topic", help="MCAP topic (default: the first ImuBatch topic ending in /imu), "
-                                   "or MAVLink stream (imu0, imu1, ...)")
+    p.add_argument("file", nargs="?", help="IMU record (any format imuflow info reads)")
+    p.add_argument("--topic", help="the IMU stream: MCAP or bag topic (default: the first "
+                                   "ImuBatch topic ending in /imu), MAVLink stream (imu0, imu1, "
+                                   "...), ULog output")
     p.add_argument("--rate", type=float, default=0.0, metavar="HZ",
-                   help="sample rate, Hz (default: from the median sample interval)")
+                   help="sample rate, Hz (default: from the median sample interval; needed for a "
+                        "text file without a time column)")
     p.add_argument("--nperseg", type=int, default=0, metavar="N",
                    help="Welch segment length, samples (default: a power of two of about 10 s, "
                         "smaller for a record of fewer than 8 such segments)")
@@ -51,6 +53,7 @@ def register(sub):
     p.add_argument("--png", metavar="OUT", help="draw the PSDs with the band edges and lines")
     p.add_argument("--si", action="store_true", help="table in SI units only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_input_options(p, rate=False)
     f4 = p.add_argument_group("--paper-fig4")
     f4.add_argument("--paper-fig4", action="store_true",
                     help="compute the paper's Fig. 4 and write DIR/fig4.png")
@@ -168,27 +171,29 @@ def analyse_file(args):
 
     from imuflow.dsp.spectrum import motion_band_edge, vibration_peaks
     from imuflow.errors import UserInputError
-    from imuflow.io.imu_files import estimate_samples, iter_imu_chunks
+    from imuflow.cli._input import open_input, print_notes
     from imuflow.progress import Progress
 
     _check_args(args)
     path = Path(args.file)
-    if not path.exists():
-        raise UserError(f"{args.file}: no such file")
-    total = estimate_samples(path)
+    reader = open_input(args)
+    total = reader.estimate_samples()
     bar = Progress(total or 0, "samples", "spectrum", args.quiet or not total)
     try:
-        res = welch_stream(iter_imu_chunks(path, args.topic), args.rate, args.nperseg,
+        res = welch_stream(reader.imu_chunks(args.topic), args.rate, args.nperseg,
                            args.overlap, args.window, bar.update)
         if not args.nperseg and res["n_segments"] < 8:
             # a short record: about 8 segments rather than 10 s ones (read it again)
             nper = max(16, 2 ** int(math.floor(math.log2(max(res["n_samples"] / 8, 1)))))
             if nper < res["nperseg"]:
-                res = welch_stream(iter_imu_chunks(path, args.topic), res["rate_hz"], nper,
+                res = welch_stream(reader.imu_chunks(args.topic), res["rate_hz"], nper,
                                    args.overlap, args.window)
-    except (UserInputError, ValueError) as e:
+    except UserInputError:
+        raise
+    except ValueError as e:
         raise UserError(f"{args.file}: {e}") from None
     bar.close()
+    print_notes(reader)
     if res["psd"] is None:
         raise UserError(f"{args.file}: {res['n_samples']} samples and no stretch without a gap "
                         f"as long as one segment of {res['nperseg']}: give a smaller --nperseg")

@@ -165,6 +165,14 @@ class TimedStream:
     and ``last_break`` describes the latest (``t_ns``, ``interval_ns``, ``expected_ns`` and
     the :func:`break_reason`), for the service to log.
 
+    With ``drop_before_start``, an output sample whose shifted time precedes the first input
+    sample of its segment (the stream's start, or the first sample after a break) is dropped
+    and counted in ``n_dropped``: with a delay-compensating filter started in its steady
+    state those samples stand for time before the data began (or inside the gap, overlapping
+    the samples of the previous segment), so the output never goes back in time and never
+    before the input's first time. A per-sample ``tag`` (an arrival time) given to
+    :meth:`process` rides with its sample and comes back with it, dropped samples' included.
+
     Parameters
     ----------
     stage : StreamingFir, StreamingNotch, StreamingDenoiser or alike
@@ -175,6 +183,8 @@ class TimedStream:
         Nominal sample rate, Hz; enables the break check.
     tolerance : float
         Accepted relative deviation of a sample interval, in (0, 1).
+    drop_before_start : bool
+        Drop the output samples timed before the start of their segment (above).
 
     Examples
     --------
@@ -193,7 +203,8 @@ class TimedStream:
     (1, 'gap')
     """
 
-    def __init__(self, stage, fs_hz: float | None = None, tolerance: float = 0.5):
+    def __init__(self, stage, fs_hz: float | None = None, tolerance: float = 0.5,
+                 drop_before_start: bool = False):
         if fs_hz is not None and not (np.isfinite(fs_hz) and fs_hz > 0):
             raise ValueError(f"fs_hz must be a positive number of Hz or None, got {fs_hz!r}")
         if not (0 < tolerance < 1):
@@ -201,9 +212,13 @@ class TimedStream:
         self.stage = stage
         self.fs_hz = fs_hz
         self.tolerance = float(tolerance)
+        self.drop_before_start = bool(drop_before_start)
         self._t = np.empty(0, dtype=np.int64)
+        self._tag = np.empty(0, dtype=np.int64)
         self._t_last = None
+        self._start: int | None = None     # first input time of the current segment
         self.n_breaks = 0
+        self.n_dropped = 0
         self.last_break: dict | None = None
 
     def _pair(self, y):
@@ -211,14 +226,22 @@ class TimedStream:
         if m > self._t.size:
             raise RuntimeError("the stage emitted more samples than it was given")
         t = self._t[:m] - np.int64(self.stage.output_shift_ns)
-        self._t = self._t[m:]
-        return t, y
+        tag = self._tag[:m]
+        self._t, self._tag = self._t[m:], self._tag[m:]
+        if self.drop_before_start and self._start is not None and t.size and t[0] < self._start:
+            k = int(np.searchsorted(t, self._start, side="left"))   # times rise in a segment
+            self.n_dropped += k
+            t, y, tag = t[k:], y[k:], tag[k:]
+        return t, y, tag
 
-    def _one(self, t_ns, x):
+    def _one(self, t_ns, x, tag):
+        if self._start is None and t_ns.size:
+            self._start = int(t_ns[0])
         self._t = np.concatenate([self._t, t_ns])
+        self._tag = np.concatenate([self._tag, tag])
         return self._pair(self.stage.process(x))
 
-    def process(self, t_ns, x):
+    def process(self, t_ns, x, tag=None):
         """Process a batch with its sensor times.
 
         Parameters
@@ -226,12 +249,16 @@ class TimedStream:
         t_ns : array_like (n,) int64
             Sensor time of each sample, ns.
         x : array_like (n, k) or (n,)
+        tag : array_like (n,) int64, optional
+            A value per sample handed back with it (an arrival time).
 
         Returns
         -------
         t_ns_out : ndarray (m,) int64
             True sensor time of each output sample, ns.
         y : ndarray (m, k) or (m,)
+        tag_out : ndarray (m,) int64
+            Only when ``tag`` is given: the tags of the output samples.
         """
         t_ns = np.asarray(t_ns)
         x = np.asarray(x, dtype=float)
@@ -239,34 +266,47 @@ class TimedStream:
             raise ValueError(f"t_ns must be (n,) with one time per sample; got {t_ns.shape} "
                              f"for a batch of shape {x.shape}")
         t_ns = _int_ns(t_ns)
+        tags = np.zeros(t_ns.size, np.int64) if tag is None else np.asarray(tag, np.int64)
+        out = self._process(t_ns, x, tags)
+        return out if tag is not None else out[:2]
+
+    def _process(self, t_ns, x, tag):
         if self.fs_hz is None or t_ns.size == 0:
-            return self._one(t_ns, x)
+            return self._one(t_ns, x, tag)
         brk, intervals = find_breaks(t_ns, self.fs_hz, self._t_last, self.tolerance)
         self._t_last = int(t_ns[-1])
         if brk.size == 0:
-            return self._one(t_ns, x)
+            return self._one(t_ns, x, tag)
         expected = 1e9 / self.fs_hz
-        outs = [self._one(t_ns[:brk[0]], x[:brk[0]])] if brk[0] > 0 else []
+        outs = [self._one(t_ns[:brk[0]], x[:brk[0]], tag[:brk[0]])] if brk[0] > 0 else []
         for a, b, d in zip(brk, np.append(brk[1:], t_ns.size), intervals):
             self.last_break = {"t_ns": int(t_ns[a]), "interval_ns": int(d),
                                "expected_ns": expected, "reason": break_reason(d, expected)}
             self.n_breaks += 1
-            outs.append(self.flush())
-            outs.append(self._one(t_ns[a:b], x[a:b]))
+            outs.append(self._flush())
+            outs.append(self._one(t_ns[a:b], x[a:b], tag[a:b]))
         outs = [o for o in outs if o[0].size] or outs[:1]
         return (np.concatenate([o[0] for o in outs]),
-                np.concatenate([o[1].reshape((o[1].shape[0],) + x.shape[1:]) for o in outs]))
+                np.concatenate([o[1].reshape((o[1].shape[0],) + x.shape[1:]) for o in outs]),
+                np.concatenate([o[2] for o in outs]))
 
-    def flush(self):
-        """End of stream (or a break): the stage's remaining samples with their times, then
-        the stage is reset."""
+    def flush(self, tags: bool = False):
+        """End of stream (or a break): the stage's remaining samples with their times (and
+        their tags with ``tags``), then the stage is reset."""
+        out = self._flush()
+        return out if tags else out[:2]
+
+    def _flush(self):
         if hasattr(self.stage, "flush"):
             out = self._pair(self.stage.flush())
         else:
-            out = (np.empty(0, dtype=np.int64), np.empty((0,) + self._shape_tail()))
+            out = (np.empty(0, dtype=np.int64), np.empty((0,) + self._shape_tail()),
+                   np.empty(0, dtype=np.int64))
         if hasattr(self.stage, "reset"):
             self.stage.reset()
         self._t = np.empty(0, dtype=np.int64)
+        self._tag = np.empty(0, dtype=np.int64)
+        self._start = None
         return out
 
     def _shape_tail(self):
@@ -278,4 +318,6 @@ class TimedStream:
         if hasattr(self.stage, "reset"):
             self.stage.reset()
         self._t = np.empty(0, dtype=np.int64)
+        self._tag = np.empty(0, dtype=np.int64)
         self._t_last = None
+        self._start = None

@@ -181,3 +181,56 @@ def iter_messages(path: str | Path, topics: list[str] | None = None, report: Rea
             report.complete = False
             report.error = (f"{path}: stopped after {report.messages} messages at byte "
                             f"{f.tell()} of {size}: {type(e).__name__}: {e}")
+
+
+class ValueWriter:
+    """Library values written as imuflow messages on an :class:`McapRecorder`: each topic
+    numbered from 0, logged at the sensor time of its last sample (0 if before 0: an MCAP
+    time is unsigned), under the node name ``node``.
+
+    Kinds and values as :mod:`imuflow.io.readers` gives them: ``imu`` ImuSamples, ``gnss`` a
+    fix table, ``nav`` a NavBatch, ``mag`` MagSamples, ``noise`` an Allan model dict.
+    """
+
+    SCHEMAS = {"imu": "ImuBatch", "gnss": "GnssFix", "nav": "NavState", "mag": "MagBatch",
+               "noise": "AllanModel"}
+
+    def __init__(self, rec: McapRecorder, node: str = "log"):
+        self.rec, self.node = rec, node
+        self.seq: dict[str, int] = {}
+        self.samples: dict[str, int] = {}
+
+    def write(self, topic: str, kind: str, value) -> None:
+        from imuflow.msg import gnss as gnss_msg
+        from imuflow.msg import imu as imu_msg
+        from imuflow.msg import mag as mag_msg
+        from imuflow.msg import nav as nav_msg
+        from imuflow.msg.allan import model_fields
+        from imuflow.msg.codec import SCHEMA_VERSION, Header
+
+        schema = self.SCHEMAS[kind]
+        if kind == "imu":
+            fields, arrays = imu_msg.message_parts(value)
+            t = value.t_ns
+        elif kind == "gnss":
+            fields, arrays = gnss_msg.message_parts(value)
+            t = value["t_ns"]
+        elif kind == "nav":
+            fields = {"kind": value.kind}
+            arrays = nav_msg.nav_arrays(value.solution, value.std)
+            t = value.solution.t_ns
+        elif kind == "mag":
+            fields, arrays = mag_msg.message_parts(value)
+            t = value.t_ns
+        else:
+            fields, arrays = model_fields(value), None
+            t = [value.get("sensor_time_ns") or 0]
+        if arrays is not None and not len(t):
+            return
+        seq = self.seq.get(topic, 0)
+        header = Header(schema_version=SCHEMA_VERSION, seq=seq, node=self.node)
+        log_ns = max(0, int(t[-1]))
+        self.rec.write(topic, schema, codec(schema).encode(header, fields, arrays),
+                       log_time_ns=log_ns, publish_time_ns=log_ns, sequence=seq)
+        self.seq[topic] = seq + 1
+        self.samples[topic] = self.samples.get(topic, 0) + len(t)

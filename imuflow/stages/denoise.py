@@ -98,11 +98,11 @@ class Denoise(Checked, RetimedImuStage):
         self.removed = np.empty((0, 6))
         return super().process(samples)
 
-    def _emit(self, t, y):
+    def _emit(self, t, y, arrival):
         m = len(t)
         self.removed = np.concatenate([self.removed, self._pending[:m] - y])
         self._pending = self._pending[m:]
-        return super()._emit(t, y)
+        return super()._emit(t, y, arrival)
 
     def finish(self):
         self.removed = np.empty((0, 6))

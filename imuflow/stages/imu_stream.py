@@ -2,10 +2,10 @@
 de-noiser): one per-stream filter rebuilt when the nominal rate changes, restarted at a gap
 in sensor time, output at true sample times, arrival times carried over.
 
-Such a stage emits samples later than it takes them, and maybe in other batch sizes. It keeps
-the arrival times of the samples it has taken but not emitted yet, so that end-to-end latency
-stays measurable downstream, and hands each output sample the arrival time of the input sample
-it corresponds to.
+Such a stage emits samples later than it takes them, and maybe in other batch sizes. The
+arrival time of each sample rides with it through the filter (a tag of
+:class:`~imuflow.dsp.timing.TimedStream`), so that end-to-end latency stays measurable
+downstream: each output sample has the arrival time of the input sample it corresponds to.
 """
 
 from __future__ import annotations
@@ -36,10 +36,12 @@ class RetimedImuStage:
         self.rate: float | None = None
         self.stream: TimedStream | None = None
         self.filter = None
-        self._arrival = np.empty(0, dtype=np.int64)   # of samples taken, not yet emitted
         self._like: ImuSamples | None = None          # the stream's fields, for the output
 
     # -- subclass hooks -------------------------------------------------------------------
+    DROP_BEFORE_START = False
+    """Drop the output samples timed before the first input of their segment (TimedStream)."""
+
     def _build(self, rate_hz):
         raise NotImplementedError
 
@@ -60,25 +62,28 @@ class RetimedImuStage:
             if self.stream is not None:
                 head = self._on_rate_change(self.rate, rate)
             self.filter = self._build(rate)
-            self.stream = TimedStream(self.filter, rate)
+            self.stream = TimedStream(self.filter, rate, drop_before_start=self.DROP_BEFORE_START)
             self.rate = rate
         self._like = samples
         n = len(samples)
         a = samples.arrival_ns
-        self._arrival = np.concatenate([self._arrival, a if a is not None else np.zeros(n, np.int64)])
-        breaks = self.stream.n_breaks
-        t, y = self.stream.process(samples.t_ns, samples.x)
+        breaks, dropped = self.stream.n_breaks, self.stream.n_dropped
+        t, y, arrival = self.stream.process(samples.t_ns, samples.x,
+                                            a if a is not None else np.zeros(n, np.int64))
         if self.stream.n_breaks != breaks:
             self.report.count(self.RESET_COUNTER, self.stream.n_breaks - breaks)
             b = self.stream.last_break
             self.report.warn(f"{self.RESET_TEXT} at a {b['reason']} in sensor time "
                              f"(t={b['t_ns'] / 1e9:.3f} s)", t_ns=b["t_ns"])
-        out = self._emit(t, y)
+        self._count_dropped(dropped)
+        out = self._emit(t, y, arrival)
         return out if head is None or not len(head) else _join(head, out)
 
-    def _emit(self, t, y) -> ImuSamples:
-        m = len(t)
-        a, self._arrival = self._arrival[:m], self._arrival[m:]
+    def _count_dropped(self, before: int) -> None:
+        if self.stream.n_dropped != before:
+            self.report.count("dropped_before_start", self.stream.n_dropped - before)
+
+    def _emit(self, t, y, a) -> ImuSamples:
         # a batch mixing samples with and without an arrival time states no latency
         return self._like.with_samples(t, y, arrival_ns=a if a.all() else None)
 
@@ -86,10 +91,10 @@ class RetimedImuStage:
         """End of the stream (or of a rate): what the filter still holds, with its times."""
         if self.stream is None:
             return None
-        t, y = self.stream.flush()
-        out = self._emit(t, y.reshape(-1, 6))
-        self._arrival = self._arrival[:0]      # samples the filter will never emit
-        return out
+        dropped = self.stream.n_dropped
+        t, y, a = self.stream.flush(tags=True)
+        self._count_dropped(dropped)
+        return self._emit(t, y.reshape(-1, 6), a)
 
     def finish(self) -> ImuSamples | None:
         """End of stream: see :meth:`flush`; the summary goes to the report."""

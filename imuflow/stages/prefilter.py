@@ -9,12 +9,23 @@ starts in its steady state for the first sample (no start-up transient), restart
 and holds a NaN/Inf at the channel's last finite value (counted as ``repaired_samples``).
 With linear phase the output sample times are the input times minus (N-1)/2 samples, so
 downstream sees true time; the FIR's last (N-1)/2 samples stay in its state at the end.
+
+Start of a stream, and after each restart: the first (N-1)/2 outputs are *dropped* (counted
+as ``dropped_before_start``), not clamped. Their compensated times fall before the first
+input sample (at a stream that starts at 0, negative: no ROS 2 stamp, no MCAP log time holds
+them), and their values are the steady-state assumption, not data; after a gap they would
+fall inside the gap and overlap the previous segment's last outputs, sending time backwards.
+Clamping them would stack samples on one time. So the output starts at the first input time
+and never goes back (``imuflow export ros2`` of a prefiltered run then needs no repair); a
+segment of n samples gives n - (N-1) outputs, the delay of (N-1)/2 at each end.
 """
 
 from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+
+import numpy as np
 
 from imuflow.dsp.lowpass import (FirDesign, StreamingFir, StreamingNotch, design_lowpass,
                                  design_notch, herrmann_numtaps)
@@ -99,6 +110,7 @@ class Prefilter(Checked, RetimedImuStage):
     INPUTS = ("imu",)
     OUTPUTS = ("imu",)
 
+    DROP_BEFORE_START = True      # see the module docstring: dropped, not clamped
     RESET_COUNTER = "filter_resets"
     RESET_TEXT = "filter state reset"
     RATE_CHANGE_TEXT = "filter redesigned, state reset"
@@ -142,12 +154,18 @@ class Prefilter(Checked, RetimedImuStage):
         self.design = d
         self.report.info["design"] = d.describe()
         self.report.info["delay_ms"] = f"{d.delay_s * 1e3:.2f}"
-        return _Chain(filters)
+        chain = _Chain(filters)
+        shift = int(np.ceil(chain.output_shift_ns * fs_hz / 1e9 - 1e-9))
+        self.report.info["start"] = (f"the first {shift} outputs of each segment (timed before "
+                                     f"its first input) are dropped, not clamped")
+        return chain
 
     def finish(self):
         out = super().finish()
         if self.design is not None:
             d, p = self.design, self.params
-            self.report.info["summary"] = (f"{d.numtaps} taps ({p.method}, {p.phase} phase), "
-                                           f"delay {d.delay_s * 1e3:.1f} ms compensated")
+            self.report.info["summary"] = (
+                f"{d.numtaps} taps ({p.method}, {p.phase} phase), delay {d.delay_s * 1e3:.1f} ms "
+                f"compensated, {self.report.counters.get('dropped_before_start', 0)} samples "
+                f"before the start dropped")
         return out
