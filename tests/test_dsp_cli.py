@@ -70,17 +70,20 @@ def test_filter_verb_equals_lfilter_and_copies_the_other_topics(recording, tmp_p
     raw_out, a_out = read(out)
     # every other topic byte for byte, including the ImuBatch topic not asked for
     assert raw_out[OTHER] == raw_in[OTHER] and raw_out[GNSS] == raw_in[GNSS]
-    # the processed one: as many samples as IN (no FIR tail is emitted, none dropped), shifted
-    # back by (N-1)/2 samples, equal to lfilter with the steady initial state
+    # the processed one: lfilter with the steady initial state, shifted back by d = (N-1)/2
+    # samples, its first d outputs (timed before IN's first sample) dropped
     taps = design_lowpass(RATE, 5.0, 15.0, 0.1, 60.0, "firls", "linear", max_taps=401).taps
+    d = (taps.size - 1) // 2
     x = samples(a_in[SIM])
     y = samples(a_out[SIM])
-    assert len(y) == len(x) == 2500
+    assert len(x) == 2500 and len(y) == 2500 - d
     zi = signal.lfilter_zi(taps, 1.0)[:, None] * x[0]
-    close(y, signal.lfilter(taps, 1.0, x, axis=0, zi=zi)[0])
-    d = (taps.size - 1) // 2
-    assert np.array_equal(a_out[SIM]["sensor_time_ns"], a_in[SIM]["sensor_time_ns"] - d * 10_000_000)
-    assert f"{taps.size} taps" in printed and "2500 samples in, 2500 out" in printed
+    close(y, signal.lfilter(taps, 1.0, x, axis=0, zi=zi)[0][d:])
+    t_in = a_in[SIM]["sensor_time_ns"]
+    assert np.array_equal(a_out[SIM]["sensor_time_ns"], t_in[d:] - d * 10_000_000)
+    assert a_out[SIM]["sensor_time_ns"][0] == t_in[0]
+    assert f"{taps.size} taps" in printed and f"2500 samples in, {2500 - d} out" in printed
+    assert f"dropped_before_start {d}" in printed
 
 
 def test_denoise_verb_equals_the_block_scheme_on_every_imu_topic(recording, tmp_path, capsys):
@@ -174,14 +177,23 @@ def test_mistakes_give_one_line_and_exit_2(recording, tmp_path, capsys):
          "--wavelet: unknown wavelet 'db99': accepted are the PyWavelets discrete wavelets"),
         (["denoise", str(recording), str(tmp_path / "o.mcap"), "--hop", "20"],
          "--hop: hop must be a positive multiple of 2^level = 16"),
-        (["denoise", str(recording)], "give IN.mcap and OUT.mcap"),
+        (["denoise", str(recording)], "give IN and OUT.mcap"),
         (["filter", str(recording), str(tmp_path / "o.mcap"), "--topic", "imuflow/x/nope/imu"],
          "no ImuBatch topic imuflow/x/nope/imu"),
         (["spectrum", str(tmp_path / "x.txt")], "no such file"),
     ]
+    # a text file is read as CSV: one that is not says which columns it lacks; a name that
+    # promises a format the content does not have is refused by its content
     (tmp_path / "notes.txt").write_text("hello")
-    cases.append((["spectrum", str(tmp_path / "notes.txt")], "unknown file type '.txt'"))
-    cases.append((["filter", str(tmp_path / "notes.txt"), str(tmp_path / "o.mcap")], "not an MCAP file"))
+    cases.append((["spectrum", str(tmp_path / "notes.txt")], "names no column for gyro_x"))
+    cases.append((["filter", str(tmp_path / "notes.txt"), str(tmp_path / "o.mcap")],
+                  "columns found: hello"))
+    (tmp_path / "fake.mcap").write_text("hello")
+    cases.append((["filter", str(tmp_path / "fake.mcap"), str(tmp_path / "o.mcap")],
+                  "not an MCAP file (bad magic bytes)"))
+    (tmp_path / "notes.doc").write_text("hello")
+    cases.append((["denoise", str(tmp_path / "notes.doc"), str(tmp_path / "o.mcap")],
+                  "unknown format; accepted: MCAP"))
     for argv, expected in cases:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err

@@ -3,8 +3,9 @@
 
 Modules:
 
-- :mod:`~imuflow.allan.deviation`: ADEV (overlapping, non-overlapping, strided), MDEV, HDEV,
-  OHDEV, TOTDEV on rates, increments or angles; tau grids; vectorised over axes.
+- :mod:`~imuflow.allan.deviation`: ADEV (overlapping, non-overlapping, strided), MDEV, TDEV,
+  HDEV, OHDEV, TOTDEV on rates, increments or angles; tau grids; vectorised over axes.
+- :mod:`~imuflow.allan.family`: every one of them at chosen cluster times with EDF and bounds.
 - :mod:`~imuflow.allan.confidence`: Greenhall EDF, chi-square intervals, noise type per tau.
 - :mod:`~imuflow.allan.model`: the five-term IEEE 952 model sigma^2(tau) of Q, N, B, K, R.
 - :mod:`~imuflow.allan.identify`: Q, N, B, K, R by weighted NNLS and by the slope method, on
@@ -21,7 +22,7 @@ from imuflow.allan.confidence import ONE_SIGMA, chi2_interval, edf_greenhall
 # the generic ``deviation.deviation(kind, ...)`` is not re-exported: its name would hide the
 # submodule ``imuflow.allan.deviation``
 from imuflow.allan.deviation import (Deviation, adev, hdev, mdev, oadev, ohdev, tau_grid,
-                                     to_phase, totdev)
+                                     tdev, to_phase, totdev)
 from imuflow.allan.identify import finish_result, fit_nnls, fit_slope
 from imuflow.allan.model import model_adev
 from imuflow.allan.offline import analyse_arrays, analyse_stream
@@ -32,7 +33,7 @@ from imuflow.allan.streaming import AllanMonitor, StaticDetector, StreamingAllan
 
 __all__ = [
     "ONE_SIGMA", "chi2_interval", "edf_greenhall", "Deviation", "adev", "hdev",
-    "mdev", "oadev", "ohdev", "tau_grid", "to_phase", "totdev", "fit_nnls", "fit_slope",
+    "mdev", "oadev", "ohdev", "tau_grid", "tdev", "to_phase", "totdev", "fit_nnls", "fit_slope",
     "model_adev", "analyse_arrays", "analyse_stream", "finish_result", "ekf_params",
     "kalibr_yaml", "paper_tables", "plot", "report_dict", "table", "AllanResult",
     "AxisResult", "NoiseTerm", "AllanMonitor", "StaticDetector", "StreamingAllan",

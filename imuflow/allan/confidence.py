@@ -262,7 +262,7 @@ def edf_for(dev, alpha):
     if dev.kind == "totdev":
         return edf_totdev(alpha, dev.m, n_phase)
     return edf_greenhall(alpha, dev.order, dev.m, n_phase, stride=dev.stride,
-                         modified=dev.kind == "mdev")
+                         modified=dev.kind in ("mdev", "tdev"))
 
 
 def chi2_interval(dev, edf, confidence=ONE_SIGMA):

@@ -1,16 +1,22 @@
 """Allan-family deviations of IMU signals, vectorised over axes.
 
 Provides the overlapping and non-overlapping Allan deviation (ADEV), the modified Allan
-deviation (MDEV), the Hadamard deviations (HDEV, OHDEV) and the total deviation (TOTDEV), on
+deviation (MDEV), the time deviation (TDEV), the Hadamard deviations (HDEV, OHDEV) and the
+total deviation (TOTDEV), on
 rate samples (rad/s, m/s^2), on increments (rad, m/s per sample) or on the integrated signal
 (angle rad, velocity m/s), and the tau grids ``octave``, ``decade``, ``all`` and N per decade.
 
 Definitions follow NIST SP 1065 (W. J. Riley, "Handbook of Frequency Stability Analysis",
-2008): eqs. (7) and (11) for ADEV / OADEV, (14) for MDEV, (18) and (20) for HDEV / OHDEV and
-(25) for TOTDEV, written on the integrated signal ("phase") x. For an IMU the rate y plays the
+2008): eqs. (7) and (11) for ADEV / OADEV, (14) for MDEV, (15) for TDEV = tau MDEV / sqrt(3),
+(18) and (20) for HDEV / OHDEV and (25) for TOTDEV, written on the integrated signal ("phase")
+x. For an IMU the rate y plays the
 part of fractional frequency, and x = integral of y dt is the angle (gyro) or the velocity
-(accelerometer); the deviation therefore has the unit of the rate (rad/s or m/s^2), and
-IEEE Std 952-1997 (Annex C) reads the noise terms off it.
+(accelerometer); the deviation therefore has the unit of the rate (rad/s or m/s^2), TDEV the
+unit of x (rad or m/s), and IEEE Std 952-1997 (Annex C) reads the noise terms off ADEV.
+
+Not provided, of SP 1065's set: the bias-corrected total family (MTOTDEV, TTOTDEV, HTOTDEV),
+Theo1 and the time-interval errors (TIE, MTIE): they need O(n m) work per tau (or a noise-type
+bias correction) and no IMU analysis here uses them.
 
 Rate samples are integrated as allantools does (mean removed, a leading zero), so
 ``x = [0, cumsum(y - mean(y)) * dt]`` has ``n + 1`` points; removing the mean leaves every
@@ -38,6 +44,7 @@ __all__ = [
     "adev",
     "oadev",
     "mdev",
+    "tdev",
     "hdev",
     "ohdev",
     "totdev",
@@ -48,15 +55,17 @@ DATA_TYPES = ("rate", "increment", "phase")
 """Accepted ``data_type`` values: rate samples (rad/s, m/s^2), increments per sample
 (rad, m/s: rate * dt), or the integrated signal itself (rad, m/s)."""
 
-KINDS = ("adev", "oadev", "mdev", "hdev", "ohdev", "totdev")
-"""Deviation kinds: ADEV non-overlapping, overlapping ADEV, modified ADEV, Hadamard,
-overlapping Hadamard, total deviation."""
+KINDS = ("adev", "oadev", "mdev", "tdev", "hdev", "ohdev", "totdev")
+"""Deviation kinds: ADEV non-overlapping, overlapping ADEV, modified ADEV, time deviation,
+Hadamard, overlapping Hadamard, total deviation."""
 
 # Difference order d of each kind (Greenhall's d: 2 Allan, 3 Hadamard) and whether the
 # estimator overlaps (stride 1) or not (stride m).
-_ORDER = {"adev": 2, "oadev": 2, "mdev": 2, "hdev": 3, "ohdev": 3, "totdev": 2}
-_OVERLAP = {"adev": False, "oadev": True, "mdev": True, "hdev": False, "ohdev": True,
-            "totdev": True}
+_ORDER = {"adev": 2, "oadev": 2, "mdev": 2, "tdev": 2, "hdev": 3, "ohdev": 3, "totdev": 2}
+_OVERLAP = {"adev": False, "oadev": True, "mdev": True, "tdev": True, "hdev": False,
+            "ohdev": True, "totdev": True}
+MODIFIED = ("mdev", "tdev")
+"""Kinds of the modified Allan variance (its sums, its EDF)."""
 
 
 @dataclass
@@ -184,7 +193,7 @@ def to_phase(data, fs_hz, data_type="rate"):
 def _max_m(n_phase, kind):
     """Largest averaging factor with at least one term for ``kind``."""
     d = _ORDER[kind]
-    if kind == "mdev":
+    if kind in MODIFIED:
         return (n_phase - 1) // 3 if n_phase >= 4 else 0
     if kind == "totdev":
         return n_phase - 1
@@ -383,6 +392,14 @@ def _totdev_sums(x, ms):
     return sums, counts
 
 
+def to_kind(kind, dev, tau):
+    """The deviation of ``kind`` from the square root of its variance sums: TDEV is
+    tau MDEV / sqrt(3) (SP 1065 eq. 15), the others are that root."""
+    if kind == "tdev":
+        return dev * (np.asarray(tau, dtype=np.float64) / np.sqrt(3.0))[:, None]
+    return dev
+
+
 def _strides(kind, m, max_overlap):
     if not _OVERLAP[kind]:
         return m.copy()
@@ -400,7 +417,7 @@ def deviation(kind, data, fs_hz, taus="octave", *, data_type="rate", max_overlap
 
     Parameters
     ----------
-    kind : {"adev", "oadev", "mdev", "hdev", "ohdev", "totdev"}
+    kind : {"adev", "oadev", "mdev", "tdev", "hdev", "ohdev", "totdev"}
     data : array_like (n,) or (n, n_axes)
         Samples, see ``data_type``; finite values only.
     fs_hz : float
@@ -433,7 +450,7 @@ def deviation(kind, data, fs_hz, taus="octave", *, data_type="rate", max_overlap
     n_samples = n_phase - 1
     m = tau_grid(n_samples, fs, taus, kind=kind, max_m=max_m)
     strides = _strides(kind, m, max_overlap)
-    if kind == "mdev":
+    if kind in MODIFIED:
         sums, counts = _mdev_sums(np.ascontiguousarray(xt.T), m)
         denom = 2.0 * m.astype(float) ** 2
     elif kind == "totdev":
@@ -447,7 +464,7 @@ def deviation(kind, data, fs_hz, taus="octave", *, data_type="rate", max_overlap
     with np.errstate(invalid="ignore", divide="ignore"):
         var = sums / (denom * counts * tau ** 2)[:, None]
     var[counts == 0] = np.nan
-    dev = np.sqrt(var)
+    dev = to_kind(kind, np.sqrt(var), tau)
     if squeeze:
         dev = dev[:, 0]
     return Deviation(kind=kind, taus=tau, m=m, dev=dev, n_terms=counts, stride=strides,
@@ -474,6 +491,11 @@ def oadev(data, fs_hz, taus="octave", *, data_type="rate", max_overlap=None, max
 def mdev(data, fs_hz, taus="octave", *, data_type="rate", max_m=None):
     """Modified Allan deviation (SP 1065 eq. 14), unit of the rate."""
     return deviation("mdev", data, fs_hz, taus, data_type=data_type, max_m=max_m)
+
+
+def tdev(data, fs_hz, taus="octave", *, data_type="rate", max_m=None):
+    """Time deviation tau MDEV / sqrt(3) (SP 1065 eq. 15), unit of the integrated signal."""
+    return deviation("tdev", data, fs_hz, taus, data_type=data_type, max_m=max_m)
 
 
 def hdev(data, fs_hz, taus="octave", *, data_type="rate", max_m=None):

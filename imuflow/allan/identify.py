@@ -53,7 +53,8 @@ from imuflow.allan.guards import check_taus
 from imuflow.allan.model import FACTORS, POWERS, TERMS
 from imuflow.allan.result import AXES, TERM_UNITS, AllanResult, AxisResult, NoiseTerm, sensor_of
 
-__all__ = ["B_FACTOR_SLOPE", "fit_slope", "fit_nnls", "avar_correlation", "finish_result"]
+__all__ = ["B_FACTOR_SLOPE", "fit_slope", "fit_nnls", "avar_correlation", "finish_result",
+           "edf_segmented"]
 
 B_FACTOR_SLOPE = 0.6648
 """Flat-level factor of the slope method (the paper's Table 1)."""
@@ -402,15 +403,24 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
 # every axis of a deviation: bounds, the model and the slope read-offs
 
 
-def _edf_segmented(dev, alpha):
-    """EDF per tau with the record length implied by the terms actually summed."""
+def edf_segmented(dev, alpha):
+    """EDF per tau of a deviation (of a record maybe split into segments), with the record
+    length implied by the terms actually summed: Greenhall's (SP 1065 Table 7 for TOTDEV).
+
+    Parameters
+    ----------
+    dev : Deviation
+    alpha : int or (k,) int
+        Noise type per tau (:data:`imuflow.allan.confidence.ALPHA_OF_TERM`).
+    """
     if dev.kind == "totdev":
         return edf_for(dev, alpha)
     d = dev.order
     m = dev.m.astype(np.int64)
     s = np.maximum(1, dev.stride.astype(np.int64))
     cnt = dev.n_terms.astype(np.int64)
-    if dev.kind == "mdev":
+    modified = dev.kind in ("mdev", "tdev")
+    if modified:
         n_eq = cnt + 3 * m - 1
     else:
         n_eq = (cnt - 1) * s + d * m + 1
@@ -420,7 +430,7 @@ def _edf_segmented(dev, alpha):
         if cnt[i] < 1:
             continue
         out[i] = edf_greenhall(int(alpha[i]), d, int(m[i]), int(n_eq[i]), stride=int(s[i]),
-                               modified=dev.kind == "mdev")[0]
+                               modified=modified)[0]
     return out
 
 
@@ -471,7 +481,7 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
         y = d2[:, j]
         ax_warn = []
         alpha0 = noise_alpha_from_slope(dev.taus, y, dev.order)
-        edf0 = _edf_segmented(dev, alpha0)
+        edf0 = edf_segmented(dev, alpha0)
         good = np.isfinite(y) & (y > 0)
         if good.sum() < 2 or not fit_mask.any():
             ax_warn.append("fewer than two usable cluster times: no model")
@@ -484,11 +494,11 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
             np.where(use, dev.taus, np.nan), np.where(use, y, np.nan), edf0, m=dev.m,
             fs_hz=dev.fs_hz, n_samples=dev.n_samples, order=dev.order, sensor=sensor,
             confidence=confidence, terms=terms,
-            edf_func=lambda a: _edf_segmented(dev, a))
+            edf_func=lambda a: edf_segmented(dev, a))
         coeffs = info["coeffs"]
         if np.any(coeffs > 0):
             alpha = alpha_from_model(dev.taus, coeffs)
-            edf = _edf_segmented(dev, alpha)
+            edf = edf_segmented(dev, alpha)
         else:
             edf = edf0
         lo, hi = chi2_interval(y, edf, confidence)

@@ -82,21 +82,22 @@ def segmented_deviation(kind, data, fs_hz, taus="octave", *, valid=None, breaks=
     counts = np.zeros(m.size, dtype=np.int64)
     for a, b in segs:
         xt = _dev._phase_rows(arr[a:b], float(fs_hz), data_type)
-        if kind == "mdev":
+        if kind in _dev.MODIFIED:
             s, c = _dev._mdev_sums(np.ascontiguousarray(xt.T), m)
         else:
             s, c = _dev._diff_sums(xt, m, strides, _dev._ORDER[kind], rows=True)
         sums += s
         counts += c
     tau = m / float(fs_hz)
-    if kind == "mdev":
+    if kind in _dev.MODIFIED:
         denom = 2.0 * m.astype(float) ** 2
     else:
         denom = np.full(m.shape, 2.0 if _dev._ORDER[kind] == 2 else 6.0)
     with np.errstate(invalid="ignore", divide="ignore"):
         var = sums / (denom * counts * tau ** 2)[:, None]
     var[counts == 0] = np.nan
-    return _dev.Deviation(kind=kind, taus=tau, m=m, dev=np.sqrt(var), n_terms=counts,
+    return _dev.Deviation(kind=kind, taus=tau, m=m, dev=_dev.to_kind(kind, np.sqrt(var), tau),
+                          n_terms=counts,
                           stride=strides, n_samples=int(valid.sum()), fs_hz=float(fs_hz),
                           meta={"segments": len(segs), "max_overlap": max_overlap})
 

@@ -48,8 +48,9 @@ from imuflow import units as U
 from imuflow.allan.model import FACTORS, POWERS, TERMS
 from imuflow.allan.result import SIGNAL_UNITS
 
-__all__ = ["PEOPLE_UNITS", "DATASHEET_N", "convert", "table", "kalibr_yaml", "ekf_params",
-           "report_dict", "plot", "paper_tables", "PAPER"]
+__all__ = ["PEOPLE_UNITS", "DATASHEET_N", "convert", "table", "family_table",
+           "deviation_unit", "kalibr_yaml", "ekf_params", "report_dict", "plot", "paper_tables",
+           "PAPER"]
 
 PEOPLE_UNITS = {
     "gyro": {"Q": ("urad", U.URAD), "N": ("deg/sqrt(h)", U.DEG_PER_SQRT_H),
@@ -88,14 +89,18 @@ def _g(v, w=10):
     return f"{v:{w}.4g}"
 
 
-def table(result, *, people=True):
-    """A text table of the identified terms of every axis.
+def table(result, *, people=True, measured=True):
+    """A text table of every axis: the identified terms (the weighted NNLS fit beside the
+    IEEE slope read-offs) and the measured deviation beside the fit.
 
     Parameters
     ----------
     result : AllanResult
     people : bool
         Values in people's units (True) or SI.
+    measured : bool
+        Also list, per cluster time, the measured ADEV with its bounds and EDF beside the
+        fitted model's.
 
     Returns
     -------
@@ -108,24 +113,82 @@ def table(result, *, people=True):
         lines.append("")
         lines.append(f"{ax.axis}  (fit on tau {ax.fit_tau_range[0]:g} .. "
                      f"{ax.fit_tau_range[1]:g} s)")
-        lines.append(f"  {'term':4} {'value':>10} {'lo':>10} {'hi':>10}  {'unit':15}"
-                     f"{'tau range s':>20}  method  note")
+        lines.append(f"  {'term':4} {'fit':>10} {'lo':>10} {'hi':>10} {'slope':>10}  "
+                     f"{'unit':15}{'tau range s':>20}  note")
         for t in TERMS:
             term = ax.terms[t]
+            sl = ax.slope.get(t)
             if people:
                 v, lo, hi, unit = convert(term, ax.sensor)
+                sv = convert(sl, ax.sensor)[0] if sl is not None else None
             else:
                 v, lo, hi, unit = term.value, term.lo, term.hi, term.unit
+                sv = sl.value if sl is not None else None
+            if sl is not None and not sl.valid:
+                sv = None
             rng = f"{term.tau_min_s:g}..{term.tau_max_s:g}" if np.isfinite(term.tau_min_s) \
                 else "-"
             flag = "" if term.valid else "(not identified) "
-            lines.append(f"  {t:4} {_g(v)} {_g(lo)} {_g(hi)}  {unit:15}{rng:>20}  "
-                         f"{term.method:6}  {flag}{term.note}")
+            lines.append(f"  {t:4} {_g(v)} {_g(lo)} {_g(hi)} {_g(sv)}  {unit:15}{rng:>20}  "
+                         f"{flag}{term.note}")
         if people:
             name, k = DATASHEET_N[ax.sensor]
             lines.append(f"  N as a data sheet prints it: {ax.n.value / k:.4g} {name}")
+        if measured:
+            lines += _measured(ax, people)
     for w in result.warnings:
         lines.append(f"[{w['severity']}] {w['message']}")
+    return "\n".join(lines)
+
+
+def deviation_unit(sensor, people, integrated=False):
+    """(unit name, SI per unit) of a deviation: of the rate (ADEV...) or of its integral
+    (TDEV), in people's units (gyro deg/h or deg, accelerometer ug or mm/s) or SI."""
+    if integrated:
+        return (("deg", U.DEG) if sensor == "gyro" else ("mm/s", U.MM)) if people else \
+            (("rad", 1.0) if sensor == "gyro" else ("m/s", 1.0))
+    if people:
+        return PEOPLE_UNITS[sensor]["B"]
+    return SIGNAL_UNITS[sensor], 1.0
+
+
+def _measured(ax, people):
+    unit, k = deviation_unit(ax.sensor, people)
+    model = ax.model_adev()
+    out = [f"  measured ADEV beside the fit ({unit}; {100 * ax.confidence:.3g} % bounds)",
+           f"  {'tau s':>10} {'adev':>10} {'lo':>10} {'hi':>10} {'fit':>10} {'fit/adev':>9} "
+           f"{'edf':>9}"]
+    for i, tau in enumerate(ax.taus):
+        a = ax.adev[i]
+        ratio = model[i] / a if np.isfinite(a) and a > 0 else math.nan
+        out.append(f"  {tau:10.4g} {_g(a / k)} {_g(ax.lo[i] / k)} {_g(ax.hi[i] / k)} "
+                   f"{_g(model[i] / k)} {_g(ratio, 9)} {_g(ax.edf[i], 9)}")
+    return out
+
+
+def family_table(fam, axes, *, people=True):
+    """Text tables of :func:`imuflow.allan.family.deviation_family`'s result: per kind, each
+    tau with, per axis, the deviation [lo, hi] and its EDF."""
+    from imuflow.allan.result import sensor_of
+
+    lines = []
+    for kind, d in fam.items():
+        lines.append("")
+        edf = "SP 1065 Table 7 EDF" if kind == "totdev" else "Greenhall EDF"
+        lines.append(f"{kind.upper()} ({100 * d.confidence:.3g} % bounds, {edf}"
+                     + (f"; {d.note}" if d.note else "") + ")")
+        if d.missing_taus:
+            lines.append(f"  no terms at tau {', '.join(f'{t:g}' for t in d.missing_taus)} s "
+                         f"(longer than the record allows)")
+        for j, ax in enumerate(axes):
+            sensor = sensor_of(ax)
+            unit, k = deviation_unit(sensor, people, integrated=kind == "tdev")
+            lines.append(f"  {ax} ({unit})")
+            lines.append(f"  {'tau s':>10} {'dev':>10} {'lo':>10} {'hi':>10} {'edf':>10} "
+                         f"{'alpha':>5}")
+            for i, tau in enumerate(d.taus):
+                lines.append(f"  {tau:10.4g} {_g(d.dev[i, j] / k)} {_g(d.lo[i, j] / k)} "
+                             f"{_g(d.hi[i, j] / k)} {_g(d.edf[i, j])} {int(d.alpha[i, j]):>5}")
     return "\n".join(lines)
 
 

@@ -81,22 +81,18 @@ def params_from_args(args, m, skip=SKIP_PARAMS) -> dict:
     return params
 
 
-def first_rate(path, topics=None) -> float | None:
-    """Nominal rate (Hz) of the first ImuBatch message that states one, of ``topics`` (all if
-    None); None if the recording has none (or cannot be read)."""
-    from imuflow.io.mcap_io import iter_messages
-    from imuflow.msg.codec import CodecError, codec
+def first_rate(reader, topics=None) -> float | None:
+    """Nominal rate (Hz) of the first IMU chunk that states one, of ``topics`` (all IMU
+    streams if None) of a reader of :mod:`imuflow.io.readers`; None if there is none."""
+    from imuflow.errors import UserInputError
 
     try:
-        for topic, schema, _, data, _, _ in iter_messages(path):
-            if schema == "ImuBatch" and (topics is None or topic in topics):
-                try:
-                    rate = codec(schema).decode(data).fields.nominal_rate_hz
-                except CodecError:
-                    continue
-                if rate > 0:
-                    return float(rate)
-    except OSError:
+        names = [s.name for s in reader.streams() if s.kind == "imu"
+                 and (topics is None or s.name in topics)]
+        for _, kind, value in reader.values(names):
+            if kind == "imu" and value.rate_hz > 0:
+                return float(value.rate_hz)
+    except (OSError, UserInputError):
         return None
     return None
 
@@ -150,32 +146,99 @@ class _TopicWriter:
         self.seq += 1
 
 
-def rewrite(in_path, out_path, stage_cls, params: dict, topics=None, quiet: bool = False,
+def rewrite(reader, out_path, stage_cls, params: dict, topics=None, quiet: bool = False,
             label: str = ""):
-    """Run every ImuBatch topic of ``in_path`` (or those in ``topics``) through a stage of
-    ``stage_cls`` (one per topic) and write ``out_path``: the processed topics replace the
-    originals (same topic names), every other imuflow topic is copied byte for byte.
+    """Run every IMU stream of ``reader`` (or those in ``topics``) through a stage of
+    ``stage_cls`` (one per stream) and write ``out_path``, an imuflow MCAP recording.
+
+    An imuflow recording keeps its topic names: the processed ImuBatch topics replace the
+    originals and every other imuflow topic is copied byte for byte. Any other file (a ROS 2
+    bag, a flight log, CSV) is written as :func:`imuflow.io.export.export_mcap` writes it,
+    its IMU streams processed.
 
     Returns
     -------
     dict topic -> StageRun (its report: counters, info, warnings), and the number of copied
     messages.
     """
+    out_path = Path(out_path)
+    if out_path.exists() and out_path.resolve() == reader.path.resolve():
+        raise UserError(f"{out_path}: the output must not be the input")
+    if reader.format == "mcap" and any(s.source == "ImuBatch" for s in reader.streams()):
+        return _rewrite_recording(reader.path, out_path, stage_cls, params, topics, quiet, label)
+    return _rewrite_values(reader, out_path, stage_cls, params, topics, quiet, label)
+
+
+def _new_run(stage_cls, params, topic):
+    from imuflow.stages.harness import StageRun
+
+    return StageRun(stage_cls.from_params(params, report=PrintingReport(f"{topic}: ")))
+
+
+def _rewrite_values(reader, out_path, stage_cls, params, topics, quiet, label):
+    """A file that is not an imuflow recording, through the stage (see :func:`rewrite`)."""
+    from imuflow.io.export import imuflow_topic, pipeline_name
+    from imuflow.io.mcap_io import McapRecorder, ValueWriter
+    from imuflow.progress import Progress
+    from imuflow.stages.base import ParamError
+
+    imu = [s.name for s in reader.streams() if s.kind == "imu"]
+    if topics is not None:
+        for t in topics:
+            reader.resolve(t, "imu")
+        imu = [reader.resolve(t, "imu") for t in topics]
+    if not imu:
+        raise UserError(f"{reader.path}: no IMU stream to process; {reader.stream_list()}")
+    tmp = out_path.with_name(out_path.name + ".part")
+    rec = McapRecorder(tmp)
+    vw = ValueWriter(rec, node=reader.format)
+    pipeline = pipeline_name(reader.path)
+    runs: dict = {}
+    copied = 0
+    bar = Progress(reader.estimate_samples() or 0, "samples", label or stage_cls.__name__,
+                   quiet or not reader.estimate_samples())
+    try:
+        for name, kind, value in reader.values():
+            topic = imuflow_topic(name, pipeline)
+            if name not in imu:
+                vw.write(topic, kind, value)
+                copied += 1
+                continue
+            bar.update(len(value))
+            run = runs.get(topic)
+            if run is None:
+                run = runs[topic] = _new_run(stage_cls, params, topic)
+            try:
+                out = run.feed("imu", value)
+            except ParamError as e:   # e.g. a design infeasible at this stream's rate
+                raise UserError(f"{reader.path}: {name}: {e}") from None
+            if out is not None and len(out):
+                vw.write(topic, "imu", out)
+        for topic, run in runs.items():
+            out = run.finish()
+            if out is not None and len(out):
+                vw.write(topic, "imu", out)
+        rec.close()
+        if not runs:
+            raise UserError(f"{reader.path}: the IMU streams hold no sample; "
+                            f"{reader.stream_list()}")
+    except BaseException:
+        rec.close()
+        tmp.unlink(missing_ok=True)
+        raise
+    bar.close()
+    os.replace(tmp, out_path)
+    return runs, copied
+
+
+def _rewrite_recording(in_path, out_path, stage_cls, params, topics, quiet, label):
+    """An imuflow recording through the stage, other topics byte for byte (:func:`rewrite`)."""
     from imuflow.io.mcap_io import McapRecorder, ReadReport, iter_messages
     from imuflow.msg import imu as imu_msg
     from imuflow.msg.codec import MESSAGE_TYPES, CodecError, codec
     from imuflow.progress import Progress
     from imuflow.stages.base import ParamError
-    from imuflow.stages.harness import StageRun
 
-    in_path, out_path = Path(in_path), Path(out_path)
-    if not in_path.is_file():
-        raise UserError(f"{in_path}: no such file")
-    with open(in_path, "rb") as f:
-        if f.read(8) != b"\x89MCAP0\r\n":
-            raise UserError(f"{in_path}: not an MCAP file (bad magic bytes)")
-    if out_path.exists() and out_path.resolve() == in_path.resolve():
-        raise UserError(f"{out_path}: the output must not be the input")
     tmp = out_path.with_name(out_path.name + ".part")
     rec = McapRecorder(tmp)
     report = ReadReport()
@@ -206,8 +269,7 @@ def rewrite(in_path, out_path, stage_cls, params: dict, topics=None, quiet: bool
             if msg.is_eos:
                 continue
             if topic not in runs:
-                stage = stage_cls.from_params(params, report=PrintingReport(f"{topic}: "))
-                runs[topic] = (StageRun(stage), _TopicWriter(rec, topic))
+                runs[topic] = (_new_run(stage_cls, params, topic), _TopicWriter(rec, topic))
             run, writer = runs[topic]
             writer.take(msg, log_ns, pub_ns)
             if len(msg):

@@ -4,30 +4,34 @@ or the paper's Fig. 6 (``--paper-fig6``)."""
 from pathlib import Path
 
 from imuflow.cli import UserError
+from imuflow.cli._input import FORMATS_HELP, add_input_options, open_input, print_notes
 from imuflow.cli._stages import add_param_options, manifest, params_from_args, rewrite
 
 
 def register(sub):
     m = manifest("wavelet_denoise")
     p = sub.add_parser(
-        "denoise", help="wavelet-denoise every ImuBatch topic of an MCAP recording, or draw the "
+        "denoise", help="wavelet-denoise every IMU stream of a recording or log, or draw the "
                         "paper's Fig. 6",
-        description="IN.mcap OUT.mcap: runs the wavelet_denoise service's own code over a "
+        description="IN OUT.mcap: runs the wavelet_denoise service's own code over a "
                     "recording: Donoho threshold de-noising by overlapping blocks (each block "
                     "emits its centre, equal to the offline de-noising of that block), restarted "
-                    "at a gap or a change of rate, NaN/Inf held. Every ImuBatch topic (or those "
-                    "given with --topic) is replaced by its de-noised samples under the same "
-                    "topic name, at the same sample times; every other imuflow topic is copied "
-                    "unchanged. --paper-fig6: simulate a static gyro record (600 s at 100 Hz, "
+                    "at a gap or a change of rate, NaN/Inf held. Every IMU stream (or those "
+                    "given with --topic) is replaced by its de-noised samples at the same sample "
+                    "times: in an imuflow recording under the same topic name, every other "
+                    "imuflow topic copied unchanged; any other file is written as `imuflow "
+                    "export mcap` writes it. " + FORMATS_HELP + " --paper-fig6: simulate a static gyro record (600 s at 100 Hz, "
                     "the paper's error model) and draw it de-noised with db5 at levels 3, 4 and 5.",
         epilog="Samples: OUT has exactly as many samples as IN on each processed topic (the "
                "last block is flushed at the end). Examples: imuflow denoise lp.mcap dn.mcap "
                "--level 5;  imuflow denoise --paper-fig6 --out figs")
-    p.add_argument("files", nargs="*", metavar="IN.mcap OUT.mcap",
-                   help="recording to read and recording to write")
-    p.add_argument("--topic", action="append", metavar="TOPIC",
-                   help="process only this ImuBatch topic (repeatable; default: every ImuBatch topic)")
+    p.add_argument("files", nargs="*", metavar="IN OUT.mcap",
+                   help="recording or log to read (any format imuflow info reads) and imuflow "
+                        "recording to write")
+    p.add_argument("--topic", action="append", metavar="STREAM",
+                   help="process only this IMU stream (repeatable; default: every IMU stream)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_input_options(p)
     add_param_options(p, m)
     f6 = p.add_argument_group("--paper-fig6")
     f6.add_argument("--paper-fig6", action="store_true",
@@ -50,11 +54,13 @@ def main(args):
                             "use --out DIR for the PNG")
         return paper_fig6(args, params)
     if len(args.files) != 2:
-        raise UserError("give IN.mcap and OUT.mcap (or --paper-fig6); see imuflow denoise --help")
+        raise UserError("give IN and OUT.mcap (or --paper-fig6); see imuflow denoise --help")
     from imuflow.stages.denoise import Denoise
 
-    runs, copied = rewrite(args.files[0], args.files[1], Denoise, params, args.topic, args.quiet,
+    reader = open_input(args, args.files[0])
+    runs, copied = rewrite(reader, args.files[1], Denoise, params, args.topic, args.quiet,
                            "denoise")
+    print_notes(reader)
     for topic, run in runs.items():
         c, info = run.report.counters, run.report.info
         print(f"{topic}: {c.get('samples_in', 0)} samples in, {c.get('samples_out', 0)} out "

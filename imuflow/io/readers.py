@@ -312,13 +312,17 @@ def _std(arrays, n):
 
 
 class _RosTopics(LogReader):
-    """What MCAP and bag folders share: ROS messages batched, imuflow messages decoded."""
+    """What MCAP and bag folders share: records with their log times (what a replay paces
+    on), ROS messages batched into library values, imuflow messages decoded."""
 
-    def _records(self, topics):
-        """Yield (topic, schema, encoding, data) in file order."""
+    def records(self, topics=None, start_ns=None, end_ns=None):
+        """Yield ``(topic, schema, encoding, data, log_ns)`` in file order, of ``topics`` (all
+        if None) logged in [``start_ns``, ``end_ns``]."""
         raise NotImplementedError
 
-    def _decode_ros(self, topic, schema, data):
+    def decode_ros(self, topic, schema, data):
+        """A ROS 2 (CDR) message of ``topic`` decoded (attributes as its fields);
+        :class:`imuflow.io.ros2.RosDecodeError` if it cannot be."""
         raise NotImplementedError
 
     def values(self, names=None):
@@ -329,7 +333,7 @@ class _RosTopics(LogReader):
         want = None if names is None else list(names)
         batchers: dict[str, _RosBatcher] = {}
         bad: dict[str, int] = {}
-        for topic, schema, enc, data in self._records(want):
+        for topic, schema, enc, data, _ in self.records(want):
             kind = kinds.get(topic, "other")
             if kind == "other":
                 continue
@@ -342,7 +346,7 @@ class _RosTopics(LogReader):
                     b = batchers.get(topic)
                     if b is None:
                         b = batchers[topic] = _RosBatcher(topic, ROS_KINDS[schema])
-                    b.add(self._decode_ros(topic, schema, data))
+                    b.add(self.decode_ros(topic, schema, data))
                     if b.full():
                         yield topic, b.kind, b.take()
             except (CodecError, RosDecodeError) as e:
@@ -399,14 +403,15 @@ class McapLog(_RosTopics):
             return None
         return super().default_stream(kind)
 
-    def _records(self, topics):
+    def records(self, topics=None, start_ns=None, end_ns=None):
         from imuflow.io.mcap_io import ReadReport, iter_messages
 
         self.report = ReadReport()
-        for topic, schema, enc, data, _, _ in iter_messages(self.path, topics, self.report):
-            yield topic, schema, enc, data
+        for topic, schema, enc, data, log_ns, _ in iter_messages(self.path, topics, self.report,
+                                                                 start_ns, end_ns):
+            yield topic, schema, enc, data, log_ns
 
-    def _decode_ros(self, topic, schema, data):
+    def decode_ros(self, topic, schema, data):
         from imuflow.io.ros2 import RosDecodeError
 
         dec = self._decoders.get(topic)
@@ -436,11 +441,11 @@ class BagLog(_RosTopics):
         return [Stream(t, ROS_KINDS.get(typ, "other"), typ, n)
                 for t, (typ, n) in self.bag.topics.items()]
 
-    def _records(self, topics):
-        for topic, typ, data, _ in self.bag.messages(topics):
-            yield topic, typ, "cdr", data
+    def records(self, topics=None, start_ns=None, end_ns=None):
+        for topic, typ, data, t in self.bag.messages(topics, start_ns, end_ns):
+            yield topic, typ, "cdr", data, t
 
-    def _decode_ros(self, topic, schema, data):
+    def decode_ros(self, topic, schema, data):
         return self.bag.decode(data, schema)
 
 

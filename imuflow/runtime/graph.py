@@ -339,7 +339,7 @@ def _check_params(manifest: mf.Manifest, given: dict, p: tuple, nid: str, err: _
         if spec.names_file(value):
             path = (base_dir / value) if not Path(value).is_absolute() else Path(value)
             params[pname] = str(path.resolve())
-            if spec.file == "in" and not path.is_file():
+            if spec.file == "in" and not path.exists():
                 where = "" if Path(value).is_absolute() else f" (relative to the pipeline file: {path.resolve()})"
                 err(f"no such file: {value}{where}", *p, "params", pname, node=nid,
                     fld=f"params.{pname}")

@@ -63,10 +63,26 @@ class Pacer:
     def wait_until(self, t_ns: int, start_ns: int | None = None) -> None:
         """Sleep until sensor time ``t_ns`` is due. The first call sets the sensor time that
         corresponds to the start: ``start_ns``, or ``t_ns`` itself."""
-        if self.speed <= 0:
-            return
-        if self._t0 is None:
-            self._t0 = int(t_ns if start_ns is None else start_ns)
-        delay = self._wall0 + (int(t_ns) - self._t0) / 1e9 / self.speed - self.clock()
+        delay = self.delay(t_ns, start_ns)
         if delay > 0:
             self.sleep(delay)
+
+    def delay(self, t_ns: int, start_ns: int | None = None) -> float:
+        """Seconds until sensor time ``t_ns`` is due (<= 0: due now); the first call sets
+        the start as :meth:`wait_until`."""
+        if self.speed <= 0:
+            return 0.0
+        if self._t0 is None:
+            self._t0 = int(t_ns if start_ns is None else start_ns)
+        return self._wall0 + (int(t_ns) - self._t0) / 1e9 / self.speed - self.clock()
+
+    def now_ns(self) -> int | None:
+        """The sensor time due now (None before the start, or at speed 0)."""
+        if self._t0 is None or self.speed <= 0:
+            return None
+        return int(self._t0 + (self.clock() - self._wall0) * self.speed * 1e9)
+
+    def anchor(self, t_ns: int) -> None:
+        """Make sensor time ``t_ns`` due now (after a pause, or steps taken unpaced)."""
+        self._t0 = int(t_ns)
+        self._wall0 = self.clock()

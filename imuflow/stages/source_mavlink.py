@@ -7,6 +7,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numpy as np
+
 from imuflow.imu import ImuSamples
 from imuflow.stages.base import Checked, ParamError, Report, stage_params
 from imuflow.stages.source import Pacer, Source, SourceBatch
@@ -116,9 +118,12 @@ class MavlinkSource(Checked, Source):
             info = streams.get(name)
             sensor_id = info.sensor_id if info else name
             if name in IMU_OUTPUTS:
+                # a file's arrival is when the replay sends it, not the log's (tlog) clock
+                arrival = b["arrival_ns"] if self.link is not None else \
+                    np.full(len(b["t_ns"]), time.time_ns(), dtype=np.int64)
                 out[IMU_OUTPUTS[name]] = ImuSamples(
                     b["t_ns"], b["gyro"], b["accel"], float(info.rate_hz or 0.0) if info else 0.0,
-                    sensor_id, "FRD", b["arrival_ns"], b["flags"], b["temperature_c"])
+                    sensor_id, "FRD", arrival, b["flags"], b["temperature_c"])
             elif name == "gnss0" or (name == "gnss_fallback" and not self.gnss_seen):
                 self.gnss_seen |= name == "gnss0"
                 out["gnss"] = dict(b, sensor_id=sensor_id, fallback=name == "gnss_fallback")

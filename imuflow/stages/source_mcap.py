@@ -1,17 +1,35 @@
-"""An MCAP recording as a source stage: imuflow's own (messages passed on as recorded) or a
-ROS 2 bag (``sensor_msgs/msg/Imu`` batched, ``NavSatFix`` converted, FLU to FRD)."""
+"""A recording replayed as a source stage, as ``ros2 bag play`` plays a bag: imuflow's own
+MCAP (messages passed on as recorded) or a ROS 2 bag (a ``.mcap``, a bag folder, a ``.db3``:
+``sensor_msgs/msg/Imu`` batched, ``NavSatFix`` converted, FLU to FRD), through
+:mod:`imuflow.io.replay`.
+
+Like ``ros2 bag play``: ``topics`` replays only some recorded topics, ``remap``
+(``FROM:=TO``) republishes a recorded topic on another key, ``start_paused`` waits for
+:meth:`McapReplay.resume` or :meth:`McapReplay.step` (the service takes them on its
+``play`` control key), and ``clock_hz`` yields the replay's clock (the recording's log time
+reached, frozen while paused) that often, as ``--clock`` publishes ``/clock``.
+
+Arrival times: every IMU sample sent on ``imu`` is stamped with the wall clock when the
+replay sends it (not the recording's), so that a sink's latency measures the pipeline, not
+the age of the log; republished bytes stay as recorded.
+"""
 
 from __future__ import annotations
 
+import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from imuflow.imu import ImuSamples
-from imuflow.stages.base import Report, stage_params
+from imuflow.stages.base import Checked, ParamError, Report, stage_params
 from imuflow.stages.source import Pacer, Source, SourceBatch
 
 __all__ = ["McapReplay", "McapParams"]
+
+PAUSED_POLL_S = 0.05
+"""How often a paused replay looks at its controls (and yields its clock), s."""
 
 
 @dataclass(frozen=True)
@@ -28,36 +46,86 @@ class McapParams:
     end_s: float
     loop: bool
     republish: bool
+    topics: list
+    remap: list
+    start_paused: bool
+    clock_hz: float
 
 
-class McapReplay(Source):
-    """An MCAP recording as ``imu``, ``gnss`` and ``truth`` outputs (module docstring).
+class McapReplay(Checked, Source):
+    """A recording as ``imu``, ``gnss``, ``truth`` and ``clock`` outputs (module docstring).
 
     A recorded imuflow message is yielded as the decoded :class:`~imuflow.msg.codec.Message`
-    (its sensor times shifted by whole recording spans when looping), to be passed on as it
-    was recorded; with ``republish``, :attr:`SourceBatch.outputs` also carries
-    ``("republish", (topic, bytes))`` for every recorded imuflow message.
+    (its sensor times shifted by whole recording spans when looping, its IMU arrival times
+    the replay's), to be passed on as it was recorded; with ``republish``,
+    :attr:`SourceBatch.outputs` also carries ``("republish", (key, bytes))`` for every
+    recorded imuflow message (``key`` remapped); ``clock`` is ``(log time ns, paused)``.
     """
 
-    OUTPUTS = ("imu", "gnss", "truth")
+    OUTPUTS = ("imu", "gnss", "truth", "clock")
 
     def __init__(self, params: McapParams, report=None):
-        from imuflow.io.replay import ReplayPlan
+        from imuflow.io.replay import ReplayError, ReplayPlan
 
         self.params = p = params
         self.report = report if report is not None else Report()
-        self.plan = ReplayPlan.from_file(p.path, p.imu_topic, p.gnss_topic, p.truth_topic)
+        try:
+            self.plan = ReplayPlan.from_file(p.path, p.imu_topic, p.gnss_topic, p.truth_topic,
+                                             p.topics or None, p.remap or None)
+        except ReplayError as e:
+            raise ParamError(e.field, str(e)) from None
         self._ros_imu: list = []
         self.messages = self.samples = 0
+        self._lock = threading.Lock()
+        self._paused = bool(p.start_paused)
+        self._credits = 0            # messages a step lets through while paused
+        self._clock_ns: int | None = None
+        self._last_clock = 0.0
 
     @classmethod
     def from_params(cls, params=None, report=None) -> "McapReplay":
         return cls(stage_params(McapParams, "source_mcap", params), report)
 
+    @classmethod
+    def validate(cls, params=None) -> None:
+        """What ``imuflow check`` verifies without reading the file: the remaps' form."""
+        from imuflow.io.replay import ReplayError, parse_remaps
+
+        p = stage_params(McapParams, "source_mcap", params)
+        try:
+            parse_remaps(p.remap)
+        except ReplayError as e:
+            raise ParamError("remap", str(e)) from None
+
     def plan_text(self) -> list[str]:
         """What the replay will send: topics, their outputs, span (ReplayPlan.describe)."""
         return self.plan.describe()
 
+    # -- controls (from any thread) --------------------------------------------------------
+    def pause(self) -> None:
+        with self._lock:
+            self._paused, self._credits = True, 0
+
+    def resume(self) -> None:
+        with self._lock:
+            self._paused, self._credits = False, 0
+
+    def toggle(self) -> None:
+        with self._lock:
+            self._paused, self._credits = not self._paused, 0
+
+    def step(self, n: int = 1) -> None:
+        """Send the next ``n`` messages now and stay paused (pauses a running replay)."""
+        with self._lock:
+            self._paused = True
+            self._credits += max(1, int(n))
+
+    def state(self) -> dict:
+        with self._lock:
+            return {"paused": self._paused, "pending_steps": self._credits,
+                    "messages": self.messages, "clock_ns": self._clock_ns}
+
+    # -- the replay ------------------------------------------------------------------------
     def batches(self):
         loop = 0
         while not self.stopping:
@@ -69,24 +137,66 @@ class McapReplay(Source):
         if last is not None:
             yield last
 
+    def _clock(self, t_ns, paused, force=False):
+        """A clock batch when one is due (``clock_hz``), else None."""
+        hz = self.params.clock_hz
+        if not hz or t_ns is None:
+            return None
+        now = time.monotonic()
+        if not force and now - self._last_clock < 1.0 / hz:
+            return None
+        self._last_clock = now
+        return SourceBatch({"clock": (int(t_ns), bool(paused))})
+
+    def _gate(self, pacer, log_ns, start):
+        """Wait until the message at ``log_ns`` may go: paused, stepping, paced. Meanwhile it
+        yields a clock batch when one is due, else an empty batch at least every 0.2 s, so
+        that the service around it can look at its stop flag."""
+        hz = self.params.clock_hz
+        was_paused = False
+        while not self.stopping:
+            with self._lock:
+                paused, credits = self._paused, self._credits
+                if paused and credits:
+                    self._credits -= 1
+            if paused and not credits:
+                was_paused = True
+                time.sleep(PAUSED_POLL_S)
+                yield self._clock(self._clock_ns, True) or SourceBatch()
+                continue
+            if paused:               # a step: now, unpaced
+                return
+            if was_paused:           # resumed: this message is due now
+                pacer.anchor(log_ns)
+                return
+            delay = pacer.delay(log_ns, start_ns=start)
+            if delay <= 0:
+                return
+            time.sleep(min(delay, 1.0 / hz if hz else 0.2))
+            now = pacer.now_ns()
+            yield self._clock(min(now, log_ns) if now is not None else log_ns, False) \
+                or SourceBatch()
+
     def _once(self, shift_ns: int):
         from imuflow.io import ros2
-        from imuflow.io.mcap_io import ReadReport, iter_messages
         from imuflow.msg.codec import CodecError, codec
 
         p, plan = self.params, self.plan
-        report = ReadReport()
         first = plan.first_log_ns
         start = first + int(p.start_s * 1e9) if p.start_s else None
         end = first + int(p.end_s * 1e9) if p.end_s else None
         pacer = Pacer(p.speed)
-        for topic, schema, enc, data, log_ns, _ in iter_messages(p.path, None, report, start, end):
+        for topic, schema, enc, data, log_ns in plan.records(start, end):
             if self.stopping:
                 break
-            pacer.wait_until(log_ns, start_ns=start or first)
+            yield from self._gate(pacer, log_ns, start or first)
+            if self.stopping:
+                break
+            self._clock_ns = log_ns
+            self.messages += 1
             out = {}
             if p.republish and enc == "protobuf" and schema in plan.imuflow_schemas:
-                out["republish"] = (topic, data)
+                out["republish"] = (plan.key_of(topic), data)
             name = plan.output_of.get(topic)
             try:
                 if name is None:
@@ -94,23 +204,27 @@ class McapReplay(Source):
                 elif enc == "protobuf":
                     msg = codec(schema).decode(data)
                     if not msg.is_eos:
-                        if shift_ns:
-                            msg.arrays = dict(msg.arrays, sensor_time_ns=msg.arrays["sensor_time_ns"] + shift_ns)
-                        out[name] = msg
+                        out[name] = _retimed(msg, shift_ns, name == "imu")
                 elif schema == ros2.IMU_TYPE:
                     self._ros_imu.append(ros2.imu_sample(plan.decode(topic, data)))
                     if len(self._ros_imu) >= p.batch:
-                        batch = self._ros_imu_batch(shift_ns)
-                        out.update(batch.outputs)
+                        out.update(self._ros_imu_batch(shift_ns).outputs)
                 elif schema == ros2.NAVSATFIX_TYPE:
                     s = ros2.navsat_sample(plan.decode(topic, data))
                     out["gnss"] = _navsat_fixes(s, shift_ns, topic)
             except (CodecError, ros2.RosDecodeError) as e:
                 self.report.count("decode_errors")
                 self.report.warn(f"{p.path}: topic {topic}: {e}; message skipped")
+            c = self._clock(log_ns, self._paused)
+            if c is not None:
+                out.update(c.outputs)
             if out:
                 yield SourceBatch(out)
-        if not report.complete:
+        c = self._clock(self._clock_ns, self._paused, force=True)
+        if c is not None:
+            yield c
+        report = plan.report
+        if report is not None and not report.complete:
             self.report.count("truncated_files")
             self.report.warn(f"replay stopped early: {report.error}")
 
@@ -123,7 +237,25 @@ class McapReplay(Source):
         self._ros_imu = []
         return SourceBatch({"imu": ImuSamples(t, gyro, accel, rate_hz=self.plan.ros_imu_rate_hz,
                                               sensor_id=f"ros2:{self.plan.topic_of['imu']}",
-                                              frame="FRD")})
+                                              frame="FRD",
+                                              arrival_ns=np.full(t.size, time.time_ns()))})
+
+    def finish(self) -> None:
+        self.report.info["summary"] = f"replayed {self.messages} recorded messages"
+
+
+def _retimed(msg, shift_ns: int, imu: bool):
+    """A recorded message to pass on: sensor times shifted by ``shift_ns`` (a loop), and an
+    IMU batch's arrival times the wall clock now (the replay's, for latency)."""
+    arrays = msg.arrays
+    n = arrays["sensor_time_ns"].size
+    if shift_ns:
+        arrays = dict(arrays, sensor_time_ns=arrays["sensor_time_ns"] + shift_ns)
+    if imu and n:
+        arrays = dict(arrays, arrival_time_ns=np.full(n, time.time_ns(), dtype=np.int64))
+    msg.arrays = arrays
+    return msg
+
 
 def _navsat_fixes(s: dict, shift_ns: int, topic: str) -> dict:
     """A one-row fix table from :func:`imuflow.io.ros2.navsat_sample`'s GnssFix arrays."""

@@ -5,10 +5,13 @@ The log is read whole when the stage is built (pyulog's way; see the reader's do
 memory), then sent in time order across topics in batches of ``batch_s`` of sensor time, each
 with a watermark: the file holds nothing more up to that time, so a consumer that merges
 inputs (the fusion) can release its IMU exactly when the GNSS up to the same time is in.
+Every IMU sample is stamped with the wall clock when its batch is sent (its arrival in the
+pipeline), so that latency downstream is the pipeline's, not the age of the log.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,6 +120,10 @@ class UlogSource(Checked, Source):
             if not any(len(_times(v)) for v in out.values()):
                 continue            # nothing in this stretch: the next watermark covers it
             pacer.wait_until(int(edges[k + 1]), start_ns=t_first)
+            now = time.time_ns()        # sent now: the replay's arrival, not the log's clock
+            for name, value in out.items():
+                if isinstance(value, ImuSamples):
+                    value.arrival_ns = np.full(len(value), now, dtype=np.int64)
             yield SourceBatch(out, int(edges[k + 1]) - 1)
 
     def finish(self) -> None:

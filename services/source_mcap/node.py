@@ -1,10 +1,16 @@
 """MCAP replay service: the replay stage (imuflow/stages/source_mcap.py); imuflow recordings
-passed on as recorded, ROS 2 Imu/NavSatFix converted and batched."""
+passed on as recorded, ROS 2 Imu/NavSatFix converted and batched; pause, resume and step
+taken on the node's ``play`` control key."""
+
+import json
 
 from imuflow.msg import gnss as gnss_msg
 from imuflow.msg import imu as imu_msg
 from imuflow.msg.codec import Message
+from imuflow.runtime import transport
 from imuflow.stages.source_mcap import McapReplay
+
+COMMANDS = ("pause", "resume", "toggle", "step", "state")
 
 
 class McapSource:
@@ -14,6 +20,20 @@ class McapSource:
         for line in self.stage.plan_text():
             node.log.info(line)
         self.republishers = {}
+        self.control = node.session.declare_queryable(
+            transport.control_key(node.pipeline, node.id, "play"), self.on_control)
+
+    def on_control(self, query):
+        """``pause``, ``resume``, ``toggle``, ``step [N]`` or ``state``: answers the state."""
+        words = (query.payload.to_string() if query.payload else "state").split()
+        cmd = words[0] if words else "state"
+        if cmd == "step":
+            self.stage.step(int(words[1]) if len(words) > 1 and words[1].isdigit() else 1)
+        elif cmd in COMMANDS and cmd != "state":
+            getattr(self.stage, cmd)()
+        answer = dict(self.stage.state(), ok=cmd in COMMANDS,
+                      accepted=" | ".join(COMMANDS) if cmd not in COMMANDS else "")
+        query.reply(query.key_expr, json.dumps(answer))
 
     def run(self):
         node = self.node
@@ -21,6 +41,9 @@ class McapSource:
             for output, value in b.outputs.items():
                 if output == "republish":
                     self.republish(*value)
+                elif output == "clock":
+                    node.send("clock", None, {"time_ns": value[0], "paused": value[1],
+                                              "speed": float(node.params["speed"])})
                 elif isinstance(value, Message):
                     node.forward(output, value)
                 elif output == "gnss":
@@ -36,12 +59,12 @@ class McapSource:
         node.info["summary"] = (f"replayed {c['messages_out']} messages ({c['samples_out']} "
                                 f"samples) from {node.params['path']}")
 
-    def republish(self, topic, data):
-        """A recorded imuflow message back on its recorded key."""
+    def republish(self, key, data):
+        """A recorded imuflow message back on its recorded key (or its remap)."""
         import zenoh
 
-        pub = self.republishers.get(topic)
+        pub = self.republishers.get(key)
         if pub is None:
-            pub = self.republishers[topic] = self.node.session.declare_publisher(
-                topic, congestion_control=zenoh.CongestionControl.BLOCK)
+            pub = self.republishers[key] = self.node.session.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.BLOCK)
         pub.put(data)
