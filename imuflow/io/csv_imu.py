@@ -197,7 +197,7 @@ def _one_unit(path, what, stated, accepted):
 def time_unit_of(t) -> tuple[str, str]:
     """Recognise the unit of a time column from its values: (unit, why).
 
-    Unix epoch times (2001-2100) are told by their size in s, ms, us or ns; other times by the
+    Unix epoch times (2001-2100: every value) are told by their size in s, ms, us or ns; other times by the
     median interval, taking the unit that puts the sample rate between 10 Hz and 10 kHz
     (intervals of 1e-4..0.1 in s, 0.1..100 in ms, 100..1e5 in us, 1e5..1e8 in ns).
 
@@ -207,10 +207,10 @@ def time_unit_of(t) -> tuple[str, str]:
         An interval outside every range, or fewer than two distinct times.
     """
     t = np.asarray(t, dtype=np.float64)
-    mid = float(np.median(np.abs(t))) if t.size else 0.0
+    lo, hi = (float(t.min()), float(t.max())) if t.size else (0.0, 0.0)
     for unit, scale in (("s", 1.0), ("ms", 1e3), ("us", 1e6), ("ns", 1e9)):
-        if 1e9 * scale <= mid <= 4.1e9 * scale:
-            return unit, f"Unix epoch times ({mid:.6g})"
+        if 1e9 * scale <= lo and hi <= 4.1e9 * scale:
+            return unit, f"Unix epoch times ({lo:.6g} ..)"
     d = np.diff(t)
     d = d[d > 0]
     if not d.size:

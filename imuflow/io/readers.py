@@ -494,8 +494,8 @@ class MavlinkLog(LogReader):
         # one pass: the streams are known only once the file is decoded
         want = name or "imu0"
         seen = False
-        for stream, _, value in self.values():
-            if stream == want or (want == "imu" and stream == "imu0"):
+        for stream, kind, value in self.values():
+            if kind == "imu" and (stream == want or (want == "imu" and stream == "imu0")):
                 seen = True
                 yield value
         if not seen:
