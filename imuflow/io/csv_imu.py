@@ -234,7 +234,7 @@ def iter_csv(path: str | Path, opts: CsvOptions = CsvOptions(), chunk: int = 100
     """
     path = Path(path)
     cols = read_header(path, opts)
-    use = ([cols.time] if cols.time is not None else []) + list(cols.gyro) + list(cols.accel)
+    use = list(cols.gyro) + list(cols.accel)
     g_scale = GYRO_UNITS[cols.gyro_unit]
     a_scale = ACCEL_UNITS[cols.accel_unit]
     t_unit = cols.time_unit
@@ -258,27 +258,37 @@ def iter_csv(path: str | Path, opts: CsvOptions = CsvOptions(), chunk: int = 100
             if not lines:
                 return
             try:
-                a = np.loadtxt(lines, delimiter=cols.delimiter, usecols=use, ndmin=2)
+                x = np.loadtxt(lines, delimiter=cols.delimiter, usecols=use, ndmin=2)
+                t = None if cols.time is None else _times(
+                    np.loadtxt(lines, delimiter=cols.delimiter, usecols=[cols.time], dtype=str,
+                               ndmin=1))
             except ValueError as e:
                 raise UserInputError(f"{path}: lines {first}-{line_no}: {e}") from None
-            if cols.time is None:
-                t_ns = np.round((done + np.arange(len(a))) * (1e9 / opts.rate_hz)).astype(np.int64)
-                x = a
+            if t is None:
+                t_ns = np.round((done + np.arange(len(x))) * (1e9 / opts.rate_hz)).astype(np.int64)
             else:
                 if t_unit is None:
-                    t_unit, why = time_unit_of(a[:, 0])
+                    t_unit, why = time_unit_of(t)
                     if notes is not None:
                         notes.append(f"time column {cols.names[cols.time]!r} read as {t_unit} "
                                      f"({why}); say --time-unit otherwise")
-                t_ns = _to_ns(a[:, 0], t_unit)
-                x = a[:, 1:]
-            done += len(a)
+                t_ns = _to_ns(t, t_unit)
+            done += len(x)
             yield t_ns, x[:, 0:3] * g_scale, x[:, 3:6] * a_scale
             if len(lines) < chunk:
                 return
 
 
+def _times(text):
+    """A time column's text as int64 when every value is a whole number (exact up to ns of
+    Unix time, which a float64 is not), else float64."""
+    try:
+        return text.astype(np.int64)
+    except ValueError:
+        return text.astype(np.float64)
+
+
 def _to_ns(t, unit):
-    if unit == "ns":
-        return np.round(t).astype(np.int64)
+    if t.dtype.kind == "i":
+        return t * np.int64(TIME_UNITS[unit])
     return np.round(t * TIME_UNITS[unit]).astype(np.int64)
