@@ -7,8 +7,9 @@ from pathlib import Path
 from imuflow.cli import UserError
 from imuflow.cli._input import FORMATS_HELP, add_input_options, open_input, print_notes
 
-ALL_MAX_SAMPLES = 100_000
-"""``--taus all`` costs about n^2 / 2 operations: the largest record it takes."""
+ALL_MAX_SAMPLES = 4096
+"""The largest record ``--taus all`` takes: it has n / 2 cluster times, and the Greenhall EDF
+of each costs about 1 ms per axis (12 s for 4096 samples on this machine)."""
 
 
 def register(sub):
@@ -169,8 +170,8 @@ def _in_memory(reader, topic, grid, at, kinds, progress):
     g = np.concatenate([p[1] for p in parts])
     a = np.concatenate([p[2] for p in parts])
     if grid == "all" and len(t) > ALL_MAX_SAMPLES:
-        raise UserError(f"--taus all: {len(t):,} samples; every cluster time costs about n^2 / 2 "
-                        f"operations, so it is limited to {ALL_MAX_SAMPLES:,} samples: use "
+        raise UserError(f"--taus all: {len(t):,} samples give {len(t) // 2:,} cluster times, each "
+                        f"with its own EDF: limited to {ALL_MAX_SAMPLES:,} samples; use "
                         f"N-per-decade (e.g. --taus 20-per-decade)")
     fs = estimate_rate(t)
     result = analyse_arrays(t, g, a, fs, taus=grid)
