@@ -94,21 +94,23 @@ def test_streaming_stages_equal_scipy_and_the_offline_library(pipeline_run):
     x = samples(raw)
     assert len(x) == 3001
     # prefilter: lfilter of the raw signal with the design's taps, steady initial state, and
-    # every output stamped (N-1)/2 samples earlier than the input it came with
+    # every output stamped d = (N-1)/2 samples earlier than the input it came with; the first
+    # d outputs (timed before the first input) dropped
     taps, y_ref = fir_reference(x, 100.0)
+    d = (taps.size - 1) // 2
     s = run.summary()["nodes"]
     assert f"{taps.size} taps" in s["lpf"]["info"]["design"]
-    assert len(lpf["sensor_time_ns"]) == len(x)
-    delay_ns = (taps.size - 1) // 2 * 10_000_000
-    assert np.array_equal(lpf["sensor_time_ns"], raw["sensor_time_ns"] - delay_ns)
-    close(samples(lpf), y_ref)
+    assert len(lpf["sensor_time_ns"]) == len(x) - d
+    assert np.array_equal(lpf["sensor_time_ns"], raw["sensor_time_ns"][d:] - d * 10_000_000)
+    close(samples(lpf), y_ref[d:])
     # wavelet: every sample once, at its input time, equal to the block scheme on the
     # low-passed stream
     assert np.array_equal(wden["sensor_time_ns"], lpf["sensor_time_ns"])
     close(samples(wden), block_reference(samples(lpf), 64))
+    assert s["lpf"]["counters"]["dropped_before_start"] == d
     for nid in ("lpf", "wden"):
         c = s[nid]["counters"]
-        assert c["repaired_samples"] == 0 and c["samples_out"] == 3001, (nid, c)
+        assert c["repaired_samples"] == 0 and c["samples_out"] == 3001 - d, (nid, c)
         assert not c.get("filter_resets") and not c.get("denoiser_resets"), c
     assert float(s["wden"]["info"]["latency_s"]) == pytest.approx((135 + 64 - 1) / 100.0)
 
@@ -193,11 +195,16 @@ def test_gap_resets_nan_is_held_and_counted_and_the_spectrum_finds_the_line(pipe
     assert c["filter_resets"] == 1 and c["repaired_samples"] == 6, c
     assert any("gap" in w for w in s["lpf"]["warnings"]), s["lpf"]["warnings"]
     assert np.all(np.isfinite(samples(lpf)))
-    taps = None
-    for sl in seg:
-        taps, y = fir_reference(xh[sl], 200.0)
-        close(samples(lpf)[sl], y)
-    assert np.array_equal(lpf["sensor_time_ns"], src["sensor_time_ns"] - (taps.size - 1) // 2 * 5_000_000)
+    # each segment from a fresh steady state, its first d outputs (timed before the
+    # segment's first input) dropped
+    taps = fir_reference(xh[seg[0]], 200.0)[0]
+    d = (taps.size - 1) // 2
+    kept = np.concatenate([np.arange(sl.start + d, sl.stop) for sl in seg])
+    assert c["dropped_before_start"] == 2 * d
+    y = samples(lpf)
+    for k, sl in enumerate(seg):
+        close(y[k * (800 - d):(k + 1) * (800 - d)], fir_reference(xh[sl], 200.0)[1][d:])
+    assert np.array_equal(lpf["sensor_time_ns"], src["sensor_time_ns"][kept] - d * 5_000_000)
     # de-noiser: the same, and the block scheme restarts at the gap
     c = s["wden"]["counters"]
     assert c["denoiser_resets"] == 1 and c["repaired_samples"] == 6, c
@@ -206,7 +213,7 @@ def test_gap_resets_nan_is_held_and_counted_and_the_spectrum_finds_the_line(pipe
     for sl in seg:
         close(samples(wden)[sl], block_reference(xh[sl], 64))
     # arrival times ride along with their samples through both stages (for latency)
-    assert np.array_equal(lpf["arrival_time_ns"], src["arrival_time_ns"])
+    assert np.array_equal(lpf["arrival_time_ns"], src["arrival_time_ns"][kept])
     assert np.array_equal(wden["arrival_time_ns"], src["arrival_time_ns"])
     # spectrum: segmentation restarted at the gap, values held; the 12.5 Hz line on gyro x
     # with its amplitude, the slow motion of gyro y below the edge

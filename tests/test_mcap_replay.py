@@ -42,7 +42,10 @@ def test_record_replay_record_gives_the_same_samples_bit_for_bit(pipeline_run):
     for topic in ("imuflow/b/replay/imu", "imuflow/b/hop/imu"):
         assert set(b[topic]) == set(a)
         for k in a:
-            assert a[k].tobytes() == b[topic][k].tobytes(), (topic, k)
+            if k != "arrival_time_ns":
+                assert a[k].tobytes() == b[topic][k].tobytes(), (topic, k)
+        # arrival: when the replay sent the sample (for latency), after the first recording
+        assert b[topic]["arrival_time_ns"].min() > a["arrival_time_ns"].max()
     assert a["sensor_time_ns"].size == 800
 
 
@@ -119,6 +122,9 @@ def test_truncated_recording_replays_what_is_readable_and_says_where(pipeline_ru
     assert s["nodes"]["sink"]["counters"]["samples_in"] == n * 50
     assert s["nodes"]["replay"]["counters"]["truncated_files"] >= 1
     assert "replay stopped early" in out
+    # the sink's latency is the pipeline's, from the replay's arrival stamps (not decades
+    # since the recording's sensor clock)
+    assert 0 < float(s["nodes"]["sink"]["info"]["latency_p50_ms"]) < 60_000
 
 
 def test_not_an_mcap_file_is_refused_clearly(pipeline_run, tmp_path):

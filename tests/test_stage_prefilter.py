@@ -61,7 +61,7 @@ def test_a_gap_restarts_the_filter_and_nan_is_held():
     xh = hold(x)
     taps, ref_a = fir_reference(xh[:400], RATE)
     d = (taps.size - 1) // 2
-    # each segment loses its first d outputs: none is timed inside the gap, time only rises
+    # each segment loses its first d outputs: none is timed before its segment's first input
     assert c["dropped_before_start"] == 2 * d and np.all(np.diff(t) > 0)
     assert t[400 - d] == b.t_ns[0]
     close(y[:400 - d], ref_a[d:])

@@ -155,3 +155,12 @@ def test_the_imu_instances_of_vehicle_imu_are_three_outputs():
     for out in ("imu", "imu1", "imu2"):
         assert sum(len(v) for v in run.outputs[out]) == 12
         assert run.outputs[out][0].sensor_id.startswith("ulog:vehicle_imu:")
+
+
+def test_imu_arrival_is_when_the_replay_sends_it_not_the_log_clock():
+    before = time.time_ns()
+    run = harness.run_source(UlogSource, {"path": str(SMALL)})
+    after = time.time_ns()
+    arrival = np.concatenate([b.arrival_ns for b in run.outputs["imu"]])
+    assert arrival.size == len(pyulog_times(SMALL, "sensor_combined"))
+    assert before <= arrival.min() and arrival.max() <= after

@@ -2,6 +2,8 @@
 against its offline run, a real ArduPilot SITL log, a ROS 2 bag read with mcap-ros2 in the
 test, the synthetic source's noise, the pacing, and the MAVLink source refusing a PX4 ULog."""
 
+import time
+
 import numpy as np
 import pytest
 
@@ -35,7 +37,9 @@ def test_the_simulator_sends_its_offline_run_batch_by_batch_with_watermarks():
 
 @pytest.mark.skipif(not TLOG.exists(), reason="needs ../shared/data (the SITL tlog)")
 def test_a_real_sitl_tlog_gives_imu_gnss_and_the_simulator_reference():
+    before = time.time_ns()
     run = harness.run_source(MavlinkSource, {"url": str(TLOG)})
+    after = time.time_ns()
     imu = [b for b in run.outputs["imu"] if len(b)]
     assert imu and imu[0].rate_hz > 0
     n = sum(len(b) for b in imu)
@@ -47,6 +51,9 @@ def test_a_real_sitl_tlog_gives_imu_gnss_and_the_simulator_reference():
     assert sum(len(g["t_ns"]) for g in run.outputs["gnss"]) > 10
     assert run.outputs["reference"]
     assert run.report.counters["mav_decoded"] > 1000
+    # a file's IMU arrives when the replay sends it, not at the tlog's (2017) time stamps
+    arrival = np.concatenate([b.arrival_ns for b in imu])
+    assert before <= arrival.min() and arrival.max() <= after
 
 
 def test_a_ros2_bag_is_batched_and_turned_from_flu_to_frd():

@@ -152,3 +152,39 @@ def test_several_breaks_in_one_batch_each_restart_the_stage():
     for a, b in [(0, 100), (100, 200), (200, 300)]:
         np.testing.assert_allclose(y[a:b], signal.lfilter(SHORT.taps, 1, x[a:b], axis=0),
                                    atol=1e-12)
+
+
+def test_dropping_before_the_start_times_each_segment_inside_its_own_data():
+    # a 30 ms gap is shorter than the FIR delay: without the drop the second segment's first
+    # outputs are timed where the first segment's inputs were, and the stream's first before
+    # its first input (negative here)
+    x = np.random.default_rng(5).standard_normal((400, 2))
+    t = np.arange(400, dtype=np.int64) * 10 * MS
+    t[200:] += 20 * MS
+    d = SHORT.delay_ns // (10 * MS)
+    assert SHORT.delay_ns > 30 * MS
+    kept = TimedStream(StreamingFir(SHORT), fs_hz=100.0)
+    t_all, _ = kept.process(t, x)
+    assert t_all[0] < 0 and t_all[200] < t[199]         # what dropping prevents
+    ts = TimedStream(StreamingFir(SHORT), fs_hz=100.0, drop_before_start=True)
+    tags = np.arange(400) + 1000
+    outs = [ts.process(t[i:i + 64], x[i:i + 64], tags[i:i + 64]) for i in range(0, 400, 64)]
+    t_out = np.concatenate([o[0] for o in outs])
+    y = np.concatenate([o[1] for o in outs])
+    tag = np.concatenate([o[2] for o in outs])
+    assert ts.n_dropped == 2 * d and np.all(np.diff(t_out) > 0)
+    assert t_out[0] == t[0] and t_out[200 - d] == t[200]
+    for (a, b), start in (((0, 200), 0), ((200, 400), 200 - d)):
+        ref = signal.lfilter(SHORT.taps, 1, x[a:b], axis=0)[d:]
+        np.testing.assert_allclose(y[start:start + len(ref)], ref, atol=1e-12)
+        # each output keeps the tag of the input sample it came from (input k -> output k)
+        np.testing.assert_array_equal(tag[start:start + len(ref)], tags[a + d:b])
+
+
+def test_tags_ride_with_their_samples_without_dropping():
+    x = np.arange(50.0)
+    ts = TimedStream(StreamingFir(SHORT), fs_hz=100.0)
+    t = np.arange(50, dtype=np.int64) * 10 * MS
+    _, _, tag = ts.process(t, x, t + 7)
+    np.testing.assert_array_equal(tag, t + 7)
+    assert len(ts.flush(tags=True)) == 3 and len(ts.flush()) == 2

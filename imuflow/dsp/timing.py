@@ -168,9 +168,9 @@ class TimedStream:
     With ``drop_before_start``, an output sample whose shifted time precedes the first input
     sample of its segment (the stream's start, or the first sample after a break) is dropped
     and counted in ``n_dropped``: with a delay-compensating filter started in its steady
-    state those samples stand for time before the data began (or inside the gap, overlapping
-    the samples of the previous segment), so the output never goes back in time and never
-    before the input's first time. A per-sample ``tag`` (an arrival time) given to
+    state those samples stand for time before the data began (negative at a stream that
+    starts at 0, or, after a gap shorter than the delay, times the previous segment's data
+    covered), so each segment's output starts at its first input time. A per-sample ``tag`` (an arrival time) given to
     :meth:`process` rides with its sample and comes back with it, dropped samples' included.
 
     Parameters

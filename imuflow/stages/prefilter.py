@@ -11,13 +11,14 @@ With linear phase the output sample times are the input times minus (N-1)/2 samp
 downstream sees true time; the FIR's last (N-1)/2 samples stay in its state at the end.
 
 Start of a stream, and after each restart: the first (N-1)/2 outputs are *dropped* (counted
-as ``dropped_before_start``), not clamped. Their compensated times fall before the first
-input sample (at a stream that starts at 0, negative: no ROS 2 stamp, no MCAP log time holds
-them), and their values are the steady-state assumption, not data; after a gap they would
-fall inside the gap and overlap the previous segment's last outputs, sending time backwards.
-Clamping them would stack samples on one time. So the output starts at the first input time
-and never goes back (``imuflow export ros2`` of a prefiltered run then needs no repair); a
-segment of n samples gives n - (N-1) outputs, the delay of (N-1)/2 at each end.
+as ``dropped_before_start``), not clamped. Their compensated times fall before the segment's
+first input sample: at a stream that starts at 0 they are negative (no ROS 2 stamp, no MCAP
+log time holds them), after a gap shorter than the delay they claim times the previous
+segment's data covered, and their values are the steady-state assumption (the signal
+constant before the first sample), not data. Clamping them would stack (N-1)/2 samples on one
+time. So each segment's output starts at its first input time (``imuflow export ros2`` of a
+prefiltered run needs no repair), and a segment of n samples gives n - (N-1) outputs: the
+delay of (N-1)/2 samples lost at each end.
 """
 
 from __future__ import annotations
