@@ -62,17 +62,22 @@ class ReplayPlan:
                   topics=None, remap=None):
         """The plan of replaying ``path``; ``topics`` limits it to those recorded topics,
         ``remap`` (``FROM:=TO`` strings) renames republished ones."""
-        from imuflow.io.readers import FORMATS, open_log
+        from imuflow.io.readers import FORMATS, detect_format, open_log
 
         try:
+            fmt = detect_format(path)
+            if fmt not in ("mcap", "rosbag2"):
+                source = {"ulog": "source_ulog", "tlog": "source_mavlink",
+                          "dataflash": "source_mavlink"}.get(fmt)
+                use = f"read it with {source} in a pipeline, or " if source else ""
+                raise ReplayError(f"{path}: a {FORMATS[fmt]}: a replay reads MCAP recordings "
+                                  f"and ROS 2 bags; {use}convert it: imuflow export mcap "
+                                  f"{path} OUT.mcap")
             reader = open_log(path)
+        except ReplayError:
+            raise
         except UserInputError as e:
             raise ReplayError(str(e)) from None
-        if reader.format not in ("mcap", "rosbag2"):
-            raise ReplayError(
-                f"{path}: a {FORMATS[reader.format]}: a replay reads MCAP recordings and ROS 2 "
-                f"bags; read this one with its source ({'source_ulog' if reader.format == 'ulog' else 'source_mavlink'} "
-                f"in a pipeline), or convert it: imuflow export mcap {path} OUT.mcap")
         only = list(topics) if topics else None
         if only:
             have = {s.name for s in reader.streams()}

@@ -1,0 +1,181 @@
+"""Files on the command line end to end (issue 12): a prefiltered, fused pipeline run exported
+to ROS 2 and read back with rosbags and mcap-ros2-support; `imuflow info` on every format;
+`imuflow replay` controlled from another shell; every user mistake one message, exit 2."""
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from conftest import REPO, SHARED_DATA
+from imuflow.cli import main
+
+TLOG = SHARED_DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
+FLIGHT = REPO / "recordings" / "paper-flight" / "topics.mcap"
+PRIOR = REPO / "recordings" / "paper-static" / "allan_model.json"
+
+
+@pytest.fixture(scope="module")
+def prefiltered_run(tmp_path_factory):
+    """The default graph on a 40 s paper flight, recorded: sim -> lpf -> wden -> ins, allan."""
+    from conftest import PipelineRun
+
+    tmp = tmp_path_factory.mktemp("e2e")
+    pipe = {"name": "e2e", "rerun": {"enabled": False}, "record": {"path": "run/topics.mcap"},
+            "nodes": [{"id": "sim", "service": "source_sim",
+                       "params": {"scenario": "paper", "seed": 1, "duration_s": 40}},
+                      {"id": "lpf", "service": "prefilter", "inputs": {"imu": "sim/imu"},
+                       "params": {"passband_hz": 10, "stopband_hz": 20, "attenuation_db": 60}},
+                      {"id": "wden", "service": "wavelet_denoise", "inputs": {"imu": "lpf/imu"}},
+                      {"id": "allan", "service": "allan_monitor", "inputs": {"imu": "sim/imu"},
+                       "params": {"prior": str(PRIOR)}},
+                      {"id": "ins", "service": "gnss_fusion",
+                       "inputs": {"imu": "wden/imu", "gnss": "sim/gnss", "noise": "allan/model"}}]}
+    run = PipelineRun(tmp, pipe)
+    with run:
+        code, out = run.wait(600)
+    assert code == 0, out
+    return tmp / "run" / "topics.mcap"
+
+
+def test_a_prefiltered_run_exports_to_ros2_and_reads_back(prefiltered_run, tmp_path, capsys):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+
+    bag = tmp_path / "bag"
+    assert main(["export", "ros2", str(prefiltered_run), str(bag)]) == 0
+    printed = capsys.readouterr().out
+    assert "time before 0" not in printed      # the prefilter times nothing before 0 any more
+    stamps, msgs = {}, {}
+    with AnyReader([bag]) as r:
+        types = {c.topic: c.msgtype for c in r.connections}
+        for c, t, data in r.messages():
+            m = r.deserialize(data, c.msgtype)
+            stamps.setdefault(c.topic, []).append(t)
+            msgs.setdefault(c.topic, []).append(m)
+    assert types["/lpf/imu"] == "sensor_msgs/msg/Imu" and types["/sim/gnss"] == "sensor_msgs/msg/NavSatFix"
+    assert types["/ins/nav"] == "nav_msgs/msg/Odometry" and types["/ins/nav/fix"] == "sensor_msgs/msg/NavSatFix"
+    for topic, t in stamps.items():
+        m = msgs[topic]
+        # bag time = header stamp = the sensor time, none negative
+        assert min(t) >= 0, topic
+        hdr = [x.header.stamp.sec * 10**9 + x.header.stamp.nanosec for x in m]
+        assert hdr == t, topic
+    assert stamps["/lpf/imu"][0] == stamps["/sim/imu"][0] == 0
+    # IMU covariance from the recorded noise model (the allan node's), GNSS from its accuracy,
+    # navigation from the filter's 1-sigma
+    assert msgs["/lpf/imu"][-1].angular_velocity_covariance[0] > 0
+    fix = msgs["/sim/gnss"][0]
+    assert fix.position_covariance_type == 2 and fix.position_covariance[0] > 0
+    odom = msgs["/ins/nav"][-1]
+    assert np.all(np.diag(odom.pose.covariance.reshape(6, 6))[:3] > 0)
+    # the filter after 40 s of flight due north at 300 m/s: about 12 km north of its start
+    assert 5_000 < odom.pose.pose.position.y < 15_000
+    with open(next(bag.glob("*.mcap")), "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        n = {}
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            n[channel.topic] = n.get(channel.topic, 0) + 1
+            assert message.log_time == decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec
+    assert n == {t: len(v) for t, v in stamps.items()}
+
+
+@pytest.mark.parametrize("path", [FLIGHT, REPO / "recordings" / "paper-flight-ros2" / "imu_gnss_60s.mcap",
+                                  TLOG, SHARED_DATA / "ardupilot" / "test.BIN",
+                                  SHARED_DATA / "px4" / "sample_log_small.ulg",
+                                  SHARED_DATA / "px4" / "sample_logging_tagged_and_default_params.ulg"],
+                         ids=lambda p: p.name)
+def test_info_on_every_file(path, capsys):
+    if not path.exists():
+        pytest.skip(f"absent: {path}")
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "Streams:" in out and "rate Hz" in out and "Units:" in out and " imu " in out
+
+
+def test_replay_starts_paused_and_steps_from_another_shell(tmp_path):
+    cmd = [sys.executable, "-m", "imuflow", "replay", str(FLIGHT), "--start-paused", "--speed",
+           "0", "--no-keys", "--out", str(tmp_path / "run"), "--clock", "20"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        router = tmp_path / "run" / "router.json"
+        deadline = time.monotonic() + 120
+        while not router.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        endpoint = __import__("json").loads(router.read_text())["endpoint"]
+
+        def send(*words, check=True):
+            r = subprocess.run([sys.executable, "-m", "imuflow", "replay", "--send", *words,
+                                "--connect", endpoint], capture_output=True, text=True, timeout=60)
+            if not check and r.returncode == 2 and "no replay answers" in r.stderr:
+                return None                      # the node is not up yet
+            assert r.returncode == 0, r.stderr
+            return __import__("json").loads(r.stdout)
+
+        state = send("state", check=False)
+        while state is None and time.monotonic() < deadline:
+            time.sleep(0.3)
+            state = send("state", check=False)
+        assert state["paused"] and state["messages"] == 0
+        time.sleep(1.0)
+        assert send("state")["messages"] == 0          # paused: nothing sent
+        send("step", "5")
+        deadline = time.monotonic() + 30
+        while send("state")["messages"] < 5 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        state = send("state")
+        assert state["messages"] == 5 and state["paused"]
+        send("resume")
+        out, _ = proc.communicate(timeout=120)
+        assert proc.returncode == 0, out
+        assert "replayed" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def imuflow(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "imuflow", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_user_mistakes_with_files_exit_2_with_one_message(tmp_path):
+    (tmp_path / "notes.doc").write_text("hello")
+    (tmp_path / "fake.mcap").write_text("hello")
+    (tmp_path / "taken").mkdir()
+    (tmp_path / "nobag").mkdir()
+    (tmp_path / "x.csv").write_text("gx,gy,gz,ax,ay,az\n1,2,3,4,5,6\n")
+    cases = [
+        (["info", "nothing.ulg"], "nothing.ulg: no such file or folder"),
+        (["info", "nobag"], "nobag: a folder without metadata.yaml, not a ROS 2 bag"),
+        (["allan", "x.csv"], "no time column"),
+        (["allan", "x.csv", "--rate", "100", "--topic", "imu2"], "no stream 'imu2'; streams: imu"),
+        (["export", "ros2", "notes.doc", "o.mcap"], "notes.doc: unknown format; accepted"),
+        (["export", "mcap", "fake.mcap", "o.mcap"], "fake.mcap: not an MCAP file (bad magic bytes)"),
+        (["export", "ros2", str(FLIGHT), "taken"], "taken: exists; a ROS 2 bag folder is written new"),
+        (["export", "ros2", str(FLIGHT), "o.mcap", "--noise", "none.json"], "none.json: no such Allan model"),
+        (["export", "csv", str(FLIGHT), "o.csv", "--topic", "imuflow/sim/sim/truth"], "is nav; CSV export"),
+        (["replay", "x.csv"], "replay reads MCAP recordings and ROS 2 bags"),
+        (["replay", str(FLIGHT), "--remap", "a=b"], "accepted FROM:=TO"),
+        (["replay", str(FLIGHT), "--topics", "nope"], "no topic 'nope'"),
+        (["replay", "--send", "jump"], "--send jump: accepted pause, resume, toggle, step, state"),
+        (["replay", "--send", "step", "--connect", "tcp/127.0.0.1:1"], "no pipeline running"),
+        (["filter", "x.csv", "o.mcap", "--rate", "100", "--topic", "imu9"], "no stream 'imu9'"),
+    ]
+    if TLOG.exists():
+        cases.append((["allan", str(TLOG), "--topic", "imu2"], "no stream 'imu2'; streams: imu0 (imu: RAW_IMU"))
+    for argv, expected in cases:
+        r = imuflow(*argv, cwd=tmp_path)
+        assert r.returncode == 2, (argv, r.stdout, r.stderr)
+        assert expected in r.stderr and "Traceback" not in r.stderr, (argv, r.stderr)
+        assert r.stderr.strip().count("\n") == 0, (argv, r.stderr)      # one line
+        name = next((a for a in argv[1:] if (tmp_path / a).exists() or a == "nothing.ulg"), None)
+        if name and name in r.stderr:
+            assert r.stderr.count(f"{name}:") == 1, (argv, r.stderr)    # the file named once
+        assert not (tmp_path / "o.mcap").exists() and not (tmp_path / "o.mcap.part").exists()
+        assert not (tmp_path / "o.csv").exists()
