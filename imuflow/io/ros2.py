@@ -1,7 +1,10 @@
-"""ROS 2 ``sensor_msgs/msg/Imu`` and ``sensor_msgs/msg/NavSatFix`` in MCAP, without ROS.
+"""ROS 2 ``sensor_msgs/msg/Imu``, ``sensor_msgs/msg/NavSatFix`` and ``nav_msgs/msg/Odometry``,
+without ROS.
 
-Read on replay (a ROS 2 bag recorded with the MCAP storage plugin) and written by
-``imuflow export ros2`` so that ROS 2 tools and Foxglove plot imuflow recordings.
+Read on replay and by the readers (a ROS 2 bag, MCAP or SQLite storage) and written by
+``imuflow export ros2`` (whole batches at once: :mod:`imuflow.io.cdr`) so that ROS 2 tools
+and Foxglove plot imuflow recordings. Odometry follows REP 105: the pose in a local ENU frame
+(``map``) about an origin, the twist in the body FLU frame (``base_link``).
 
 Frames: ROS body frames follow REP 103 (x forward, y left, z up: FLU); imuflow's body frame is
 FRD. FLU -> FRD is ``(x, y, z) -> (x, -y, -z)`` for both angular rate and specific force, and

@@ -12,7 +12,7 @@ recorded imuflow message a :class:`imuflow.msg.codec.Message`.
 
 The sources: :mod:`~imuflow.stages.source_sim` (the flight simulator),
 :mod:`~imuflow.stages.source_mavlink` (a live link or a ``.tlog`` / DataFlash ``.bin``),
-:mod:`~imuflow.stages.source_mcap` (imuflow recordings and ROS 2 bags),
+:mod:`~imuflow.stages.source_mcap` (imuflow recordings and ROS 2 bags, as ``ros2 bag play``),
 :mod:`~imuflow.stages.source_ulog` (PX4 ULog flight logs),
 :mod:`~imuflow.stages.source_synth` (a static IMU with white noise).
 """
