@@ -77,3 +77,15 @@ def scaled_imu2(snd: Sender, ms: int, z: int = -1000) -> bytes:
 
 def raw_imu(snd: Sender, us: int, z: int = -1000) -> bytes:
     return snd.pack(snd.mav.raw_imu_encode(us, 0, 0, z, 0, 0, 0, 0, 0, 0, 0, 0))
+
+
+def gps_only_tlog(path):
+    """A .tlog of a vehicle that sends GPS_RAW_INT (20 fixes at 5 Hz) but no IMU message."""
+    import struct
+
+    snd = Sender()
+    frames = [snd.heartbeat()] + [snd.pack(snd.mav.gps_raw_int_encode(
+        k * 200_000, 3, 400000000, 1200000000, 50000, 100, 150, 0, 0, 10)) for k in range(20)]
+    path.write_bytes(b"".join(struct.pack(">Q", 1_700_000_000_000_000 + k * 200_000) + f
+                              for k, f in enumerate(frames)))
+    return path

@@ -150,7 +150,12 @@ def test_user_mistakes_with_files_exit_2_with_one_message(tmp_path):
     (tmp_path / "taken").mkdir()
     (tmp_path / "nobag").mkdir()
     (tmp_path / "x.csv").write_text("gx,gy,gz,ax,ay,az\n1,2,3,4,5,6\n")
+    from mavlink_helpers import gps_only_tlog
+
+    gps_only_tlog(tmp_path / "gps.tlog")
     cases = [
+        (["allan", "gps.tlog"], "gps.tlog: no IMU stream; streams: gnss0 (gnss: GPS_RAW_INT"),
+        (["spectrum", "gps.tlog", "--topic", "imu2"], "no stream 'imu2'; streams: gnss0"),
         (["info", "nothing.ulg"], "nothing.ulg: no such file or folder"),
         (["info", "nobag"], "nobag: a folder without metadata.yaml, not a ROS 2 bag"),
         (["allan", "x.csv"], "no time column"),
@@ -179,3 +184,13 @@ def test_user_mistakes_with_files_exit_2_with_one_message(tmp_path):
             assert r.stderr.count(f"{name}:") == 1, (argv, r.stderr)    # the file named once
         assert not (tmp_path / "o.mcap").exists() and not (tmp_path / "o.mcap.part").exists()
         assert not (tmp_path / "o.csv").exists()
+
+
+def test_check_takes_a_bag_folder_as_a_replay_path(tmp_path):
+    from bag_helpers import write_bag
+
+    write_bag(tmp_path / "data" / "bag")
+    p = tmp_path / "p.yaml"
+    p.write_text("name: b\nnodes:\n  - id: rep\n    service: source_mcap\n"
+                 "    params: {path: data/bag, topics: [/imu/data], remap: ['/imu/data:=/x']}\n")
+    assert main(["check", str(p)]) == 0

@@ -2,8 +2,6 @@
 files written here, against the packages that read them independently (pymavlink, pyulog,
 rosbags, mcap-ros2-support); an absent stream is refused with the streams the file has."""
 
-import struct
-
 import numpy as np
 import pytest
 
@@ -61,14 +59,9 @@ def test_an_absent_stream_lists_the_streams_present():
 
 
 def test_a_tlog_without_imu_says_so(tmp_path):
-    from mavlink_helpers import Sender
+    from mavlink_helpers import gps_only_tlog
 
-    snd = Sender()
-    frames = [snd.heartbeat()] + [snd.pack(snd.mav.gps_raw_int_encode(
-        k * 200_000, 3, 400000000, 1200000000, 50000, 100, 150, 0, 0, 10)) for k in range(20)]
-    path = tmp_path / "gps.tlog"
-    path.write_bytes(b"".join(struct.pack(">Q", 1_700_000_000_000_000 + k * 200_000) + f
-                              for k, f in enumerate(frames)))
+    path = gps_only_tlog(tmp_path / "gps.tlog")
     with pytest.raises(UserInputError) as e:
         imu_of(open_log(path))
     assert "no IMU stream" in str(e.value) and "gnss0 (gnss: GPS_RAW_INT, 20 messages)" in str(e.value)

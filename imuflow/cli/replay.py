@@ -155,6 +155,8 @@ def _keys(runner, pipeline: str) -> None:
         state = _query(session, pipeline, command)
         if state is not None:
             t = state.get("clock_ns")
+            pending = state.get("pending_steps")
             print(f"{'paused' if state['paused'] else 'playing'}; {state['messages']} messages "
-                  f"sent" + (f"; at {t / 1e9:.3f} s" if t else ""))
+                  f"sent" + (f", {pending} more to step" if pending else "")
+                  + (f"; at {t / 1e9:.3f} s" if t else ""))
     session.close()
