@@ -1,9 +1,9 @@
-"""Vectorised CDR (imuflow/io/cdr.py and the layouts of imuflow/io/ros2.py): byte for byte
+"""Vectorised CDR (imuflow/io/cdr.py and the layouts of imuflow/io/ros2_out.py): byte for byte
 what rosbags' own serialiser writes for the same messages."""
 
 import numpy as np
 
-from imuflow.io import ros2
+from imuflow.io import ros2_out
 from imuflow.io.cdr import CdrLayout
 
 from bag_helpers import fix_msg, imu_msg, typestore
@@ -14,7 +14,7 @@ def test_imu_messages_equal_rosbags_serialisation():
     rng = np.random.default_rng(1)
     t = np.array([0, 1_500_000_001, 1_700_000_000_123_456_789])
     gyro_frd, accel_frd = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
-    ours = ros2.imu_cdr(t, gyro_frd, accel_frd, "imu_link")
+    ours = ros2_out.imu_cdr(t, gyro_frd, accel_frd, "imu_link")
     for i in range(3):
         ref = imu_msg(ts, t[i], gyro_frd[i] * [1, -1, -1], accel_frd[i] * [1, -1, -1], "imu_link")
         ref.orientation_covariance[0] = -1.0
@@ -24,7 +24,7 @@ def test_imu_messages_equal_rosbags_serialisation():
 def test_navsatfix_messages_equal_rosbags_serialisation():
     ts = typestore()
     t = np.array([3_000_000_000, 4_000_000_000])
-    ours = ros2.navsat_cdr(t, [40.0, 41.0], [120.0, 121.0], [5.0, 6.0], [2.0, 2.0], [3.0, 3.0],
+    ours = ros2_out.navsat_cdr(t, [40.0, 41.0], [120.0, 121.0], [5.0, 6.0], [2.0, 2.0], [3.0, 3.0],
                            [3, 3], "gps")
     for i in range(2):
         ref = fix_msg(ts, t[i], [40.0, 41.0][i], [120.0, 121.0][i], [5.0, 6.0][i])

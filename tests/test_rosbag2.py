@@ -6,7 +6,7 @@ import pytest
 import yaml
 
 from imuflow.errors import UserInputError
-from imuflow.io import ros2
+from imuflow.io import ros2, ros2_out
 from imuflow.io.rosbag2 import OFFERED_QOS, BagReader, BagWriter, is_bag
 
 from bag_helpers import write_bag
@@ -46,8 +46,8 @@ def test_a_folder_without_a_readable_bag_is_refused(tmp_path):
 def _write_some(out):
     w = BagWriter(out)
     t = np.array([1_000_000_000, 1_005_000_000])
-    w.write("/imu", ros2.IMU_TYPE, ros2.imu_cdr(t, np.zeros((2, 3)), np.ones((2, 3))), t)
-    w.write("/fix", ros2.NAVSATFIX_TYPE, ros2.navsat_cdr(t[:1], [40.0], [120.0], [5.0]), t[:1])
+    w.write("/imu", ros2.IMU_TYPE, ros2_out.imu_cdr(t, np.zeros((2, 3)), np.ones((2, 3))), t)
+    w.write("/fix", ros2.NAVSATFIX_TYPE, ros2_out.navsat_cdr(t[:1], [40.0], [120.0], [5.0]), t[:1])
     return w, t
 
 

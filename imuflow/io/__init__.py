@@ -15,7 +15,8 @@
 - :mod:`imuflow.io.mcap_io`: MCAP recordings of imuflow topics.
 - :mod:`imuflow.io.replay`: what a replay of a recording will send (topics, span, rates,
   remaps).
-- :mod:`imuflow.io.ros2`: ROS 2 ``sensor_msgs/msg/Imu``, ``NavSatFix`` and
-  ``nav_msgs/msg/Odometry``, without ROS (vectorised CDR: :mod:`imuflow.io.cdr`).
+- :mod:`imuflow.io.ros2`: ROS 2 ``sensor_msgs/msg/Imu`` and ``NavSatFix`` read, without ROS;
+  :mod:`imuflow.io.ros2_out`: those and ``nav_msgs/msg/Odometry`` written (vectorised CDR:
+  :mod:`imuflow.io.cdr`).
 - :mod:`imuflow.io.ulog`: PX4 ULog flight logs; :mod:`imuflow.io.allan_model`: Allan JSON.
 """

@@ -12,8 +12,8 @@ times are the samples' sensor times: the source's clock. Covariances come from t
   952-1997, Annex C), from ``noise`` (a model written by ``imuflow allan --json``) or else the
   latest ``AllanModel`` the recording holds before the sample; without one they are unknown
   (all zeros, REP 145) and the report says so;
-- GNSS: the receiver's 1-sigma accuracies (:func:`imuflow.io.ros2.navsat_cdr`);
-- navigation: the filter's 1-sigma error states (:func:`imuflow.io.ros2.odometry_cdr`), in the
+- GNSS: the receiver's 1-sigma accuracies (:func:`imuflow.io.ros2_out.navsat_cdr`);
+- navigation: the filter's 1-sigma error states (:func:`imuflow.io.ros2_out.odometry_cdr`), in the
   local ENU frame about the first position exported (kept in the MCAP metadata record
   ``imuflow_export``).
 
@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from imuflow.errors import UserInputError
-from imuflow.io import ros2
+from imuflow.io import ros2_out
 from imuflow.io.readers import LogReader
 
 __all__ = ["ExportReport", "export_ros2", "export_csv", "export_mcap", "ros_topic",
@@ -116,7 +116,7 @@ def imu_variances(model: dict | None, rate_hz: float):
 
 def _in_stamp_range(t_ns, report: ExportReport, what: str) -> np.ndarray:
     t = np.asarray(t_ns, dtype=np.int64)
-    ok = (t >= 0) & (t <= ros2.STAMP_MAX_NS)
+    ok = (t >= 0) & (t <= ros2_out.STAMP_MAX_NS)
     report.drop(f"{what}: time before 0 or after 2^31 s (a ROS 2 stamp cannot hold it)",
                 int((~ok).sum()))
     return ok
@@ -145,9 +145,9 @@ def export_ros2(reader: LogReader, out, streams=None, noise: dict | None = None)
                 if g_var is None or a_var is None:
                     unknown_noise.add(topic)
                 t = value.t_ns[ok]
-                msgs = ros2.imu_cdr(t, value.gyro[ok], value.accel[ok],
+                msgs = ros2_out.imu_cdr(t, value.gyro[ok], value.accel[ok],
                                     value.sensor_id or "imu_link", g_var, a_var)
-                writer.write(topic, ros2.IMU_TYPE, msgs, t)
+                writer.write(topic, ros2_out.IMU_TYPE, msgs, t)
             elif kind == "gnss":
                 ok = _in_stamp_range(value["t_ns"], report, topic)
                 t = np.asarray(value["t_ns"])[ok]
@@ -155,10 +155,10 @@ def export_ros2(reader: LogReader, out, streams=None, noise: dict | None = None)
                 def col(k):
                     return None if k not in value else np.asarray(value[k])[ok]
 
-                msgs = ros2.navsat_cdr(t, col("lat_deg"), col("lon_deg"), col("alt_m"),
+                msgs = ros2_out.navsat_cdr(t, col("lat_deg"), col("lon_deg"), col("alt_m"),
                                        col("h_acc_m"), col("v_acc_m"), col("fix_type"),
                                        value.get("sensor_id") or "gnss")
-                writer.write(topic, ros2.NAVSATFIX_TYPE, msgs, t)
+                writer.write(topic, ros2_out.NAVSATFIX_TYPE, msgs, t)
             elif kind == "nav":
                 origin = _write_nav(writer, topic, value, origin, report)
         for topic in sorted(unknown_noise):
@@ -202,13 +202,13 @@ def _write_nav(writer, topic, value, origin, report):
         sol.vel_ned = np.where(vel_ok[:, None], sol.vel_ned, 0.0)
     if origin is None:
         origin = (float(sol.lat_rad[0]), float(sol.lon_rad[0]), float(sol.alt_m[0]))
-    writer.write(topic, ros2.ODOMETRY_TYPE, ros2.odometry_cdr(sol, std, origin), sol.t_ns)
+    writer.write(topic, ros2_out.ODOMETRY_TYPE, ros2_out.odometry_cdr(sol, std, origin), sol.t_ns)
     h = v = None
     if std is not None:
         h = np.sqrt((std[:, 0] ** 2 + std[:, 1] ** 2) / 2)
         v = std[:, 2]
-    writer.write(f"{topic}/fix", ros2.NAVSATFIX_TYPE,
-                 ros2.navsat_cdr(sol.t_ns, np.degrees(sol.lat_rad), np.degrees(sol.lon_rad),
+    writer.write(f"{topic}/fix", ros2_out.NAVSATFIX_TYPE,
+                 ros2_out.navsat_cdr(sol.t_ns, np.degrees(sol.lat_rad), np.degrees(sol.lon_rad),
                                  sol.alt_m, h, v, None, "base_link"), sol.t_ns)
     return origin
 

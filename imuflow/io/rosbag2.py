@@ -160,7 +160,7 @@ class BagWriter:
         self.last_ns: int | None = None
 
     def _channel(self, topic: str, msgtype: str) -> int:
-        from imuflow.io.ros2 import MSGDEFS
+        from imuflow.io.ros2_out import MSGDEFS
 
         ch = self._channels.get(topic)
         if ch is None:

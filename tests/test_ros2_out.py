@@ -1,4 +1,4 @@
-"""ROS 2 messages (imuflow/io/ros2.py): FRD/NED to FLU/ENU (REP 103, 105) against scipy's
+"""ROS 2 messages written (imuflow/io/ros2_out.py): FRD/NED to FLU/ENU (REP 103, 105) against scipy's
 rotations, covariances from the data, stamps that cannot go negative."""
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from imuflow.ins.strapdown import NavSolution
-from imuflow.io import ros2
+from imuflow.io import ros2_out
 
 from bag_helpers import typestore
 
@@ -31,7 +31,7 @@ def test_odometry_pose_and_twist_follow_rep_103_and_105():
     sol, std, rot, origin = nav()
     ts = typestore()
     msgs = [ts.deserialize_cdr(m, "nav_msgs/msg/Odometry")
-            for m in ros2.odometry_cdr(sol, std, origin)]
+            for m in ros2_out.odometry_cdr(sol, std, origin)]
     a = 6378137.0
     e2 = 6.69437999014e-3
     lat = origin[0]
@@ -59,14 +59,14 @@ def test_odometry_pose_and_twist_follow_rep_103_and_105():
 
 def test_without_a_filter_covariance_the_pose_says_not_provided():
     sol, _, _, origin = nav(1)
-    m = typestore().deserialize_cdr(ros2.odometry_cdr(sol, None, origin)[0], "nav_msgs/msg/Odometry")
+    m = typestore().deserialize_cdr(ros2_out.odometry_cdr(sol, None, origin)[0], "nav_msgs/msg/Odometry")
     assert np.all(np.diag(m.pose.covariance.reshape(6, 6)) == -1.0)
 
 
 def test_imu_covariance_is_the_given_variances_on_the_diagonal():
     ts = typestore()
     var_g, var_a = np.array([1e-6, 2e-6, 3e-6]), np.array([1e-4, 2e-4, 3e-4])
-    m = ts.deserialize_cdr(ros2.imu_cdr([5], np.zeros((1, 3)), np.zeros((1, 3)), "imu",
+    m = ts.deserialize_cdr(ros2_out.imu_cdr([5], np.zeros((1, 3)), np.zeros((1, 3)), "imu",
                                         var_g, var_a)[0], "sensor_msgs/msg/Imu")
     np.testing.assert_array_equal(m.angular_velocity_covariance, np.diag(var_g).ravel())
     np.testing.assert_array_equal(m.linear_acceleration_covariance, np.diag(var_a).ravel())
@@ -75,4 +75,4 @@ def test_imu_covariance_is_the_given_variances_on_the_diagonal():
 
 def test_a_negative_stamp_is_refused_not_wrapped():
     with pytest.raises(ValueError, match="drop the times outside first"):
-        ros2.imu_cdr([-1], np.zeros((1, 3)), np.zeros((1, 3)))
+        ros2_out.imu_cdr([-1], np.zeros((1, 3)), np.zeros((1, 3)))
