@@ -22,50 +22,33 @@ __all__ = ["ODOMETRY_TYPE", "ODOMETRY_MSGDEF", "MSGDEFS", "STAMP_MAX_NS", "imu_c
            "navsat_cdr", "enu_pose", "odometry_cdr", "IMU_TYPE", "NAVSATFIX_TYPE"]
 
 ODOMETRY_TYPE = "nav_msgs/msg/Odometry"
-ODOMETRY_MSGDEF = """std_msgs/Header header
-string child_frame_id
-geometry_msgs/PoseWithCovariance pose
-geometry_msgs/TwistWithCovariance twist
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
-MSG: geometry_msgs/PoseWithCovariance
-geometry_msgs/Pose pose
-float64[36] covariance
-================================================================================
-MSG: geometry_msgs/Pose
-geometry_msgs/Point position
-geometry_msgs/Quaternion orientation
-================================================================================
-MSG: geometry_msgs/Point
-float64 x
-float64 y
-float64 z
-================================================================================
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-================================================================================
-MSG: geometry_msgs/TwistWithCovariance
-geometry_msgs/Twist twist
-float64[36] covariance
-================================================================================
-MSG: geometry_msgs/Twist
-geometry_msgs/Vector3 linear
-geometry_msgs/Vector3 angular
-================================================================================
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z"""
+
+_FIELDS = {
+    "std_msgs/Header": "builtin_interfaces/Time stamp\nstring frame_id",
+    "builtin_interfaces/Time": "int32 sec\nuint32 nanosec",
+    "geometry_msgs/PoseWithCovariance": "geometry_msgs/Pose pose\nfloat64[36] covariance",
+    "geometry_msgs/Pose": "geometry_msgs/Point position\ngeometry_msgs/Quaternion orientation",
+    "geometry_msgs/Point": "float64 x\nfloat64 y\nfloat64 z",
+    "geometry_msgs/Quaternion": "float64 x\nfloat64 y\nfloat64 z\nfloat64 w",
+    "geometry_msgs/TwistWithCovariance": "geometry_msgs/Twist twist\nfloat64[36] covariance",
+    "geometry_msgs/Twist": "geometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular",
+    "geometry_msgs/Vector3": "float64 x\nfloat64 y\nfloat64 z",
+}
+"""The fields of each message a definition below depends on."""
+
+
+def _msgdef(fields: str, uses) -> str:
+    """A ``ros2msg`` schema as rosbag2 stores it: the message's fields, then each message it
+    uses after a line of 80 ``=`` and ``MSG: <type>``."""
+    return fields + "".join(f"\n{'=' * 80}\nMSG: {name}\n{_FIELDS[name]}" for name in uses)
+
+
+ODOMETRY_MSGDEF = _msgdef(
+    "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/PoseWithCovariance pose\n"
+    "geometry_msgs/TwistWithCovariance twist",
+    ["std_msgs/Header", "builtin_interfaces/Time", "geometry_msgs/PoseWithCovariance",
+     "geometry_msgs/Pose", "geometry_msgs/Point", "geometry_msgs/Quaternion",
+     "geometry_msgs/TwistWithCovariance", "geometry_msgs/Twist", "geometry_msgs/Vector3"])
 
 MSGDEFS = {IMU_TYPE: IMU_MSGDEF, NAVSATFIX_TYPE: NAVSATFIX_MSGDEF, ODOMETRY_TYPE: ODOMETRY_MSGDEF}
 """ROS 2 message definitions (the ``ros2msg`` schema text rosbag2 stores) by type."""
