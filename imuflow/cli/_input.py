@@ -39,7 +39,7 @@ def open_input(args, path=None):
     return open_log(path if path is not None else args.file, csv)
 
 
-def print_notes(reader, stream=None) -> None:
+def print_notes(reader) -> None:
     """What the reader recognised or noticed, on stderr."""
     import sys
 
