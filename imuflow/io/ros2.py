@@ -266,25 +266,6 @@ def imu_messages(t_ns, gyro, accel, frame_id: str = "imu_link"):
                "linear_acceleration_covariance": zeros}
 
 
-def navsat_messages(arrays: dict, frame_id: str = "gnss"):
-    """Yield ROS ``NavSatFix`` message dicts from GnssFix arrays."""
-    n = len(arrays["sensor_time_ns"])
-    h = arrays.get("h_acc_m")
-    v = arrays.get("v_acc_m")
-    fix = arrays.get("fix_type")
-    for i in range(n):
-        known = h is not None and len(h) and np.isfinite(h[i])
-        hv = float(h[i]) ** 2 if known else 0.0
-        vv = float(v[i]) ** 2 if known and v is not None and len(v) else 0.0
-        yield {"header": {"stamp": _stamp(int(arrays["sensor_time_ns"][i])), "frame_id": frame_id},
-               "status": {"status": _FIX_TO_STATUS.get(int(fix[i]) if fix is not None and len(fix) else 3, 0),
-                          "service": 1},
-               "latitude": float(arrays["lat_deg"][i]), "longitude": float(arrays["lon_deg"][i]),
-               "altitude": float(arrays["alt_m"][i]),
-               "position_covariance": [hv, 0, 0, 0, hv, 0, 0, 0, vv],
-               "position_covariance_type": 2 if known else 0}
-
-
 def velocity_messages(t_ns, vel_ned, s_acc=None, frame_id: str = "gps"):
     """Yield ROS ``TwistWithCovarianceStamped`` message dicts (ENU) of NED velocities (n, 3)
     m/s, with the speed accuracy (n,) m/s as the horizontal variances (zero: unknown)."""

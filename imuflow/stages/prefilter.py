@@ -12,12 +12,24 @@ A stream whose whole band lies in the passband (Nyquist frequency at or below
 once and stated in ``info["design"]``.
 With linear phase the output sample times are the input times minus (N-1)/2 samples, so
 downstream sees true time; the FIR's last (N-1)/2 samples stay in its state at the end.
+
+Start of a stream, and after each restart: the first (N-1)/2 outputs are *dropped* (counted
+as ``dropped_before_start``), not clamped. Their compensated times fall before the segment's
+first input sample: at a stream that starts at 0 they are negative (no ROS 2 stamp, no MCAP
+log time holds them), after a gap shorter than the delay they claim times the previous
+segment's data covered, and their values are the steady-state assumption (the signal
+constant before the first sample), not data. Clamping them would stack (N-1)/2 samples on one
+time. So each segment's output starts at its first input time (``imuflow export ros2`` of a
+prefiltered run needs no repair), and a segment of n samples gives n - (N-1) outputs: the
+delay of (N-1)/2 samples lost at each end.
 """
 
 from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+
+import numpy as np
 
 from imuflow.dsp.lowpass import (FirDesign, StreamingFir, StreamingNotch, design_lowpass,
                                  design_notch, herrmann_numtaps)
@@ -115,6 +127,7 @@ class Prefilter(Checked, RetimedImuStage):
     INPUTS = ("imu",)
     OUTPUTS = ("imu",)
 
+    DROP_BEFORE_START = True      # see the module docstring: dropped, not clamped
     RESET_COUNTER = "filter_resets"
     RESET_TEXT = "filter state reset"
     RATE_CHANGE_TEXT = "filter redesigned, state reset"
@@ -176,12 +189,18 @@ class Prefilter(Checked, RetimedImuStage):
         self.design = d
         self.report.info["design"] = d.describe()
         self.report.info["delay_ms"] = f"{d.delay_s * 1e3:.2f}"
-        return _Chain(filters)
+        chain = _Chain(filters)
+        shift = int(np.ceil(chain.output_shift_ns * fs_hz / 1e9 - 1e-9))
+        self.report.info["start"] = (f"the first {shift} outputs of each segment (timed before "
+                                     f"its first input) are dropped, not clamped")
+        return chain
 
     def finish(self):
         out = super().finish()
         if self.design is not None:
             d, p = self.design, self.params
-            self.report.info["summary"] = (f"{d.numtaps} taps ({p.method}, {p.phase} phase), "
-                                           f"delay {d.delay_s * 1e3:.1f} ms compensated")
+            self.report.info["summary"] = (
+                f"{d.numtaps} taps ({p.method}, {p.phase} phase), delay {d.delay_s * 1e3:.1f} ms "
+                f"compensated, {self.report.counters.get('dropped_before_start', 0)} samples "
+                f"before the start dropped")
         return out

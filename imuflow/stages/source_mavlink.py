@@ -134,8 +134,11 @@ class MavlinkSource(Checked, Source):
             sensor_id = info.sensor_id if info else name
             rate = float(info.rate_hz or 0.0) if info else 0.0
             if name in IMU_OUTPUTS:
+                # a file's arrival is when the replay sends it, not the log's (tlog) clock
+                arrival = b["arrival_ns"] if self.link is not None else \
+                    np.full(len(b["t_ns"]), time.time_ns(), dtype=np.int64)
                 out[IMU_OUTPUTS[name]] = ImuSamples(
-                    b["t_ns"], b["gyro"], b["accel"], rate, sensor_id, "FRD", b["arrival_ns"],
+                    b["t_ns"], b["gyro"], b["accel"], rate, sensor_id, "FRD", arrival,
                     b["flags"], b["temperature_c"])
                 if name == "imu0" and "mag" in b:
                     has = np.isfinite(b["mag"]).all(axis=1)
