@@ -100,3 +100,75 @@ def test_the_px4_sitl_log_fused_matches_the_truth_and_ekf2(pipeline_run):
     assert rep["label"] == "error against the truth"
     assert ekf2["compared_with"] == "reference"
     assert ekf2["label"] == "difference from the autopilot's estimate"
+
+
+SMALL = SHARED_DATA / "px4" / "sample_log_small.ulg"
+
+
+def tilt_compensated_heading_deg(f, m, declination_deg):
+    """Heading (deg) of a still FRD body from its mean specific force ``f`` and field ``m``:
+    roll and pitch from the specific force, the field levelled, plus the declination."""
+    roll, pitch = math.atan2(-f[1], -f[2]), math.atan2(f[0], math.hypot(f[1], f[2]))
+    xh = m[0] * math.cos(pitch) + (m[1] * math.sin(roll) + m[2] * math.cos(roll)) * math.sin(pitch)
+    yh = m[1] * math.cos(roll) - m[2] * math.sin(roll)
+    return math.degrees(math.atan2(-yh, xh)) + declination_deg
+
+
+@pytest.mark.skipif(not SMALL.exists(), reason=f"reference log {SMALL} not present")
+def test_the_real_cubeorange_log_navigates_on_its_fixes_and_says_ekf2_had_no_position(pipeline_run):
+    """A real PX4 vehicle on the ground (6.5 s): aligned from levelling and its magnetometer,
+    finite navigation from the alignment to the end, within 3 m of the receiver's fixes; EKF2
+    never had a horizontal position in this log (vehicle_local_position xy_valid false), so
+    the evaluation says that instead of comparing."""
+    from pygeomag import GeoMag
+
+    pipe = yaml.safe_load((REPO / "pipelines" / "px4-ulog.yaml").read_text())
+    pipe["record"] = {"path": "run/topics.mcap", "topics": ["**"]}
+    pipe["nodes"][0]["params"]["path"] = str(SMALL)
+    run = pipeline_run(pipe, "--no-rerun")
+    with run:
+        code, out = run.wait(timeout=300)
+    assert code == 0, out
+    nodes = run.summary()["nodes"]
+    log = ULog(str(SMALL), ["sensor_combined", "vehicle_gps_position", "vehicle_magnetometer",
+                            "vehicle_local_position"])
+    sc, gps, mag, lpos = (log.get_dataset(n).data for n in ("sensor_combined", "vehicle_gps_position",
+                                                             "vehicle_magnetometer",
+                                                             "vehicle_local_position"))
+    src = nodes["px4"]["counters"]
+    assert (src["sent_imu"], src["sent_gnss"], src["sent_mag"]) == \
+        (len(sc["timestamp"]), len(gps["timestamp"]), len(mag["timestamp"]))
+    assert nodes["ins"]["info"]["alignment"].startswith("aligned (mag chosen by auto)"), nodes["ins"]
+
+    got = recorded_topics(run.run_dir / "topics.mcap")
+    t, lat, lon, qw, qx, qy, qz = concat(got["ins/nav"], "sensor_time_ns", "lat_deg", "lon_deg",
+                                         "quat_w", "quat_x", "quat_y", "quat_z")
+    aligned = np.isfinite(lat)
+    t_align = t[aligned][0]
+    assert t_align - sc["timestamp"][0] * 1000 < 2_000_000_000      # about 1 s of levelling
+    assert aligned[t >= t_align].all() and t[-1] >= sc["timestamp"][-1] * 1000 - 200_000_000
+    # the heading: a tilt-compensated compass computed here over the same first second
+    t0 = sc["timestamp"][0]
+    f = [sc[f"accelerometer_m_s2[{i}]"][sc["timestamp"] < t0 + 1_000_000].mean() for i in range(3)]
+    m = [mag[f"magnetometer_ga[{i}]"][mag["timestamp"] < t0 + 1_000_000].mean() for i in range(3)]
+    year = int(nodes["ins"]["info"]["alignment"].split("WMM ")[1][:4])
+    decl = GeoMag().calculate(glat=gps["lat"][0] / 1e7, glon=gps["lon"][0] / 1e7,
+                              alt=gps["alt"][0] / 1e6, time=year + 0.5,
+                              allow_date_outside_lifespan=True).d
+    expected = tilt_compensated_heading_deg(f, m, decl)
+    yaw = math.degrees(yaw_of(qw[aligned][0], qx[aligned][0], qy[aligned][0], qz[aligned][0]))
+    assert abs((yaw - expected + 180.0) % 360.0 - 180.0) < 2.0, (yaw, expected)
+    # the still vehicle's track against its receiver's fixes (stated eph 2.5-3.3 m)
+    tg = gps["timestamp"] * 1000
+    e = horizontal_m(lat[aligned], lon[aligned], np.interp(t[aligned], tg, gps["lat"] / 1e7),
+                     np.interp(t[aligned], tg, gps["lon"] / 1e7))
+    print(f"\nPX4 CubeOrange: aligned at {t_align / 1e9:.3f} s, heading {yaw:.1f} deg (compass "
+          f"{expected:.1f} deg); fused vs fixes RMS {math.sqrt(np.mean(e ** 2)):.2f} m, max "
+          f"{e.max():.2f} m")
+    assert e.max() < 3.0
+    # EKF2 had no horizontal position: said, not compared
+    assert not lpos["xy_valid"].any()
+    assert not (run.run_dir / "nav_eval_ekf2.json").exists()
+    (why,) = [w for w in nodes["eval_ekf2"]["warnings"] if w.startswith("nothing to evaluate")]
+    assert "the reference carried no position" in why, why
+    assert "no truth or reference received" in nodes["eval_truth"]["warnings"][-1]

@@ -286,7 +286,7 @@ class NavEval:
             b.compare(final=True)
         primary = self._primary()
         if primary is None:
-            self.report.warn("nothing to evaluate: no estimate overlapped a truth or a reference")
+            self.report.warn("nothing to evaluate: " + self._why_nothing())
             return None
         s = primary.summary()
         self._describe(s, "")
@@ -295,6 +295,18 @@ class NavEval:
             s["reference"] = other.summary()
             self._describe(s["reference"], "reference_")
         return s
+
+    def _why_nothing(self) -> str:
+        """Why no row was compared, in the user's words."""
+        c = self.report.counters
+        blind = [f"the {k} carried no position ({c[f'{k}_without_position']} samples: an "
+                 f"autopilot estimate before it had one, or attitude only)"
+                 for k in LABELS if c.get(f"{k}_without_position") and k not in self.bases]
+        if blind:
+            return "; ".join(blind)
+        if not self.bases:
+            return "no truth or reference received"
+        return "no estimate overlapped a truth or a reference"
 
     def _describe(self, s: dict, prefix: str) -> None:
         """The status lines of a summary; a reference's in words of differences."""

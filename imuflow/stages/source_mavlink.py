@@ -167,10 +167,11 @@ class MavlinkSource(Checked, Source):
             self.report.warn(f"link to {url} lost ({why}); waiting for it to come back")
         if link.recovered_count > seen["recovered"]:
             seen["recovered"] = link.recovered_count
+            # a reconnection since the last recovery (it may come a look before the packets)
             how = " (TCP connection made again)" if link.reconnect_count > seen["reconnects"] else ""
+            seen["reconnects"] = link.reconnect_count
             after = f" after {time.monotonic() - self._lost_at:.1f} s" if self._lost_at else ""
             self.report.warn(f"link to {url} recovered{after}{how}")
-        seen["reconnects"] = link.reconnect_count
         dec = self.decoder
         if dec.reboots > seen["reboots"]:
             seen["reboots"] = dec.reboots
