@@ -47,6 +47,7 @@ QUEUE_DEPTH = 256          # messages buffered per node before the Zenoh thread 
 MATCH_TIMEOUT_S = 60.0     # how long a publisher waits for the subscribers the graph promises
 RUNNER_EOS_SEQ = 2 ** 63   # sequence number of an end-of-stream the runner sends for a node
 LINGER_TIMEOUT_S = 120.0   # how long a finished node waits for its consumers before closing
+LINGER_POLL_S = 0.5        # at least this often it asks which consumers are still running
 
 
 @dataclass
@@ -485,6 +486,11 @@ class Node:
         shared memory owned by this process: closing the session (or exiting) at once can lose
         the last batches and the end-of-stream. A consumer's liveliness token vanishes only
         after it has taken every end-of-stream it waits for, so waiting for that is exact.
+
+        The tokens alive are asked of the network (a liveliness query) each time a token goes
+        away, and at least every :data:`LINGER_POLL_S`: the answer is the state now. Adding up
+        the events of a liveliness subscriber instead can hang: a history sample or a query
+        reply about a consumer may arrive after that consumer's deletion and bring it back.
         """
         consumers = {c for spec in self.config.outputs.values() for c in spec.get("consumer_nodes", ())}
         consumers.discard(self.id)
@@ -493,34 +499,32 @@ class Node:
         import zenoh
 
         prefix = transport.liveliness_key(self.pipeline, "")
-        alive: set[str] = set()
-        done = threading.Event()
-        lock = threading.Lock()
+        changed = threading.Event()
 
         def on_token(sample):
-            with lock:
-                name = str(sample.key_expr)[len(prefix):]
-                if sample.kind == zenoh.SampleKind.PUT:
-                    alive.add(name)
-                else:
-                    alive.discard(name)
-                    if not alive & consumers:
-                        done.set()
+            if sample.kind == zenoh.SampleKind.DELETE:
+                changed.set()
 
-        sub = self.session.liveliness().declare_subscriber(prefix + "*", on_token, history=True)
-        try:
-            for reply in self.session.liveliness().get(prefix + "*", timeout=5.0):
+        def running() -> set[str]:
+            alive = set()
+            for reply in self.session.liveliness().get(prefix + "*", timeout=LINGER_POLL_S * 4):
                 if reply.ok is not None:
-                    with lock:
-                        alive.add(str(reply.ok.key_expr)[len(prefix):])
-            with lock:
-                if not alive & consumers:
+                    alive.add(str(reply.ok.key_expr)[len(prefix):])
+            return alive & consumers
+
+        sub = self.session.liveliness().declare_subscriber(prefix + "*", on_token)
+        deadline = time.monotonic() + timeout_s
+        try:
+            while True:
+                changed.clear()
+                left = running()
+                if not left:
                     return
-            if not done.wait(timeout_s):
-                with lock:
-                    left = sorted(alive & consumers)
-                self.log.warning("consumers %s still running after %.0f s; closing anyway",
-                                 ", ".join(left), timeout_s)
+                if time.monotonic() > deadline:
+                    self.log.warning("consumers %s still running after %.0f s; closing anyway",
+                                     ", ".join(sorted(left)), timeout_s)
+                    return
+                changed.wait(LINGER_POLL_S)
         finally:
             sub.undeclare()
 
