@@ -94,6 +94,7 @@ class Pipeline:
     rerun: dict = field(default_factory=dict)
     record: dict | None = None
     description: str = ""
+    only: list[str] | None = None   # ``--only``: the rest of the graph runs elsewhere
 
     def key(self, node: str, output: str) -> str:
         """The Zenoh key of a node's output."""
@@ -240,6 +241,7 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
                     raw.get("record"), raw.get("description", ""))
     if only:
         pipe.nodes = _only(nodes, only, file)
+        pipe.only = list(only)
     return pipe
 
 

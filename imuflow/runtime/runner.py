@@ -156,7 +156,10 @@ class Runner:
             self.session = transport.open_session("router", z.get("connect"), listen)
             local = [e for e in listen if "0.0.0.0" not in e] or \
                 [e.replace("0.0.0.0", "127.0.0.1") for e in listen]
-            self.node_connect = local[:1] + list(z.get("connect") or [])
+            # the nodes join this router only; it links to the others (zenoh.connect). A
+            # node linked to two routers that are linked to each other got a split run's
+            # messages twice (two paths through the network)
+            self.node_connect = local[:1]
         else:
             self.node_connect = list(z.get("connect") or [])
             if not self.node_connect:
@@ -215,8 +218,16 @@ class Runner:
         for k in ("rotate_mb", "rotate_s"):
             if k in rec:
                 params[k] = rec[k]
-        self.pipe.nodes["record"] = NodeSpec("record", "recorder", manifest, params, inputs,
-                                             restart="never")
+        rid = self.recorder_id()
+        self.pipe.nodes[rid] = NodeSpec(rid, "recorder", manifest, params, inputs, restart="never")
+
+    def recorder_id(self) -> str:
+        """The node id of the run's recorder: ``record``, unless the pipeline has a node of
+        that name or this run is part of a split one (``--only``: another part's recorder runs
+        on the same network, and two nodes of one id would mix their statuses and liveliness)."""
+        if self.pipe.only is None and "record" not in self.pipe.nodes:
+            return "record"
+        return f"record-{os.getpid()}"
 
     def _config(self, spec: NodeSpec, incarnation: int) -> NodeConfig:
         pipe = self.pipe
