@@ -1,6 +1,7 @@
 """A user's mistakes on the command line get one clear message and exit status 2 (issue 12):
 unknown nodes in --set, missing files, unknown scenarios, introspection with nothing running;
-files named in a pipeline are relative to the pipeline file; a pipeline of one source ends at
+files named in a pipeline are relative to the pipeline file, files given with --set to
+the current folder; a pipeline of one source ends at
 once; --viewer without a display saves instead; a failed node's message reaches --quiet."""
 
 import os
@@ -46,6 +47,20 @@ def test_files_in_a_pipeline_are_relative_to_it_and_must_exist(tmp_path):
     assert r.returncode == 2 and "field 'params.path'" in r.stderr
     assert "no such file: ../data/flight.mcap" in r.stderr and str(tmp_path / "data") in r.stderr
 
+
+
+def test_a_file_given_with_set_is_relative_to_the_current_folder(tmp_path):
+    """A path typed on the command line means what it means in the shell."""
+    rec = REPO / "recordings" / "paper-flight" / "topics.mcap"
+    p = write(tmp_path / "pipes" / "replay.yaml", "name: r\nnodes:\n  - id: rep\n    service: source_mcap\n"
+                                                   "    params: {path: ../data/flight.mcap}\n")
+    here = tmp_path / "here"
+    here.mkdir()
+    (here / "mine.mcap").write_bytes(rec.read_bytes())
+    assert imuflow("check", str(p), "--set", "rep.path=mine.mcap", cwd=here).returncode == 0
+    r = imuflow("check", str(p), "--set", "rep.path=other.mcap", cwd=here)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert f"no such file: other.mcap (relative to the current folder: {here / 'other.mcap'})" in r.stderr
 
 def test_an_unknown_scenario_is_refused_before_the_run(tmp_path):
     p = write(tmp_path / "p.yaml", "name: s\nnodes:\n  - id: sim\n    service: source_sim\n"

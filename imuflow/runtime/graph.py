@@ -297,7 +297,7 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
         return None
     given = dict(nraw.get("params") or {})
     given.update(overrides.get(nid, {}))
-    params = _check_params(manifest, given, p, nid, err, base_dir)
+    params = _check_params(manifest, given, p, nid, err, base_dir, set(overrides.get(nid, {})))
     inputs = _check_inputs(manifest, nraw.get("inputs") or {}, p, nid, err)
     restart = nraw.get("restart", defaults.get("restart", "on-failure"))
     if restart not in RESTART_POLICIES:
@@ -316,11 +316,12 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
 
 
 def _check_params(manifest: mf.Manifest, given: dict, p: tuple, nid: str, err: _Errors,
-                  base_dir: Path) -> dict:
+                  base_dir: Path, from_cli: set = frozenset()) -> dict:
     """The manifest's defaults with the ``given`` params over them, each checked against its
     spec (an int given for a float param becomes a float); required params must be there. A
     param that names a file (``file: in|out`` in the manifest) is taken relative to the
-    pipeline file's folder, and one to read must exist."""
+    pipeline file's folder, or, given on the command line (``from_cli``: ``--set``), to the
+    current folder, as a shell path is; one to read must exist."""
     params = manifest.defaults()
     for pname, value in given.items():
         spec = manifest.params.get(pname)
@@ -339,10 +340,12 @@ def _check_params(manifest: mf.Manifest, given: dict, p: tuple, nid: str, err: _
                 fld=f"params.{pname}")
         value = params.get(pname)
         if spec.names_file(value):
-            path = (base_dir / value) if not Path(value).is_absolute() else Path(value)
+            base, base_name = (Path.cwd(), "the current folder") if pname in from_cli else \
+                (base_dir, "the pipeline file")
+            path = (base / value) if not Path(value).is_absolute() else Path(value)
             params[pname] = str(path.resolve())
             if spec.file == "in" and not path.is_file():
-                where = "" if Path(value).is_absolute() else f" (relative to the pipeline file: {path.resolve()})"
+                where = "" if Path(value).is_absolute() else f" (relative to {base_name}: {path.resolve()})"
                 err(f"no such file: {value}{where}", *p, "params", pname, node=nid,
                     fld=f"params.{pname}")
     return params
