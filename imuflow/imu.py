@@ -77,6 +77,13 @@ class ImuSamples:
         return ImuSamples(t_ns, x[:, :3], x[:, 3:], self.rate_hz, self.sensor_id, self.frame,
                           arrival_ns)
 
+    def take(self, rows) -> "ImuSamples":
+        """The samples at ``rows`` (a slice, indices or a mask), every per-sample array cut."""
+        return ImuSamples(self.t_ns[rows], self.gyro[rows], self.accel[rows], self.rate_hz,
+                          self.sensor_id, self.frame, *(None if a is None else a[rows] for a in
+                                                        (self.arrival_ns, self.flags,
+                                                         self.temperature_c)))
+
 
 @dataclass
 class MagSamples:
@@ -107,3 +114,8 @@ class MagSamples:
 
     def __len__(self) -> int:
         return int(self.t_ns.shape[0])
+
+    def take(self, rows) -> "MagSamples":
+        """The samples at ``rows`` (a slice, indices or a mask)."""
+        return MagSamples(self.t_ns[rows], self.field[rows], self.rate_hz, self.sensor_id,
+                          self.frame, None if self.flags is None else self.flags[rows])

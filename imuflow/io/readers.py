@@ -34,13 +34,13 @@ that lists the streams it has. Values come in chunks: memory stays bounded excep
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from imuflow.errors import UserInputError
-from imuflow.imu import ImuSamples, MagSamples
+from imuflow.imu import ImuSamples
 from imuflow.ins.strapdown import NavSolution
 from imuflow.io.csv_imu import CsvOptions
 
@@ -587,15 +587,8 @@ def _len(value) -> int:
 
 def _rows(value, i0, i1):
     s = slice(i0, i1)
-    if isinstance(value, ImuSamples):
-        return ImuSamples(value.t_ns[s], value.gyro[s], value.accel[s], value.rate_hz,
-                          value.sensor_id, value.frame,
-                          flags=None if value.flags is None else value.flags[s])
-    if isinstance(value, MagSamples):
-        return MagSamples(value.t_ns[s], value.field[s], value.rate_hz, value.sensor_id,
-                          value.frame)
-    if isinstance(value, NavSolution):
-        return value.take(s)
+    if not isinstance(value, dict):
+        return value.take(s)       # ImuSamples, MagSamples, NavSolution
     n = len(value["t_ns"])
     return {k: (v[s] if isinstance(v, np.ndarray) and len(v) == n else v)
             for k, v in value.items()}

@@ -16,9 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuflow.imu import ImuSamples, MagSamples
+from imuflow.imu import ImuSamples
 from imuflow.io.ulog import IMU_TOPICS, UlogError, check_ulog_file, read_ulog
-from imuflow.ins.strapdown import NavSolution
 from imuflow.stages.base import Checked, ParamError, Report, stage_params
 from imuflow.stages.source import Pacer, Source, SourceBatch
 
@@ -142,13 +141,6 @@ def _times(value) -> np.ndarray:
 def _rows(value, i0: int, i1: int):
     """Rows ``i0:i1`` of an output value (its kind's own type)."""
     s = slice(i0, i1)
-    if isinstance(value, ImuSamples):
-        return ImuSamples(value.t_ns[s], value.gyro[s], value.accel[s], value.rate_hz,
-                          value.sensor_id, value.frame,
-                          flags=None if value.flags is None else value.flags[s])
-    if isinstance(value, MagSamples):
-        return MagSamples(value.t_ns[s], value.field[s], value.rate_hz, value.sensor_id,
-                          value.frame)
-    if isinstance(value, NavSolution):
-        return value.take(s)
+    if not isinstance(value, dict):
+        return value.take(s)       # ImuSamples, MagSamples, NavSolution
     return {k: (v[s] if isinstance(v, np.ndarray) else v) for k, v in value.items()}
