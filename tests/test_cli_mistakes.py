@@ -1,5 +1,6 @@
 """A user's mistakes on the command line get one clear message and exit status 2 (issue 12):
-unknown nodes in --set, missing files, unknown scenarios, introspection with nothing running;
+unknown nodes in --set, missing files, devices and recorded topics, unknown scenarios, introspection
+with nothing running;
 files named in a pipeline are relative to the pipeline file, files given with --set to
 the current folder; a pipeline of one source ends at
 once; --viewer without a display saves instead; a failed node's message reaches --quiet."""
@@ -108,3 +109,21 @@ def test_quiet_shows_why_a_node_failed(tmp_path):
     r = imuflow("run", str(p), "--no-rerun", "--quiet", "--out", "run", cwd=tmp_path)
     assert r.returncode == 1
     assert "rep failed:" in r.stdout and "notes.mcap" in r.stdout, r.stdout
+
+
+def test_check_verifies_the_topics_named_for_a_recording(tmp_path):
+    r = imuflow("check", str(REPO / "pipelines" / "replay-mcap.yaml"), "--set",
+                "replay.imu_topic=/nope", cwd=tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "field 'params.imu_topic'" in r.stderr and "no topic '/nope' for output 'imu'" in r.stderr
+    assert "imuflow/sim/sim/imu" in r.stderr        # the topics the recording has
+    r = imuflow("check", str(REPO / "pipelines" / "replay-mcap.yaml"), "--set",
+                "replay.topics=[/none]", cwd=tmp_path)
+    assert r.returncode == 2 and "field 'params.topics'" in r.stderr and "'/none'" in r.stderr
+
+
+def test_check_verifies_a_serial_device_is_there(tmp_path):
+    r = imuflow("check", str(REPO / "pipelines" / "mavlink-live.yaml"), "--set",
+                "mav.url=/dev/ttyIMUFLOW9", cwd=tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "field 'params.url'" in r.stderr and "no such serial device: /dev/ttyIMUFLOW9" in r.stderr

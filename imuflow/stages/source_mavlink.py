@@ -7,6 +7,7 @@ attitude estimate, ATTITUDE / DataFlash ATT)."""
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -99,8 +100,18 @@ class MavlinkSource(Checked, Source):
 
     @classmethod
     def validate(cls, params=None) -> None:
-        """What ``imuflow check`` verifies without opening the link or the file."""
-        check_url(stage_params(MavlinkParams, "source_mavlink", params).url)
+        """What ``imuflow check`` verifies without opening the link or the file: the kind
+        of file, and that a serial device is there (at run time the link waits for it)."""
+        url = stage_params(MavlinkParams, "source_mavlink", params).url
+        check_url(url)
+        device = url.split(",")[0]
+        if device.startswith("/dev/") and not os.path.exists(device):
+            import glob
+
+            here = sorted(glob.glob("/dev/ttyUSB*") + glob.glob("/dev/ttyACM*") +
+                          glob.glob("/dev/serial/by-id/*"))
+            raise ParamError("url", f"no such serial device: {device}; serial ports here: "
+                                    f"{', '.join(here) if here else 'none'}")
 
     def batches(self):
         if self.link is None:

@@ -102,14 +102,24 @@ class McapReplay(Checked, Source):
 
     @classmethod
     def validate(cls, params=None) -> None:
-        """What ``imuflow check`` verifies without reading the file: the remaps' form."""
-        from imuflow.io.replay import ReplayError, parse_remaps
+        """What ``imuflow check`` verifies: the remaps' form and, where topics are named
+        (``*_topic``, ``topics``, ``remap``), that the recording has them (the file is read
+        once then; with every topic ``auto`` it is not)."""
+        import os
+
+        from imuflow.io.replay import ReplayError, ReplayPlan, parse_remaps
 
         p = stage_params(McapParams, "source_mcap", params)
         try:
             parse_remaps(p.remap)
+            named = [p.imu_topic, p.gnss_topic, p.truth_topic, p.mag_topic, p.velocity_topic]
+            if os.path.exists(p.path) and (p.topics or p.remap or
+                                           any(t not in ("auto", "") for t in named)):
+                ReplayPlan.from_file(p.path, p.imu_topic, p.gnss_topic, p.truth_topic,
+                                     mag_topic=p.mag_topic, velocity_topic=p.velocity_topic,
+                                     topics=p.topics or None, remap=p.remap or None)
         except ReplayError as e:
-            raise ParamError("remap", str(e)) from None
+            raise ParamError(e.field, str(e)) from None
 
     def plan_text(self) -> list[str]:
         """What the replay will send: topics, their outputs, span (ReplayPlan.describe)."""
