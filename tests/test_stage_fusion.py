@@ -14,6 +14,8 @@ from imuflow.msg.flags import NavFlag
 from imuflow.stages import Fusion, ParamError, harness
 from imuflow.stages.harness import Streams
 
+from conftest import SHARED_DATA
+
 
 @pytest.fixture(scope="module")
 def flight():
@@ -181,6 +183,41 @@ def test_a_vehicle_at_rest_aligns_from_the_magnetometer():
     flags = run.outputs["nav"][-1].flags
     assert flags[0] & NavFlag.ALIGNING and not flags[-1] & NavFlag.ALIGNING
 
+
+
+@pytest.mark.skipif(not (SHARED_DATA / "px4" / "sample_log_small.ulg").exists(),
+                    reason="needs ../shared/data (the PX4 CubeOrange ULog)")
+@pytest.mark.parametrize("mag_late_by", [0, 3, 12])
+def test_the_alignment_waits_for_a_magnetometer_that_arrives_after_the_imu(mag_late_by):
+    """On its own key the field can come batches after the IMU of its time (through Zenoh, as
+    fast as a file is read): the fusion holds the IMU to the field's watermark before it
+    aligns, so the alignment is the one of the field sent first. Without that, the first
+    fixes found no field and auto started the in-flight bank (seen in CI: 1.2 s later, 1.2 deg
+    off)."""
+    from imuflow.stages.source_ulog import UlogSource
+
+    batches = list(UlogSource.from_params(
+        {"path": str(SHARED_DATA / "px4" / "sample_log_small.ulg")}).batches())
+
+    def fuse(order):
+        run = harness.StageRun(Fusion, {}, wired=["imu", "gnss", "mag"])
+        for name, k in order:
+            run.streams.advance(name, batches[k].watermark_ns)
+            if name in batches[k].outputs:
+                run.feed(name, batches[k].outputs[name])
+        for name in ("imu", "gnss", "mag"):
+            run.end(name)
+        run.finish()
+        return run.report.info
+
+    n = len(batches)
+    first = [(name, k) for k in range(n) for name in ("mag", "gnss", "imu")]
+    late = [(name, k) for k in range(n) for name in ("imu", "gnss")]
+    for k in range(n):                       # the field of batch k after the IMU of k + late_by
+        late.insert(late.index(("gnss", min(k + mag_late_by, n - 1))) + 1, ("mag", k))
+    ref, got = fuse(first), fuse(late)
+    assert ref["alignment"].startswith("aligned (mag chosen by auto)"), ref
+    assert (got["alignment"], got["aligned_at_s"]) == (ref["alignment"], ref["aligned_at_s"])
 
 def test_receiver_fixes_without_vertical_velocity_are_used(flight):
     """GPS_RAW_INT-like: no vertical velocity, no speed accuracy: the course aligns the

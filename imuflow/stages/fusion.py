@@ -22,7 +22,9 @@ GNSS corrects it through a Kalman filter whose process noise comes from the data
   interval) adds the process noise of the motion between samples
   (:class:`imuflow.ins.snapshot.SnapshotNoise`), stated in ``info["imu_sampling"]``;
 - holds IMU samples until no GNSS fix can still precede them (see :meth:`Fusion._release`)
-  and, before alignment, until the magnetometer has caught up (at most ``MAG_WAIT_NS``),
+  and, before alignment with a magnetometer wired, until the field has caught up (to its
+  sender's watermark; without one to its newest sample, at most ``MAG_WAIT_NS``; before its
+  first sample at most ``gnss_wait_s`` of wall time),
   so that fixes are applied at their own time in order; a fix later still is applied by the
   filter's roll-back (``max_delay_s``);
 - with a ``noise`` input wired, waits (``wait_for_model``) for the first model, up to 10 s of
@@ -339,12 +341,23 @@ class Fusion(Checked):
             arrived = np.concatenate([h[3] for h in self._held])
             cut = max(int(np.searchsorted(t_all, limit, side="right")),
                       int(np.searchsorted(arrived, self.clock() - p.gnss_wait_s, side="right")))
-        if not everything and self._newest_mag_ns is not None and not self.ekf.initialized \
+        if not everything and st.wired("mag") and not self.ekf.initialized \
                 and not st.input_ended("mag"):
-            # the alignment may need the field at the IMU's time: the IMU waits for the
-            # magnetometer (on its own key), at most MAG_WAIT_NS of sensor time
-            upto = max(self._newest_mag_ns, int(t_all[-1]) - MAG_WAIT_NS)
-            cut = min(cut, int(np.searchsorted(t_all, upto, side="right")))
+            # the alignment may need the field at the IMU's time, and on its own key it may
+            # come after the IMU of its time (its first batch too): the IMU waits until the
+            # field's sender says it is complete (its watermark: a file), else up to the
+            # field's newest sample, at most MAG_WAIT_NS of sensor time (a live link); before
+            # the first field sample, at most gnss_wait_s of wall time (a vehicle without one)
+            mark = st.watermark("mag")
+            if mark:
+                cut = min(cut, int(np.searchsorted(t_all, mark, side="right")))
+            elif self._newest_mag_ns is not None:
+                upto = max(self._newest_mag_ns, int(t_all[-1]) - MAG_WAIT_NS)
+                cut = min(cut, int(np.searchsorted(t_all, upto, side="right")))
+            else:
+                arrived = np.concatenate([h[3] for h in self._held])
+                cut = min(cut, int(np.searchsorted(arrived, self.clock() - p.gnss_wait_s,
+                                                   side="right")))
         if cut == 0:
             return None
         g = np.concatenate([h[1] for h in self._held])

@@ -113,7 +113,9 @@ class UlogSource(Checked, Source):
             out = {}
             for name, value in self.series.items():
                 i0, i1 = cuts[name][k], cuts[name][k + 1]
-                if i1 > i0 or name == "gnss":
+                # the fusion holds IMU for the fixes and, before it aligns, for the field: an
+                # empty batch still says (by its watermark) that none is coming
+                if i1 > i0 or name in ("gnss", "mag"):
                     out[name] = _rows(value, int(i0), int(i1))
                     self.sent[name] += int(i1 - i0)
             if not any(len(_times(v)) for v in out.values()):
