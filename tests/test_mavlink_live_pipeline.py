@@ -74,10 +74,9 @@ def test_sitl_log_replayed_live_aligns_and_agrees_with_the_file(pipeline_run):
     from imuflow.stages.source_mavlink import MavlinkSource
 
     # the receiver states no accuracy: the same default as pipelines/sitl-tlog.yaml
-    # at 5 times the log's pace; at 10-20 times on a loaded machine about one run in three
-    # ends with 56-376 fixes rejected by the gate although the fusion's inputs, recorded, are
-    # the file's and fused in-process in the recorded order give none (issue 11's note)
-    got, summary = fly(pipeline_run, ["--tlog", str(TLOG), "--speed", "5"], default_h_acc_m=2.42)
+    # at 20 times the log's pace the live batches are cut otherwise than the file's (the
+    # fusion's rows do not depend on it: test_stage_fusion.py)
+    got, summary = fly(pipeline_run, ["--tlog", str(TLOG), "--speed", "20"], default_h_acc_m=2.42)
     ins = summary["nodes"]["ins"]
     assert ins["info"]["alignment"].startswith("aligned (mag chosen by auto)"), ins["info"]
     delay = first_aligned_after_first_fix(got)

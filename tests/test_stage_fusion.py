@@ -219,6 +219,54 @@ def test_the_alignment_waits_for_a_magnetometer_that_arrives_after_the_imu(mag_l
     assert ref["alignment"].startswith("aligned (mag chosen by auto)"), ref
     assert (got["alignment"], got["aligned_at_s"]) == (ref["alignment"], ref["aligned_at_s"])
 
+
+TLOG = SHARED_DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
+
+
+@pytest.mark.skipif(not TLOG.exists(), reason="needs ../shared/data (the ArduPilot SITL tlog)")
+def test_a_telemetry_stream_with_dropouts_gives_the_same_rows_whatever_the_batches():
+    """The SITL tlog's 4 Hz snapshots with 0.5-3.4 s dropouts and fixes inside them: cut into
+    batches of 1-5 samples (a live link) or fed whole (a file), the rows are the same. They
+    were not: the dropout rule took the newest rate estimate, a fix inside a dropout held the
+    newest buffered sample, and a gap was integrated before the fixes within it when it began
+    a batch; over a live link one run in three rejected 56-376 fixes."""
+    from imuflow.imu import MagSamples
+    from imuflow.stages.source_mavlink import MavlinkSource
+
+    parts = {"imu": [], "gnss": [], "mag": []}
+    for b in MavlinkSource.from_params({"url": str(TLOG)}).batches():
+        for name in parts:
+            if name in b.outputs:
+                parts[name].append(b.outputs[name])
+    imu = ImuSamples(*(np.concatenate([getattr(x, f) for x in parts["imu"]]) for f in
+                       ("t_ns", "gyro", "accel")), rate_hz=parts["imu"][0].rate_hz)
+    mag = MagSamples(*(np.concatenate([getattr(x, f) for x in parts["mag"]]) for f in ("t_ns", "field")))
+    fixes = {k: np.concatenate([x[k] for x in parts["gnss"]]) for k, v in parts["gnss"][0].items()
+             if isinstance(v, np.ndarray)}
+
+    def fuse(sizes):
+        run = harness.StageRun(Fusion, {"default_h_acc_m": 2.42}, wired=["imu", "gnss", "mag"])
+        run.feed("mag", mag)
+        run.feed("gnss", fixes)
+        i = 0
+        for n in sizes:
+            run.feed("imu", imu.take(slice(i, i + n)))
+            i += n
+        for name in ("imu", "gnss", "mag"):
+            run.end(name)
+        run.finish()
+        sol = [o.solution for o in run.outputs["nav"]]
+        return np.concatenate([x.lat_rad for x in sol]), np.concatenate([x.lon_rad for x in sol]), \
+            run.report.counters
+
+    lat, lon, whole = fuse([len(imu)])
+    assert whole["ekf_fixes_used"] >= 790 and not whole.get("ekf_fixes_rejected_gate")
+    rng = np.random.default_rng(4)
+    sizes = rng.integers(1, 6, len(imu))
+    lat_b, lon_b, cut = fuse(sizes[np.cumsum(sizes) <= len(imu) + 5])
+    assert cut["ekf_fixes_used"] == whole["ekf_fixes_used"] and not cut.get("ekf_fixes_rejected_gate")
+    assert np.nanmax(np.abs(lat_b - lat)) * 6.4e6 < 1e-3 and np.nanmax(np.abs(lon_b - lon)) * 6.4e6 < 1e-3
+
 def test_receiver_fixes_without_vertical_velocity_are_used(flight):
     """GPS_RAW_INT-like: no vertical velocity, no speed accuracy: the course aligns the
     filter and each fix updates the position and the horizontal velocity."""

@@ -649,10 +649,12 @@ class Ekf:
         if self._s is not None and not replay:
             self._imu_buf.append((t, g, a))
         gap_ns = int(cfg.max_imu_gap_s * 1e9)
-        # a snapshot stream's dropout shorter than a gap still takes a step of its own
-        split_ns = gap_ns if not self._unseen else min(gap_ns, int(1.5e9 * self._unseen[-1][3]))
+        # a snapshot stream's dropout shorter than a gap still takes a step of its own: longer
+        # than 1.5 intervals of the unseen motion in effect at the sample (by sample time, so
+        # that the steps do not depend on how the stream was cut into batches)
+        split = self._split_ns(t, gap_ns)
         cp_ns = max(int(cfg.checkpoint_interval_s * 1e9), 1)
-        gaps = np.flatnonzero(np.diff(t) > split_ns) + 1  # sample indices that end a gap
+        gaps = np.flatnonzero(np.diff(t) > split[1:]) + 1  # sample indices that end a gap
         i = 0
         while i < m:
             if self._s is None:
@@ -677,13 +679,15 @@ class Ekf:
             j = m
             if self._pending:
                 j = max(int(np.searchsorted(t, self._pending[0][0], side="right")), i)
-            # a gap ends the stretch before the gap sample
-            prev_t = s.tlast[0] if i == 0 else t[i - 1]
-            if t[i] - prev_t > gap_ns:
+            # a gap ends the stretch before the gap sample; the interval is between IMU
+            # samples (the state may be at a fix inside it), and the fixes within it are
+            # applied first (below), whatever batch the gap sample came in
+            prev_t = self._prev_imu_ns(int(t[0]), int(s.tlast[0])) if i == 0 else t[i - 1]
+            if t[i] - prev_t > gap_ns and not (self._pending and self._pending[0][0] < t[i]):
                 self._gap(t, g, a, i, outs, replay)
                 i += 1
                 continue
-            if t[i] - prev_t > split_ns and not (self._pending and self._pending[0][0] < t[i]):
+            if t[i] - prev_t > split[i] and not (self._pending and self._pending[0][0] < t[i]):
                 # a snapshot stream's dropout, in a step of its own once the fixes within
                 # it are applied (below)
                 self._kernel(t, g, a, i, i + 1, outs)
@@ -723,6 +727,35 @@ class Ekf:
         if self._s is not None and m and (not self._checkpoints or
                                           self._checkpoints[-1][0] < self._s.tlast[0]):
             self._checkpoint()
+
+    def _unseen_entry(self, t_ns) -> int:
+        """Index of the :meth:`set_unseen_motion` entry in effect for a sample at ``t_ns``
+        (after its ``t_from``), -1 before the first."""
+        return int(np.searchsorted(self._unseen_t, t_ns, side="left")) - 1
+
+    def _split_ns(self, t, gap_ns: int) -> np.ndarray:
+        """Per sample: the interval before it above which it is a dropout of its own, ns."""
+        if not self._unseen:
+            return np.full(t.size, gap_ns, dtype=np.int64)
+        e = np.searchsorted(self._unseen_t, t, side="left") - 1
+        dt = np.array([u[3] for u in self._unseen])[np.maximum(e, 0)]
+        return np.where(e >= 0, np.minimum(gap_ns, (1.5e9 * dt).astype(np.int64)), gap_ns)
+
+    def _prev_imu_ns(self, t_ns: int, default: int) -> int:
+        """Time of the buffered IMU sample before ``t_ns`` (``default`` if none), ns."""
+        for tb, _, _ in reversed(self._imu_buf):
+            if tb[0] < t_ns:
+                return int(tb[int(np.searchsorted(tb, t_ns, side="left")) - 1])
+        return default
+
+    def _held_sample(self, t_ns):
+        """The IMU sample at or before ``t_ns`` in the buffer (gyro (1, 3), accel (1, 3)),
+        None if the buffer does not reach back to it."""
+        for tb, gb, ab in reversed(self._imu_buf):
+            if tb[0] <= t_ns:
+                k = int(np.searchsorted(tb, t_ns, side="right")) - 1
+                return gb[k:k + 1], ab[k:k + 1]
+        return None
 
     def _kernel(self, t, g, a, i, j, outs):
         if not self._unseen:
@@ -837,12 +870,13 @@ class Ekf:
     def _apply_fix(self, fix: GnssMeasurement, seq: int):
         s = self._s
         cfg = self.config
-        if self._unseen and self._imu_buf and cfg.input == "rate" and \
-                (fix.t_ns - int(s.tlast[0])) * 1e-9 > 1.5 * self._unseen[-1][3]:
+        e = self._unseen_entry(fix.t_ns) if self._unseen else -1
+        held = self._held_sample(int(s.tlast[0])) if e >= 0 and cfg.input == "rate" else None
+        if held is not None and (fix.t_ns - int(s.tlast[0])) * 1e-9 > 1.5 * self._unseen[e][3]:
             # a fix inside a dropout of a snapshot stream: integrate up to it, the last
-            # sample held, so that the covariance has grown by the motion not seen
-            _, g_last, a_last = self._imu_buf[-1]
-            self._kernel(np.array([fix.t_ns], np.int64), g_last[-1:], a_last[-1:], 0, 1, None)
+            # sample (the one at the state's time, not the newest buffered) held, so that
+            # the covariance has grown by the motion not seen
+            self._kernel(np.array([fix.t_ns], np.int64), held[0], held[1], 0, 1, None)
         self._flush()
         C = np.empty((3, 3))
         body_to_nav_dcm(s.nav, C)
