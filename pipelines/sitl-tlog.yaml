@@ -11,10 +11,11 @@
 # - the log starts in the air, hovering and yawing in place at under 2 m/s GNSS speed: no
 #   heading from the GNSS course, none from a MEMS gyro; align: auto (the default) takes the
 #   magnetometer of RAW_IMU with the World Magnetic Model's declination (info "alignment");
-# - GPS_RAW_INT in this log states no accuracy (h_acc 0 = unknown) but HDOP 1.21 throughout:
-#   1-sigma 2 m x HDOP = 2.42 m horizontal (default_h_acc_m), twice that vertical; no vertical
-#   velocity (ground speed and course only): the velocity is measured horizontally; no
-#   vel_acc: default_s_acc_mps; no alt_ellipsoid: heights above mean sea level throughout.
+# - GPS_RAW_INT in this log states no accuracy (h_acc 0 = unknown) but HDOP 1.21 and VDOP
+#   2.0: the fusion takes uere_m (2 m) x DOP, 2.42 m horizontal and 4 m vertical (counted
+#   fix_h_acc_from_hdop); no vertical velocity (ground speed and course only): the velocity is
+#   measured horizontally; no vel_acc: default_s_acc_mps; no alt_ellipsoid: heights above
+#   mean sea level throughout.
 # SIMSTATE carries no altitude: nav_eval compares horizontally only and says so. Besides the
 # error against SIMSTATE it reports the difference from the autopilot's own estimate
 # (GLOBAL_POSITION_INT, mav/reference) under "reference" in nav_eval.json; its altitude is
@@ -29,7 +30,6 @@ nodes:
   - id: ins
     service: gnss_fusion
     inputs: {imu: mav/imu, gnss: mav/gnss, mag: mav/mag}
-    params: {default_h_acc_m: 2.42}
   - id: eval
     service: nav_eval
     inputs: {nav: ins/nav, truth: mav/truth, reference: mav/reference}

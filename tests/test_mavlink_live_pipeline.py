@@ -76,7 +76,7 @@ def test_sitl_log_replayed_live_aligns_and_agrees_with_the_file(pipeline_run):
     # the receiver states no accuracy: the same default as pipelines/sitl-tlog.yaml
     # at 20 times the log's pace the live batches are cut otherwise than the file's (the
     # fusion's rows do not depend on it: test_stage_fusion.py)
-    got, summary = fly(pipeline_run, ["--tlog", str(TLOG), "--speed", "20"], default_h_acc_m=2.42)
+    got, summary = fly(pipeline_run, ["--tlog", str(TLOG), "--speed", "20"])
     ins = summary["nodes"]["ins"]
     assert ins["info"]["alignment"].startswith("aligned (mag chosen by auto)"), ins["info"]
     delay = first_aligned_after_first_fix(got)
@@ -88,7 +88,7 @@ def test_sitl_log_replayed_live_aligns_and_agrees_with_the_file(pipeline_run):
 
     # the file path: the same stages, in-process, on the file
     src = MavlinkSource.from_params({"url": str(TLOG)})
-    fr = harness.StageRun(Fusion, {"default_h_acc_m": 2.42}, wired=["imu", "gnss", "mag"])
+    fr = harness.StageRun(Fusion, {}, wired=["imu", "gnss", "mag"])
     rows = []
     for b in src.batches():
         for name in ("mag", "gnss", "imu"):

@@ -57,10 +57,12 @@ def test_sitl_log_aligns_by_itself_and_follows_simstate(pipeline_run):
     s = run.summary()
     node = s["nodes"]["ins"]
     ins, info = node["counters"], node["info"]
-    # GPS_RAW_INT here states no accuracy (h_acc 0, vel_acc 0): every fix gets the defaults,
-    # and has no vertical velocity: measured horizontally
-    assert ins["fix_default_h_acc"] == ins["fix_default_s_acc"] == ins["fix_velocity_2d"] \
-        == ins["ekf_fixes_received"] == 799, ins
+    # GPS_RAW_INT here states no accuracy (h_acc 0, vel_acc 0) but its DOP: every fix gets
+    # uere_m x HDOP (VDOP) and the default speed accuracy, and has no vertical velocity:
+    # measured horizontally
+    assert ins["fix_h_acc_from_hdop"] == ins["fix_v_acc_from_vdop"] == ins["fix_default_s_acc"] \
+        == ins["fix_velocity_2d"] == ins["ekf_fixes_received"] == 799, ins
+    assert "fix_default_h_acc" not in ins, ins
     assert info["alignment"].startswith("aligned (mag chosen by auto)"), info
     assert "snapshots" in info["imu_sampling"] and "mean sea level" in info["alt_datum"], info
     skipped = sum(v for k, v in ins.items() if k.startswith("ekf_fixes_skipped"))

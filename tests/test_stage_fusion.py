@@ -102,6 +102,21 @@ def test_a_fix_without_accuracy_gets_the_default_and_is_counted(flight):
     assert run.stage.ekf.stats["fixes_used"] > 0.8 * n - 10
 
 
+
+def test_a_fix_with_only_its_dop_gets_uere_times_dop(flight):
+    """GPS_RAW_INT with h_acc 0 but eph/epv: 1-sigma = uere_m x HDOP horizontally, x VDOP
+    vertically; the same rows as the fixes stating that accuracy themselves."""
+    imu, gnss = flight
+    n = len(gnss["t_ns"])
+    bare = {k: gnss[k] for k in ("t_ns", "lat_deg", "lon_deg", "alt_m", "vel_ned", "s_acc_mps")}
+    dop = dict(bare, hdop=np.full(n, 1.21), vdop=np.full(n, 2.0))
+    stated = dict(bare, h_acc_m=np.full(n, 1.5 * 1.21), v_acc_m=np.full(n, 1.5 * 2.0))
+    by_dop = harness.run(Fusion, [("gnss", dop), ("imu", imu)], {"uere_m": 1.5})
+    by_acc = harness.run(Fusion, [("gnss", stated), ("imu", imu)], {"uere_m": 1.5})
+    c = by_dop.report.counters
+    assert c["fix_h_acc_from_hdop"] == c["fix_v_acc_from_vdop"] == n and "fix_default_h_acc" not in c
+    assert np.array_equal(rows(by_dop)[1], rows(by_acc)[1], equal_nan=True)
+
 def test_imu_waits_for_the_first_noise_model_and_takes_it(flight):
     imu, gnss = flight
     model = {"n_samples": 10, "axes": [
@@ -245,7 +260,7 @@ def test_a_telemetry_stream_with_dropouts_gives_the_same_rows_whatever_the_batch
              if isinstance(v, np.ndarray)}
 
     def fuse(sizes):
-        run = harness.StageRun(Fusion, {"default_h_acc_m": 2.42}, wired=["imu", "gnss", "mag"])
+        run = harness.StageRun(Fusion, {}, wired=["imu", "gnss", "mag"])
         run.feed("mag", mag)
         run.feed("gnss", fixes)
         i = 0

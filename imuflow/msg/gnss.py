@@ -5,7 +5,8 @@ A *fix table* is a dict of equal-length columns, the form of the simulator
 (:mod:`imuflow.sim.gnss`) and of the MAVLink decoder: ``t_ns`` (n,) int64 time of validity;
 ``lat_deg``, ``lon_deg`` (n,) degrees; the height (below); ``vel_ned`` (n, 3) m/s (a
 component the receiver does not give is NaN: GPS_RAW_INT has no vertical velocity);
-``h_acc_m``, ``v_acc_m`` (n,) 1-sigma m; ``s_acc_mps`` (n,) 1-sigma m/s; ``fix_type``,
+``h_acc_m``, ``v_acc_m`` (n,) 1-sigma m; ``s_acc_mps`` (n,) 1-sigma m/s; ``hdop``, ``vdop``
+(n,) dilutions of precision (NaN where unknown); ``fix_type``,
 ``num_sats`` (n,) int; beside the columns, optionally ``sensor_id`` (str) and ``fallback``
 (bool). Only ``t_ns`` and the position are always there: a column the message does not carry
 is absent from the table (``vel_ned`` needs all three components), so that a consumer can
@@ -32,7 +33,7 @@ import numpy as np
 from imuflow.ins.datum import fix_table_altitude
 from imuflow.v1 import common_pb2
 
-_COLUMNS = ("h_acc_m", "v_acc_m", "s_acc_mps")
+_COLUMNS = ("h_acc_m", "v_acc_m", "s_acc_mps", "hdop", "vdop")
 _INT_COLUMNS = ("fix_type", "num_sats")
 
 DATUMS = {"ellipsoid": common_pb2.ALT_ELLIPSOID, "msl": common_pb2.ALT_MSL}
@@ -85,7 +86,8 @@ def fixes_from_message(msg) -> dict:
         out[name] = a[name] if a[name].size == n else np.full(n, np.nan)
     if all(a[k].size == n for k in ("vel_n", "vel_e", "vel_d")):
         out["vel_ned"] = np.column_stack([a["vel_n"], a["vel_e"], a["vel_d"]])
-    for name in ("h_acc_m", "v_acc_m", "s_acc_mps", "fix_type", "num_sats", "geoid_height_m"):
+    for name in ("h_acc_m", "v_acc_m", "s_acc_mps", "hdop", "vdop", "fix_type", "num_sats",
+                 "geoid_height_m"):
         if a[name].size == n:
             out[name] = a[name]
     return out

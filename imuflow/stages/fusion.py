@@ -79,6 +79,7 @@ class FusionParams:
     lever_arm_m: list
     gate_probability: float
     default_h_acc_m: float
+    uere_m: float
     default_s_acc_mps: float
     snapshot_rate_hz: float
     outage_s: float
@@ -251,14 +252,19 @@ class Fusion(Checked):
 
     def _measurements(self, fixes: dict) -> list:
         """The filter's measurements of a fix table. A receiver that does not state its
-        accuracy (absent or NaN, e.g. GPS_RAW_INT with h_acc 0) gets ``default_h_acc_m``
-        horizontal and twice that vertical, and a velocity without one (vel_acc 0)
+        accuracy (absent or NaN, e.g. GPS_RAW_INT with h_acc 0) but its dilution of precision
+        gets ``uere_m`` times its HDOP (VDOP) (counted ``fix_h_acc_from_hdop``: the user
+        equivalent range error times the DOP, Kaplan & Hegarty 2006, section 7.3); one that
+        states neither ``default_h_acc_m`` horizontal and twice that vertical, and a velocity without one (vel_acc 0)
         ``default_s_acc_mps``, counted, so a user sees it was assumed. A velocity whose
         vertical component is NaN is measured horizontally (counted ``fix_velocity_2d``);
         one without a finite horizontal velocity is left out (``fix_without_velocity``)."""
         n = len(fixes["t_ns"])
         h_acc = fixes.get("h_acc_m", np.full(n, np.nan))
         v_acc = fixes.get("v_acc_m", np.full(n, np.nan))
+        hdop = fixes.get("hdop", np.full(n, np.nan))
+        vdop = fixes.get("vdop", np.full(n, np.nan))
+        uere = self.params.uere_m
         vel_ned, s_acc = fixes.get("vel_ned"), fixes.get("s_acc_mps")
         fix_type = fixes.get("fix_type")
         dropped = self.datum.dropped
@@ -268,6 +274,12 @@ class Fusion(Checked):
         out = []
         for i in range(n):
             h, v = float(h_acc[i]), float(v_acc[i])
+            if not math.isfinite(h) and math.isfinite(hdop[i]) and hdop[i] > 0:
+                h = uere * float(hdop[i])
+                self.report.count("fix_h_acc_from_hdop")
+                if not math.isfinite(v) and math.isfinite(vdop[i]) and vdop[i] > 0:
+                    v = uere * float(vdop[i])
+                    self.report.count("fix_v_acc_from_vdop")
             if not math.isfinite(h):
                 h = self.params.default_h_acc_m
                 self.report.count("fix_default_h_acc")

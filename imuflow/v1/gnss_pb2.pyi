@@ -8,7 +8,7 @@ from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
 DESCRIPTOR: _descriptor.FileDescriptor
 
 class GnssFix(_message.Message):
-    __slots__ = ("header", "sensor_id", "sensor_time_ns", "lat_deg", "lon_deg", "alt_m", "vel_n", "vel_e", "vel_d", "h_acc_m", "v_acc_m", "s_acc_mps", "fix_type", "num_sats", "fallback", "alt_datum", "geoid_height_m")
+    __slots__ = ("header", "sensor_id", "sensor_time_ns", "lat_deg", "lon_deg", "alt_m", "vel_n", "vel_e", "vel_d", "h_acc_m", "v_acc_m", "s_acc_mps", "fix_type", "num_sats", "fallback", "alt_datum", "geoid_height_m", "hdop", "vdop")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     SENSOR_ID_FIELD_NUMBER: _ClassVar[int]
     SENSOR_TIME_NS_FIELD_NUMBER: _ClassVar[int]
@@ -26,6 +26,8 @@ class GnssFix(_message.Message):
     FALLBACK_FIELD_NUMBER: _ClassVar[int]
     ALT_DATUM_FIELD_NUMBER: _ClassVar[int]
     GEOID_HEIGHT_M_FIELD_NUMBER: _ClassVar[int]
+    HDOP_FIELD_NUMBER: _ClassVar[int]
+    VDOP_FIELD_NUMBER: _ClassVar[int]
     header: _common_pb2.Header
     sensor_id: str
     sensor_time_ns: _containers.RepeatedScalarFieldContainer[int]
@@ -43,4 +45,6 @@ class GnssFix(_message.Message):
     fallback: bool
     alt_datum: _common_pb2.AltitudeDatum
     geoid_height_m: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., sensor_id: _Optional[str] = ..., sensor_time_ns: _Optional[_Iterable[int]] = ..., lat_deg: _Optional[_Iterable[float]] = ..., lon_deg: _Optional[_Iterable[float]] = ..., alt_m: _Optional[_Iterable[float]] = ..., vel_n: _Optional[_Iterable[float]] = ..., vel_e: _Optional[_Iterable[float]] = ..., vel_d: _Optional[_Iterable[float]] = ..., h_acc_m: _Optional[_Iterable[float]] = ..., v_acc_m: _Optional[_Iterable[float]] = ..., s_acc_mps: _Optional[_Iterable[float]] = ..., fix_type: _Optional[_Iterable[int]] = ..., num_sats: _Optional[_Iterable[int]] = ..., fallback: _Optional[bool] = ..., alt_datum: _Optional[_Union[_common_pb2.AltitudeDatum, str]] = ..., geoid_height_m: _Optional[_Iterable[float]] = ...) -> None: ...
+    hdop: _containers.RepeatedScalarFieldContainer[float]
+    vdop: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, header: _Optional[_Union[_common_pb2.Header, _Mapping]] = ..., sensor_id: _Optional[str] = ..., sensor_time_ns: _Optional[_Iterable[int]] = ..., lat_deg: _Optional[_Iterable[float]] = ..., lon_deg: _Optional[_Iterable[float]] = ..., alt_m: _Optional[_Iterable[float]] = ..., vel_n: _Optional[_Iterable[float]] = ..., vel_e: _Optional[_Iterable[float]] = ..., vel_d: _Optional[_Iterable[float]] = ..., h_acc_m: _Optional[_Iterable[float]] = ..., v_acc_m: _Optional[_Iterable[float]] = ..., s_acc_mps: _Optional[_Iterable[float]] = ..., fix_type: _Optional[_Iterable[int]] = ..., num_sats: _Optional[_Iterable[int]] = ..., fallback: _Optional[bool] = ..., alt_datum: _Optional[_Union[_common_pb2.AltitudeDatum, str]] = ..., geoid_height_m: _Optional[_Iterable[float]] = ..., hdop: _Optional[_Iterable[float]] = ..., vdop: _Optional[_Iterable[float]] = ...) -> None: ...

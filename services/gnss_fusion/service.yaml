@@ -23,7 +23,8 @@ params:
   init_att_sigma_deg: {type: list, default: [0.5, 0.5, 2.0], unit: deg, help: "initial attitude 1-sigma (roll, pitch, yaw errors)"}
   lever_arm_m: {type: list, default: [0.0, 0.0, 0.0], unit: m, help: "GNSS antenna position in the body frame (FRD) from the IMU"}
   gate_probability: {type: float, default: 0.9999, min: 0, max: 1, help: "chi-square innovation gate (0 or 1: off)"}
-  default_h_acc_m: {type: float, default: 3.0, min: 0.005, max: 100, unit: m, help: "1-sigma horizontal accuracy assumed for a fix that states none (absent or NaN, e.g. MAVLink GPS_RAW_INT with h_acc 0); vertical: twice this; counted as fix_default_h_acc"}
+  uere_m: {type: float, default: 2.0, min: 0.01, max: 100, unit: m, help: "1-sigma user equivalent range error: a fix that states no accuracy but its HDOP (VDOP) gets uere_m x HDOP horizontal (x VDOP vertical; MAVLink GPS_RAW_INT eph/epv, DataFlash GPS HDop); counted as fix_h_acc_from_hdop"}
+  default_h_acc_m: {type: float, default: 3.0, min: 0.005, max: 100, unit: m, help: "1-sigma horizontal accuracy assumed for a fix that states neither an accuracy nor a DOP (absent or NaN); vertical: twice this; counted as fix_default_h_acc"}
   default_s_acc_mps: {type: float, default: 0.5, min: 0.001, max: 10, unit: m/s, help: "1-sigma of each velocity component assumed for a fix that states none (GPS_RAW_INT with vel_acc 0); counted as fix_default_s_acc"}
   snapshot_rate_hz: {type: float, default: 50.0, min: 0, unit: Hz, help: "an IMU at or below this rate sends snapshots (telemetry), not means: the motion between samples is added to the process noise, estimated from the sample-to-sample differences (0: never)"}
   outage_s: {type: float, default: 1.5, min: 0, unit: s, help: "no accepted fix for this long flags the output as a GNSS outage"}
