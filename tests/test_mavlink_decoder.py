@@ -163,3 +163,24 @@ def test_decoder_rejects_bad_settings_with_a_plain_message():
         mv.MavlinkDecoder(autopilot="betaflight")
     with pytest.raises(ValueError, match="raw_imu_scale"):
         mv.MavlinkDecoder(raw_imu_scale=(0, 1))
+
+
+# ------------------------------------------------------------- bad input from the link
+def highres(snd, us, z=-9.8):
+    return snd.pack(snd.mav.highres_imu_encode(us, 0, 0, z, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
+
+
+@pytest.mark.parametrize("bad_us", [2**64 - 1, 2**63, 7_258_118_400 * 10**6 + 1])
+def test_a_packet_with_an_impossible_time_is_dropped_and_counted_not_fatal(bad_us):
+    """Issue 17, item 1: one HIGHRES_IMU (or GPS_RAW_INT) with time_usec = 2^64 - 1 raised
+    OverflowError and ended the live source; now that packet is dropped (``bad_time``)."""
+    snd = Sender()
+    frames = [snd.heartbeat(), highres(snd, 1_000_000), highres(snd, bad_us)]
+    frames += [highres(snd, 1_000_000 + 20_000 * k) for k in range(1, 20)]
+    frames += [snd.pack(snd.mav.gps_raw_int_encode(bad_us, 3, 400000000, 1200000000, 50000, 100,
+                                                   150, 0, 0, 10))]
+    dec = mv.MavlinkDecoder()
+    dec.feed_bytes(b"".join(frames), 1_700_000_000_000_000_000)
+    out = dec.drain(True)
+    assert len(out["imu0"]["t_ns"]) == 20 and "gnss0" not in out
+    assert dec.counters["bad_time"] == 2

@@ -243,3 +243,43 @@ def test_a_3_s_udp_silence_and_an_autopilot_reboot_are_survived_and_evaluated(pi
     info = s["nodes"]["eval"]["info"]
     assert info["reference_summary"].startswith("difference from the autopilot's estimate")
 
+
+
+def test_a_packet_with_time_usec_2_64_minus_1_over_udp_does_not_stop_the_live_source():
+    """Issue 17, item 1, through a real UDP socket into the live source stage: the packet
+    is counted (mav_bad_time) and the samples around it arrive."""
+    import threading
+    import time
+
+    from mavlink_helpers import Sender
+
+    from imuflow.stages.source_mavlink import MavlinkSource
+
+    port = free_udp_port()
+    src = MavlinkSource.from_params({"url": f"udpin:127.0.0.1:{port}", "link_timeout_s": 60.0})
+    got = []
+
+    def read():
+        for b in src.batches():
+            if "imu" in b.outputs:
+                got.append(len(b.outputs["imu"]))
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    snd = Sender()
+    frames = [snd.heartbeat()] + [snd.pack(snd.mav.highres_imu_encode(
+        2**64 - 1 if k == 5 else 1_000_000 + 20_000 * k, 0, 0, -9.8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
+        for k in range(40)]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for f in frames:
+            s.sendto(f, ("127.0.0.1", port))
+    deadline = time.monotonic() + 60
+    # the packets after the bad one keep coming out (the last 0.25 s are held for reordering
+    # until the end)
+    while time.monotonic() < deadline and sum(got) < 20:
+        time.sleep(0.05)
+    src.stop()
+    reader.join(30)
+    assert not reader.is_alive()
+    assert src.decoder.counters["bad_time"] == 1 and src.decoder.counters["samples_imu"] == 39
+    assert sum(got) == 39

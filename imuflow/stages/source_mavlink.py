@@ -205,7 +205,8 @@ class MavlinkSource(Checked, Source):
         self.report.info["summary"] = (
             f"{c.get('mav_decoded', 0)} MAVLink messages decoded, bad CRC {c.get('mav_bad_crc', 0)}, "
             f"garbage bytes {c.get('mav_garbage_bytes', 0)}, clipped {c.get('mav_clipped', 0)}, "
-            f"NaN {c.get('mav_nan', 0)}, backwards {c.get('mav_backwards_time', 0)}")
+            f"NaN {c.get('mav_nan', 0)}, backwards {c.get('mav_backwards_time', 0)}"
+            + (f", impossible times {c['mav_bad_time']} (dropped)" if c.get("mav_bad_time") else ""))
 
     def finish(self) -> None:
         self._counters()

@@ -33,6 +33,11 @@ from imuflow.io.mavlink.streams import (COUNTER_NAMES, FLAG_AFTER_GAP, FLAG_REBO
                                         StreamInfo)
 
 _UNIX_US = 10**15            # time_usec above this is Unix-epoch time (31.7 years of uptime)
+_MAX_US = 7_258_118_400 * 10**6   # 2200-01-01 as Unix time: any later time_usec is not a time
+
+
+class _BadTime(ValueError):
+    """A time field no vehicle clock can hold (e.g. time_usec = 2^64 - 1)."""
 _M32 = (1 << 32) - 1
 _H31 = 1 << 31
 _NS_PER_MS = units.MS
@@ -246,7 +251,10 @@ class MavlinkDecoder:
                     msg._header.srcComponent == self._src[1]:
                 self._clock.boot_ms(msg.time_boot_ms, arrival_ns)
             return
-        h(self, msg, arrival_ns)
+        try:
+            h(self, msg, arrival_ns)
+        except _BadTime:
+            self._c["bad_time"] += 1     # one packet's impossible time: that packet, not the link
 
     def feed_bytes(self, data: bytes, arrival_ns: int | None = None) -> int:
         """Parse raw MAVLink bytes (any split) and feed the messages; returns how many.
@@ -324,7 +332,11 @@ class MavlinkDecoder:
         return False
 
     def _time_us(self, us: int, arr: int, recent: bool = True) -> tuple[int, str]:
-        """Sensor time ns and clock name of a ``time_usec`` (Unix or since boot)."""
+        """Sensor time ns and clock name of a ``time_usec`` (Unix or since boot);
+        :class:`_BadTime` for one past the year 2200 (no clock: the message is dropped and
+        counted ``bad_time``)."""
+        if us > _MAX_US:
+            raise _BadTime(us)
         if us >= _UNIX_US:
             return us * _NS_PER_US, "unix"
         return self._clock.boot_us(us, arr, recent), "boot"

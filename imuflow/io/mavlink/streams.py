@@ -29,7 +29,7 @@ COUNTER_NAMES = (
     "ignored", "other_source", "lost_packets", "backwards_time", "duplicates", "clipped", "nan",
     "reboots", "clock_wraps", "superseded", "unconvertible", "no_clock", "no_fix",
     "fallback_suppressed", "gaps", "samples_imu", "samples_gnss", "samples_reference", "samples_mag",
-    "mag_absent",
+    "mag_absent", "bad_time",
 )
 
 
