@@ -189,3 +189,45 @@ def test_command_node_speaking_zenoh_and_the_schemas(pipeline_run, tmp_path):
     raw = np.concatenate(got["imuflow/t/synth/imu"])
     doubled = np.concatenate(got["imuflow/t/hop1/imu"])
     assert np.array_equal(doubled, 2 * raw)
+
+
+def _descendants(pid: int) -> set[int]:
+    """Every process below ``pid`` now (from /proc)."""
+    children: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(d))
+    out, todo = set(), [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.add(c)
+            todo.append(c)
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_a_killed_runner_leaves_no_process_behind(pipeline_run):
+    """Issue 17, item 8: SIGKILL of the runner (nothing of it runs) ends its fork server and
+    every node (the kernel's parent-death signal) instead of orphaning them."""
+    run = pipeline_run(chain(duration_s=0.0, rate=200, batch=10, realtime=True, hops=1))
+    with run:
+        run.wait_status("sink", lambda st: st.counters["samples_in"] >= 100, what="data at the sink")
+        below = _descendants(run.proc.pid)
+        nodes = {n["pid"] for n in run.nodes().values()}
+        assert nodes <= below and len(below) > len(nodes)      # the nodes and the fork server
+        run.proc.kill()
+        run.proc.wait(30)
+        wait_for(lambda: not any(_alive(p) for p in below), timeout=60,
+                 what=f"the runner's processes {sorted(below)} to end")

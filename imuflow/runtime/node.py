@@ -606,6 +606,9 @@ def run_service(config: NodeConfig) -> int:
 
 def child_main(config_json: str, log_path: str | None = None) -> None:
     """Entry of a node process started by the runner (forkserver child or subprocess)."""
+    from imuflow.runtime.lifeline import end_with_parent
+
+    end_with_parent()        # stops (SIGTERM: as on Ctrl-C) if its fork server or runner dies
     if log_path:
         fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         os.dup2(fd, 1)

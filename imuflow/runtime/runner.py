@@ -53,7 +53,8 @@ def _context():
         _CTX = multiprocessing.get_context("forkserver")
         preload = os.environ.get("IMUFLOW_PRELOAD")
         mods = PRELOAD if preload is None else [m for m in preload.split(",") if m]
-        _CTX.set_forkserver_preload(mods)
+        # first: the fork server ends with the runner, whatever else it loads
+        _CTX.set_forkserver_preload(["imuflow.runtime.forkserver_init", *mods])
     return _CTX
 
 

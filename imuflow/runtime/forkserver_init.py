@@ -1,0 +1,7 @@
+"""Imported by the runner's fork server when it starts (the runner's preload list): the fork
+server ends with the runner (:func:`imuflow.runtime.lifeline.end_with_parent`), and with it,
+by the same signal, every node it forked."""
+
+from imuflow.runtime.lifeline import end_with_parent
+
+end_with_parent()
