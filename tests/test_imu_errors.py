@@ -297,3 +297,31 @@ def test_bad_inputs_are_refused_at_the_door():
         m.apply(np.arange(3.0), np.zeros((3, 3)), np.zeros((3, 3)))
     with pytest.raises(ValueError, match="seed"):
         ImuErrorModel(ImuErrorParams.paper(), 100.0, -1)
+
+
+@pytest.mark.parametrize("terms", [
+    {"white_noise": 1e-3},
+    {},
+    {"white_noise": 1e-3, "random_walk": 1e-5},
+    {"white_noise": 1e-3, "bias_instability": 1e-4},
+    {"random_walk": 1e-5},
+    {"white_noise": 1e-3, "quantization": 1e-4},
+], ids=["white", "bias-only", "white+rw", "white+bi", "rw", "white+q"])
+@pytest.mark.parametrize("constant", ["bias", "turn_on_bias_sigma"])
+def test_the_samples_carry_the_bias_the_truth_reports(terms, constant):
+    """Issue 13, item 5: a fixed or turn-on bias with white noise only (the commonest
+    data-sheet model) was missing from the samples while the truth output reported it."""
+    value = 7e-3
+    e = SensorErrors(**terms, **{constant: value})
+    model = ImuErrorModel(ImuErrorParams(gyro=e, accel=e), 100.0, seed=3)
+    t, g0, a0 = static_input(60_000)
+    g, a, _, bias = model.apply(t, g0, a0, return_bias=True)
+    for name, meas in (("gyro", g), ("accel", a)):
+        b = bias[name]
+        assert np.all(b != 0), name                             # the truth states a bias ...
+        # ... and the samples carry it: their mean error is the truth's mean bias, to within
+        # the white noise's standard error (1e-3 * 10 / sqrt(600 s) = 4e-4 at most, per axis)
+        assert np.allclose((meas - b).mean(axis=0), 0.0, atol=2e-3 if "random_walk" in terms
+                           else 5e-4), (name, (meas - b).mean(axis=0), b.mean(axis=0))
+        if constant == "bias":
+            assert np.allclose(model.realization[f"{name}_bias"], value)

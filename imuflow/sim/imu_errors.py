@@ -214,7 +214,12 @@ class _Triad:
         if self.has_white:
             white = _rng(seed, s, _TERM_WHITE, 0, j + 1).standard_normal((3, b))
             white *= self.white_sigma[:, None]
-            total = white if total is None else total + white
+            if total is None:
+                # no drift term: the constant (fixed + turn-on) bias rides on the white noise
+                # (it was lost here: the samples had none while the truth reported it)
+                total = white + self.bias0[:, None]
+            else:
+                total = total + white
         self._bias = None if bias is None else np.ascontiguousarray(bias.T)
         self._total = None if total is None else np.ascontiguousarray(total.T)
         if self.vib_random is not None:
