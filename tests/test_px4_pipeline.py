@@ -31,15 +31,20 @@ def yaw_of(w, x, y, z):
     return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-def test_the_px4_sitl_log_fused_matches_the_truth_and_ekf2(pipeline_run):
+def run_px4_pipeline(pipeline_run, log):
+    """pipelines/px4-ulog.yaml on ``log``, every topic recorded; (run, summary nodes)."""
     pipe = yaml.safe_load((REPO / "pipelines" / "px4-ulog.yaml").read_text())
     pipe["record"] = {"path": "run/topics.mcap", "topics": ["**"]}
-    pipe["nodes"][0]["params"]["path"] = str(ULG)
+    pipe["nodes"][0]["params"]["path"] = str(log)
     run = pipeline_run(pipe, "--no-rerun")
     with run:
         code, out = run.wait(timeout=300)
     assert code == 0, out
-    nodes = run.summary()["nodes"]
+    return run, run.summary()["nodes"]
+
+
+def test_the_px4_sitl_log_fused_matches_the_truth_and_ekf2(pipeline_run):
+    run, nodes = run_px4_pipeline(pipeline_run, ULG)
     src, ins = nodes["px4"]["counters"], nodes["ins"]["counters"]
     gps = ULog(str(ULG), ["vehicle_gps_position"]).get_dataset("vehicle_gps_position").data
     fix = gps["fix_type"]
@@ -122,14 +127,7 @@ def test_the_real_cubeorange_log_navigates_on_its_fixes_and_says_ekf2_had_no_pos
     the evaluation says that instead of comparing."""
     from pygeomag import GeoMag
 
-    pipe = yaml.safe_load((REPO / "pipelines" / "px4-ulog.yaml").read_text())
-    pipe["record"] = {"path": "run/topics.mcap", "topics": ["**"]}
-    pipe["nodes"][0]["params"]["path"] = str(SMALL)
-    run = pipeline_run(pipe, "--no-rerun")
-    with run:
-        code, out = run.wait(timeout=300)
-    assert code == 0, out
-    nodes = run.summary()["nodes"]
+    run, nodes = run_px4_pipeline(pipeline_run, SMALL)
     log = ULog(str(SMALL), ["sensor_combined", "vehicle_gps_position", "vehicle_magnetometer",
                             "vehicle_local_position"])
     sc, gps, mag, lpos = (log.get_dataset(n).data for n in ("sensor_combined", "vehicle_gps_position",

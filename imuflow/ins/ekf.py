@@ -289,7 +289,8 @@ class Ekf:
         self.noise = noise
         self._qpar = noise.kernel_parameters()
         self._unseen = deque()     # (t_from_ns, gyro (3,), accel (3,), dt_s): set_unseen_motion
-        self._unseen_t = np.empty(0, np.int64)
+        self._unseen_t = np.empty(0, np.int64)    # their t_from_ns, for look-ups by time
+        self._unseen_dt = np.empty(0)              # their dt_s
         self._unseen_q: dict = {}  # their kernel noise, by t_from_ns
         self.sigma = sigma if sigma is not None else InitialSigma()
         self._lever = _vec3(cfg.lever_arm_m, "config.lever_arm_m")
@@ -396,6 +397,7 @@ class Ekf:
         while len(self._unseen) > 2 and self._unseen[1][0] < horizon:
             self._unseen.popleft()
         self._unseen_t = np.array([u[0] for u in self._unseen], dtype=np.int64)
+        self._unseen_dt = np.array([u[3] for u in self._unseen])
         if self._bank is not None:
             for f in self._bank.filters:
                 f.set_unseen_motion(t_from_ns, gyro, accel, dt_s)
@@ -738,24 +740,31 @@ class Ekf:
         if not self._unseen:
             return np.full(t.size, gap_ns, dtype=np.int64)
         e = np.searchsorted(self._unseen_t, t, side="left") - 1
-        dt = np.array([u[3] for u in self._unseen])[np.maximum(e, 0)]
+        dt = self._unseen_dt[np.maximum(e, 0)]
         return np.where(e >= 0, np.minimum(gap_ns, (1.5e9 * dt).astype(np.int64)), gap_ns)
+
+    def _buffered(self, t_ns: int, at: bool):
+        """The buffered IMU sample before ``t_ns`` (``at``: at or before it) as ``(chunk,
+        index)`` of :attr:`_imu_buf`, None if the buffer does not reach back to it."""
+        side = "right" if at else "left"
+        for chunk in reversed(self._imu_buf):
+            if chunk[0][0] <= t_ns if at else chunk[0][0] < t_ns:
+                return chunk, int(np.searchsorted(chunk[0], t_ns, side=side)) - 1
+        return None
 
     def _prev_imu_ns(self, t_ns: int, default: int) -> int:
         """Time of the buffered IMU sample before ``t_ns`` (``default`` if none), ns."""
-        for tb, _, _ in reversed(self._imu_buf):
-            if tb[0] < t_ns:
-                return int(tb[int(np.searchsorted(tb, t_ns, side="left")) - 1])
-        return default
+        b = self._buffered(t_ns, at=False)
+        return default if b is None else int(b[0][0][b[1]])
 
     def _held_sample(self, t_ns):
         """The IMU sample at or before ``t_ns`` in the buffer (gyro (1, 3), accel (1, 3)),
         None if the buffer does not reach back to it."""
-        for tb, gb, ab in reversed(self._imu_buf):
-            if tb[0] <= t_ns:
-                k = int(np.searchsorted(tb, t_ns, side="right")) - 1
-                return gb[k:k + 1], ab[k:k + 1]
-        return None
+        b = self._buffered(t_ns, at=True)
+        if b is None:
+            return None
+        (_, gb, ab), k = b
+        return gb[k:k + 1], ab[k:k + 1]
 
     def _kernel(self, t, g, a, i, j, outs):
         if not self._unseen:
@@ -765,7 +774,7 @@ class Ekf:
         ut = self._unseen_t
         k = i
         while k < j:
-            e = int(np.searchsorted(ut, t[k], side="left")) - 1
+            e = self._unseen_entry(t[k])
             end = j if e + 1 >= len(ut) else \
                 min(j, max(int(np.searchsorted(t, ut[e + 1], side="right")), k + 1))
             q = self._qpar if e < 0 else self._unseen_qpar(e)

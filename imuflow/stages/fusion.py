@@ -343,6 +343,9 @@ class Fusion(Checked):
                 and self._held[-1][0][-1] - self._held[0][0][0] < MODEL_WAIT_NS):
             return None         # the first noise model is on its way: start with it
         t_all = np.concatenate([h[0] for h in self._held])
+        arrived = np.concatenate([h[3] for h in self._held])
+        # the held samples that have waited gnss_wait_s of wall time since they arrived
+        waited = int(np.searchsorted(arrived, self.clock() - p.gnss_wait_s, side="right"))
         watermark = st.watermark("gnss") if st.wired("gnss") else 2 ** 63 - 1
         if everything:
             cut = len(t_all)
@@ -350,9 +353,7 @@ class Fusion(Checked):
             cut = int(np.searchsorted(t_all, watermark, side="right"))
         else:
             limit = self._newest_fix_ns if self._newest_fix_ns is not None else -(1 << 62)
-            arrived = np.concatenate([h[3] for h in self._held])
-            cut = max(int(np.searchsorted(t_all, limit, side="right")),
-                      int(np.searchsorted(arrived, self.clock() - p.gnss_wait_s, side="right")))
+            cut = max(int(np.searchsorted(t_all, limit, side="right")), waited)
         if not everything and st.wired("mag") and not self.ekf.initialized \
                 and not st.input_ended("mag"):
             # the alignment may need the field at the IMU's time, and on its own key it may
@@ -367,15 +368,12 @@ class Fusion(Checked):
                 upto = max(self._newest_mag_ns, int(t_all[-1]) - MAG_WAIT_NS)
                 cut = min(cut, int(np.searchsorted(t_all, upto, side="right")))
             else:
-                arrived = np.concatenate([h[3] for h in self._held])
-                cut = min(cut, int(np.searchsorted(arrived, self.clock() - p.gnss_wait_s,
-                                                   side="right")))
+                cut = min(cut, waited)
         if cut == 0:
             return None
         g = np.concatenate([h[1] for h in self._held])
         a = np.concatenate([h[2] for h in self._held])
-        arr = np.concatenate([h[3] for h in self._held])
-        self._held = [(t_all[cut:], g[cut:], a[cut:], arr[cut:])] if cut < len(t_all) else []
+        self._held = [(t_all[cut:], g[cut:], a[cut:], arrived[cut:])] if cut < len(t_all) else []
         return self._rows(self.ekf.process(t_all[:cut], g[:cut], a[:cut]))
 
     # -- output ---------------------------------------------------------------------------
