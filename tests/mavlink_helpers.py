@@ -89,3 +89,23 @@ def gps_only_tlog(path):
     path.write_bytes(b"".join(struct.pack(">Q", 1_700_000_000_000_000 + k * 200_000) + f
                               for k, f in enumerate(frames)))
     return path
+
+
+def signed_sender(key: bytes, timestamp: int, sysid=1, compid=1, link_id=0) -> Sender:
+    """A :class:`Sender` whose packets pymavlink signs with ``key`` (32 bytes), starting at
+    signing ``timestamp`` (10 us units since 2015-01-01) on link ``link_id``."""
+    snd = Sender(sysid, compid)
+    sg = snd.mav.signing
+    sg.secret_key, sg.sign_outgoing, sg.timestamp, sg.link_id = key, True, timestamp, link_id
+    return snd
+
+
+def signing_now() -> int:
+    """The MAVLink 2 signing clock now: 10 us units since 2015-01-01 00:00 UTC."""
+    import time
+
+    return int((time.time() - 1_420_070_400) * 100_000)
+
+
+def highres_imu(snd: Sender, us: int, az: float = -9.80665) -> bytes:
+    return snd.pack(snd.mav.highres_imu_encode(us, 0, 0, az, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))

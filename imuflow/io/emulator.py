@@ -54,7 +54,7 @@ import numpy as np
 
 from imuflow import units
 from imuflow.ins.attitude import euler_to_dcm, quat_to_euler
-from imuflow.io.mavlink import iter_tlog_frames, signing_key
+from imuflow.io.mavlink import iter_tlog_frames, setup_signing
 from imuflow.io.mavlink.dialect import DIALECT, mavlink2
 from imuflow.io.mavlink.endpoint import host_port, parse_endpoint
 
@@ -387,7 +387,7 @@ class VehicleEmulator:
             self.conn.write = self._tcp_write   # block instead of dropping when the socket is full
         self.signing = signing_key is not None
         if self.signing:
-            self.conn.setup_signing(_key(signing_key), sign_outgoing=True)
+            setup_signing(self.conn, signing_key)
         self._parser = mavlink2.MAVLink(None)   # to re-pack replayed MAVLink 1 / signed frames
         if self.scenario is not None:
             names = {imu_message, "HEARTBEAT"}
@@ -836,10 +836,6 @@ class VehicleEmulator:
             self.conn.close()
         except Exception:
             pass
-
-
-def _key(value) -> bytes:
-    return signing_key(value)
 
 
 def _window_ns(window) -> tuple[int, int] | None:

@@ -18,7 +18,8 @@ What it provides
   :mod:`~imuflow.io.mavlink.endpoint`) that sends a ground-station HEARTBEAT at 1 Hz,
   requests the streams (MAV_CMD_SET_MESSAGE_INTERVAL, falling back to REQUEST_DATA_STREAM),
   reports link loss and recovery, counts bad CRCs and garbage bytes, and optionally verifies
-  MAVLink 2 signing.
+  MAVLink 2 signing (:mod:`~imuflow.io.mavlink.signing`: the signature before the timestamp,
+  so that a forged packet cannot lock the link out).
 
 References: the MAVLink common and ardupilotmega message sets (mavlink.io/en/messages),
 MAVLink 2 packet signing (mavlink.io/en/guide/message_signing.html), ArduPilot's
@@ -135,7 +136,8 @@ from imuflow.io.mavlink.endpoint import LinkError
 from imuflow.io.mavlink.files import (DATAFLASH_TYPES, MissingFileError, concat_batches,
                                       iter_dataflash, iter_tlog_frames, read_dataflash, read_tlog)
 from imuflow.io.mavlink.link import (DEFAULT_MESSAGES, GNSS_MESSAGES, IMU_MESSAGES,
-                                     REFERENCE_MESSAGES, MavlinkLink, signing_key)
+                                     REFERENCE_MESSAGES, MavlinkLink)
+from imuflow.io.mavlink.signing import REDACTED, SignatureCheck, setup_signing, signing_key
 from imuflow.io.mavlink.streams import (COUNTER_NAMES, FLAG_AFTER_GAP, FLAG_ALT_MSL, FLAG_CLIPPED,
                                         FLAG_CLIPPED_ACCEL, FLAG_CLIPPED_GYRO, FLAG_FALLBACK,
                                         FLAG_NO_FIX, FLAG_REBOOT, FLAG_STALE, FLAG_TIME_INFERRED,
@@ -148,6 +150,6 @@ __all__ = [
     "FLAG_ALT_MSL",
     "read_tlog", "read_dataflash", "iter_tlog_frames", "iter_dataflash", "concat_batches",
     "DATAFLASH_TYPES", "MissingFileError",
-    "MavlinkLink", "LinkError", "signing_key", "DEFAULT_MESSAGES", "IMU_MESSAGES",
+    "MavlinkLink", "LinkError", "signing_key", "setup_signing", "SignatureCheck", "REDACTED", "DEFAULT_MESSAGES", "IMU_MESSAGES",
     "GNSS_MESSAGES", "REFERENCE_MESSAGES", "DIALECT",
 ]

@@ -23,7 +23,6 @@ REQUEST_DATA_STREAM.
 from __future__ import annotations
 
 import errno
-import hashlib
 import os
 import select
 import socket
@@ -37,6 +36,7 @@ import numpy as np
 from imuflow.io.mavlink.decoder import MavlinkDecoder
 from imuflow.io.mavlink.dialect import DIALECT, is_vehicle_heartbeat, mavlink2, message_id
 from imuflow.io.mavlink.endpoint import ACCEPTED_DEVICES, LinkError, parse_endpoint
+from imuflow.io.mavlink.signing import setup_signing
 
 IMU_MESSAGES = ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU2", "SCALED_IMU3")
 GNSS_MESSAGES = ("GPS_RAW_INT", "GPS2_RAW")
@@ -54,25 +54,6 @@ _DATA_STREAMS = (
     (mavlink2.MAV_DATA_STREAM_EXTRA1, "reference"),      # ATTITUDE, SIMSTATE, AHRS2
     (mavlink2.MAV_DATA_STREAM_EXTRA3, "reference"),      # AHRS, SYSTEM_TIME, VIBRATION
 )
-
-
-def signing_key(value: bytes | str) -> bytes:
-    """The 32-byte MAVLink 2 signing key from bytes, 64 hex digits, or a passphrase.
-
-    A passphrase is hashed with SHA-256, as MAVProxy's ``signing setup`` does.
-    """
-    if isinstance(value, (bytes, bytearray)):
-        if len(value) != 32:
-            raise ValueError(f"a signing key given as bytes must be 32 bytes long, got {len(value)}")
-        return bytes(value)
-    if not isinstance(value, str) or not value:
-        raise ValueError("signing key must be 32 bytes, 64 hex digits or a non-empty passphrase")
-    if len(value) == 64:
-        try:
-            return bytes.fromhex(value)
-        except ValueError:
-            pass
-    return hashlib.sha256(value.encode("utf-8")).digest()
 
 
 class MavlinkLink:
@@ -143,10 +124,8 @@ class MavlinkLink:
             except OSError:
                 pass
         self.signing = signing_key is not None
-        if self.signing:
-            allowed = {message_id(n) for n in allow_unsigned}
-            self.conn.setup_signing(_key(signing_key), sign_outgoing=True,
-                                    allow_unsigned_callback=lambda mav, msg_id: msg_id in allowed)
+        self._signature = setup_signing(self.conn, signing_key, allow_unsigned) \
+            if self.signing else None
         self.target: tuple[int, int] | None = None
         self.link_up = False
         self.ever_up = False
@@ -244,14 +223,24 @@ class MavlinkLink:
 
     @property
     def counters(self) -> dict[str, int]:
-        """Decoder counters plus the parser's ``total_receive_errors`` and signing counts."""
+        """Decoder counters plus the parser's ``total_receive_errors`` and signing counts:
+        ``bad_signatures`` (forged: the signature does not match the key),
+        ``replayed_signatures`` (a genuine signature with a timestamp already seen) and
+        ``unsigned_rejected`` (see :mod:`~imuflow.io.mavlink.signing`)."""
         c = self.decoder.counters
         c["receive_errors"] = self.mav.total_receive_errors
         sg = self.mav.signing
+        check = self._signature
         c["good_signatures"] = sg.goodsig_count
-        c["bad_signatures"] = sg.badsig_count
+        c["bad_signatures"] = check.forged if check else 0
+        c["replayed_signatures"] = check.replayed if check else 0
         c["unsigned_rejected"] = max(sg.reject_count - sg.badsig_count, 0)
         return c
+
+    @property
+    def last_forged_source(self) -> tuple[int, int] | None:
+        """(system, component) the latest packet with a forged signature named; None if none."""
+        return self._signature.last_forged_source if self._signature else None
 
     def status(self) -> dict:
         """Link health for a service's status: up/lost, counts, stream-request outcome."""
@@ -566,8 +555,3 @@ class MavlinkLink:
         self._next_fallback = time.monotonic() + 1.0
         if self._fallback_sends >= 3:
             self._req["state"] = "done"
-
-
-def _key(value) -> bytes:
-    # MavlinkLink's parameter ``signing_key`` hides the function of that name
-    return signing_key(value)
