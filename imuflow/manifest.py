@@ -23,6 +23,10 @@ A service is a folder with ``service.yaml``::
         service: prefilter
         inputs: {imu: sim/imu}
 
+A param marked ``secret: true`` (a signing key, a password) is never shown: a node's params
+query, the run folder's ``pipeline.json`` and the messages about a wrong value give
+:data:`REDACTED` instead of its value (:func:`redact`).
+
 Resolution of a pipeline's ``service:`` field (in this order): a path to a service folder
 (``./my_services/foo``), a built-in folder under ``services/``, an installed plugin (entry
 point group ``imuflow.services``), or ``package.module:Class`` whose class has a
@@ -53,6 +57,16 @@ PARAM_TYPES = {"float": (float, int), "int": (int,), "str": (str,), "bool": (boo
                "list": (list,), "dict": (dict,), "any": (object,)}
 
 
+REDACTED = "<redacted>"
+"""What the value of a ``secret`` param is replaced with wherever it would be shown or stored."""
+
+
+def redact(params: dict, secrets) -> dict:
+    """A copy of ``params`` with the values of the params named in ``secrets`` that are set
+    (not empty) replaced by :data:`REDACTED`."""
+    return {k: REDACTED if k in secrets and v not in (None, "") else v for k, v in params.items()}
+
+
 class ManifestError(ValueError):
     """A service manifest that is missing or malformed."""
 
@@ -77,6 +91,7 @@ class Param:
     max: float | None = None
     required: bool = False
     file: str | None = None       # "in": names a file that must exist; "out": one written
+    secret: bool = False          # a key or password: never shown, queried or written out
 
     def names_file(self, value) -> bool:
         """True if ``value`` of this param is a file path (not a link such as
@@ -100,20 +115,21 @@ class Param:
         return s
 
     def check(self, value) -> str | None:
-        """None if ``value`` is acceptable, else what is wrong."""
+        """None if ``value`` is acceptable, else what is wrong (a secret's value not shown)."""
         types = PARAM_TYPES[self.type]
         if value is None and not self.required:
             return None
+        shown = REDACTED if self.secret else repr(value)
         if isinstance(value, bool) and self.type in ("float", "int"):
-            return f"got {value!r}, expected {self.accepted()}"
+            return f"got {shown}, expected {self.accepted()}"
         if not isinstance(value, types):
-            return f"got {type(value).__name__} {value!r}, expected {self.accepted()}"
+            return f"got {type(value).__name__} {shown}, expected {self.accepted()}"
         if self.choices and value not in self.choices:
-            return f"got {value!r}, expected {self.accepted()}"
+            return f"got {shown}, expected {self.accepted()}"
         if self.min is not None and value < self.min:
-            return f"got {value!r}, below the minimum {self.min}"
+            return f"got {shown}, below the minimum {self.min}"
         if self.max is not None and value > self.max:
-            return f"got {value!r}, above the maximum {self.max}"
+            return f"got {shown}, above the maximum {self.max}"
         return None
 
 
@@ -135,6 +151,11 @@ class Manifest:
 
     def defaults(self) -> dict:
         return {p.name: p.default for p in self.params.values()}
+
+    @property
+    def secrets(self) -> list[str]:
+        """The names of the ``secret`` params (keys, passwords)."""
+        return [p.name for p in self.params.values() if p.secret]
 
     @property
     def is_command(self) -> bool:

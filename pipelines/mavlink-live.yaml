@@ -14,7 +14,11 @@ record: {path: "recordings/runs/{run}/topics.mcap", topics: ["**"]}
 nodes:
   - id: mav
     service: source_mavlink
-    params: {url: "udpin:0.0.0.0:14550", rate_hz: 50}
+    # listens on this machine only (MAVProxy, mavlink-router or the emulator forward to it);
+    # for a vehicle on the network name your interface's address (udpin:192.168.1.10:14550);
+    # udpin:0.0.0.0:14550 listens on every interface, with a warning. system_id: the vehicle
+    # followed (another system's IMU or GNSS is counted and warned about, never used)
+    params: {url: "udpin:127.0.0.1:14550", rate_hz: 50, system_id: 1}
   - id: lpf
     service: prefilter
     inputs: {imu: mav/imu}

@@ -6,6 +6,7 @@ tlog), and messages packed with pymavlink's encoder as a vehicle would send them
 
 from __future__ import annotations
 
+import hashlib
 import os
 
 import pytest
@@ -109,3 +110,13 @@ def signing_now() -> int:
 
 def highres_imu(snd: Sender, us: int, az: float = -9.80665) -> bytes:
     return snd.pack(snd.mav.highres_imu_encode(us, 0, 0, az, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
+
+
+def imu_frames_signed_with_a_forgery(key: bytes, n: int) -> list[bytes]:
+    """A HIGHRES_IMU signed with another key and a timestamp 30 years ahead (the vehicle's
+    stream: system 1, component 1, link 0), then the vehicle's HEARTBEAT and ``n``
+    HIGHRES_IMU signed with ``key``, 20 ms apart."""
+    forger = signed_sender(hashlib.sha256(b"not the key").digest(), signing_now() + 30 * 365 * 86_400 * 100_000)
+    vehicle = signed_sender(key, signing_now())
+    return ([forger.pack(forger.mav.highres_imu_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)),
+             vehicle.heartbeat()] + [highres_imu(vehicle, 1_000_000 + 20_000 * k) for k in range(n)])

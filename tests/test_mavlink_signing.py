@@ -12,21 +12,12 @@ import hashlib
 import socket
 import time
 
-from mavlink_helpers import highres_imu, mavlink2, signed_sender, signing_now
+from mavlink_helpers import (highres_imu, imu_frames_signed_with_a_forgery, mavlink2,
+                             signed_sender, signing_now)
 
 from imuflow.io import mavlink as mv
 
 KEY = hashlib.sha256(b"vehicle key").digest()
-FAR_FUTURE = signing_now() + 100 * 365 * 86_400 * 100_000      # a century ahead
-
-
-def attack_bytes(n_imu: int) -> list[bytes]:
-    """One forged HIGHRES_IMU (wrong key, far-future timestamp), then ``n_imu`` genuine ones
-    (and a heartbeat) signed with the right key, 20 ms apart in vehicle time."""
-    forger = signed_sender(hashlib.sha256(b"not the key").digest(), FAR_FUTURE)
-    vehicle = signed_sender(KEY, signing_now())
-    return [forger.pack(forger.mav.highres_imu_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)),
-            vehicle.heartbeat()] + [highres_imu(vehicle, 1_000_000 + 20_000 * k) for k in range(n_imu)]
 
 
 def send_and_pump(link, frames, until, timeout=60.0):
@@ -51,13 +42,13 @@ def test_the_attack_locks_out_pymavlinks_own_check():
     mav.robust_parsing = True
     mav.signing.secret_key = KEY
     mav.signing.timestamp = signing_now()
-    frames = attack_bytes(100)
+    frames = imu_frames_signed_with_a_forgery(KEY, 100)
     got = [m for m in mav.parse_buffer(b"".join(frames)) or () if m.get_type() != "BAD_DATA"]
     assert got == [] and mav.signing.badsig_count == len(frames)
 
 
 def test_one_forged_packet_does_not_lock_out_the_genuine_ones():
-    frames = attack_bytes(1100)
+    frames = imu_frames_signed_with_a_forgery(KEY, 1100)
     with mv.MavlinkLink("udpin:127.0.0.1:0", signing_key=KEY.hex(), request_streams=False,
                         heartbeat_hz=0, decoder=mv.MavlinkDecoder()) as link:
         send_and_pump(link, frames, lambda: link.counters["good_signatures"] >= 1101)

@@ -244,42 +244,236 @@ def test_a_3_s_udp_silence_and_an_autopilot_reboot_are_survived_and_evaluated(pi
     assert info["reference_summary"].startswith("difference from the autopilot's estimate")
 
 
+# ---------------------------------------------------------------------------- live source in-process
+class LiveSource:
+    """The live source stage listening on a free loopback UDP port, read in a thread of this
+    process as a node would (its outputs collected); packets are real UDP datagrams."""
+
+    def __init__(self, **params):
+        import threading
+
+        from imuflow.stages.source_mavlink import MavlinkSource
+
+        self.port = free_udp_port()
+        self.src = MavlinkSource.from_params({"url": f"udpin:127.0.0.1:{self.port}",
+                                              "link_timeout_s": 60.0, **params})
+        self.outputs: dict[str, list] = {}
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self):
+        for b in self.src.batches():
+            for name, value in b.outputs.items():
+                self.outputs.setdefault(name, []).append(value)
+
+    def send(self, frames):
+        import time
+
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for i in range(0, len(frames), 50):
+                for f in frames[i:i + 50]:
+                    s.sendto(f, ("127.0.0.1", self.port))
+                time.sleep(0.02)     # let the reader empty the socket buffer
+
+    def samples(self, output: str) -> int:
+        return sum(len(v) for v in self.outputs.get(output, []))
+
+    def wait(self, until, what: str, timeout: float = 60.0):
+        from conftest import wait_for
+
+        wait_for(until, timeout, what)
+
+    def stop(self):
+        self.src.stop()
+        self.thread.join(30)
+        assert not self.thread.is_alive(), "the source did not end"
+        return self.src.report
+
+    def warnings(self, text: str) -> list[str]:
+        return [w.message for w in self.src.report.warnings if text in w.message]
+
+
+def imu_frames(snd, n, t0_us=1_000_000):
+    from mavlink_helpers import highres_imu
+
+    return [highres_imu(snd, t0_us + 20_000 * k) for k in range(n)]
+
 
 def test_a_packet_with_time_usec_2_64_minus_1_over_udp_does_not_stop_the_live_source():
     """Issue 17, item 1, through a real UDP socket into the live source stage: the packet
     is counted (mav_bad_time) and the samples around it arrive."""
-    import threading
-    import time
-
     from mavlink_helpers import Sender
 
-    from imuflow.stages.source_mavlink import MavlinkSource
-
-    port = free_udp_port()
-    src = MavlinkSource.from_params({"url": f"udpin:127.0.0.1:{port}", "link_timeout_s": 60.0})
-    got = []
-
-    def read():
-        for b in src.batches():
-            if "imu" in b.outputs:
-                got.append(len(b.outputs["imu"]))
-
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
+    live = LiveSource()
     snd = Sender()
     frames = [snd.heartbeat()] + [snd.pack(snd.mav.highres_imu_encode(
         2**64 - 1 if k == 5 else 1_000_000 + 20_000 * k, 0, 0, -9.8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))
         for k in range(40)]
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        for f in frames:
-            s.sendto(f, ("127.0.0.1", port))
-    deadline = time.monotonic() + 60
+    live.send(frames)
     # the packets after the bad one keep coming out (the last 0.25 s are held for reordering
     # until the end)
-    while time.monotonic() < deadline and sum(got) < 20:
-        time.sleep(0.05)
-    src.stop()
-    reader.join(30)
-    assert not reader.is_alive()
-    assert src.decoder.counters["bad_time"] == 1 and src.decoder.counters["samples_imu"] == 39
-    assert sum(got) == 39
+    live.wait(lambda: live.samples("imu") >= 20, "the samples after the bad one")
+    live.stop()
+    assert live.src.decoder.counters["bad_time"] == 1 and live.src.decoder.counters["samples_imu"] == 39
+    assert live.samples("imu") == 39
+
+
+def test_four_impossible_times_3_s_apart_are_counted_and_the_source_keeps_running():
+    """Issue 17, item 1 as reported: four HIGHRES_IMU with time_usec 2^64-1, 3 s apart (wall
+    clock), between genuine ones; the source reads on after each and ends when asked."""
+    import time
+
+    from mavlink_helpers import Sender
+
+    live = LiveSource()
+    snd = Sender()
+    live.send([snd.heartbeat()])
+    for burst in range(4):
+        t0 = 1_000_000 + burst * 3_000_000
+        live.send(imu_frames(snd, 10, t0) + [snd.pack(snd.mav.highres_imu_encode(
+            2**64 - 1, 0, 0, -9.8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0))] + imu_frames(snd, 10, t0 + 200_000))
+        live.wait(lambda: live.src.decoder.counters["bad_time"] == burst + 1, f"bad packet {burst + 1}")
+        assert live.thread.is_alive(), f"the source ended at bad packet {burst + 1}"
+        if burst < 3:
+            time.sleep(3.0)
+    live.wait(lambda: live.samples("imu") >= 60, "the samples of the first three bursts")
+    rep = live.stop()
+    assert rep.counters["mav_bad_time"] == 4 and live.samples("imu") == 80
+    assert "impossible times 4 (dropped)" in rep.info["summary"]
+
+
+def test_one_forged_signed_packet_does_not_lock_the_live_source_out():
+    """Issue 17, item 3: a packet signed with another key and a far-future timestamp for the
+    vehicle's own stream, then genuine signed IMU: all kept, the forgery counted and warned."""
+    import hashlib
+
+    from mavlink_helpers import imu_frames_signed_with_a_forgery
+
+    key = hashlib.sha256(b"vehicle key").digest()
+    live = LiveSource(signing_key=key.hex())
+    live.send(imu_frames_signed_with_a_forgery(key, 300))
+    live.wait(lambda: live.src.link.counters["good_signatures"] >= 301, "the genuine packets")
+    rep = live.stop()
+    assert live.samples("imu") == 300
+    assert rep.counters["mav_bad_signatures"] == 1 and rep.counters["mav_good_signatures"] == 301
+    (w,) = live.warnings("forged signature")
+    assert "naming system 1 component 1" in w and "genuine packets are still accepted" in w
+
+
+def attacker_first(attacker_imu: int = 0):
+    """An attacker's (system 66) HEARTBEAT first, with ``attacker_imu`` HIGHRES_IMU, then the
+    vehicle's (system 1) HEARTBEAT and 750 HIGHRES_IMU."""
+    from mavlink_helpers import Sender
+
+    attacker, vehicle = Sender(66, 1), Sender(1, 1)
+    return ([attacker.heartbeat()] + imu_frames(attacker, attacker_imu, 50_000_000) +
+            [vehicle.heartbeat()] + imu_frames(vehicle, 750))
+
+
+def test_with_system_id_the_source_follows_its_vehicle_after_an_attackers_heartbeat():
+    """Issue 17, item 4: system_id set, the attacker's heartbeat first changes nothing; its
+    IMU messages are counted and warned about, naming it."""
+    live = LiveSource(system_id=1)
+    live.send(attacker_first(attacker_imu=10))
+    live.wait(lambda: live.src.link.counters["samples_imu"] >= 700, "the vehicle's IMU")
+    rep = live.stop()
+    assert live.samples("imu") == 750
+    assert live.src.link.target == (1, 1)           # streams asked of the vehicle only
+    assert rep.counters["mav_other_source_sensor"] == 10
+    assert rep.counters["mav_other_source"] == 11   # its heartbeat and its IMU
+    assert rep.info["vehicle"] == "MAVLink system 1 component 1 (system_id)"
+    (w,) = live.warnings("MAVLink system 66 component 1 sends HIGHRES_IMU")
+    assert "follows system 1 " in w and "(system_id)" in w   # heard by then or not yet
+
+
+def test_without_system_id_another_systems_imu_is_warned_about_and_counted_never_silently_lost():
+    """Issue 17, item 4 as reported: without system_id the attacker's heartbeat first is
+    followed; the vehicle's 750 IMU messages are not used, and the source says so, naming it."""
+    live = LiveSource()
+    live.send(attacker_first())
+    live.wait(lambda: live.src.report.counters.get("mav_other_source_sensor", 0) >= 750,
+              "the vehicle's IMU counted")
+    rep = live.stop()
+    assert live.samples("imu") == 0
+    assert rep.counters["mav_other_source_sensor"] == 750
+    assert rep.info["vehicle"].startswith("MAVLink system 66 component 1 (the first to send; "
+                                          "no system_id set")
+    assert rep.info["other_sources"] == "system 1 component 1: 750 HIGHRES_IMU"
+    (w,) = live.warnings("MAVLink system 1 component 1 sends HIGHRES_IMU")
+    assert "follows system 66 component 1" in w
+
+
+def test_listening_on_every_interface_is_said_by_name_and_warned_about():
+    """The default listens on loopback; udpin:0.0.0.0 is what the pipeline names, warned."""
+    from imuflow.manifest import builtin_manifest
+    from imuflow.stages.source_mavlink import MavlinkSource
+
+    assert builtin_manifest("source_mavlink").params["url"].default == "udpin:127.0.0.1:14550"
+    src = MavlinkSource.from_params({"url": "udpin:0.0.0.0:0"})
+    try:
+        (w,) = [w.message for w in src.report.warnings]
+        assert "listens on every network interface" in w and "without signing_key" in w
+    finally:
+        src.link.close()
+    quiet = MavlinkSource.from_params({"url": "udpin:127.0.0.1:0"})
+    quiet.link.close()
+    assert quiet.report.warnings == []
+
+
+def test_the_signing_key_is_in_no_query_status_log_or_file_of_the_run(pipeline_run):
+    """Issue 17, item 3: the key is a secret param (manifest ``secret: true``): the params
+    queryable and the run folder's pipeline.json say <redacted>; no status, log or file of
+    the run holds it, in the pipeline's form or as the derived 32-byte key."""
+    import hashlib
+
+    from mavlink_helpers import imu_frames_signed_with_a_forgery
+
+    from imuflow.manifest import REDACTED
+    from imuflow.runtime import transport
+
+    key = "correct horse battery staple"
+    derived = hashlib.sha256(key.encode()).digest()
+    port = free_udp_port()
+    run = pipeline_run({"name": "sec", "rerun": {"enabled": False},
+                        "record": {"path": "run/topics.mcap"},
+                        "nodes": [{"id": "mav", "service": "source_mavlink",
+                                   "params": {"url": f"udpin:127.0.0.1:{port}", "signing_key": key,
+                                              "system_id": 1}}]})
+    with run:
+        # the link's socket is open once the source has looked at it
+        run.wait_status("mav", lambda st: "link" in st.info, what="the MAVLink link open")
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for f in imu_frames_signed_with_a_forgery(derived, 50):
+                s.sendto(f, ("127.0.0.1", port))
+        st = run.wait_status("mav", lambda st: st.counters.get("mav_good_signatures", 0) >= 51,
+                             what="the signed packets")
+        replies = list(run.session.get(transport.control_key("sec", "mav", "params"), timeout=10))
+        run.proc.send_signal(signal.SIGINT)
+        code, out = run.wait()
+    assert code == 0, out
+    (reply,) = replies
+    params = json.loads(reply.ok.payload.to_bytes())
+    assert params["signing_key"] == REDACTED and params["url"] == f"udpin:127.0.0.1:{port}"
+    pipeline = json.loads((run.run_dir / "pipeline.json").read_text())
+    assert pipeline["nodes"]["mav"]["params"]["signing_key"] == REDACTED
+    assert st.counters["mav_bad_signatures"] == 1 and any("forged" in w for w in st.warnings)
+    secrets = (key.encode(), derived, derived.hex().encode())
+    files = [f for f in run.run_dir.rglob("*") if f.is_file()]
+    assert any(f.name == "mav.log" for f in files) and any(f.name == "summary.json" for f in files)
+    for f in files:
+        data = f.read_bytes()
+        assert not any(x in data for x in secrets), f
+    assert not any(x in out.encode() for x in secrets)
+    assert not any(x in st.SerializeToString() for x in secrets)
+
+
+def test_a_wrong_signing_key_value_is_refused_without_showing_it(tmp_path):
+    from imuflow.runtime.graph import PipelineError, load
+
+    p = tmp_path / "p.yaml"
+    p.write_text("name: t\nnodes:\n  - id: mav\n    service: source_mavlink\n"
+                 "    params: {url: 'udpin:127.0.0.1:14550', signing_key: 31415926535}\n")
+    with pytest.raises(PipelineError) as e:
+        load(p)
+    assert "signing_key" in str(e.value) and "<redacted>" in str(e.value)
+    assert "31415926535" not in str(e.value)

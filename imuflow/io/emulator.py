@@ -879,7 +879,7 @@ def build_parser(prog: str = "imuflow mavlink-emulate") -> argparse.ArgumentPars
                "  %(prog)s --udp-out 127.0.0.1:14550 --scenario level --rate 100 --duration 60\n"
                "  %(prog)s --tcp-listen 5760 --tlog flight.tlog --speed 10\n"
                "  %(prog)s --udp-out 127.0.0.1:14550 --wait-request --no-message-interval\n"
-               "then point a ground station (or `source_mavlink`) at udpin:0.0.0.0:14550 or "
+               "then point a ground station (or `source_mavlink`) at udpin:127.0.0.1:14550 or "
                "tcp:127.0.0.1:5760.",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     link = p.add_mutually_exclusive_group(required=True)

@@ -38,6 +38,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from imuflow.errors import EXIT_USER_ERROR, UserInputError
+from imuflow.manifest import redact
 from imuflow.runtime import transport
 from imuflow.msg.codec import SCHEMA_VERSION, CodecError, Header, Message, codec
 from imuflow.msg.imu import ACCEL, GYRO
@@ -70,6 +71,7 @@ class NodeConfig:
     source: bool = False
     entry: object = None     # resolved Python entry: "path/file.py:Name" or "module:Name"
     service_name: str = ""
+    secrets: list = field(default_factory=list)   # params never shown (manifest ``secret``)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -285,7 +287,7 @@ class Node:
         query.reply(query.key_expr, self.status().SerializeToString())
 
     def _answer_params(self, query) -> None:
-        query.reply(query.key_expr, json.dumps(self.params))
+        query.reply(query.key_expr, json.dumps(redact(self.params, self.config.secrets)))
 
     # -- inputs ---------------------------------------------------------------------------
     def _make_callback(self, name: str):

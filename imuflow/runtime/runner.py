@@ -32,7 +32,7 @@ from pathlib import Path
 from imuflow.errors import EXIT_USER_ERROR
 from imuflow.runtime import transport
 from imuflow.runtime.graph import NodeSpec, Pipeline
-from imuflow.manifest import resolve
+from imuflow.manifest import redact, resolve
 from imuflow.runtime.node import NodeConfig
 
 PRELOAD = ["numpy", "zenoh", "rerun", "yaml", "imuflow.runtime.node", "imuflow.msg.codec",
@@ -256,7 +256,7 @@ class Runner:
                           outputs=outputs, run_id=self.run_id, run_dir=str(self.run_dir),
                           zenoh_mode=self.node_mode, zenoh_connect=self.node_connect,
                           rerun=rerun, incarnation=incarnation, source=spec.is_source,
-                          entry=entry)
+                          entry=entry, secrets=spec.manifest.secrets)
 
     def _spawn(self, np_: NodeProc) -> None:
         np_.config = self._config(np_.spec, np_.incarnation)
@@ -420,7 +420,8 @@ class Runner:
         self._add_recorder()
         (self.run_dir / "pipeline.json").write_text(json.dumps(
             {"name": self.pipe.name, "file": str(self.pipe.path), "run_id": self.run_id,
-             "nodes": {n.id: {"service": n.service, "params": n.params,
+             "nodes": {n.id: {"service": n.service,
+                              "params": redact(n.params, n.manifest.secrets),
                               "inputs": {k: "/".join(v) for k, v in n.inputs.items()}}
                        for n in self.pipe.nodes.values()}}, indent=1, default=str))
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}

@@ -34,10 +34,16 @@ class MavlinkParams:
     signing_key: str
     reorder_window_s: float
     autopilot: str
+    system_id: int
 
 
 IMU_OUTPUTS = {"imu0": "imu", "imu1": "imu1", "imu2": "imu2"}
 """Decoder stream -> output of the IMU instances."""
+
+FORGED_WARNING_PERIOD_S = 10.0
+"""Packets with a forged signature are warned about at most this often (wall clock), s."""
+
+_ALL_INTERFACES = ("0.0.0.0", "::", "")
 
 
 def check_url(url: str) -> None:
@@ -76,7 +82,7 @@ class MavlinkSource(Checked, Source):
         self.params = p = params
         self.report = report if report is not None else Report()
         self.is_file = p.url.endswith((".tlog", ".bin", ".BIN"))
-        kw = {"autopilot": p.autopilot}
+        kw = {"autopilot": p.autopilot, "system_id": p.system_id or None}
         if self.is_file:
             self.decoder = mavlink.MavlinkDecoder(**kw)
             if p.url.lower().endswith(".bin"):
@@ -90,9 +96,12 @@ class MavlinkSource(Checked, Source):
                 p.url, p.baud, decoder=self.decoder, rate_hz=p.rate_hz,
                 request_streams=p.request_streams, link_timeout_s=p.link_timeout_s,
                 signing_key=p.signing_key or None)
+            self._warn_open_interface()
         self.gnss_seen = False
-        self._seen = {"lost": 0, "recovered": 0, "reconnects": 0, "reboots": 0}
+        self._seen = {"lost": 0, "recovered": 0, "reconnects": 0, "reboots": 0, "followed": None,
+                      "others": set(), "forged": 0}
         self._lost_at: float | None = None
+        self._forged_warned_at: float | None = None
 
     @classmethod
     def from_params(cls, params=None, report=None) -> "MavlinkSource":
@@ -112,6 +121,21 @@ class MavlinkSource(Checked, Source):
                           glob.glob("/dev/serial/by-id/*"))
             raise ParamError("url", f"no such serial device: {device}; serial ports here: "
                                     f"{', '.join(here) if here else 'none'}")
+
+    def _warn_open_interface(self) -> None:
+        """A link listening on every interface was named so in the pipeline (the default is
+        loopback): say once what that exposes."""
+        from imuflow.io.mavlink.endpoint import parse_endpoint
+
+        ep = parse_endpoint(self.params.url)
+        if ep.scheme in ("udpin", "tcpin") and ep.host in _ALL_INTERFACES:
+            self.report.warn(
+                f"{self.params.url} listens on every network interface: any host that reaches "
+                f"this machine on port {self.link.address[1] if self.link.address else ep.port} "
+                "can send MAVLink to it"
+                + ("" if self.params.signing_key else ", and without signing_key nothing "
+                   "authenticates the packets")
+                + "; name the interface's address (udpin:192.168.1.10:14550) to listen on one")
 
     def batches(self):
         if self.link is None:
@@ -190,8 +214,45 @@ class MavlinkSource(Checked, Source):
             self.report.warn(f"the autopilot rebooted: its boot time went back from "
                              f"{before / 1e9:.1f} s to {after / 1e9:.1f} s; sensor time continues "
                              f"at {t / 1e9:.1f} s, the first samples after it flagged REBOOT", t_ns=t)
+        self._watch_sources()
         self.report.info["link"] = link.status()["state"]
         self._counters()
+
+    def _watch_sources(self) -> None:
+        """Say which system is followed; warn (once per system) when another sends IMU or
+        GNSS, naming it, and when packets with a forged signature are refused."""
+        link, seen = self.link, self._seen
+        followed = link.followed
+        why = "system_id" if self.params.system_id else \
+            "the first to send; no system_id set: set it to follow only your vehicle"
+        if followed is not None and seen["followed"] is None:
+            seen["followed"] = followed
+            self.report.info["vehicle"] = f"MAVLink system {followed[0]} component {followed[1]} ({why})"
+            self.report.note(f"following MAVLink system {followed[0]} component {followed[1]} ({why})")
+        for src, counts in link.other_sources.items():
+            if src not in seen["others"]:
+                seen["others"].add(src)
+                what = ", ".join(sorted(counts))
+                us = (f"system {followed[0]} component {followed[1]} ({why})" if followed else
+                      f"system {self.params.system_id} (system_id), not heard yet")
+                self.report.warn(f"MAVLink system {src[0]} component {src[1]} sends {what}, which "
+                                 f"is not used: this source follows {us}; its messages are counted "
+                                 f"(mav_other_source_sensor)")
+        if link.other_sources:
+            self.report.info["other_sources"] = "; ".join(
+                f"system {s} component {c}: " + ", ".join(f"{n} {k}" for k, n in sorted(v.items()))
+                for (s, c), v in sorted(link.other_sources.items()))
+        forged = link.counters["bad_signatures"]
+        now = time.monotonic()
+        if forged > seen["forged"] and (self._forged_warned_at is None or
+                                        now - self._forged_warned_at >= FORGED_WARNING_PERIOD_S):
+            sys_id, comp = link.last_forged_source
+            self.report.warn(f"{forged - seen['forged']} MAVLink packet(s) with a forged signature "
+                             f"(not made with the signing key) refused, the latest naming system "
+                             f"{sys_id} component {comp}; {forged} in all (mav_bad_signatures), "
+                             "the genuine packets are still accepted")
+            seen["forged"] = forged
+            self._forged_warned_at = now
 
     def _counters(self) -> None:
         counters = self.link.counters if self.link is not None else self.decoder.counters
@@ -202,6 +263,8 @@ class MavlinkSource(Checked, Source):
         if self.link is not None:
             c["link_lost"] = self.link.lost_count
             c["reconnects"] = self.link.reconnect_count
+            c["mav_other_source_sensor"] = sum(sum(v.values())
+                                               for v in self.link.other_sources.values())
         self.report.info["summary"] = (
             f"{c.get('mav_decoded', 0)} MAVLink messages decoded, bad CRC {c.get('mav_bad_crc', 0)}, "
             f"garbage bytes {c.get('mav_garbage_bytes', 0)}, clipped {c.get('mav_clipped', 0)}, "

@@ -137,7 +137,7 @@ from imuflow.io.mavlink.files import (DATAFLASH_TYPES, MissingFileError, concat_
                                       iter_dataflash, iter_tlog_frames, read_dataflash, read_tlog)
 from imuflow.io.mavlink.link import (DEFAULT_MESSAGES, GNSS_MESSAGES, IMU_MESSAGES,
                                      REFERENCE_MESSAGES, MavlinkLink)
-from imuflow.io.mavlink.signing import REDACTED, SignatureCheck, setup_signing, signing_key
+from imuflow.io.mavlink.signing import SignatureCheck, setup_signing, signing_key
 from imuflow.io.mavlink.streams import (COUNTER_NAMES, FLAG_AFTER_GAP, FLAG_ALT_MSL, FLAG_CLIPPED,
                                         FLAG_CLIPPED_ACCEL, FLAG_CLIPPED_GYRO, FLAG_FALLBACK,
                                         FLAG_NO_FIX, FLAG_REBOOT, FLAG_STALE, FLAG_TIME_INFERRED,
@@ -150,6 +150,6 @@ __all__ = [
     "FLAG_ALT_MSL",
     "read_tlog", "read_dataflash", "iter_tlog_frames", "iter_dataflash", "concat_batches",
     "DATAFLASH_TYPES", "MissingFileError",
-    "MavlinkLink", "LinkError", "signing_key", "setup_signing", "SignatureCheck", "REDACTED", "DEFAULT_MESSAGES", "IMU_MESSAGES",
+    "MavlinkLink", "LinkError", "signing_key", "setup_signing", "SignatureCheck", "DEFAULT_MESSAGES", "IMU_MESSAGES",
     "GNSS_MESSAGES", "REFERENCE_MESSAGES", "DIALECT",
 ]

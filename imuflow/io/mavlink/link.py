@@ -42,6 +42,8 @@ IMU_MESSAGES = ("HIGHRES_IMU", "RAW_IMU", "SCALED_IMU2", "SCALED_IMU3")
 GNSS_MESSAGES = ("GPS_RAW_INT", "GPS2_RAW")
 REFERENCE_MESSAGES = ("ATTITUDE", "AHRS2", "SIMSTATE", "GLOBAL_POSITION_INT")
 DEFAULT_MESSAGES = IMU_MESSAGES + GNSS_MESSAGES + REFERENCE_MESSAGES
+# what another system than the one followed must not send unnoticed (see other_sources)
+_SENSOR_MESSAGES = frozenset(IMU_MESSAGES + ("SCALED_IMU",) + GNSS_MESSAGES)
 
 # how the link reads each network scheme (udpin and udpout are the same socket kind)
 _KIND = {"udpin": "udp", "udpout": "udp", "tcp": "tcp", "tcpin": "tcpin"}
@@ -83,6 +85,14 @@ class MavlinkLink:
         ``allow_unsigned`` types, RADIO_STATUS by default, which a local radio injects)
     source_system, source_component : our MAVLink ids (255/190: a ground station)
     rcvbuf_bytes : UDP socket receive buffer to ask for, bytes
+
+    Attributes
+    ----------
+    target : (system, component) the streams are requested from: the first vehicle
+        HEARTBEAT of the system the decoder follows (:attr:`followed`), never another's
+    other_sources : (system, component) -> {message type: count} of the IMU and GNSS messages
+        that systems other than the followed one sent (the decoder counts them
+        ``other_source`` and uses none)
     """
 
     def __init__(self, device: str, baud: int = 57600, *, decoder: MavlinkDecoder | None = None,
@@ -127,6 +137,7 @@ class MavlinkLink:
         self._signature = setup_signing(self.conn, signing_key, allow_unsigned) \
             if self.signing else None
         self.target: tuple[int, int] | None = None
+        self.other_sources: dict[tuple[int, int], dict[str, int]] = {}
         self.link_up = False
         self.ever_up = False
         self.lost_count = 0
@@ -238,6 +249,13 @@ class MavlinkLink:
         return c
 
     @property
+    def followed(self) -> tuple[int, int] | None:
+        """(system, component) the decoder follows (the configured system, or the first to
+        send); None before it has locked onto one."""
+        v = self.decoder.vehicle
+        return None if v["system_id"] is None else (v["system_id"], v["component_id"])
+
+    @property
     def last_forged_source(self) -> tuple[int, int] | None:
         """(system, component) the latest packet with a forged signature named; None if none."""
         return self._signature.last_forged_source if self._signature else None
@@ -256,6 +274,8 @@ class MavlinkLink:
             "last_packet_age_s": None if self._last_packet is None else now - self._last_packet,
             "packets": self.packets,
             "target": self.target,
+            "followed": self.followed,
+            "other_sources": {f"{s}:{c}": dict(n) for (s, c), n in self.other_sources.items()},
             "autopilot": self.decoder.autopilot,
             "stream_request": {k: (list(v) if isinstance(v, list) else
                                    dict(v) if isinstance(v, dict) else v)
@@ -441,9 +461,19 @@ class MavlinkLink:
                 self._event("link up")
             self.ever_up = True
             self._next_hb = now  # greet at once: a udpin link only now knows where to send
+        src = (m.get_srcSystem(), m.get_srcComponent())
+        followed = self.followed
+        if mtype in _SENSOR_MESSAGES and src != followed:
+            seen = self.other_sources.get(src)
+            if seen is None:
+                seen = self.other_sources[src] = {}
+                self._event(f"system {src[0]}:{src[1]} sends {mtype}, not used: the link follows "
+                            + (f"{followed[0]}:{followed[1]}" if followed else "another system"))
+            seen[mtype] = seen.get(mtype, 0) + 1
         if mtype == "HEARTBEAT":
-            if self.target is None and is_vehicle_heartbeat(m):
-                self.target = (m.get_srcSystem(), m.get_srcComponent())
+            # the vehicle asked for streams is the one the decoder follows, never another
+            if self.target is None and src == followed and is_vehicle_heartbeat(m):
+                self.target = src
                 self._event(f"vehicle {self.target[0]}:{self.target[1]} autopilot {m.autopilot}")
                 if self._req["state"] == "waiting_heartbeat":
                     self._start_requests()

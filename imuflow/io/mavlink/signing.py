@@ -24,9 +24,6 @@ from typing import Callable, Iterable
 
 from imuflow.io.mavlink.dialect import message_id
 
-REDACTED = "<redacted>"
-"""What a secret (a signing key) is replaced with wherever it would be shown or stored."""
-
 # a new stream may start at most a minute behind our clock (in the 10 us units of signing)
 _NEW_STREAM_SLACK = 60 * 100_000
 
