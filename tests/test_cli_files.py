@@ -139,6 +139,28 @@ def test_replay_starts_paused_and_steps_from_another_shell(tmp_path):
             proc.wait()
 
 
+def test_replay_of_a_file_with_only_its_source_node_replays_at_once(tmp_path):
+    """Issue 17, item 5: `imuflow replay FILE` is a pipeline of one source; the runner has no
+    other node to wait for (it waited 120 s for none, then failed) and replays everything."""
+    import json
+
+    if not FLIGHT.exists():
+        pytest.skip(f"absent: {FLIGHT}")
+    r = subprocess.run([sys.executable, "-m", "imuflow", "replay", str(FLIGHT), "--speed", "0",
+                        "--no-keys", "--out", str(tmp_path / "run")], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    # the wait for nodes that do not exist was READY_TIMEOUT_S (120 s); one node starts in a few
+    from imuflow.io.mcap_io import iter_messages
+    from imuflow.runtime.runner import READY_TIMEOUT_S
+
+    assert summary["ready_s"] < READY_TIMEOUT_S / 2, summary["ready_s"]
+    sent = summary["nodes"]["replay"]["counters"]["messages_out"]
+    recorded = sum(1 for _ in iter_messages(FLIGHT))
+    assert sent == recorded > 0 and f"replayed {recorded} messages" in r.stdout
+
+
 def imuflow(*args, cwd):
     return subprocess.run([sys.executable, "-m", "imuflow", *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=120)
