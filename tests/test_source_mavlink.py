@@ -412,7 +412,7 @@ def test_listening_on_every_interface_is_said_by_name_and_warned_about():
     src = MavlinkSource.from_params({"url": "udpin:0.0.0.0:0"})
     try:
         (w,) = [w.message for w in src.report.warnings]
-        assert "listens on every network interface" in w and "without signing_key" in w
+        assert "listens on every network interface" in w and "without a signing key" in w
     finally:
         src.link.close()
     quiet = MavlinkSource.from_params({"url": "udpin:127.0.0.1:0"})
@@ -477,3 +477,31 @@ def test_a_wrong_signing_key_value_is_refused_without_showing_it(tmp_path):
         load(p)
     assert "signing_key" in str(e.value) and "<redacted>" in str(e.value)
     assert "31415926535" not in str(e.value)
+
+
+def test_a_signing_key_file_is_read_only_when_its_owner_alone_may_read_it(tmp_path):
+    """The key kept out of the pipeline file: signing_key_file, mode 0600 (as ssh asks of a
+    private key); one readable by others is refused by field, saying what to do."""
+    import hashlib
+
+    from imuflow.stages.base import ParamError
+    from imuflow.stages.source_mavlink import MavlinkSource
+
+    path = tmp_path / "vehicle.key"
+    path.write_text("my passphrase\n")
+    path.chmod(0o644)
+    params = {"url": "udpin:127.0.0.1:0", "signing_key_file": str(path)}
+    with pytest.raises(ParamError) as e:
+        MavlinkSource.from_params(params)
+    assert e.value.field == "signing_key_file" and "mode 644" in e.value.message
+    assert f"chmod 600 {path}" in e.value.message
+    assert [f for f, _ in MavlinkSource.check(params)] == ["signing_key_file"]
+    path.chmod(0o600)
+    src = MavlinkSource.from_params(params)
+    try:    # MAVProxy's `signing setup` rule: a passphrase's key is its SHA-256
+        assert src.link.mav.signing.secret_key == hashlib.sha256(b"my passphrase").digest()
+    finally:
+        src.link.close()
+    with pytest.raises(ParamError) as e:
+        MavlinkSource.from_params(dict(params, signing_key="another"))
+    assert e.value.field == "signing_key_file" and "not both" in e.value.message

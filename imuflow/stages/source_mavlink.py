@@ -32,6 +32,7 @@ class MavlinkParams:
     duration_s: float
     speed: float
     signing_key: str
+    signing_key_file: str
     reorder_window_s: float
     autopilot: str
     system_id: int
@@ -44,6 +45,29 @@ FORGED_WARNING_PERIOD_S = 10.0
 """Packets with a forged signature are warned about at most this often (wall clock), s."""
 
 _ALL_INTERFACES = ("0.0.0.0", "::", "")
+
+
+def read_signing_key(params: MavlinkParams) -> str:
+    """The signing key: ``signing_key``, or the first line of ``signing_key_file``, which only
+    its owner may read (mode 0600 or stricter, as ssh requires of a private key); "" for none."""
+    path = params.signing_key_file
+    if not path:
+        return params.signing_key
+    if params.signing_key:
+        raise ParamError("signing_key_file", "give signing_key or signing_key_file, not both")
+    try:
+        mode = os.stat(path).st_mode & 0o777
+        if mode & 0o077:
+            raise ParamError("signing_key_file", f"{path} may be read by others than its owner "
+                                                 f"(mode {mode:o}): chmod 600 {path}")
+        with open(path, encoding="utf-8") as f:
+            key = f.readline().strip()
+    except OSError as e:
+        raise ParamError("signing_key_file", f"cannot read {path}: {e.strerror}") from None
+    if not key:
+        raise ParamError("signing_key_file", f"{path}: the first line is empty; it holds the key "
+                                             "(64 hex digits or a passphrase)")
+    return key
 
 
 def check_url(url: str) -> None:
@@ -95,7 +119,7 @@ class MavlinkSource(Checked, Source):
             self.link = mavlink.MavlinkLink(
                 p.url, p.baud, decoder=self.decoder, rate_hz=p.rate_hz,
                 request_streams=p.request_streams, link_timeout_s=p.link_timeout_s,
-                signing_key=p.signing_key or None)
+                signing_key=read_signing_key(p) or None)
             self._warn_open_interface()
         self.gnss_seen = False
         self._seen = {"lost": 0, "recovered": 0, "reconnects": 0, "reboots": 0, "followed": None,
@@ -111,8 +135,10 @@ class MavlinkSource(Checked, Source):
     def validate(cls, params=None) -> None:
         """What ``imuflow check`` verifies without opening the link or the file: the kind
         of file, and that a serial device is there (at run time the link waits for it)."""
-        url = stage_params(MavlinkParams, "source_mavlink", params).url
+        p = stage_params(MavlinkParams, "source_mavlink", params)
+        url = p.url
         check_url(url)
+        read_signing_key(p)
         device = url.split(",")[0]
         if device.startswith("/dev/") and not os.path.exists(device):
             import glob
@@ -133,7 +159,7 @@ class MavlinkSource(Checked, Source):
                 f"{self.params.url} listens on every network interface: any host that reaches "
                 f"this machine on port {self.link.address[1] if self.link.address else ep.port} "
                 "can send MAVLink to it"
-                + ("" if self.params.signing_key else ", and without signing_key nothing "
+                + ("" if self.link.signing else ", and without a signing key nothing "
                    "authenticates the packets")
                 + "; name the interface's address (udpin:192.168.1.10:14550) to listen on one")
 

@@ -21,6 +21,7 @@ params:
   duration_s: {type: float, default: 0.0, min: 0, unit: s, help: "live link: stop after this long (0: until stopped)"}
   speed: {type: float, default: 0.0, min: 0, help: "files: 1 = real time, 0 = as fast as the pipeline takes it"}
   signing_key: {type: str, default: "", secret: true, help: "MAVLink 2 signing key (64 hex digits or a passphrase); when set, unsigned packets are refused and forged ones counted (mav_bad_signatures) and warned about; never shown in the params query, the status, the logs or the run folder"}
+  signing_key_file: {type: str, default: "", file: in, help: "a file whose first line is the signing key (instead of signing_key, to keep it out of the pipeline file); refused when anyone but its owner may read it (chmod 600)"}
   reorder_window_s: {type: float, default: 0.25, min: 0, unit: s, help: "live link: hold samples this long to put late packets back in order"}
   system_id: {type: int, default: 0, min: 0, max: 255, help: "MAVLink system id of the vehicle to follow (0: the first system to send a vehicle HEARTBEAT or a sensor message, named in the status); IMU and GNSS from any other system are counted (mav_other_source_sensor) and warned about, naming it"}
   autopilot: {type: str, default: auto, choices: [auto, ardupilot, px4, generic], help: "how RAW_IMU is read (ArduPilot: milli-g and milli-rad/s; PX4: raw counts, not converted)"}
