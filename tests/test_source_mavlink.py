@@ -356,6 +356,7 @@ def test_one_forged_signed_packet_does_not_lock_the_live_source_out():
     rep = live.stop()
     assert live.samples("imu") == 300
     assert rep.counters["mav_bad_signatures"] == 1 and rep.counters["mav_good_signatures"] == 301
+    assert "forged signatures 1 (refused)" in rep.info["summary"]
     (w,) = live.warnings("forged signature")
     assert "naming system 1 component 1" in w and "genuine packets are still accepted" in w
 
@@ -399,6 +400,7 @@ def test_without_system_id_another_systems_imu_is_warned_about_and_counted_never
     assert rep.info["vehicle"].startswith("MAVLink system 66 component 1 (the first to send; "
                                           "no system_id set")
     assert rep.info["other_sources"] == "system 1 component 1: 750 HIGHRES_IMU"
+    assert "IMU/GNSS from other systems 750 (not used)" in rep.info["summary"]
     (w,) = live.warnings("MAVLink system 1 component 1 sends HIGHRES_IMU")
     assert "follows system 66 component 1" in w
 

@@ -90,6 +90,13 @@ class MavlinkSource(Checked, Source):
     ``reboots``) and warned about once, and the link recovers by itself (see
     :mod:`imuflow.io.mavlink.link`). GLOBAL_POSITION_INT stands in for GNSS (flagged
     ``fallback``) only while no receiver message has come.
+
+    It follows one vehicle: ``system_id``, or (0) the first system to send, named in
+    ``info["vehicle"]``; IMU and GNSS from any other system are counted
+    (``mav_other_source_sensor``) and warned about once per system, naming it. With a signing
+    key, packets with a forged signature are refused without locking the genuine ones out
+    (:mod:`imuflow.io.mavlink.signing`), counted (``mav_bad_signatures``) and warned about.
+    A link listening on every interface (``udpin:0.0.0.0:...``) is warned about.
     """
 
     OUTPUTS = ("imu", "imu1", "imu2", "mag", "gnss", "truth", "reference", "attitude")
@@ -181,7 +188,7 @@ class MavlinkSource(Checked, Source):
                 yield self._outputs(self.link.drain())
                 self._watch_link()
             yield self._outputs(self.link.drain(final=True))
-            self._watch_link()
+            self._watch_link(final=True)
             self.link.close()
         self._counters()
 
@@ -217,8 +224,9 @@ class MavlinkSource(Checked, Source):
                 self.report.count(f"unpublished_{name}", len(b["t_ns"]))
         return SourceBatch(out)
 
-    def _watch_link(self) -> None:
-        """One warning per fault event of the link since the last look (module docstring)."""
+    def _watch_link(self, final: bool = False) -> None:
+        """One warning per fault event of the link since the last look (module docstring);
+        ``final``: the last look, which warns about every forged packet not yet warned about."""
         link, seen, url = self.link, self._seen, self.params.url
         if link.lost_count > seen["lost"]:
             seen["lost"] = link.lost_count
@@ -240,13 +248,14 @@ class MavlinkSource(Checked, Source):
             self.report.warn(f"the autopilot rebooted: its boot time went back from "
                              f"{before / 1e9:.1f} s to {after / 1e9:.1f} s; sensor time continues "
                              f"at {t / 1e9:.1f} s, the first samples after it flagged REBOOT", t_ns=t)
-        self._watch_sources()
+        self._watch_sources(final)
         self.report.info["link"] = link.status()["state"]
         self._counters()
 
-    def _watch_sources(self) -> None:
+    def _watch_sources(self, final: bool) -> None:
         """Say which system is followed; warn (once per system) when another sends IMU or
-        GNSS, naming it, and when packets with a forged signature are refused."""
+        GNSS, naming it, and when packets with a forged signature are refused (at most once
+        each FORGED_WARNING_PERIOD_S, and at the ``final`` look)."""
         link, seen = self.link, self._seen
         followed = link.followed
         why = "system_id" if self.params.system_id else \
@@ -270,7 +279,7 @@ class MavlinkSource(Checked, Source):
                 for (s, c), v in sorted(link.other_sources.items()))
         forged = link.counters["bad_signatures"]
         now = time.monotonic()
-        if forged > seen["forged"] and (self._forged_warned_at is None or
+        if forged > seen["forged"] and (final or self._forged_warned_at is None or
                                         now - self._forged_warned_at >= FORGED_WARNING_PERIOD_S):
             sys_id, comp = link.last_forged_source
             self.report.warn(f"{forged - seen['forged']} MAVLink packet(s) with a forged signature "
@@ -295,7 +304,11 @@ class MavlinkSource(Checked, Source):
             f"{c.get('mav_decoded', 0)} MAVLink messages decoded, bad CRC {c.get('mav_bad_crc', 0)}, "
             f"garbage bytes {c.get('mav_garbage_bytes', 0)}, clipped {c.get('mav_clipped', 0)}, "
             f"NaN {c.get('mav_nan', 0)}, backwards {c.get('mav_backwards_time', 0)}"
-            + (f", impossible times {c['mav_bad_time']} (dropped)" if c.get("mav_bad_time") else ""))
+            + (f", impossible times {c['mav_bad_time']} (dropped)" if c.get("mav_bad_time") else "")
+            + (f", IMU/GNSS from other systems {c['mav_other_source_sensor']} (not used)"
+               if c.get("mav_other_source_sensor") else "")
+            + (f", forged signatures {c['mav_bad_signatures']} (refused)"
+               if c.get("mav_bad_signatures") else ""))
 
     def finish(self) -> None:
         self._counters()
