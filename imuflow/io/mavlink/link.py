@@ -5,14 +5,19 @@ serial device) with pymavlink's ``mavutil``, feeds what arrives to a
 :class:`~imuflow.io.mavlink.decoder.MavlinkDecoder`, sends a ground-station HEARTBEAT at 1 Hz,
 requests the streams (MAV_CMD_SET_MESSAGE_INTERVAL, falling back to REQUEST_DATA_STREAM when
 the vehicle does not acknowledge it), reports link loss and recovery, reconnects a TCP link
-the vehicle closed, and optionally signs and verifies MAVLink 2 packets.
+the vehicle closed, and optionally signs and verifies MAVLink 2 packets
+(:mod:`~imuflow.io.mavlink.signing`: the signature before the timestamp). It asks for streams
+only from the vehicle the decoder follows, and records the IMU and GNSS messages any other
+system sends (:attr:`MavlinkLink.other_sources`).
 
 Faults it survives, each counted and recorded in :attr:`MavlinkLink.events`: silence (no
 packet for ``link_timeout_s``: link lost, recovered at the next packet, streams requested
 again), a TCP server that closes (link lost at once; one connection attempt a second, each
 bounded by ``connect_timeout_s``, until it listens again: ``reconnects``; recovered, and the
-streams requested again, at the first packet), and an autopilot reboot (the decoder sees its boot time go back; streams requested
-again, since an autopilot forgets SET_MESSAGE_INTERVAL when it reboots).
+streams requested again, at the first packet), an autopilot reboot (the decoder sees its
+boot time go back; streams requested again, since an autopilot forgets SET_MESSAGE_INTERVAL
+when it reboots), and packets with a forged signature (refused, ``bad_signatures``; the
+genuine ones still accepted).
 
 References: MAV_CMD_SET_MESSAGE_INTERVAL, COMMAND_ACK and REQUEST_DATA_STREAM in the MAVLink
 common message set (mavlink.io/en/messages/common.html), MAVLink 2 packet signing
