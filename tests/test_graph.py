@@ -122,3 +122,26 @@ def test_entry_point_plugin_is_found_by_name(tmp_path):
                        text=True, timeout=120, env={**__import__("os").environ, "PYTHONPATH": str(tmp_path)})
     assert r.returncode == 0, r.stderr
     assert "doubler" in r.stdout
+
+
+@pytest.mark.parametrize("field, value", [("timeout_s", -3), ("timeout_s", ".nan"),
+                                          ("timeout_s", "soon"), ("watchdog_s", -1),
+                                          ("watchdog_s", ".inf"), ("watchdog_s", "true")])
+def test_a_timeout_or_watchdog_that_is_not_seconds_is_named(tmp_path, field, value):
+    node = "  - {id: s, service: source_synth" + (f", {field}: {value}" if field == "watchdog_s" else "") + "}"
+    top = f"{field}: {value}\n" if field == "timeout_s" else ""
+    path = tmp_path / "p.yaml"
+    path.write_text(f"name: p\n{top}nodes:\n{node}\n")
+    with pytest.raises(PipelineError) as e:
+        load(path)
+    assert field in str(e.value) and "seconds above 0" in str(e.value)
+
+
+def test_timeout_and_watchdog_reach_the_pipeline(tmp_path):
+    path = tmp_path / "p.yaml"
+    path.write_text("name: p\ntimeout_s: 90\ndefaults: {watchdog_s: 10}\nnodes:\n"
+                    "  - {id: s, service: source_synth}\n  - {id: k, service: sink, "
+                    "inputs: {imu: s/imu}, watchdog_s: 0}\n")
+    pipe = load(path)
+    assert pipe.timeout_s == 90
+    assert pipe.nodes["s"].watchdog_s == 10 and pipe.nodes["k"].watchdog_s == 0

@@ -60,12 +60,17 @@ def register(sub):
     p.add_argument("--no-rerun", action="store_true", help="no Rerun logging")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
     p.add_argument("--run-id", help="recording id (default: time-name-pid)")
+    p.add_argument("--timeout", type=float, metavar="S",
+                   help="stop the whole run after S seconds of wall-clock time and count it as "
+                        "failed (default: the pipeline's timeout_s, else none)")
     p.set_defaults(func=main)
 
 
 def main(args):
     if not Path(args.pipeline).exists():
         raise UserError(f"{args.pipeline}: no such pipeline file")
+    if args.timeout is not None and not (args.timeout > 0 and args.timeout < float("inf")):
+        raise UserError(f"--timeout takes a number of seconds above 0, got {args.timeout:g}")
     only = [s for s in args.only.split(",") if s] if args.only else None
     pipe = load_pipeline(args.pipeline, parse_set(args.set), only)
     from imuflow.runtime.runner import Runner
@@ -77,7 +82,8 @@ def main(args):
         args.viewer = False
     mode = "off" if args.no_rerun else "spawn" if args.viewer else "connect" if args.connect else None
     runner = Runner(pipe, out_dir=args.out, rerun_mode=mode, rerun_url=args.connect,
-                    console=not args.quiet, run_id=args.run_id, quiet=args.quiet)
+                    console=not args.quiet, run_id=args.run_id, quiet=args.quiet,
+                    timeout_s=args.timeout)
     code = runner.run()
     if args.quiet:
         import json

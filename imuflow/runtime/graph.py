@@ -7,6 +7,7 @@ file format; :data:`TOP_LEVEL_KEYS` and :data:`NODE_KEYS` list what is accepted.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,6 +15,7 @@ from pathlib import Path
 import yaml
 
 from imuflow import manifest as mf
+from imuflow.runtime.watchdog import WATCHDOG_S
 
 TOP_LEVEL_KEYS = {
     "name": "pipeline name (letters, digits, - and _): the Zenoh key prefix imuflow/<name>/",
@@ -21,7 +23,9 @@ TOP_LEVEL_KEYS = {
     "zenoh": "{mode: peer|client, connect: [endpoints], listen: [endpoints], router: true|false}",
     "rerun": "{save: PATH, spawn: true, connect: URL, enabled: false}",
     "record": "{path: PATH.mcap, topics: [patterns]}",
-    "defaults": "{restart: never|on-failure|always, max_restarts: N, backoff_s: S}",
+    "defaults": "{restart: never|on-failure|always, max_restarts: N, backoff_s: S, "
+                "watchdog_s: S}",
+    "timeout_s": "wall-clock seconds after which the whole run is stopped and counts as failed",
     "nodes": "the list of nodes",
 }
 NODE_KEYS = {
@@ -32,6 +36,8 @@ NODE_KEYS = {
     "restart": "never | on-failure | always",
     "max_restarts": "restarts allowed before the node has failed for good",
     "backoff_s": "seconds before the first restart (doubles each time)",
+    "watchdog_s": "seconds of silence (no status) or of input taken by nobody after which the "
+                  "node is reported hung and restarted by its policy (0: no watchdog)",
     "description": "free text",
 }
 RESTART_POLICIES = ("never", "on-failure", "always")
@@ -78,6 +84,7 @@ class NodeSpec:
     max_restarts: int = 3
     backoff_s: float = 0.5
     line: int | None = None
+    watchdog_s: float = WATCHDOG_S
     input_schemas: dict = field(default_factory=dict)  # schemas of dynamic inputs
 
     @property
@@ -94,7 +101,8 @@ class Pipeline:
     rerun: dict = field(default_factory=dict)
     record: dict | None = None
     description: str = ""
-    only: list[str] | None = None   # ``--only``: the rest of the graph runs elsewhere
+    only: list[str] | None = None
+    timeout_s: float | None = None  # the whole run's wall-clock limit   # ``--only``: the rest of the graph runs elsewhere
 
     def key(self, node: str, output: str) -> str:
         """The Zenoh key of a node's output."""
@@ -238,7 +246,8 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
     if err.errors:
         raise PipelineError(err.errors)
     pipe = Pipeline(name, Path(file), nodes, raw.get("zenoh") or {}, raw.get("rerun") or {},
-                    raw.get("record"), raw.get("description", ""))
+                    raw.get("record"), raw.get("description", ""),
+                    timeout_s=raw.get("timeout_s"))
     if only:
         pipe.nodes = _only(nodes, only, file)
         pipe.only = list(only)
@@ -256,6 +265,9 @@ def _check_top_level(raw: dict, file: str, err: _Errors) -> str:
         err("the pipeline name must start with a letter and hold only letters, digits, - and _",
             "name", fld="name")
         name = "pipeline"
+    timeout = raw.get("timeout_s")
+    if timeout is not None and not _positive_seconds(timeout):
+        err(f"got {timeout!r}; a number of seconds above 0", "timeout_s", fld="timeout_s")
     for section, keys in (("zenoh", ZENOH_KEYS), ("rerun", RERUN_KEYS), ("record", RECORD_KEYS)):
         value = raw.get(section)
         if value is None:
@@ -267,6 +279,12 @@ def _check_top_level(raw: dict, file: str, err: _Errors) -> str:
             if k not in keys:
                 err(f"unknown key; accepted: {', '.join(keys)}", section, k, fld=f"{section}.{k}")
     return name
+
+
+def _positive_seconds(value) -> bool:
+    """A finite number of seconds above 0 (not a bool, not NaN or inf)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and \
+        math.isfinite(value) and value > 0
 
 
 def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base_dir: Path,
@@ -303,10 +321,15 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
     if restart not in RESTART_POLICIES:
         err(f"got {restart!r}; accepted: {', '.join(RESTART_POLICIES)}", *p, "restart",
             node=nid, fld="restart")
+    watchdog_s = nraw.get("watchdog_s", defaults.get("watchdog_s", WATCHDOG_S))
+    if not (watchdog_s == 0 or _positive_seconds(watchdog_s)):
+        err(f"got {watchdog_s!r}; a number of seconds above 0, or 0 for no watchdog", *p,
+            "watchdog_s", node=nid, fld="watchdog_s")
+        watchdog_s = WATCHDOG_S
     spec = NodeSpec(nid, service, manifest, params, inputs, restart,
                     int(nraw.get("max_restarts", defaults.get("max_restarts", 3))),
                     float(nraw.get("backoff_s", defaults.get("backoff_s", 0.5))),
-                    err.loader.line(*p))
+                    err.loader.line(*p), watchdog_s=float(watchdog_s))
     for iname, port in manifest.inputs.items():
         if port.required and iname not in inputs:
             err(f"required input {iname!r} ({port.schema}) is not wired", *p, node=nid,

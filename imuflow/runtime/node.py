@@ -117,6 +117,9 @@ class Node:
         self._closed = False
         self._named: set[str] = set()          # Rerun entities whose series names are logged
         self._proc_s: list[float] = []         # recent per-batch processing times, s
+        # what the main thread waits for inside the runtime ("" while in the service's code):
+        # the runner's watchdog tells a stage held up by its neighbours from a stuck one
+        self.waiting_for = ""
         self.rr = None
         self._init_rerun()
         listen = config.zenoh_listen
@@ -265,8 +268,11 @@ class Node:
                                   publish_time_ns=time.time_ns()))
         for k, v in list(self.counters.items()):
             st.counters[k] = int(v)
+        st.counters["inputs_pending"] = self._queue.qsize()
         for k, v in list(self.info.items()):
             st.info[k] = str(v)
+        if self.waiting_for:
+            st.info["waiting_for"] = self.waiting_for
         return st
 
     def _publish_status(self, final: bool = False) -> None:
@@ -384,12 +390,16 @@ class Node:
             return
         pub = self._publishers[output]
         deadline = time.monotonic() + MATCH_TIMEOUT_S
-        while not pub.matching_status.matching:
-            if time.monotonic() > deadline:
-                self.warn(f"output {output!r}: no subscriber after {MATCH_TIMEOUT_S:.0f} s; "
-                          "sending anyway")
-                return
-            time.sleep(0.002)
+        self.waiting_for = f"a subscriber of output {output!r}"
+        try:
+            while not pub.matching_status.matching:
+                if time.monotonic() > deadline:
+                    self.warn(f"output {output!r}: no subscriber after {MATCH_TIMEOUT_S:.0f} s; "
+                              "sending anyway")
+                    return
+                time.sleep(0.002)
+        finally:
+            self.waiting_for = ""
 
     def wired(self, input_name: str) -> bool:
         """True if ``input_name`` is connected in the graph."""
@@ -428,7 +438,10 @@ class Node:
     def send_bytes(self, output: str, payload: bytes, samples: int = 0) -> None:
         """Publish already-encoded bytes (their header must come from :meth:`header`)."""
         self._wait_matched(output)
+        # a put blocks while a consumer is slow (BLOCK congestion control): backpressure
+        self.waiting_for = f"consumers of output {output!r} (backpressure)"
         self._publishers[output].put(payload)
+        self.waiting_for = ""
         self._seq[output] += 1
         self._samples_out[output] += samples
         self.count("messages_out")
@@ -565,6 +578,10 @@ def run_service(config: NodeConfig) -> int:
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s", force=True)
     try:
         node = Node(config)
+        if stop_signals["count"]:
+            # asked to stop while the node was being built (its liveliness token, declared
+            # inside Node(), lets the runner signal before ``node`` is assigned)
+            node.stopping = True
         target = _load_entry(config)
         if isinstance(target, type):
             service = target(node)

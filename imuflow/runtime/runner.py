@@ -34,6 +34,7 @@ from imuflow.runtime import transport
 from imuflow.runtime.graph import NodeSpec, Pipeline
 from imuflow.manifest import resolve
 from imuflow.runtime.node import NodeConfig
+from imuflow.runtime.watchdog import Watchdog
 
 PRELOAD = ["numpy", "zenoh", "rerun", "yaml", "imuflow.runtime.node", "imuflow.msg.codec",
            "scipy.signal", "pywt"]
@@ -70,6 +71,7 @@ class NodeProc:
     exit_codes: list = field(default_factory=list)
     pid: int | None = None
     ended_at: float | None = None  # time.monotonic() when its last process was seen gone
+    watchdog: list = field(default_factory=list)  # what the watchdog saw: {t_s, reason, action}
 
     @property
     def alive(self) -> bool:
@@ -110,7 +112,8 @@ class Runner:
 
     def __init__(self, pipe: Pipeline, out_dir: str | None = None, rerun_mode: str | None = None,
                  rerun_url: str | None = None, console: bool = True, run_id: str | None = None,
-                 drain_timeout_s: float = DRAIN_TIMEOUT_S, quiet: bool = False):
+                 drain_timeout_s: float = DRAIN_TIMEOUT_S, quiet: bool = False,
+                 timeout_s: float | None = None):
         self.pipe = pipe
         self.run_id = run_id or new_run_id(pipe.name)
         rr_cfg = pipe.rerun or {}
@@ -148,6 +151,11 @@ class Runner:
         self.record_path: Path | None = None
         self.t_start = time.monotonic()
         self.t_ready: float | None = None
+        self.timeout_s = timeout_s if timeout_s is not None else pipe.timeout_s
+        self.timed_out = False
+        self.watchdog = Watchdog()
+        self._hung: dict[str, float] = {}   # node -> monotonic time the watchdog first said so
+        self._next_watch = 0.0
 
     # -- set-up ---------------------------------------------------------------------------
     def _zenoh(self):
@@ -194,6 +202,7 @@ class Runner:
             return
         with self._lock:
             self.statuses[st.node] = st
+        self.watchdog.observe(st)
 
     def _add_recorder(self) -> None:
         rec = self.pipe.record
@@ -468,6 +477,7 @@ class Runner:
         while True:
             self._supervise_once()
             self._eos_for_restarted()
+            self._watch()
             if all(p.state in ("finished", "failed") for p in self.procs.values()):
                 if self.t_stop is not None:
                     last = max(self.procs.values(), key=lambda p: p.ended_at or 0.0)
@@ -494,6 +504,46 @@ class Runner:
                 multiprocessing.connection.wait(sentinels, timeout=sentinel_timeout)
             else:
                 time.sleep(sentinel_timeout)
+
+    def _watch(self) -> None:
+        """The watchdog's round (four times a second) and the run's timeout: a node that is
+        silent or stuck (:mod:`imuflow.runtime.watchdog`) is reported once per episode and,
+        where its restart policy allows, killed so that the supervision restarts it."""
+        now = time.monotonic()
+        if now < self._next_watch:
+            return
+        self._next_watch = now + 0.25
+        if self.timeout_s and not self.stop_requested and now - self.t_start > self.timeout_s:
+            self._say("runner", f"the run's timeout of {self.timeout_s:g} s is reached: stopping "
+                                "(sources first, then the rest drains)")
+            self.timed_out = True
+            self.failed.append("timeout")
+            self._on_signal(signal.SIGTERM, None)
+        if self.t_ready is None:
+            return
+        for nid, p in self.procs.items():
+            verdict = self.watchdog.verdict(nid, p.incarnation, p.spec.watchdog_s) \
+                if p.state == "running" else None
+            if verdict is None:
+                since = self._hung.pop(nid, None)
+                if since is not None and p.state == "running":
+                    self._say(nid, f"watchdog: responding again after {now - since:.1f} s")
+                continue
+            if nid in self._hung:
+                continue
+            self._hung[nid] = now
+            policy = p.spec.restart
+            if self.stop_requested or policy == "never" or p.incarnation >= p.spec.max_restarts:
+                why = ("the run is stopping" if self.stop_requested else
+                       "restart: never" if policy == "never" else "no restarts left")
+                action = f"left running ({why})"
+            else:
+                action = f"killed, to be restarted by its policy (restart: {policy})"
+            p.watchdog.append({"t_s": round(now - self.t_start, 3), "incarnation": p.incarnation,
+                               "reason": verdict, "action": action})
+            self._say(nid, f"watchdog: {verdict}; {action}")
+            if action.startswith("killed"):
+                p.signal(signal.SIGKILL)
 
     def _stop_all(self) -> None:
         # sources first, then the rest in graph order, recorder last
@@ -564,12 +614,14 @@ class Runner:
                          "counters": dict(statuses[nid].counters) if nid in statuses else {},
                          "info": dict(statuses[nid].info) if nid in statuses else {},
                          "warnings": list(statuses[nid].warnings) if nid in statuses else [],
-                         "last_error": statuses[nid].last_error if nid in statuses else ""}
+                         "last_error": statuses[nid].last_error if nid in statuses else "",
+                         "watchdog": p.watchdog}
                    for nid, p in self.procs.items()}
         (self.run_dir / "summary.json").write_text(json.dumps(
             {"run_id": self.run_id, "pipeline": self.pipe.name,
              "ready_s": (self.t_ready - self.t_start) if self.t_ready else None,
              "wall_s": time.monotonic() - self.t_start, "failed": self.failed,
+             "timeout_s": self.timeout_s, "timed_out": self.timed_out,
              "stop": None if self.t_stop is None else {
                  "files_s": time.monotonic() - self.t_stop,
                  "ended_s": {nid: round(p.ended_at - self.t_stop, 3) for nid, p in self.procs.items()
@@ -602,6 +654,9 @@ def format_summary(runner: Runner, summary: dict) -> str:
         for k, v in sorted(s["info"].items()):
             if k.startswith("summary"):
                 notes.append(f"  {nid}: {v}")
+        for event in s.get("watchdog", []):
+            notes.append(f"  {nid}: watchdog at {event['t_s']:.1f} s: {event['reason']}; "
+                         f"{event['action']}")
     if notes:
         lines += ["", "results:"] + notes
     lines.append("")

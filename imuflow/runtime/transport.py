@@ -17,6 +17,12 @@ from __future__ import annotations
 import json
 import socket
 
+BLOCK_WAIT_BEFORE_CLOSE_S = 600.0
+"""How long a BLOCK publisher waits on a full link before Zenoh closes it. Zenoh's default
+(5 s) turns a stage stalled for 5 s into silent loss: the link to it closes and what was queued
+on it is gone. Here a stalled stage is backpressure; the runner's watchdog reports it (and
+restarts it by its policy), which closes the link the ordinary way."""
+
 
 def data_key(pipeline: str, node: str, output: str) -> str:
     return f"{pipeline_prefix(pipeline)}{node}/{output}"
@@ -62,6 +68,8 @@ def make_config(mode: str = "client", connect: list[str] | None = None,
     c.insert_json5("scouting/multicast/enabled", "false")
     if mode == "client":
         c.insert_json5("scouting/gossip/enabled", "false")
+    c.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close",
+                   str(int(BLOCK_WAIT_BEFORE_CLOSE_S * 1e6)))
     if connect:
         c.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if listen is not None:

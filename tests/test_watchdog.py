@@ -1,0 +1,254 @@
+"""The runner's watchdog and the run timeout: verdicts from statuses (a fake clock), then real
+`imuflow run` processes with a node stopped by SIGSTOP, a node stuck in its own code, and a
+run that outlives its timeout; and what a run listens on (loopback only by default)."""
+
+import os
+import signal
+import time
+
+import pytest
+
+from conftest import wait_for
+from imuflow.runtime.watchdog import Watchdog
+from imuflow.v1 import status_pb2
+from test_runtime import chain
+
+
+class Clock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def status(node="n", incarnation=0, taken=0, pending=0, waiting_for="", final=False):
+    st = status_pb2.NodeStatus(node=node, final=final)
+    st.header.incarnation = incarnation
+    st.counters["messages_in"] = taken
+    st.counters["inputs_pending"] = pending
+    if waiting_for:
+        st.info["waiting_for"] = waiting_for
+    return st
+
+
+def test_a_silent_node_is_reported_after_the_limit_and_not_before():
+    clock = Clock()
+    dog = Watchdog(clock)
+    assert dog.verdict("n", 0, 4.0) is None          # no status yet: not judged
+    dog.observe(status(taken=5))
+    clock.t += 3.9
+    assert dog.verdict("n", 0, 4.0) is None
+    clock.t += 0.2
+    assert "no status for 4.1 s" in dog.verdict("n", 0, 4.0)
+    assert dog.verdict("n", 1, 4.0) is None          # a new incarnation starts afresh
+    assert dog.verdict("n", 0, 0.0) is None          # watchdog_s: 0 is off
+
+
+def test_a_node_taking_no_input_while_input_waits_is_stuck():
+    clock = Clock()
+    dog = Watchdog(clock)
+    dog.observe(status(taken=10, pending=3))
+    for _ in range(5):                               # statuses flow, nothing is taken
+        clock.t += 1.0
+        dog.observe(status(taken=10, pending=40))
+    assert "40 input message(s) waiting and none taken for 5.0 s" in dog.verdict("n", 0, 4.0)
+
+
+def test_progress_an_empty_queue_or_backpressure_is_not_a_stall():
+    clock = Clock()
+    dog = Watchdog(clock)
+    for i in range(6):                               # takes messages: progress
+        clock.t += 1.0
+        dog.observe(status(taken=10 + i, pending=50))
+    assert dog.verdict("n", 0, 4.0) is None
+    for _ in range(6):                               # idle: nothing waits
+        clock.t += 1.0
+        dog.observe(status(taken=20, pending=0))
+    assert dog.verdict("n", 0, 4.0) is None
+    for _ in range(6):                               # held by a slow consumer
+        clock.t += 1.0
+        dog.observe(status(taken=20, pending=200, waiting_for="consumers of output 'imu'"))
+    assert dog.verdict("n", 0, 4.0) is None
+    clock.t += 10.0
+    dog.observe(status(taken=20, final=True))        # has ended: never hung
+    clock.t += 10.0
+    assert dog.verdict("n", 0, 4.0) is None
+
+
+def test_a_late_status_of_an_earlier_incarnation_is_ignored():
+    clock = Clock()
+    dog = Watchdog(clock)
+    dog.observe(status(incarnation=1, taken=0))
+    clock.t += 5.0
+    dog.observe(status(incarnation=0, taken=99))
+    assert "no status" in dog.verdict("n", 1, 4.0)
+
+
+# -- real runs ------------------------------------------------------------------------------
+
+def test_a_stopped_node_is_reported_killed_and_restarted_and_the_loss_counted(pipeline_run):
+    pipe = chain(duration_s=10.0, rate=200, batch=10, realtime=True, hops=1)
+    run = pipeline_run(pipe)
+    with run:
+        run.wait_status("sink", lambda st: st.counters["samples_in"] >= 200, what="data at the sink")
+        pid = run.nodes()["hop1"]["pid"]
+        t_stop = time.monotonic()
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            wait_for(lambda: run.nodes()["hop1"]["incarnation"] == 1, timeout=60,
+                     what="the watchdog's restart of the stopped hop1")
+            detected_s = time.monotonic() - t_stop
+        finally:
+            try:
+                os.kill(pid, signal.SIGCONT)   # harmless if it is gone; reaped by the runner
+            except ProcessLookupError:
+                pass
+        code, out = run.wait()
+    assert code == 0, out
+    s = run.summary()
+    events = s["nodes"]["hop1"]["watchdog"]
+    assert len(events) == 1 and "no status for" in events[0]["reason"], events
+    assert events[0]["action"].startswith("killed"), events
+    assert s["nodes"]["hop1"]["restarts"] == 1
+    # what the stopped incarnation held is not silently lost: the sink counts the gap
+    sink = s["nodes"]["sink"]["counters"]
+    assert sink["publisher_restarts"] >= 1 and sink["time_gaps"] >= 1, sink
+    assert sink["samples_in"] + sink["gap_samples"] >= 2000 - 10, sink
+    assert "watchdog: no status for" in out
+    # limit 4 s after the last status (1 s period) plus the restart's back-off (0.5 s) and
+    # spawn; loose for a busy machine, the measured figure is in the assertion message
+    assert detected_s < 30, detected_s
+
+
+def test_a_stopped_node_under_restart_never_is_backpressure_and_loses_nothing(pipeline_run):
+    pipe = chain(duration_s=6.0, rate=200, batch=10, realtime=True, hops=1)
+    pipe["nodes"][1]["restart"] = "never"
+    run = pipeline_run(pipe)
+    with run:
+        run.wait_status("sink", lambda st: st.counters["samples_in"] >= 200, what="data at the sink")
+        pid = run.nodes()["hop1"]["pid"]
+        os.kill(pid, signal.SIGSTOP)
+        # longer than the watchdog's limit and than Zenoh's default 5 s before a blocked
+        # link is closed (which would lose what was queued on it)
+        time.sleep(7.0)
+        os.kill(pid, signal.SIGCONT)
+        code, out = run.wait()
+    assert code == 0, out
+    s = run.summary()
+    events = s["nodes"]["hop1"]["watchdog"]
+    assert len(events) == 1 and events[0]["action"] == "left running (restart: never)", events
+    assert "watchdog: responding again" in out, out
+    sink = s["nodes"]["sink"]["counters"]
+    assert sink["samples_in"] == 1200 and sink["gaps"] == 0 and sink["time_gaps"] == 0, sink
+
+
+STUCK = '''
+import time
+
+
+class Stuck:
+    MANIFEST = {"name": "stuck", "summary": "passes batches on; its first run hangs at the 20th",
+                "inputs": {"imu": {"schema": "ImuBatch"}}, "outputs": {"imu": {"schema": "ImuBatch"}}}
+
+    def __init__(self, node):
+        self.node = node
+        self.n = 0
+
+    def on_message(self, name, msg):
+        self.n += 1
+        if self.n == 20 and self.node.config.incarnation == 0:
+            time.sleep(3600)
+        self.node.forward("imu", msg)
+'''
+
+
+def test_a_node_stuck_in_its_own_code_is_reported_and_restarted(pipeline_run, tmp_path):
+    (tmp_path / "stuck_plugin.py").write_text(STUCK)
+    pipe = chain(duration_s=5.0, rate=200, batch=10, realtime=True, hops=0)
+    pipe["nodes"].insert(1, {"id": "stuck", "service": "stuck_plugin:Stuck",
+                             "inputs": {"imu": "synth/imu"}})
+    pipe["nodes"][-1]["inputs"] = {"imu": "stuck/imu"}
+    run = pipeline_run(pipe, env={"PYTHONPATH": f"{tmp_path}{os.pathsep}"
+                                                f"{os.environ.get('PYTHONPATH', '')}"})
+    with run:
+        code, out = run.wait()
+    assert code == 0, out
+    s = run.summary()
+    events = s["nodes"]["stuck"]["watchdog"]
+    assert len(events) == 1 and "none taken" in events[0]["reason"], (events, out)
+    assert s["nodes"]["stuck"]["restarts"] == 1
+    assert s["nodes"]["sink"]["counters"]["publisher_restarts"] >= 1
+
+
+def test_a_run_past_its_timeout_stops_cleanly_and_fails(pipeline_run):
+    pipe = chain(duration_s=0.0, rate=200, batch=10, realtime=True, hops=1)  # endless
+    pipe["timeout_s"] = 12
+    run = pipeline_run(pipe)
+    with run:
+        code, out = run.wait()
+    assert code == 1, out
+    s = run.summary()
+    assert s["timed_out"] and "timeout" in s["failed"], s
+    assert all(n["state"] == "finished" for n in s["nodes"].values()), s["nodes"]
+    assert "timeout of 12 s is reached" in out and "FAILED: timeout" in out
+    assert s["nodes"]["sink"]["counters"]["samples_in"] == \
+        s["nodes"]["synth"]["counters"]["samples_out"] > 0
+
+
+def _sockets_of(pids):
+    """Inodes of the sockets the processes ``pids`` hold."""
+    inodes = set()
+    for pid in pids:
+        try:
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                try:
+                    target = os.readlink(f"/proc/{pid}/fd/{fd}")
+                except OSError:
+                    continue
+                if target.startswith("socket:["):
+                    inodes.add(target[8:-1])
+        except OSError:
+            continue
+    return inodes
+
+
+def _bound_addresses(inodes):
+    """(protocol, local address hex, state) of the TCP listeners and UDP sockets among
+    ``inodes``, from /proc/net."""
+    found = []
+    for proto in ("tcp", "tcp6", "udp", "udp6"):
+        try:
+            lines = open(f"/proc/net/{proto}").read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            f = line.split()
+            local, state, inode = f[1], f[3], f[9]
+            if inode in inodes and (proto.startswith("udp") or state == "0A"):
+                found.append((proto, local, state))
+    return found
+
+
+LOOPBACK = ("0100007F", "00000000000000000000000001000000")  # 127.0.0.1, ::1 (as /proc shows)
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/net/tcp"), reason="needs Linux /proc/net")
+def test_a_default_run_listens_on_loopback_only(pipeline_run):
+    run = pipeline_run(chain(duration_s=0.0, rate=200, batch=10, realtime=True, hops=1))
+    with run:
+        run.wait_status("sink", lambda st: st.counters["samples_in"] >= 100, what="data at the sink")
+        pids = [run.proc.pid] + [n["pid"] for n in run.nodes().values() if n["pid"]]
+        children = []
+        for pid in list(pids):
+            try:
+                children += [int(c) for c in open(f"/proc/{pid}/task/{pid}/children").read().split()]
+            except OSError:
+                pass
+        bound = _bound_addresses(_sockets_of(set(pids + children)))
+        run.proc.send_signal(signal.SIGINT)
+        code, out = run.wait()
+    assert code == 0, out
+    assert any(p.startswith("tcp") for p, _, _ in bound), bound  # the router, the peers
+    outside = [(p, a) for p, a, _ in bound if a.split(":")[0] not in LOOPBACK]
+    assert not outside, f"listening beyond loopback: {outside}"
