@@ -80,6 +80,27 @@ def test_killed_node_is_restarted_and_the_gap_is_reported(pipeline_run):
     assert "restarting" in out
 
 
+def test_a_restarted_source_sends_its_past_again_and_the_consumers_drop_it(pipeline_run):
+    run = pipeline_run(chain(duration_s=5.0, rate=200, batch=10, realtime=True, hops=1))
+    with run:
+        run.wait_status("sink", lambda st: st.counters["samples_in"] >= 300, what="data at the sink")
+        os.kill(run.nodes()["synth"]["pid"], signal.SIGKILL)
+        code, out = run.wait()
+    assert code == 0, out
+    s = run.summary()
+    hop, sink = s["nodes"]["hop1"]["counters"], s["nodes"]["sink"]["counters"]
+    # the restarted simulator starts again at t = 0: hop1 drops what it already had, so
+    # nothing reaches the sink twice and nothing is missing
+    assert hop["replayed_samples"] >= 300 and hop["time_backwards"] == 0, hop
+    assert sink["samples_in"] + sink["gap_samples"] == 1000 and sink["time_backwards"] == 0, sink
+    assert "sent again" in out
+    # the summary counts every run of the restarted source, not only its last
+    synth = s["nodes"]["synth"]
+    assert synth["restarts"] == 1 and len(synth["runs"]) == 2, synth
+    assert synth["counters"]["samples_out"] == sum(r["counters"]["samples_out"]
+                                                   for r in synth["runs"]) > 1000
+
+
 def test_sigint_stops_sources_first_and_every_file_is_complete(pipeline_run):
     run = pipeline_run(chain(duration_s=0.0, rate=500, batch=10, realtime=True, hops=1))
     with run:

@@ -88,6 +88,8 @@ class _InputState:
     last_seq: dict = field(default_factory=dict)      # publisher node -> (incarnation, seq)
     last_t_ns: int | None = None
     watermark_ns: int = 0         # sensor time up to which the input is complete (0: unknown)
+    replayed_until_ns: int | None = None  # a restarted publisher's resent past ends here
+    replayed: int = 0             # samples of that past dropped so far
     subscriber: object = None
 
 
@@ -338,6 +340,8 @@ class Node:
                 self.count("publisher_restarts")
                 self.warn(f"input {name!r}: publisher {h.node!r} restarted "
                           f"(incarnation {inc} -> {h.incarnation})")
+                # a restarted source (a file, the simulator) sends its past again
+                st.replayed_until_ns = st.last_t_ns
             elif h.seq != seq + 1:
                 missing = h.seq - seq - 1
                 if missing > 0:
@@ -355,8 +359,19 @@ class Node:
             st.watermark_ns = 2 ** 63 - 1
             self.log.info("input %r: end of stream from %r (%s)", name, h.node, h.eos.reason)
             return None
-        self.count("messages_in")
         n = len(msg)
+        if n and st.replayed_until_ns is not None and "sensor_time_ns" in msg.arrays:
+            if int(msg.arrays["sensor_time_ns"][-1]) <= st.replayed_until_ns:
+                self.count("replayed_messages")
+                self.count("replayed_samples", n)
+                st.replayed += n
+                return None
+            if st.replayed:
+                self.warn(f"input {name!r}: dropped {st.replayed} sample(s) the restarted "
+                          f"publisher {h.node!r} sent again (up to t="
+                          f"{st.replayed_until_ns / 1e9:.3f} s, already received)")
+            st.replayed_until_ns, st.replayed = None, 0  # a batch across the point passes whole
+        self.count("messages_in")
         self.count("samples_in", n)
         if n and "sensor_time_ns" in msg.arrays:
             self._check_time(st, msg)

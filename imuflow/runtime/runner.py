@@ -138,7 +138,8 @@ class Runner:
         self.quiet = quiet
         self.drain_timeout_s = drain_timeout_s
         self.procs: dict[str, NodeProc] = {}
-        self.statuses: dict[str, object] = {}
+        self.statuses: dict[str, object] = {}        # node -> its latest status
+        self.run_statuses: dict[str, dict] = {}      # node -> incarnation -> its last status
         self.stop_requested = 0
         self.t_stop: float | None = None   # time.monotonic() of the first stop request
         self.failed: list[str] = []
@@ -201,7 +202,11 @@ class Runner:
         except Exception:
             return
         with self._lock:
+            prev = self.statuses.get(st.node)
+            if prev is not None and prev.header.incarnation > st.header.incarnation:
+                return            # a late status of an earlier run of the node
             self.statuses[st.node] = st
+            self.run_statuses.setdefault(st.node, {})[st.header.incarnation] = st
         self.watchdog.observe(st)
 
     def _add_recorder(self) -> None:
@@ -610,8 +615,12 @@ class Runner:
                     self.failed.append("rerun")
         with self._lock:
             statuses = dict(self.statuses)
+            runs = {nid: dict(r) for nid, r in self.run_statuses.items()}
         summary = {nid: {"state": p.state, "restarts": p.incarnation, "exit_codes": p.exit_codes,
-                         "counters": dict(statuses[nid].counters) if nid in statuses else {},
+                         "counters": _counters_over_runs(runs.get(nid, {})),
+                         "runs": [{"incarnation": inc, "counters": dict(st.counters)}
+                                  for inc, st in sorted(runs.get(nid, {}).items())]
+                         if len(runs.get(nid, {})) > 1 else [],
                          "info": dict(statuses[nid].info) if nid in statuses else {},
                          "warnings": list(statuses[nid].warnings) if nid in statuses else [],
                          "last_error": statuses[nid].last_error if nid in statuses else "",
@@ -631,6 +640,20 @@ class Runner:
              "nodes": summary}, indent=1))
         if not self.quiet:
             print(format_summary(self, summary), flush=True)
+
+
+_GAUGES = ("restarts", "inputs_pending")   # counters that are a state, not a count
+
+
+def _counters_over_runs(runs: dict) -> dict:
+    """A node's counters over all its runs (incarnation -> last status): counts add up, a
+    restarted node's earlier runs included (each run's last status, so a run that was killed
+    lacks what it counted in its last status period); gauges are the last run's."""
+    total: dict[str, int] = {}
+    for inc in sorted(runs):
+        for k, v in runs[inc].counters.items():
+            total[k] = int(v) if k in _GAUGES else total.get(k, 0) + int(v)
+    return total
 
 
 def _tail(path: Path, n: int) -> list[str]:
