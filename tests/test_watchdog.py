@@ -9,7 +9,7 @@ import time
 import pytest
 
 from conftest import wait_for
-from imuflow.runtime.watchdog import Watchdog
+from imuflow.runtime.watchdog import STALL_RESTART_S, Watchdog
 from imuflow.v1 import status_pb2
 from test_runtime import chain
 
@@ -40,7 +40,9 @@ def test_a_silent_node_is_reported_after_the_limit_and_not_before():
     clock.t += 3.9
     assert dog.verdict("n", 0, 4.0) is None
     clock.t += 0.2
-    assert "no status for 4.1 s" in dog.verdict("n", 0, 4.0)
+    finding = dog.verdict("n", 0, 4.0)
+    assert finding.kind == "silent" and "no status for 4.1 s" in finding.text
+    assert finding.restart_due()
     assert dog.verdict("n", 1, 4.0) is None          # a new incarnation starts afresh
     assert dog.verdict("n", 0, 0.0) is None          # watchdog_s: 0 is off
 
@@ -52,7 +54,14 @@ def test_a_node_taking_no_input_while_input_waits_is_stuck():
     for _ in range(5):                               # statuses flow, nothing is taken
         clock.t += 1.0
         dog.observe(status(taken=10, pending=40))
-    assert "40 input message(s) waiting and none taken for 5.0 s" in dog.verdict("n", 0, 4.0)
+    finding = dog.verdict("n", 0, 4.0)
+    assert finding.kind == "stuck" and "40 input message(s) waiting and none taken for 5.0 s" \
+        in finding.text
+    # a stage may rightly be busy for a while (a JIT compile): restarted only much later
+    assert not finding.restart_due()
+    clock.t += STALL_RESTART_S
+    dog.observe(status(taken=10, pending=40))
+    assert dog.verdict("n", 0, 4.0).restart_due()
 
 
 def test_progress_an_empty_queue_or_backpressure_is_not_a_stall():
@@ -82,7 +91,7 @@ def test_a_late_status_of_an_earlier_incarnation_is_ignored():
     dog.observe(status(incarnation=1, taken=0))
     clock.t += 5.0
     dog.observe(status(incarnation=0, taken=99))
-    assert "no status" in dog.verdict("n", 1, 4.0)
+    assert "no status" in dog.verdict("n", 1, 4.0).text
 
 
 # -- real runs ------------------------------------------------------------------------------
@@ -148,7 +157,7 @@ import time
 
 
 class Stuck:
-    MANIFEST = {"name": "stuck", "summary": "passes batches on; its first run hangs at the 20th",
+    MANIFEST = {"name": "stuck", "summary": "passes batches on; it is busy 8 s at the 20th",
                 "inputs": {"imu": {"schema": "ImuBatch"}}, "outputs": {"imu": {"schema": "ImuBatch"}}}
 
     def __init__(self, node):
@@ -157,13 +166,13 @@ class Stuck:
 
     def on_message(self, name, msg):
         self.n += 1
-        if self.n == 20 and self.node.config.incarnation == 0:
-            time.sleep(3600)
+        if self.n == 20:
+            time.sleep(8.0)
         self.node.forward("imu", msg)
 '''
 
 
-def test_a_node_stuck_in_its_own_code_is_reported_and_restarted(pipeline_run, tmp_path):
+def test_a_node_busy_in_its_own_code_is_reported_and_left_to_finish(pipeline_run, tmp_path):
     (tmp_path / "stuck_plugin.py").write_text(STUCK)
     pipe = chain(duration_s=5.0, rate=200, batch=10, realtime=True, hops=0)
     pipe["nodes"].insert(1, {"id": "stuck", "service": "stuck_plugin:Stuck",
@@ -176,9 +185,12 @@ def test_a_node_stuck_in_its_own_code_is_reported_and_restarted(pipeline_run, tm
     assert code == 0, out
     s = run.summary()
     events = s["nodes"]["stuck"]["watchdog"]
-    assert len(events) == 1 and "none taken" in events[0]["reason"], (events, out)
-    assert s["nodes"]["stuck"]["restarts"] == 1
-    assert s["nodes"]["sink"]["counters"]["publisher_restarts"] >= 1
+    assert len(events) == 1 and events[0]["kind"] == "stuck", (events, out)
+    assert "none taken" in events[0]["reason"] and "left running" in events[0]["action"]
+    # not restarted (that waits for STALL_RESTART_S): nothing lost
+    assert s["nodes"]["stuck"]["restarts"] == 0
+    sink = s["nodes"]["sink"]["counters"]
+    assert sink["samples_in"] == 1000 and sink["gaps"] == 0 and sink["time_gaps"] == 0, sink
 
 
 def test_a_run_past_its_timeout_stops_cleanly_and_fails(pipeline_run):

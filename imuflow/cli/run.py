@@ -86,9 +86,7 @@ def main(args):
                     timeout_s=args.timeout)
     code = runner.run()
     if args.quiet:
-        import json
-
-        s = json.loads((runner.run_dir / "summary.json").read_text())
+        s = runner.summary
         print(f"{'ok' if code == 0 else 'FAILED'}: {s['pipeline']} in {s['wall_s']:.1f} s; "
               f"{s['rrd'] or ''} {s['mcap'] or ''}".strip())
         for nid, node in s["nodes"].items():

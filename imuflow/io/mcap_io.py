@@ -19,10 +19,19 @@ from pathlib import Path
 from imuflow.msg.codec import MESSAGE_TYPES, codec
 
 CHUNK_BYTES = 1 << 20
+FLUSH_S = 1.0
+"""A chunk is finished and handed to the OS at least this often (s of recording), so a
+recorder that is killed loses at most about the last second; compression works per chunk, so
+shorter would cost file size."""
 
 
 class McapRecorder:
     """Append messages to an MCAP file, rotating by size or duration.
+
+    A chunk is written when it is full or :data:`FLUSH_S` old. A write that fails (a full
+    disk, a removed drive) ends the recording without raising: ``error`` holds the OSError,
+    the file stays readable up to its last complete chunk, and every message from the chunk
+    that was lost on is counted in ``lost`` (``messages`` counts those in the file).
 
     Parameters
     ----------
@@ -39,8 +48,14 @@ class McapRecorder:
         self.chunk_bytes = chunk_bytes
         self.part = 0
         self.files: list[Path] = []
-        self.messages = 0
-        self._open()
+        self.messages = 0             # in the file (in a finished chunk, or in the open one)
+        self.lost = 0                 # not in the file: the recording had failed
+        self.error: OSError | None = None
+        self._in_chunk = 0            # messages of the chunk being filled
+        try:
+            self._open()
+        except OSError as e:
+            self._fail(e)
 
     def _path(self) -> Path:
         if not (self.rotate_bytes or self.rotate_s):
@@ -59,7 +74,7 @@ class McapRecorder:
         self._writer.start(profile="", library="imuflow")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        self._opened = time.monotonic()
+        self._opened = self._chunk_started = time.monotonic()
         self.files.append(path)
 
     def _channel(self, topic: str, schema: str) -> int:
@@ -77,23 +92,49 @@ class McapRecorder:
         return ch
 
     def write(self, topic: str, schema: str, data: bytes, log_time_ns: int | None = None,
-              publish_time_ns: int | None = None, sequence: int = 0) -> None:
-        """Append one message (the protobuf bytes of ``schema``) on channel ``topic``."""
+              publish_time_ns: int | None = None, sequence: int = 0) -> bool:
+        """Append one message (the protobuf bytes of ``schema``) on channel ``topic``; False
+        if the recording has failed (see the class docstring) and the message is not in it."""
+        if self.error is not None:
+            self.lost += 1
+            return False
         now = time.time_ns() if log_time_ns is None else log_time_ns
-        self._writer.add_message(self._channel(topic, schema), log_time=now,
-                                 publish_time=publish_time_ns or now, data=data,
-                                 sequence=sequence & 0xFFFFFFFF)
         self.messages += 1
-        pos = self._file.tell()
-        if pos != self._flushed:  # a chunk was completed: hand it to the OS, so that a
-            self._file.flush()    # killed recorder loses at most the chunk being filled
-            self._flushed = pos
-        if (self.rotate_bytes and self._file.tell() >= self.rotate_bytes) or \
-                (self.rotate_s and time.monotonic() - self._opened >= self.rotate_s):
-            self._close_part()
-            self.part += 1
-            self._open()
+        self._in_chunk += 1
+        try:
+            self._writer.add_message(self._channel(topic, schema), log_time=now,
+                                     publish_time=publish_time_ns or now, data=data,
+                                     sequence=sequence & 0xFFFFFFFF)
+            clock = time.monotonic()
+            if clock - self._chunk_started >= FLUSH_S:
+                self._writer.flush()          # finishes the chunk, writes and flushes
+                self._chunk_started = clock
+            if self._file.tell() != self._flushed:   # a chunk was completed: to the OS
+                self._file.flush()
+                self._flushed = self._file.tell()
+                self._in_chunk = 0
+            if (self.rotate_bytes and self._file.tell() >= self.rotate_bytes) or \
+                    (self.rotate_s and clock - self._opened >= self.rotate_s):
+                self._close_part()
+                self.part += 1
+                self._open()
+        except OSError as e:
+            self._fail(e)
+            return False
+        return True
 
+    def _fail(self, error: OSError) -> None:
+        """The recording ends: the chunk being filled is lost, the file is left as it is."""
+        self.error = error
+        self.messages -= self._in_chunk
+        self.lost += self._in_chunk
+        self._in_chunk = 0
+        f = getattr(self, "_file", None)
+        if f is not None:
+            try:
+                f.close()
+            except OSError:
+                pass          # its buffer could not be written either
     def _close_part(self) -> None:
         self._writer.finish()
         self._file.flush()
@@ -101,9 +142,13 @@ class McapRecorder:
         self._file.close()
 
     def close(self) -> None:
-        """Write the summary and close (the file is then complete)."""
-        if not self._file.closed:
-            self._close_part()
+        """Write the summary and close (the file is then complete, unless ``error``)."""
+        if self.error is None and not self._file.closed:
+            try:
+                self._close_part()
+                self._in_chunk = 0
+            except OSError as e:
+                self._fail(e)
 
 
 @dataclass

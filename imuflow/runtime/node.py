@@ -507,6 +507,16 @@ class Node:
             pass
 
 
+    def _close_session(self) -> None:
+        """After a failure: close the session, so that the final status put just before
+        leaves the process (exiting at once can lose it), without the end-of-stream."""
+        self._closed = True
+        try:
+            self._token.undeclare()
+            self.session.close()
+        except Exception:
+            pass
+
     def _linger(self, timeout_s: float = LINGER_TIMEOUT_S) -> None:
         """Keep the session open until every consumer of this node's outputs has finished.
 
@@ -617,7 +627,7 @@ def run_service(config: NodeConfig) -> int:
             node.last_error = str(e)
             node.state = "failed"
             node._publish_status(final=True)
-            node._closed = True
+            node._close_session()
         return EXIT_USER_ERROR
     except Exception as e:
         msg = "".join(traceback.format_exception(e))
@@ -627,13 +637,41 @@ def run_service(config: NodeConfig) -> int:
             node.state = "failed"
             # no end-of-stream here: the runner decides between restart and giving up
             node._publish_status(final=True)
-            node._closed = True
             if node.rr is not None:
                 try:
                     node.rr.disconnect()
                 except Exception:
                     pass
+            node._close_session()
         return 1
+
+
+class LogStream:
+    """A node's stdout or stderr on its log file, written a line at a time. A write that fails
+    (a full disk) loses that text, counted in ``lost_bytes``, and never raises into the node:
+    a log that cannot be written must not stop the data."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+        self.lost_bytes = 0
+
+    def write(self, text: str) -> int:
+        data = text.encode(errors="replace")
+        try:
+            while data:
+                data = data[os.write(self.fd, data):]
+        except OSError:
+            self.lost_bytes += len(data)
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+    def fileno(self) -> int:
+        return self.fd
+
+    def isatty(self) -> bool:
+        return False
 
 
 def child_main(config_json: str, log_path: str | None = None) -> None:
@@ -646,8 +684,8 @@ def child_main(config_json: str, log_path: str | None = None) -> None:
         os.dup2(fd, 1)
         os.dup2(fd, 2)
         os.close(fd)
-        sys.stdout = os.fdopen(1, "w", buffering=1, closefd=False)
-        sys.stderr = os.fdopen(2, "w", buffering=1, closefd=False)
+        sys.stdout = LogStream(1)
+        sys.stderr = LogStream(2)
     code = run_service(NodeConfig.from_json(config_json))
     sys.stdout.flush()
     sys.stderr.flush()

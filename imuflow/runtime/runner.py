@@ -34,7 +34,7 @@ from imuflow.runtime import transport
 from imuflow.runtime.graph import NodeSpec, Pipeline
 from imuflow.manifest import resolve
 from imuflow.runtime.node import NodeConfig
-from imuflow.runtime.watchdog import Watchdog
+from imuflow.runtime.watchdog import STALL_RESTART_S, Watchdog
 
 PRELOAD = ["numpy", "zenoh", "rerun", "yaml", "imuflow.runtime.node", "imuflow.msg.codec",
            "scipy.signal", "pywt"]
@@ -152,11 +152,13 @@ class Runner:
         self.record_path: Path | None = None
         self.t_start = time.monotonic()
         self.t_ready: float | None = None
+        self.summary: dict | None = None   # what summary.json holds, once the run has ended
         self.timeout_s = timeout_s if timeout_s is not None else pipe.timeout_s
         self.timed_out = False
         self.watchdog = Watchdog()
         self._hung: dict[str, float] = {}   # node -> monotonic time the watchdog first said so
         self._next_watch = 0.0
+        self.file_errors: dict[str, str] = {}   # run-folder file -> why it could not be written
 
     # -- set-up ---------------------------------------------------------------------------
     def _zenoh(self):
@@ -176,7 +178,7 @@ class Runner:
                 raise ValueError("zenoh.router is false: give zenoh.connect endpoints to join")
             self.session = transport.open_session("client", self.node_connect)
         self.node_mode = z.get("mode", os.environ.get("IMUFLOW_NODE_MODE", "peer"))
-        (self.run_dir / "router.json").write_text(json.dumps({"endpoint": self.node_connect[0]}))
+        self._write_run_file("router.json", json.dumps({"endpoint": self.node_connect[0]}))
         self._status_sub = self.session.declare_subscriber(
             transport.status_key(self.pipe.name, "*"), self._on_status)
         import zenoh
@@ -234,7 +236,8 @@ class Runner:
             if k in rec:
                 params[k] = rec[k]
         rid = self.recorder_id()
-        self.pipe.nodes[rid] = NodeSpec(rid, "recorder", manifest, params, inputs, restart="never")
+        # restarted, it records into a new file beside the first (services/recorder)
+        self.pipe.nodes[rid] = NodeSpec(rid, "recorder", manifest, params, inputs)
 
     def recorder_id(self) -> str:
         """The node id of the run's recorder: ``record``, unless the pipeline has a node of
@@ -299,9 +302,26 @@ class Runner:
     def _write_pids(self) -> None:
         data = {nid: {"pid": p.pid, "incarnation": p.incarnation, "state": p.state}
                 for nid, p in self.procs.items()}
-        tmp = self.run_dir / "nodes.json.tmp"
-        tmp.write_text(json.dumps(data, indent=1))
-        tmp.replace(self.run_dir / "nodes.json")
+        self._write_run_file("nodes.json", json.dumps(data, indent=1))
+
+    def _write_run_file(self, name: str, text: str) -> bool:
+        """Write one of the run folder's own files whole (through a temporary file and a
+        rename); on a full disk say so once per file and go on: the nodes matter more."""
+        tmp = self.run_dir / f"{name}.tmp"
+        try:
+            tmp.write_text(text)
+            tmp.replace(self.run_dir / name)
+            return True
+        except OSError as e:
+            if name not in self.file_errors:
+                self.file_errors[name] = str(e)
+                self._say("runner", f"cannot write {self.run_dir / name}: {e.strerror or e}; "
+                                    "the run goes on")
+            try:
+                tmp.unlink(missing_ok=True)
+            except OSError:
+                pass
+            return False
 
     def _wait_live(self, ids: list[str], timeout: float) -> None:
         """Block until every node in ``ids`` has declared its liveliness token."""
@@ -391,8 +411,12 @@ class Runner:
 
     def _gave_up(self, p: NodeProc, code) -> None:
         self.failed.append(p.spec.id)
-        self._say(p.spec.id, f"failed for good (exit code {code}); last log lines:")
-        for line in _tail(p.log_path, 15):
+        with self._lock:
+            st = self.statuses.get(p.spec.id)
+        error = st.last_error if st is not None and st.header.incarnation == p.incarnation else ""
+        self._say(p.spec.id, f"failed for good (exit code {code})" +
+                  (f": {error}" if error else "") + "; last log lines:")
+        for line in _tail(p.log_path, 15) or ["(the log is empty)"]:
             self._say(p.spec.id, "  " + line)
         # downstream must not wait forever for this node's end-of-stream
         for out in p.config.outputs:
@@ -432,7 +456,7 @@ class Runner:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / "logs").mkdir(exist_ok=True)
         self._add_recorder()
-        (self.run_dir / "pipeline.json").write_text(json.dumps(
+        self._write_run_file("pipeline.json", json.dumps(
             {"name": self.pipe.name, "file": str(self.pipe.path), "run_id": self.run_id,
              "nodes": {n.id: {"service": n.service, "params": n.params,
                               "inputs": {k: "/".join(v) for k, v in n.inputs.items()}}
@@ -527,27 +551,32 @@ class Runner:
         if self.t_ready is None:
             return
         for nid, p in self.procs.items():
-            verdict = self.watchdog.verdict(nid, p.incarnation, p.spec.watchdog_s) \
+            finding = self.watchdog.verdict(nid, p.incarnation, p.spec.watchdog_s) \
                 if p.state == "running" else None
-            if verdict is None:
+            if finding is None:
                 since = self._hung.pop(nid, None)
                 if since is not None and p.state == "running":
                     self._say(nid, f"watchdog: responding again after {now - since:.1f} s")
                 continue
-            if nid in self._hung:
+            first = nid not in self._hung
+            if first:
+                self._hung[nid] = now
+            restart = finding.restart_due() and not self.stop_requested and \
+                p.spec.restart != "never" and p.incarnation < p.spec.max_restarts
+            if not (first or restart):
                 continue
-            self._hung[nid] = now
-            policy = p.spec.restart
-            if self.stop_requested or policy == "never" or p.incarnation >= p.spec.max_restarts:
-                why = ("the run is stopping" if self.stop_requested else
-                       "restart: never" if policy == "never" else "no restarts left")
-                action = f"left running ({why})"
+            if restart:
+                action = f"killed, to be restarted by its policy (restart: {p.spec.restart})"
+            elif finding.restart_due():
+                action = "left running (" + ("the run is stopping" if self.stop_requested else
+                                             "restart: never" if p.spec.restart == "never"
+                                             else "no restarts left") + ")"
             else:
-                action = f"killed, to be restarted by its policy (restart: {policy})"
+                action = f"left running; restarted if it stays so for {STALL_RESTART_S:.0f} s"
             p.watchdog.append({"t_s": round(now - self.t_start, 3), "incarnation": p.incarnation,
-                               "reason": verdict, "action": action})
-            self._say(nid, f"watchdog: {verdict}; {action}")
-            if action.startswith("killed"):
+                               "kind": finding.kind, "reason": finding.text, "action": action})
+            self._say(nid, f"watchdog: {finding.text}; {action}")
+            if restart:
                 p.signal(signal.SIGKILL)
 
     def _stop_all(self) -> None:
@@ -626,7 +655,7 @@ class Runner:
                          "last_error": statuses[nid].last_error if nid in statuses else "",
                          "watchdog": p.watchdog}
                    for nid, p in self.procs.items()}
-        (self.run_dir / "summary.json").write_text(json.dumps(
+        self.summary = (
             {"run_id": self.run_id, "pipeline": self.pipe.name,
              "ready_s": (self.t_ready - self.t_start) if self.t_ready else None,
              "wall_s": time.monotonic() - self.t_start, "failed": self.failed,
@@ -637,7 +666,9 @@ class Runner:
                              if p.ended_at is not None}},
              "rrd": str(self.rrd_path) if self.rerun_mode == "save" else None,
              "mcap": str(self.record_path) if self.record_path else None,
-             "nodes": summary}, indent=1))
+             "nodes": summary})
+        self._write_run_file("summary.json", json.dumps(self.summary, indent=1))
+        self.summary["file_errors"] = self.file_errors
         if not self.quiet:
             print(format_summary(self, summary), flush=True)
 
@@ -688,6 +719,8 @@ def format_summary(runner: Runner, summary: dict) -> str:
     if runner.record_path:
         lines.append(f"MCAP recording:  {runner.record_path}")
     lines.append(f"logs:            {runner.run_dir / 'logs'}")
+    for name, why in runner.file_errors.items():
+        lines.append(f"not written:     {runner.run_dir / name} ({why})")
     if runner.failed:
         lines.append(f"FAILED: {', '.join(runner.failed)}")
     return "\n".join(lines)

@@ -14,6 +14,11 @@ A node held up by a neighbour (waiting for a subscriber, or in a put that a slow
 blocks) is neither: that is backpressure, and the node downstream that causes it is the one
 reported. A silent node is reported at most ``limit_s`` after its last status; a stuck one at
 most ``limit_s`` plus one status period after it took its last message.
+
+A silent node is restarted (by its policy) as soon as it is reported. A stuck one only after
+:data:`STALL_RESTART_S`: a stage may rightly spend many seconds on one batch (numba compiling
+the filter's kernels on a fresh install, a long Allan computation), and killing it would lose
+more than waiting.
 """
 
 from __future__ import annotations
@@ -24,6 +29,21 @@ from dataclasses import dataclass
 
 WATCHDOG_S = 4.0
 """Default limit of a node's silence or stall, s (``watchdog_s`` in a pipeline file; 0: off)."""
+STALL_RESTART_S = 60.0
+"""A stuck node (statuses flowing, input waiting, none taken) is restarted after this long, s."""
+
+
+@dataclass(frozen=True)
+class Finding:
+    """What the watchdog sees in one node: ``kind`` "silent" or "stuck", for ``seconds``."""
+
+    kind: str
+    seconds: float
+    text: str
+
+    def restart_due(self) -> bool:
+        """Whether the node should now be restarted (by its policy)."""
+        return self.kind == "silent" or self.seconds >= STALL_RESTART_S
 
 
 @dataclass
@@ -68,7 +88,7 @@ class Watchdog:
                                      now if moved else prev.progress_at,
                                      status.info.get("waiting_for", ""), status.final)
 
-    def verdict(self, node: str, incarnation: int, limit_s: float) -> str | None:
+    def verdict(self, node: str, incarnation: int, limit_s: float) -> Finding | None:
         """Why ``node`` (in ``incarnation``) looks hung, or None. A node is judged only after
         its first status of that incarnation, and not after its final one."""
         if limit_s <= 0:
@@ -80,9 +100,11 @@ class Watchdog:
             return None
         silent = now - s.status_at
         if silent > limit_s:
-            return f"no status for {silent:.1f} s (the process is stopped or hung)"
+            return Finding("silent", silent,
+                           f"no status for {silent:.1f} s (the process is stopped or hung)")
         stalled = now - s.progress_at
         if stalled > limit_s and not s.waiting_for:
-            return (f"{s.pending} input message(s) waiting and none taken for {stalled:.1f} s "
-                    "(stuck in its service's code)")
+            return Finding("stuck", stalled,
+                           f"{s.pending} input message(s) waiting and none taken for "
+                           f"{stalled:.1f} s (busy or stuck in its service's code)")
         return None

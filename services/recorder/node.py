@@ -1,5 +1,8 @@
 """Recorder: the received bytes of every wired topic into one MCAP file."""
 
+from pathlib import Path
+
+from imuflow.errors import UserInputError
 from imuflow.io.mcap_io import McapRecorder
 
 
@@ -7,17 +10,46 @@ class Recorder:
     def __init__(self, node):
         self.node = node
         p = node.params
-        self.rec = McapRecorder(p["path"], p["rotate_mb"], p["rotate_s"])
+        path = Path(p["path"])
+        if node.config.incarnation:
+            # a restarted recorder must not overwrite what its earlier run recorded
+            path = path.with_name(f"{path.stem}.restart{node.config.incarnation}{path.suffix}")
+            node.warn(f"restarted: recording goes on in {path} (the earlier file is kept)")
+        self.path = path
+        self.rec = McapRecorder(path, p["rotate_mb"], p["rotate_s"])
         self.keys = {name: spec["key"] for name, spec in node.config.inputs.items()}
         self.schemas = {name: spec["schema"] for name, spec in node.config.inputs.items()}
-        node.info["path"] = p["path"]
+        node.info["path"] = str(path)
+        self._said = False
+        self._check()
 
     def on_message(self, name, msg):
         h = msg.header
-        self.rec.write(self.keys[name], self.schemas[name], msg.raw,
-                       publish_time_ns=h.publish_time_ns, sequence=h.seq)
+        if not self.rec.write(self.keys[name], self.schemas[name], msg.raw,
+                              publish_time_ns=h.publish_time_ns, sequence=h.seq):
+            self._check()
+
+    def _check(self) -> None:
+        """Say once that the recording failed; the counter follows every lost message."""
+        if self.rec.error is None:
+            return
+        self.node.counters["messages_not_recorded"] = self.rec.lost
+        if not self._said:
+            self._said = True
+            self.node.warn(f"recording to {self.path} failed: {_why(self.rec.error)}; "
+                           f"the file holds the {self.rec.messages} messages before it (readable up "
+                           "to its last complete chunk), later ones are counted as not recorded; "
+                           "the rest of the pipeline goes on")
 
     def on_end(self):
         self.rec.close()
+        self._check()
         files = ", ".join(map(str, self.rec.files))
         self.node.info["summary"] = f"recorded {self.rec.messages} messages to {files}"
+        if self.rec.error is not None:
+            raise UserInputError(f"recording to {self.path} failed ({_why(self.rec.error)}): "
+                                 f"{self.rec.messages} messages recorded, {self.rec.lost} not")
+
+
+def _why(error: OSError) -> str:
+    return error.strerror or str(error)
