@@ -90,6 +90,8 @@ class _InputState:
     last_seq: dict = field(default_factory=dict)      # publisher node -> (incarnation, seq)
     last_t_ns: int | None = None
     watermark_ns: int = 0         # sensor time up to which the input is complete (0: unknown)
+    replayed_until_ns: int | None = None  # a restarted publisher's resent past ends here
+    replayed: int = 0             # samples of that past dropped so far
     subscriber: object = None
 
 
@@ -119,6 +121,9 @@ class Node:
         self._closed = False
         self._named: set[str] = set()          # Rerun entities whose series names are logged
         self._proc_s: list[float] = []         # recent per-batch processing times, s
+        # what the main thread waits for inside the runtime ("" while in the service's code):
+        # the runner's watchdog tells a stage held up by its neighbours from a stuck one
+        self.waiting_for = ""
         self.rr = None
         self._init_rerun()
         listen = config.zenoh_listen
@@ -267,8 +272,11 @@ class Node:
                                   publish_time_ns=time.time_ns()))
         for k, v in list(self.counters.items()):
             st.counters[k] = int(v)
+        st.counters["inputs_pending"] = self._queue.qsize()
         for k, v in list(self.info.items()):
             st.info[k] = str(v)
+        if self.waiting_for:
+            st.info["waiting_for"] = self.waiting_for
         return st
 
     def _publish_status(self, final: bool = False) -> None:
@@ -334,6 +342,8 @@ class Node:
                 self.count("publisher_restarts")
                 self.warn(f"input {name!r}: publisher {h.node!r} restarted "
                           f"(incarnation {inc} -> {h.incarnation})")
+                # a restarted source (a file, the simulator) sends its past again
+                st.replayed_until_ns = st.last_t_ns
             elif h.seq != seq + 1:
                 missing = h.seq - seq - 1
                 if missing > 0:
@@ -351,8 +361,19 @@ class Node:
             st.watermark_ns = 2 ** 63 - 1
             self.log.info("input %r: end of stream from %r (%s)", name, h.node, h.eos.reason)
             return None
-        self.count("messages_in")
         n = len(msg)
+        if n and st.replayed_until_ns is not None and "sensor_time_ns" in msg.arrays:
+            if int(msg.arrays["sensor_time_ns"][-1]) <= st.replayed_until_ns:
+                self.count("replayed_messages")
+                self.count("replayed_samples", n)
+                st.replayed += n
+                return None
+            if st.replayed:
+                self.warn(f"input {name!r}: dropped {st.replayed} sample(s) the restarted "
+                          f"publisher {h.node!r} sent again (up to t="
+                          f"{st.replayed_until_ns / 1e9:.3f} s, already received)")
+            st.replayed_until_ns, st.replayed = None, 0  # a batch across the point passes whole
+        self.count("messages_in")
         self.count("samples_in", n)
         if n and "sensor_time_ns" in msg.arrays:
             self._check_time(st, msg)
@@ -386,12 +407,16 @@ class Node:
             return
         pub = self._publishers[output]
         deadline = time.monotonic() + MATCH_TIMEOUT_S
-        while not pub.matching_status.matching:
-            if time.monotonic() > deadline:
-                self.warn(f"output {output!r}: no subscriber after {MATCH_TIMEOUT_S:.0f} s; "
-                          "sending anyway")
-                return
-            time.sleep(0.002)
+        self.waiting_for = f"a subscriber of output {output!r}"
+        try:
+            while not pub.matching_status.matching:
+                if time.monotonic() > deadline:
+                    self.warn(f"output {output!r}: no subscriber after {MATCH_TIMEOUT_S:.0f} s; "
+                              "sending anyway")
+                    return
+                time.sleep(0.002)
+        finally:
+            self.waiting_for = ""
 
     def wired(self, input_name: str) -> bool:
         """True if ``input_name`` is connected in the graph."""
@@ -430,7 +455,10 @@ class Node:
     def send_bytes(self, output: str, payload: bytes, samples: int = 0) -> None:
         """Publish already-encoded bytes (their header must come from :meth:`header`)."""
         self._wait_matched(output)
+        # a put blocks while a consumer is slow (BLOCK congestion control): backpressure
+        self.waiting_for = f"consumers of output {output!r} (backpressure)"
         self._publishers[output].put(payload)
+        self.waiting_for = ""
         self._seq[output] += 1
         self._samples_out[output] += samples
         self.count("messages_out")
@@ -480,6 +508,16 @@ class Node:
         except Exception:
             pass
 
+
+    def _close_session(self) -> None:
+        """After a failure: close the session, so that the final status put just before
+        leaves the process (exiting at once can lose it), without the end-of-stream."""
+        self._closed = True
+        try:
+            self._token.undeclare()
+            self.session.close()
+        except Exception:
+            pass
 
     def _linger(self, timeout_s: float = LINGER_TIMEOUT_S) -> None:
         """Keep the session open until every consumer of this node's outputs has finished.
@@ -567,6 +605,10 @@ def run_service(config: NodeConfig) -> int:
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s", force=True)
     try:
         node = Node(config)
+        if stop_signals["count"]:
+            # asked to stop while the node was being built (its liveliness token, declared
+            # inside Node(), lets the runner signal before ``node`` is assigned)
+            node.stopping = True
         target = _load_entry(config)
         if isinstance(target, type):
             service = target(node)
@@ -587,7 +629,7 @@ def run_service(config: NodeConfig) -> int:
             node.last_error = str(e)
             node.state = "failed"
             node._publish_status(final=True)
-            node._closed = True
+            node._close_session()
         return EXIT_USER_ERROR
     except Exception as e:
         msg = "".join(traceback.format_exception(e))
@@ -597,13 +639,41 @@ def run_service(config: NodeConfig) -> int:
             node.state = "failed"
             # no end-of-stream here: the runner decides between restart and giving up
             node._publish_status(final=True)
-            node._closed = True
             if node.rr is not None:
                 try:
                     node.rr.disconnect()
                 except Exception:
                     pass
+            node._close_session()
         return 1
+
+
+class LogStream:
+    """A node's stdout or stderr on its log file, written a line at a time. A write that fails
+    (a full disk) loses that text, counted in ``lost_bytes``, and never raises into the node:
+    a log that cannot be written must not stop the data."""
+
+    def __init__(self, fd: int):
+        self.fd = fd
+        self.lost_bytes = 0
+
+    def write(self, text: str) -> int:
+        data = text.encode(errors="replace")
+        try:
+            while data:
+                data = data[os.write(self.fd, data):]
+        except OSError:
+            self.lost_bytes += len(data)
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+    def fileno(self) -> int:
+        return self.fd
+
+    def isatty(self) -> bool:
+        return False
 
 
 def child_main(config_json: str, log_path: str | None = None) -> None:
@@ -616,8 +686,8 @@ def child_main(config_json: str, log_path: str | None = None) -> None:
         os.dup2(fd, 1)
         os.dup2(fd, 2)
         os.close(fd)
-        sys.stdout = os.fdopen(1, "w", buffering=1, closefd=False)
-        sys.stderr = os.fdopen(2, "w", buffering=1, closefd=False)
+        sys.stdout = LogStream(1)
+        sys.stderr = LogStream(2)
     code = run_service(NodeConfig.from_json(config_json))
     sys.stdout.flush()
     sys.stderr.flush()

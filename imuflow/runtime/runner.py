@@ -34,6 +34,7 @@ from imuflow.runtime import transport
 from imuflow.runtime.graph import NodeSpec, Pipeline
 from imuflow.manifest import redact, resolve
 from imuflow.runtime.node import NodeConfig
+from imuflow.runtime.watchdog import STALL_RESTART_S, Watchdog
 
 PRELOAD = ["numpy", "zenoh", "rerun", "yaml", "imuflow.runtime.node", "imuflow.msg.codec",
            "scipy.signal", "pywt"]
@@ -70,6 +71,7 @@ class NodeProc:
     exit_codes: list = field(default_factory=list)
     pid: int | None = None
     ended_at: float | None = None  # time.monotonic() when its last process was seen gone
+    watchdog: list = field(default_factory=list)  # what the watchdog saw: {t_s, reason, action}
 
     @property
     def alive(self) -> bool:
@@ -110,7 +112,8 @@ class Runner:
 
     def __init__(self, pipe: Pipeline, out_dir: str | None = None, rerun_mode: str | None = None,
                  rerun_url: str | None = None, console: bool = True, run_id: str | None = None,
-                 drain_timeout_s: float = DRAIN_TIMEOUT_S, quiet: bool = False):
+                 drain_timeout_s: float = DRAIN_TIMEOUT_S, quiet: bool = False,
+                 timeout_s: float | None = None):
         self.pipe = pipe
         self.run_id = run_id or new_run_id(pipe.name)
         rr_cfg = pipe.rerun or {}
@@ -135,7 +138,8 @@ class Runner:
         self.quiet = quiet
         self.drain_timeout_s = drain_timeout_s
         self.procs: dict[str, NodeProc] = {}
-        self.statuses: dict[str, object] = {}
+        self.statuses: dict[str, object] = {}        # node -> its latest status
+        self.run_statuses: dict[str, dict] = {}      # node -> incarnation -> its last status
         self.stop_requested = 0
         self.t_stop: float | None = None   # time.monotonic() of the first stop request
         self.failed: list[str] = []
@@ -148,6 +152,13 @@ class Runner:
         self.record_path: Path | None = None
         self.t_start = time.monotonic()
         self.t_ready: float | None = None
+        self.summary: dict | None = None   # what summary.json holds, once the run has ended
+        self.timeout_s = timeout_s if timeout_s is not None else pipe.timeout_s
+        self.timed_out = False
+        self.watchdog = Watchdog()
+        self._hung: dict[str, float] = {}   # node -> monotonic time the watchdog first said so
+        self._next_watch = 0.0
+        self.file_errors: dict[str, str] = {}   # run-folder file -> why it could not be written
 
     # -- set-up ---------------------------------------------------------------------------
     def _zenoh(self):
@@ -167,7 +178,7 @@ class Runner:
                 raise ValueError("zenoh.router is false: give zenoh.connect endpoints to join")
             self.session = transport.open_session("client", self.node_connect)
         self.node_mode = z.get("mode", os.environ.get("IMUFLOW_NODE_MODE", "peer"))
-        (self.run_dir / "router.json").write_text(json.dumps({"endpoint": self.node_connect[0]}))
+        self._write_run_file("router.json", json.dumps({"endpoint": self.node_connect[0]}))
         self._status_sub = self.session.declare_subscriber(
             transport.status_key(self.pipe.name, "*"), self._on_status)
         import zenoh
@@ -193,7 +204,12 @@ class Runner:
         except Exception:
             return
         with self._lock:
+            prev = self.statuses.get(st.node)
+            if prev is not None and prev.header.incarnation > st.header.incarnation:
+                return            # a late status of an earlier run of the node
             self.statuses[st.node] = st
+            self.run_statuses.setdefault(st.node, {})[st.header.incarnation] = st
+        self.watchdog.observe(st)
 
     def _add_recorder(self) -> None:
         rec = self.pipe.record
@@ -220,7 +236,8 @@ class Runner:
             if k in rec:
                 params[k] = rec[k]
         rid = self.recorder_id()
-        self.pipe.nodes[rid] = NodeSpec(rid, "recorder", manifest, params, inputs, restart="never")
+        # restarted, it records into a new file beside the first (services/recorder)
+        self.pipe.nodes[rid] = NodeSpec(rid, "recorder", manifest, params, inputs)
 
     def recorder_id(self) -> str:
         """The node id of the run's recorder: ``record``, unless the pipeline has a node of
@@ -285,9 +302,26 @@ class Runner:
     def _write_pids(self) -> None:
         data = {nid: {"pid": p.pid, "incarnation": p.incarnation, "state": p.state}
                 for nid, p in self.procs.items()}
-        tmp = self.run_dir / "nodes.json.tmp"
-        tmp.write_text(json.dumps(data, indent=1))
-        tmp.replace(self.run_dir / "nodes.json")
+        self._write_run_file("nodes.json", json.dumps(data, indent=1))
+
+    def _write_run_file(self, name: str, text: str) -> bool:
+        """Write one of the run folder's own files whole (through a temporary file and a
+        rename); on a full disk say so once per file and go on: the nodes matter more."""
+        tmp = self.run_dir / f"{name}.tmp"
+        try:
+            tmp.write_text(text)
+            tmp.replace(self.run_dir / name)
+            return True
+        except OSError as e:
+            if name not in self.file_errors:
+                self.file_errors[name] = str(e)
+                self._say("runner", f"cannot write {self.run_dir / name}: {e.strerror or e}; "
+                                    "the run goes on")
+            try:
+                tmp.unlink(missing_ok=True)
+            except OSError:
+                pass
+            return False
 
     def _wait_live(self, ids: list[str], timeout: float) -> None:
         """Block until every node in ``ids`` has declared its liveliness token."""
@@ -377,8 +411,12 @@ class Runner:
 
     def _gave_up(self, p: NodeProc, code) -> None:
         self.failed.append(p.spec.id)
-        self._say(p.spec.id, f"failed for good (exit code {code}); last log lines:")
-        for line in _tail(p.log_path, 15):
+        with self._lock:
+            st = self.statuses.get(p.spec.id)
+        error = st.last_error if st is not None and st.header.incarnation == p.incarnation else ""
+        self._say(p.spec.id, f"failed for good (exit code {code})" +
+                  (f": {error}" if error else "") + "; last log lines:")
+        for line in _tail(p.log_path, 15) or ["(the log is empty)"]:
             self._say(p.spec.id, "  " + line)
         # downstream must not wait forever for this node's end-of-stream
         for out in p.config.outputs:
@@ -418,7 +456,7 @@ class Runner:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / "logs").mkdir(exist_ok=True)
         self._add_recorder()
-        (self.run_dir / "pipeline.json").write_text(json.dumps(
+        self._write_run_file("pipeline.json", json.dumps(
             {"name": self.pipe.name, "file": str(self.pipe.path), "run_id": self.run_id,
              "nodes": {n.id: {"service": n.service,
                               "params": redact(n.params, n.manifest.secrets),
@@ -469,6 +507,7 @@ class Runner:
         while True:
             self._supervise_once()
             self._eos_for_restarted()
+            self._watch()
             if all(p.state in ("finished", "failed") for p in self.procs.values()):
                 if self.t_stop is not None:
                     last = max(self.procs.values(), key=lambda p: p.ended_at or 0.0)
@@ -495,6 +534,51 @@ class Runner:
                 multiprocessing.connection.wait(sentinels, timeout=sentinel_timeout)
             else:
                 time.sleep(sentinel_timeout)
+
+    def _watch(self) -> None:
+        """The watchdog's round (four times a second) and the run's timeout: a node that is
+        silent or stuck (:mod:`imuflow.runtime.watchdog`) is reported once per episode and,
+        where its restart policy allows, killed so that the supervision restarts it."""
+        now = time.monotonic()
+        if now < self._next_watch:
+            return
+        self._next_watch = now + 0.25
+        if self.timeout_s and not self.stop_requested and now - self.t_start > self.timeout_s:
+            self._say("runner", f"the run's timeout of {self.timeout_s:g} s is reached: stopping "
+                                "(sources first, then the rest drains)")
+            self.timed_out = True
+            self.failed.append("timeout")
+            self._on_signal(signal.SIGTERM, None)
+        if self.t_ready is None:
+            return
+        for nid, p in self.procs.items():
+            finding = self.watchdog.verdict(nid, p.incarnation, p.spec.watchdog_s) \
+                if p.state == "running" else None
+            if finding is None:
+                since = self._hung.pop(nid, None)
+                if since is not None and p.state == "running":
+                    self._say(nid, f"watchdog: responding again after {now - since:.1f} s")
+                continue
+            first = nid not in self._hung
+            if first:
+                self._hung[nid] = now
+            restart = finding.restart_due() and not self.stop_requested and \
+                p.spec.restart != "never" and p.incarnation < p.spec.max_restarts
+            if not (first or restart):
+                continue
+            if restart:
+                action = f"killed, to be restarted by its policy (restart: {p.spec.restart})"
+            elif finding.restart_due():
+                action = "left running (" + ("the run is stopping" if self.stop_requested else
+                                             "restart: never" if p.spec.restart == "never"
+                                             else "no restarts left") + ")"
+            else:
+                action = f"left running; restarted if it stays so for {STALL_RESTART_S:.0f} s"
+            p.watchdog.append({"t_s": round(now - self.t_start, 3), "incarnation": p.incarnation,
+                               "kind": finding.kind, "reason": finding.text, "action": action})
+            self._say(nid, f"watchdog: {finding.text}; {action}")
+            if restart:
+                p.signal(signal.SIGKILL)
 
     def _stop_all(self) -> None:
         # sources first, then the rest in graph order, recorder last
@@ -561,25 +645,47 @@ class Runner:
                     self.failed.append("rerun")
         with self._lock:
             statuses = dict(self.statuses)
+            runs = {nid: dict(r) for nid, r in self.run_statuses.items()}
         summary = {nid: {"state": p.state, "restarts": p.incarnation, "exit_codes": p.exit_codes,
-                         "counters": dict(statuses[nid].counters) if nid in statuses else {},
+                         "counters": _counters_over_runs(runs.get(nid, {})),
+                         "runs": [{"incarnation": inc, "counters": dict(st.counters)}
+                                  for inc, st in sorted(runs.get(nid, {}).items())]
+                         if len(runs.get(nid, {})) > 1 else [],
                          "info": dict(statuses[nid].info) if nid in statuses else {},
                          "warnings": list(statuses[nid].warnings) if nid in statuses else [],
-                         "last_error": statuses[nid].last_error if nid in statuses else ""}
+                         "last_error": statuses[nid].last_error if nid in statuses else "",
+                         "watchdog": p.watchdog}
                    for nid, p in self.procs.items()}
-        (self.run_dir / "summary.json").write_text(json.dumps(
+        self.summary = (
             {"run_id": self.run_id, "pipeline": self.pipe.name,
              "ready_s": (self.t_ready - self.t_start) if self.t_ready else None,
              "wall_s": time.monotonic() - self.t_start, "failed": self.failed,
+             "timeout_s": self.timeout_s, "timed_out": self.timed_out,
              "stop": None if self.t_stop is None else {
                  "files_s": time.monotonic() - self.t_stop,
                  "ended_s": {nid: round(p.ended_at - self.t_stop, 3) for nid, p in self.procs.items()
                              if p.ended_at is not None}},
              "rrd": str(self.rrd_path) if self.rerun_mode == "save" else None,
              "mcap": str(self.record_path) if self.record_path else None,
-             "nodes": summary}, indent=1))
+             "nodes": summary})
+        self._write_run_file("summary.json", json.dumps(self.summary, indent=1))
+        self.summary["file_errors"] = self.file_errors
         if not self.quiet:
             print(format_summary(self, summary), flush=True)
+
+
+_GAUGES = ("restarts", "inputs_pending")   # counters that are a state, not a count
+
+
+def _counters_over_runs(runs: dict) -> dict:
+    """A node's counters over all its runs (incarnation -> last status): counts add up, a
+    restarted node's earlier runs included (each run's last status, so a run that was killed
+    lacks what it counted in its last status period); gauges are the last run's."""
+    total: dict[str, int] = {}
+    for inc in sorted(runs):
+        for k, v in runs[inc].counters.items():
+            total[k] = int(v) if k in _GAUGES else total.get(k, 0) + int(v)
+    return total
 
 
 def _tail(path: Path, n: int) -> list[str]:
@@ -603,6 +709,9 @@ def format_summary(runner: Runner, summary: dict) -> str:
         for k, v in sorted(s["info"].items()):
             if k.startswith("summary"):
                 notes.append(f"  {nid}: {v}")
+        for event in s.get("watchdog", []):
+            notes.append(f"  {nid}: watchdog at {event['t_s']:.1f} s: {event['reason']}; "
+                         f"{event['action']}")
     if notes:
         lines += ["", "results:"] + notes
     lines.append("")
@@ -611,6 +720,8 @@ def format_summary(runner: Runner, summary: dict) -> str:
     if runner.record_path:
         lines.append(f"MCAP recording:  {runner.record_path}")
     lines.append(f"logs:            {runner.run_dir / 'logs'}")
+    for name, why in runner.file_errors.items():
+        lines.append(f"not written:     {runner.run_dir / name} ({why})")
     if runner.failed:
         lines.append(f"FAILED: {', '.join(runner.failed)}")
     return "\n".join(lines)
