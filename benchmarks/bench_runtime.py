@@ -1,7 +1,9 @@
 """Runtime benchmarks (issue 2): throughput, live latency, start-up, shutdown, memory, idle CPU.
 
 Runs real `imuflow run` processes on generated pipelines (source_synth -> 3 passthrough ->
-sink) and reads each run's summary.json. Not a test: figures depend on the machine's load.
+sink) and reads each run's summary.json; then, in the same run, a raw Zenoh chain of the same
+shape (benchmarks/raw_zenoh_chain.py: Python processes forwarding the same bytes, no imuflow)
+and prints imuflow's figures as ratios to it. Not a test: figures depend on the machine's load.
 
     .venv/bin/python benchmarks/bench_runtime.py [--quick]
 """
@@ -19,6 +21,8 @@ from pathlib import Path
 import yaml
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from raw_zenoh_chain import run_chain as raw_chain  # noqa: E402
 
 
 def chain(rate, batch, duration, realtime, hops=3, latency_file=""):
@@ -79,6 +83,10 @@ def main():
         lost = n - c["samples_in"]
         res["throughput"] = info["summary"]
         print(f"throughput: {info['summary']}; lost {lost}, gaps {c['gaps']}, wall {wall:.1f} s")
+        ours = float(info["summary"].split(" (")[1].split(" samples/s")[0].replace(",", ""))
+        raw = raw_chain(1000, n // 1000, 0.0)
+        print(f"  raw Zenoh, same shape and bytes: {raw['samples_per_s']:,.0f} samples/s, lost "
+              f"{raw['lost']}; imuflow / raw = {ours / raw['samples_per_s']:.2f}")
     with tempfile.TemporaryDirectory() as tmp:
         # 2. live latency at 1 kHz, batches of 1 and 10
         import numpy as np
@@ -91,6 +99,11 @@ def main():
             res[f"latency_b{batch}"] = (p50, p99, mx)
             print(f"latency 1 kHz batch {batch}: p50 {p50:.3f} ms, p99 {p99:.3f} ms, max {mx:.1f} ms "
                   f"over {l.size} batches (source -> 3 hops -> sink)")
+            seconds = 10 if args.quick else 30
+            raw = raw_chain(batch, int(seconds * 1000 / batch), 1000 / batch)
+            print(f"  raw Zenoh: p50 {raw['p50_ms']:.3f} ms, p99 {raw['p99_ms']:.3f} ms, max "
+                  f"{raw['max_ms']:.1f} ms, lost {raw['lost']}; imuflow / raw: p50 "
+                  f"{p50 / raw['p50_ms']:.1f}x, p99 {p99 / raw['p99_ms']:.1f}x")
     with tempfile.TemporaryDirectory() as tmp:
         # 3. a 6-node pipeline: ready time, memory, idle CPU, shutdown after SIGINT
         pipe = chain(1, 1, 0, True, hops=4)
