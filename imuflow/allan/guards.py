@@ -23,6 +23,11 @@ Rules (all thresholds are parameters):
   IMU) or a static rate above 0.35 rad/s suggests deg/s (or mrad/s) fed as rad/s; a static
   specific force near 1 suggests g, near 1000 suggests mg, instead of m/s^2.
 - Constant channel (max == min): the deviation is zero; error for that axis.
+- Model misfit (:func:`check_model_band`): the fitted five-term model must lie inside the
+  ``BAND_CONFIDENCE`` (95 %) chi-square band of the measured deviation at the fitted cluster
+  times; each run of taus where it does not is named with the measured local slope and what
+  such a shape comes from (a correlated bias over a finite time, a drift or step, a
+  periodic signal), so that it is not read as B or K.
 """
 
 from __future__ import annotations
@@ -32,10 +37,11 @@ import math
 import numba
 import numpy as np
 
+from imuflow.allan.confidence import chi2_interval
 from imuflow.units import DEG, DEG_PER_SQRT_H, STANDARD_GRAVITY
 
 __all__ = ["finding", "RecordChecker", "check_taus", "max_tau_for_error", "estimate_rate",
-           "check_arrays"]
+           "check_arrays", "BAND_CONFIDENCE", "check_model_band"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -385,3 +391,102 @@ def check_arrays(t_ns, gyro, accel, fs_hz):
     valid, breaks, _ = rc.process(t_ns, gyro, accel)
     f, static = rc.findings()
     return f, static, valid, breaks
+
+
+BAND_CONFIDENCE = 0.95
+"""Level of the band of the measured deviation the fitted model must stay inside."""
+_THREE_SIGMA = math.erf(3.0 / math.sqrt(2.0))
+
+
+def _misfit_reason(slope, above, long_end, short_end):
+    """What a measured shape the five-term model misses comes from."""
+    if not above and slope < -0.6:
+        return (f"the measured curve falls with slope {slope:+.2f}, steeper than white noise "
+                "(-1/2): a periodic signal (vibration line) or a bias correlated over a "
+                "finite time, not a noise term of the model")
+    if not above and long_end:
+        return (f"the measured curve falls (slope {slope:+.2f}) below the model at the "
+                "longest taus: a bias correlated over a finite time (Gauss-Markov-like, "
+                "flat then falling), not rate random walk or bias instability")
+    if above and slope > 0.7:
+        return (f"the measured curve rises with slope {slope:+.2f}, faster than rate random "
+                "walk (+1/2): a drift ramp or a step in the bias (temperature, switch-on), "
+                "not a noise term")
+    if above and short_end:
+        return (f"the measured curve stands above the model at the shortest taus (slope "
+                f"{slope:+.2f}): a periodic signal or coloured short-term noise")
+    return (f"the measured curve (slope {slope:+.2f}) is "
+            f"{'above' if above else 'below'} the model: a shape no sum of the five IEEE "
+            "952 terms gives (a bump: periodic or band-limited signal)")
+
+
+def check_model_band(taus, dev, model, edf, use, *, axis="", confidence=BAND_CONFIDENCE):
+    """Where the fitted model leaves the confidence band of the measured deviation.
+
+    Parameters
+    ----------
+    taus, dev, model, edf : ndarray (k,)
+        Cluster times (s), measured deviation, the model's deviation (same unit), EDF.
+    use : ndarray (k,) bool
+        The fitted cluster times.
+    axis : str
+    confidence : float
+        Level of the chi-square band (SP 1065 eq. 45).
+
+    Returns
+    -------
+    check : dict
+        {"confidence", "inside_fraction" (of the fitted taus), "inside" (per tau, None where
+        not fitted), "regions": [{"tau_min_s", "tau_max_s", "ratio_min", "ratio_max",
+        "slope", "reason"}]}
+    findings : list[dict]
+        One "model_misfit" warning per region.
+    """
+    taus = np.asarray(taus, dtype=np.float64)
+    dev = np.asarray(dev, dtype=np.float64)
+    model = np.asarray(model, dtype=np.float64)
+    use = np.asarray(use, dtype=bool) & np.isfinite(dev) & (dev > 0) & np.isfinite(model)
+    lo, hi = chi2_interval(dev, edf, confidence)
+    inside = (model >= lo) & (model <= hi)
+    # a lone tau just outside is what a 95 % band gives one time in twenty: a region is
+    # named when it spans two taus or more, or its tau lies outside the 3-sigma band
+    lo3, hi3 = chi2_interval(dev, edf, _THREE_SIGMA)
+    far = (model < lo3) | (model > hi3)
+    check = {"confidence": float(confidence), "inside_fraction": math.nan,
+             "inside": [bool(v) if u else None for v, u in zip(inside, use)], "regions": []}
+    out = []
+    idx = np.flatnonzero(use)
+    if idx.size == 0:
+        return check, out
+    check["inside_fraction"] = float(inside[idx].mean())
+    bad = idx[~inside[idx]]
+    if bad.size == 0:
+        return check, out
+    # runs of consecutive fitted taus outside the band
+    runs = np.split(bad, np.flatnonzero(np.diff(np.searchsorted(idx, bad)) != 1) + 1)
+    lt = np.log(np.where(dev > 0, dev, np.nan))
+    ltau = np.log(taus)
+    for r in runs:
+        if r.size < 2 and not far[r[0]]:
+            continue
+        a, b = int(r[0]), int(r[-1])
+        # the measured slope over the run and one fitted neighbour each side
+        pa = idx[max(0, int(np.searchsorted(idx, a)) - 1)]
+        pb = idx[min(idx.size - 1, int(np.searchsorted(idx, b)) + 1)]
+        sl = slice(pa, pb + 1)
+        ok = np.isfinite(lt[sl])
+        slope = float(np.polyfit(ltau[sl][ok], lt[sl][ok], 1)[0]) if ok.sum() >= 2 else math.nan
+        ratio = model[r] / dev[r]
+        above = bool(np.median(ratio) < 1.0)        # the measured curve above the model
+        reason = _misfit_reason(slope, above, b == idx[-1], a == idx[0])
+        region = {"tau_min_s": float(taus[a]), "tau_max_s": float(taus[b]),
+                  "ratio_min": float(ratio.min()), "ratio_max": float(ratio.max()),
+                  "slope": slope, "reason": reason}
+        check["regions"].append(region)
+        out.append(finding(
+            "model_misfit", "warning",
+            f"{axis}: the fitted model leaves the {100 * confidence:.3g} % band of the measured "
+            f"ADEV at tau {taus[a]:g}..{taus[b]:g} s (model / measured {ratio.min():.3g}.."
+            f"{ratio.max():.3g}): {reason}; the terms there are not to be read as B or K",
+            axis=axis, tau_min_s=float(taus[a]), tau_max_s=float(taus[b])))
+    return check, out

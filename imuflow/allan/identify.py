@@ -49,12 +49,12 @@ from scipy import optimize, stats
 
 from imuflow.allan.confidence import (ONE_SIGMA, alpha_from_model, chi2_interval, edf_for,
                                       edf_greenhall, noise_alpha_from_slope)
-from imuflow.allan.guards import check_taus
+from imuflow.allan.guards import check_model_band, check_taus
 from imuflow.allan.model import FACTORS, POWERS, TERMS
 from imuflow.allan.result import AXES, TERM_UNITS, AllanResult, AxisResult, NoiseTerm, sensor_of
 
-__all__ = ["B_FACTOR_SLOPE", "fit_slope", "fit_nnls", "avar_correlation", "finish_result",
-           "edf_segmented"]
+__all__ = ["B_FACTOR_SLOPE", "AIC_PENALTY", "fit_slope", "fit_nnls", "select_terms",
+           "agreement", "generalised_chi2", "avar_correlation", "finish_result", "edf_segmented"]
 
 B_FACTOR_SLOPE = 0.6648
 """Flat-level factor of the slope method (the paper's Table 1)."""
@@ -117,6 +117,23 @@ def fit_slope(taus, dev, lo=None, hi=None, *, sensor="gyro", tol=0.1, tol_b=0.1)
         line = np.log(dk) - s * lt
         tol_t = tol_b if t == "B" else tol
         cand = np.abs(local - s) <= tol_t
+        if t == "B" and not cand.any():
+            i = _clear_minimum(dk, hk)
+            if i is not None:
+                # no run within tol of flat, but a clear minimum (both sides rise above its
+                # upper bound): IEEE 952 C.1.3 reads B at the bottom of the curve
+                near = np.abs(local - s) <= 0.25
+                a = b = i
+                while a > 0 and near[a - 1]:
+                    a -= 1
+                while b < near.size - 1 and near[b + 1]:
+                    b += 1
+                value = dk[i] * scale
+                out[t] = NoiseTerm(t, value, value * lk[i] / dk[i], value * hk[i] / dk[i],
+                                   units[t], float(tk[a]), float(tk[b]), "slope", True,
+                                   f"read at the curve's minimum, tau = {tk[i]:g} s (no run "
+                                   f"of slope within {tol_t:g} of 0)")
+                continue
         if cand.any():
             # the run of taus with this slope around its most precise point; a fixed-slope
             # line fitted to it (weighted mean of log(sigma / tau^s))
@@ -150,6 +167,19 @@ def fit_slope(taus, dev, lo=None, hi=None, *, sensor="gyro", tol=0.1, tol_b=0.1)
                 f"no region of slope {s:+g} (closest local slope {local[i]:+.2f}); value and "
                 "hi are upper bounds")
     return out
+
+
+def _clear_minimum(dev, hi):
+    """Index of an interior minimum of ``dev`` that both sides rise above the minimum's
+    upper bound ``hi``, or None."""
+    if dev.size < 3:
+        return None
+    i = int(np.argmin(dev))
+    if i == 0 or i == dev.size - 1 or not np.isfinite(hi[i]):
+        return None
+    if np.max(dev[:i]) > hi[i] and np.max(dev[i + 1:]) > hi[i]:
+        return i
+    return None
 
 
 # ---------------------------------------------------------------------------------------
@@ -215,6 +245,14 @@ def avar_correlation(m, fs_hz, coeffs, span):
 # weighted NNLS
 
 
+def generalised_chi2(resid, Sigma):
+    """r' Sigma^-1 r for residuals ``resid`` of correlated estimates with covariance
+    ``Sigma`` (pseudo-inverse: neighbouring octaves are strongly correlated)."""
+    if resid.size == 0:
+        return 0.0
+    return float(resid @ np.linalg.pinv(Sigma, rcond=1e-10, hermitian=True) @ resid)
+
+
 def _nnls_weighted(A, a, sd):
     w = 1.0 / sd
     Aw = A * w[:, None]
@@ -239,7 +277,7 @@ def _sandwich(A, sd, Sigma, cols):
 
 def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sensor="gyro",
              confidence=ONE_SIGMA, terms=TERMS, tau_range=None, edf_func=None, iterations=3,
-             correlated=True):
+             correlated=True, drop=(), drop_note=""):
     """Weighted non-negative least-squares fit of the five-term model.
 
     Parameters
@@ -273,12 +311,19 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         Reweighting iterations.
     correlated : bool
         Use the tau-tau correlation for the bounds (needs ``fs_hz`` and ``n_samples``).
+    drop : sequence of str
+        Terms of ``terms`` held at zero in the fit (not supported by the data, see
+        :func:`select_terms`): reported not detected with a one-sided upper bound.
+    drop_note : str
+        Note of the dropped terms.
 
     Returns
     -------
     terms_out : dict[str, NoiseTerm]
     info : dict
-        "coeffs" (C_n), "edf" (final per tau), "alpha", "used" (mask), "cov".
+        "coeffs" (C_n), "edf" (final per tau), "alpha", "used" (mask), "cov", "birge",
+        "tau_range", and for :func:`select_terms` "chi2" (generalised, with the tau-tau
+        correlation), "Sigma" (covariance of the fitted sigma^2) and "idx" (fitted taus).
     """
     taus = np.asarray(taus, dtype=np.float64)
     dev = np.asarray(dev, dtype=np.float64)
@@ -291,6 +336,7 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
     if tau_range is not None:
         use &= (taus >= tau_range[0] * (1 - 1e-9)) & (taus <= tau_range[1] * (1 + 1e-9))
     allowed = np.array([t in terms for t in TERMS])
+    free = allowed & np.array([t not in drop for t in TERMS])
 
     def empty(note):
         out = {t: NoiseTerm(t, math.nan, math.nan, math.nan, units[t], math.nan, math.nan,
@@ -302,8 +348,9 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         return empty("fewer than two usable taus")
     idx = np.flatnonzero(use)
     tu, a = taus[idx], dev[idx] ** 2
-    A = tu[:, None] ** POWERS[None, :]
-    A[:, ~allowed] = 0.0
+    A_all = tu[:, None] ** POWERS[None, :]
+    A = A_all.copy()
+    A[:, ~free] = 0.0
     e = edf[idx].copy()
     sd = a * np.sqrt(2.0 / e)
     c = np.zeros(5)
@@ -332,14 +379,14 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
     else:
         rho = np.eye(k)
     Sigma = rho * np.outer(sd, sd)
-    active = np.flatnonzero((c > 0) & allowed)
+    active = np.flatnonzero((c > 0) & free)
     # lack of fit: when the model misses the data by more than their errors allow, widen
     # every bound by the Birge ratio sqrt(chi2 / dof) (never narrow them)
     resid = a - model
     dof = k - active.size
     birge = 1.0
+    chi2 = generalised_chi2(resid, Sigma)
     if dof > 0:
-        chi2 = float(resid @ np.linalg.pinv(Sigma, rcond=1e-10, hermitian=True) @ resid)
         birge = max(1.0, chi2 / dof)
     Sigma_b = Sigma * birge
     cov = np.full((5, 5), np.nan)
@@ -348,7 +395,9 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         cov[np.ix_(active, active)] = V
     lo_q = (1.0 - confidence) / 2.0
     hi_q = (1.0 + confidence) / 2.0
-    z1 = stats.norm.ppf(confidence)
+    # a dropped term is one whose estimate came out small: its upper bound at the upper
+    # quantile of the two-sided level, not the one-sided one, so that it still covers
+    z1 = stats.norm.ppf(hi_q)
 
     contrib = c[None, :] * tu[:, None] ** POWERS[None, :]
     dominant = np.argmax(contrib, axis=1)
@@ -387,16 +436,178 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
                                math.sqrt(c_hi / f), units[t], tmin, tmax, "nnls", True, note)
         else:
             cols = np.union1d(active, [j]).astype(int)
-            V, B = _sandwich(A, sd, Sigma_b, cols)
+            V, B = _sandwich(A_all, sd, Sigma_b, cols)
             pos = int(np.flatnonzero(cols == j)[0])
             c_free = float((B @ a)[pos])
             up = max(0.0, c_free) + z1 * math.sqrt(max(V[pos, pos], 0.0))
+            why = drop_note if t in drop and drop_note else "not detected"
             out[t] = NoiseTerm(t, 0.0, 0.0, math.sqrt(up / f), units[t], float(tu[0]),
                                float(tu[-1]), "nnls", False,
-                               "not detected; hi is a one-sided upper bound")
+                               f"{why}; hi is a one-sided upper bound")
     info = {"coeffs": c, "edf": full_edf, "alpha": alpha, "used": use, "cov": cov,
-            "birge": birge, "tau_range": (float(tu[0]), float(tu[-1]))}
+            "birge": birge, "tau_range": (float(tu[0]), float(tu[-1])), "chi2": chi2,
+            "Sigma": Sigma, "idx": idx, "n_free": int(active.size)}
     return out, info
+
+
+# ---------------------------------------------------------------------------------------
+# which terms the data support
+
+
+AIC_PENALTY = 2.0
+"""Akaike's penalty per free coefficient: a term stays when it lowers the generalised chi2
+by more than 2, i.e. when its coefficient exceeds about 1.4 times its own standard error."""
+
+
+def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
+    """The terms the data support, by Akaike's information criterion (backward elimination).
+
+    Every term of ``terms`` the full fit keeps is removed in turn; the removal that lowers
+    AIC = chi2 + ``penalty`` x (free coefficients) most is made, and so on until no removal
+    lowers it (Akaike 1974; Burnham & Anderson 2002, ch. 2). chi2 is generalised: the
+    residual of sigma^2 weighed by the inverse covariance of the estimates (tau-tau
+    correlation of :func:`avar_correlation`) of the full model, the same matrix for every
+    candidate so that their chi2 compare.
+
+    Parameters
+    ----------
+    taus, dev, edf : ndarray (k,)
+        As :func:`fit_nnls`.
+    terms : sequence of str
+        Terms allowed.
+    penalty : float
+        Information-criterion penalty per coefficient (2: AIC).
+    **kw
+        Passed to :func:`fit_nnls` (``m``, ``fs_hz``, ``n_samples``, ``order``, ``sensor``,
+        ``confidence``, ``edf_func``).
+
+    Returns
+    -------
+    terms_out : dict[str, NoiseTerm]
+        The fit on the selected terms; a term dropped is not detected, with a one-sided
+        upper bound, and its note says by how much AIC rose when it was kept.
+    info : dict
+        :func:`fit_nnls`'s, plus "selection": {"criterion", "selected", "dropped":
+        {term: AIC rise when kept}, "aic": of the selection, "alternatives": [(terms,
+        delta AIC, values)] within 2 of the best} and "selection_spread": {term: largest
+        |value - value in an alternative within delta AIC 2|}.
+    """
+    full, info = fit_nnls(taus, dev, edf, terms=terms, **kw)
+    c = info["coeffs"]
+    if "Sigma" not in info or not np.any(c > 0):
+        info["selection"] = {"criterion": "AIC", "selected": [t for t in terms],
+                             "dropped": {}, "aic": math.nan, "alternatives": []}
+        info["selection_spread"] = {}
+        return full, info
+    idx = info["idx"]
+    Sigma = info["Sigma"]
+    a = np.asarray(dev, dtype=np.float64)[idx] ** 2
+    A = np.asarray(taus, dtype=np.float64)[idx][:, None] ** POWERS[None, :]
+    quick = dict(kw, correlated=False)
+
+    def score(coeffs):
+        k = int(np.count_nonzero(coeffs > 0))
+        return generalised_chi2(a - A @ coeffs, Sigma) + penalty * k
+
+    def values(coeffs):
+        return {t: math.sqrt(coeffs[j] / FACTORS[j]) for j, t in enumerate(TERMS)}
+
+    present = [t for j, t in enumerate(TERMS) if c[j] > 0 and t in terms]
+    dropped = [t for t in terms if t not in present]
+    best = score(c)
+    seen = [(tuple(present), best, values(c))]
+    gains = {}
+    while len(present) > 1:
+        trials = []
+        for t in present:
+            _, inf_t = fit_nnls(taus, dev, edf, terms=terms, drop=dropped + [t], **quick)
+            sc = score(inf_t["coeffs"])
+            kept = tuple(x for x in present if x != t)
+            seen.append((kept, sc, values(inf_t["coeffs"])))
+            trials.append((sc, t))
+        sc, t = min(trials)
+        if sc >= best:
+            break
+        gains[t] = best - sc
+        best = sc
+        present.remove(t)
+        dropped.append(t)
+    note = "not supported by the data (AIC, Akaike 1974)"
+    if dropped and any(t in terms for t in dropped):
+        out, info = fit_nnls(taus, dev, edf, terms=terms, drop=dropped, drop_note=note, **kw)
+    else:
+        out = full
+    chosen = info["coeffs"]
+    chosen_v = values(chosen)
+    alts = [(list(k), float(sc - best), v) for k, sc, v in seen
+            if set(k) != set(present) and sc - best < penalty]
+    spread = {}
+    for t in present:
+        d = [abs(v[t] - chosen_v[t]) for _, _, v in alts]
+        spread[t] = max(d) if d else 0.0
+    info["selection"] = {"criterion": "AIC", "selected": list(present),
+                         "dropped": {t: float(g) for t, g in gains.items()},
+                         "aic": float(best), "alternatives": alts}
+    info["selection_spread"] = spread
+    return out, info
+
+
+def _widen(term, spread):
+    """The bounds of ``term`` widened in quadrature by the selection spread ``spread``."""
+    if not (term.valid and spread > 0):
+        return term
+    lo = term.value - math.hypot(term.value - term.lo, spread)
+    hi = term.value + math.hypot(term.hi - term.value, spread)
+    note = term.note
+    if spread > 0.25 * (term.hi - term.lo):
+        # say so where it matters: the selection spread is a good part of the interval
+        note = (note + "; " if note else "") + \
+            f"bounds include a spread of {100 * spread / term.value:.2g} % over models " \
+            "within delta AIC 2"
+    return NoiseTerm(term.name, term.value, max(0.0, lo), hi, term.unit, term.tau_min_s,
+                     term.tau_max_s, term.method, term.valid, note)
+
+
+def agreement(terms, slope, taus, model_dev):
+    """The fit beside the IEEE 952 slope read-offs, term by term.
+
+    For Q, N, K, R the fitted value is compared with the read-off; for B the read-off is
+    the curve's flat level (its minimum / 0.6648), and the fitted model is read the same
+    way, at its own minimum over the fitted taus, so that both come from the flat region.
+
+    Returns
+    -------
+    dict[str, dict]
+        {"fit", "slope", "ratio" (fit / slope), "agree" (the two intervals overlap),
+        "fit_flat_level" (B only: model minimum / 0.6648)}; None where either is missing.
+    """
+    out = {}
+    for t in TERMS:
+        ft, st = terms.get(t), slope.get(t)
+        fit_v, fit_lo, fit_hi = (ft.value, ft.lo, ft.hi) if ft is not None and ft.valid \
+            else (math.nan, math.nan, math.nan)
+        row = {"fit": fit_v}
+        if t == "B":
+            ok = np.isfinite(model_dev) & (model_dev > 0)
+            flat = float(np.min(model_dev[ok])) / B_FACTOR_SLOPE if ok.any() else math.nan
+            row["fit_flat_level"] = flat
+            if math.isfinite(flat) and ft is not None and ft.value > 0:
+                # the model's minimum carries the fit's relative uncertainty of B at most
+                rel_lo = ft.lo / ft.value if ft.valid else 1.0
+                rel_hi = ft.hi / ft.value if ft.valid else 1.0
+                fit_v, fit_lo, fit_hi = flat, flat * rel_lo, flat * rel_hi
+            elif math.isfinite(flat):
+                fit_v = fit_lo = fit_hi = flat
+        if st is not None and st.valid and math.isfinite(fit_v) and fit_v > 0:
+            row["slope"] = st.value
+            row["ratio"] = fit_v / st.value
+            row["agree"] = bool(fit_lo <= st.hi and st.lo <= fit_hi)
+        else:
+            row["slope"] = st.value if st is not None and st.valid else math.nan
+            row["ratio"] = math.nan
+            row["agree"] = None
+        out[t] = row
+    return out
 
 
 # ---------------------------------------------------------------------------------------
@@ -490,11 +701,13 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
             good[:] = False
             ax_warn.append("constant signal: no model")
         use = fit_mask & good
-        terms_out, info = fit_nnls(
+        terms_out, info = select_terms(
             np.where(use, dev.taus, np.nan), np.where(use, y, np.nan), edf0, m=dev.m,
             fs_hz=dev.fs_hz, n_samples=dev.n_samples, order=dev.order, sensor=sensor,
             confidence=confidence, terms=terms,
             edf_func=lambda a: edf_segmented(dev, a))
+        spread = info.get("selection_spread", {})
+        terms_out = {t: _widen(v, spread.get(t, 0.0)) for t, v in terms_out.items()}
         coeffs = info["coeffs"]
         if np.any(coeffs > 0):
             alpha = alpha_from_model(dev.taus, coeffs)
@@ -503,10 +716,22 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
             edf = edf0
         lo, hi = chi2_interval(y, edf, confidence)
         slope = fit_slope(dev.taus[use], y[use], lo[use], hi[use], sensor=sensor)
+        model = np.sqrt(np.maximum(coeffs[None, :] * dev.taus[:, None] ** POWERS[None, :],
+                                   0.0).sum(axis=1))
+        band, misfit = ({"confidence": None, "inside_fraction": math.nan, "inside": [],
+                         "regions": []}, [])
+        if np.any(coeffs > 0):
+            band, misfit = check_model_band(dev.taus, y, model, edf, use, axis=name)
+        findings.extend(misfit)
+        ax_warn.extend(f["message"] for f in misfit)
+        sel = info.get("selection", {})
         results.append(AxisResult(axis=name, sensor=sensor, taus=dev.taus.copy(), adev=y.copy(),
                                   lo=lo, hi=hi, edf=edf, n_terms=dev.n_terms.copy(),
                                   terms=terms_out, slope=slope, confidence=confidence,
-                                  fit_tau_range=rng, warnings=ax_warn))
+                                  fit_tau_range=rng, warnings=ax_warn, selection=sel,
+                                  band=band,
+                                  agreement=agreement(terms_out, slope, dev.taus[use],
+                                                      model[use])))
     return AllanResult(axes=results, fs_hz=dev.fs_hz, n_samples=dev.n_samples, kind=dev.kind,
                        max_overlap=dev.meta.get("max_overlap"), confidence=confidence,
                        static=static, warnings=findings, sensor_time_ns=sensor_time_ns,

@@ -45,6 +45,7 @@ import math
 import numpy as np
 
 from imuflow import units as U
+from imuflow.allan.identify import B_FACTOR_SLOPE
 from imuflow.allan.model import FACTORS, POWERS, TERMS
 from imuflow.allan.result import SIGNAL_UNITS
 
@@ -113,8 +114,11 @@ def table(result, *, people=True, measured=True):
         lines.append("")
         lines.append(f"{ax.axis}  (fit on tau {ax.fit_tau_range[0]:g} .. "
                      f"{ax.fit_tau_range[1]:g} s)")
-        lines.append(f"  {'term':4} {'fit':>10} {'lo':>10} {'hi':>10} {'slope':>10}  "
-                     f"{'unit':15}{'tau range s':>20}  note")
+        sel = ax.selection.get("selected") if ax.selection else None
+        if sel is not None:
+            lines.append(f"  selected by AIC (the terms the data support): {', '.join(sel) or 'none'}")
+        lines.append(f"  {'term':4} {'fit':>10} {'lo':>10} {'hi':>10} {'slope':>10} "
+                     f"{'fit/slope':>9}  {'unit':15}{'tau range s':>20}  note")
         for t in TERMS:
             term = ax.terms[t]
             sl = ax.slope.get(t)
@@ -129,8 +133,26 @@ def table(result, *, people=True, measured=True):
             rng = f"{term.tau_min_s:g}..{term.tau_max_s:g}" if np.isfinite(term.tau_min_s) \
                 else "-"
             flag = "" if term.valid else "(not identified) "
-            lines.append(f"  {t:4} {_g(v)} {_g(lo)} {_g(hi)} {_g(sv)}  {unit:15}{rng:>20}  "
-                         f"{flag}{term.note}")
+            ag = ax.agreement.get(t, {}) if ax.agreement else {}
+            ratio = ag.get("ratio", math.nan)
+            if ag.get("agree") is False:
+                flag += "(fit and slope read-off disagree) "
+            lines.append(f"  {t:4} {_g(v)} {_g(lo)} {_g(hi)} {_g(sv)} {_g(ratio, 9)}  "
+                         f"{unit:15}{rng:>20}  {flag}{term.note}")
+        flat = ax.agreement.get("B", {}).get("fit_flat_level") if ax.agreement else None
+        if flat is not None and np.isfinite(flat):
+            k = PEOPLE_UNITS[ax.sensor]["B"][1] if people else 1.0
+            unit = PEOPLE_UNITS[ax.sensor]["B"][0] if people else ax.terms["B"].unit
+            lines.append(f"  B read off the fitted curve's minimum (/ {B_FACTOR_SLOPE:g}, as the slope "
+                         f"read-off): {flat / k:.4g} {unit}")
+        if ax.band and ax.band.get("confidence"):
+            lines.append(f"  model inside the {100 * ax.band['confidence']:.3g} % band of the "
+                         f"measured ADEV at {100 * ax.band['inside_fraction']:.3g} % of the "
+                         "fitted cluster times")
+            for r in ax.band.get("regions", []):
+                lines.append(f"  does not fit at tau {r['tau_min_s']:g}..{r['tau_max_s']:g} s "
+                             f"(model / measured {r['ratio_min']:.3g}..{r['ratio_max']:.3g}): "
+                             f"{r['reason']}")
         if people:
             name, k = DATASHEET_N[ax.sensor]
             lines.append(f"  N as a data sheet prints it: {ax.n.value / k:.4g} {name}")

@@ -44,6 +44,21 @@ def _f(v):
     return v if math.isfinite(v) else None
 
 
+def _clean(v):
+    """A JSON-ready copy of nested dicts, lists and tuples: floats finite or None."""
+    if isinstance(v, dict):
+        return {str(k): _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (bool, np.bool_)) or v is None:
+        return None if v is None else bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return _f(v)
+    return v
+
+
 def _list(a):
     return [_f(v) for v in np.asarray(a, dtype=np.float64).ravel()]
 
@@ -115,6 +130,19 @@ class AxisResult:
         The IEEE slope-method read-offs, for comparison.
     confidence : float
         Two-sided confidence level of every bound.
+    fit_tau_range : (float, float)
+        Cluster times fitted, s.
+    warnings : list[str]
+    selection : dict
+        Which terms the data support (:func:`imuflow.allan.identify.select_terms`):
+        "criterion", "selected", "dropped" {term: AIC rise when kept}, "aic",
+        "alternatives" [(terms, delta AIC, values)].
+    band : dict
+        Whether the model lies inside the 95 % band of the measured deviation
+        (:func:`imuflow.allan.guards.check_model_band`): "confidence", "inside_fraction",
+        "inside" per tau, "regions" that do not fit and why.
+    agreement : dict
+        The fit beside the slope read-offs (:func:`imuflow.allan.identify.agreement`).
     """
 
     axis: str
@@ -130,6 +158,9 @@ class AxisResult:
     confidence: float
     fit_tau_range: tuple = (float("nan"), float("nan"))
     warnings: list = field(default_factory=list)
+    selection: dict = field(default_factory=dict)
+    band: dict = field(default_factory=dict)
+    agreement: dict = field(default_factory=dict)
 
     @property
     def q(self):
@@ -168,6 +199,9 @@ class AxisResult:
             "terms": {k: v.to_dict() for k, v in self.terms.items()},
             "slope_method": {k: v.to_dict() for k, v in self.slope.items()},
             "warnings": list(self.warnings),
+            "selection": _clean(self.selection),
+            "fit_check": _clean(self.band),
+            "agreement": _clean(self.agreement),
         }
 
 

@@ -40,7 +40,7 @@ from imuflow.imu import ImuSamples
 from imuflow.io.allan_model import load_model_json
 from imuflow.stages.base import Report, stage_params
 
-__all__ = ["AllanMonitor", "AllanMonitorParams"]
+__all__ = ["AllanMonitor", "AllanMonitorParams", "fit_summary"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,23 @@ class AllanMonitorParams:
 
 MAD_TO_SIGMA = 1.4826
 """Scale of the median absolute deviation to a normal standard deviation (1 / Phi^-1(3/4))."""
+
+
+def fit_summary(res: AllanResult) -> str:
+    """The status line of a model: per axis, the terms the data support, each fitted value
+    over its IEEE 952 slope read-off (B: the fitted curve's flat level over the measured
+    one), and the share of fitted taus where the model lies inside the 95 % band."""
+    parts = []
+    for ax in res.axes:
+        ratios = [f"{t} {ag['ratio']:.3g}" for t, ag in ax.agreement.items()
+                  if ag.get("ratio") is not None and math.isfinite(ag["ratio"])]
+        sel = ",".join(ax.selection.get("selected", [])) if ax.selection else ""
+        inside = ax.band.get("inside_fraction", math.nan) if ax.band else math.nan
+        band = f"inside 95 % band {100 * inside:.0f} %" if math.isfinite(inside) else "no model"
+        misfit = len(ax.band.get("regions", [])) if ax.band else 0
+        parts.append(f"{ax.axis}: [{sel}] fit/slope {' '.join(ratios) or '-'}; {band}"
+                     + (f", {misfit} region(s) not fitted" if misfit else ""))
+    return "; ".join(parts)
 
 
 class AllanMonitor:
@@ -190,6 +207,7 @@ class AllanMonitor:
         self.result = res
         self.report.info["static_s"] = f"{self.static_s:.1f}"
         self.report.info["state_bytes"] = str(self.monitor.nbytes)
+        self.report.info["fit_vs_slope"] = fit_summary(res)
         for w in res.warnings:
             code = w.get("code", "") if isinstance(w, dict) else str(w)
             key = (code, w.get("axis")) if isinstance(w, dict) else code
