@@ -155,3 +155,108 @@ def test_stream_with_all_bad_chunks_does_not_crash():
     res = analyse_stream(iter([(t, g, a)]), FS)
     assert "nan_inf" in codes(res)
     res.to_json()
+
+
+# ---------------------------------------------------------------------------------------
+# records that are not the five-term model (issue 13 item 2): each fits inside the 95 %
+# band of the measured ADEV at 90 % of the fitted taus, or is named
+
+DEP_N = 360_000           # 1 h at 100 Hz
+GYRO_N = 1e-3             # rad/sqrt(s)
+
+
+def flicker_fft(n, B, rng):
+    """Flicker of one-sided PSD B^2 / (pi f) by 1/f shaping of a white spectrum over twice
+    the record (written here, independently of imuflow.allan.synth and imuflow.sim)."""
+    L = 2 * n
+    W = np.fft.rfft(rng.standard_normal((L, 3)), axis=0)
+    f = np.fft.rfftfreq(L, 1.0 / FS)
+    shape = np.zeros_like(f)
+    shape[1:] = np.sqrt(B * B / (math.pi * f[1:]) * FS / 2.0)
+    return np.fft.irfft(W * shape[:, None], n=L, axis=0)[:n]
+
+
+def departure_record(seed, extra):
+    """Gyro white + flicker + random walk plus ``extra(t_s, rng)`` (n, 3); accel white."""
+    rng = np.random.default_rng(seed)
+    n = DEP_N
+    t_s = np.arange(n) / FS
+    g = GYRO_N * math.sqrt(FS) * rng.standard_normal((n, 3))
+    g += flicker_fft(n, 2e-4, rng)
+    g += np.cumsum(5e-6 / math.sqrt(FS) * rng.standard_normal((n, 3)), axis=0)
+    g += extra(t_s, rng)
+    a = 5e-3 * math.sqrt(FS) * rng.standard_normal((n, 3)) + [0, 0, -STANDARD_GRAVITY]
+    return (t_s * 1e9).astype(np.int64), g, a
+
+
+def fits_or_is_named(ax):
+    """Inside the 95 % band at >= 90 % of the fitted taus, or every other region named."""
+    inside = ax.band["inside_fraction"]
+    return inside >= 0.9 or (ax.band["regions"] and all(r["reason"] for r in ax.band["regions"]))
+
+
+def test_flicker_by_1_over_f_shaping_fits_inside_the_95_percent_band():
+    res = analyse_arrays(*departure_record(1, lambda t, rng: 0.0), FS)
+    for name in ("gyro_x", "gyro_y", "gyro_z"):
+        ax = res.axis(name)
+        assert fits_or_is_named(ax), (name, ax.band)
+        assert ax.agreement["N"]["agree"], ax.agreement["N"]
+        assert ax.n.value == pytest.approx(GYRO_N, rel=0.02)
+    assert not codes(res) & {"vibration_line", "bias_step", "drift_ramp"}
+
+
+def test_temperature_ramp_is_named_a_drift_ramp_not_a_noise_term():
+    """A warm-up drift as a linear rate ramp R = 2e-6 rad/s^2 (0.41 deg/s over the hour, as
+    a MEMS gyro warming up): named "drift ramp" with its value per hour."""
+    R = 2e-6
+    res = analyse_arrays(*departure_record(2, lambda t, rng: R * t[:, None] * np.ones(3)), FS)
+    ramps = [w for w in res.warnings if w["code"] == "drift_ramp"]
+    assert {w["axis"] for w in ramps} == {"gyro_x", "gyro_y", "gyro_z"}
+    for w in ramps:
+        assert w["rate_ramp"] == pytest.approx(R, rel=0.3)
+        assert "not a noise term" in w["message"] and "deg/h per h" in w["message"]
+    for name in ("gyro_x", "gyro_y", "gyro_z"):
+        assert fits_or_is_named(res.axis(name))
+
+
+def test_quantized_rate_fits_or_is_named():
+    """The rate rounded to an LSB of 1.5 x the per-sample noise (white-like rounding)."""
+    lsb = 1.5 * GYRO_N * math.sqrt(FS)
+    t, g, a = departure_record(3, lambda t, rng: 0.0)
+    res = analyse_arrays(t, np.round(g / lsb) * lsb, a, FS)
+    for name in ("gyro_x", "gyro_y", "gyro_z"):
+        ax = res.axis(name)
+        assert fits_or_is_named(ax), ax.band
+        # rounding adds lsb^2 / 12 of white variance per sample (Widrow)
+        n_q = math.sqrt(GYRO_N ** 2 + lsb ** 2 / 12.0 / FS)
+        assert ax.n.value == pytest.approx(n_q, rel=0.03)
+
+
+def test_vibration_line_in_a_static_record_is_named():
+    """A 17 Hz line of 0.01 rad/s rms on every gyro axis: named with its frequency and
+    amplitude, and the fit either follows the curve or names where it does not."""
+    amp = 0.01 * math.sqrt(2.0)
+    res = analyse_arrays(*departure_record(
+        4, lambda t, rng: amp * np.sin(2 * math.pi * 17.0 * t)[:, None] * np.ones(3)), FS)
+    lines = [w for w in res.warnings if w["code"] == "vibration_line"]
+    assert {w["axis"] for w in lines} == {"gyro_x", "gyro_y", "gyro_z"}
+    for w in lines:
+        assert w["frequency_hz"] == pytest.approx(17.0, abs=0.2)
+        assert w["rms"] == pytest.approx(0.01, rel=0.2)
+        assert "not quantization" in w["message"]
+    for name in ("gyro_x", "gyro_y", "gyro_z"):
+        assert fits_or_is_named(res.axis(name))
+
+
+def test_step_in_bias_is_named_not_folded_into_k():
+    """A bias step of 0.005 rad/s at t = 1800 s: named with its size and time."""
+    step = 0.005
+    res = analyse_arrays(*departure_record(
+        5, lambda t, rng: step * (t >= 1800.0)[:, None] * np.ones(3)), FS)
+    steps = [w for w in res.warnings if w["code"] == "bias_step"]
+    assert {w["axis"] for w in steps} == {"gyro_x", "gyro_y", "gyro_z"}
+    for w in steps:
+        assert w["step"] == pytest.approx(step, rel=0.1)
+        assert w["t_s"] == pytest.approx(1800.0, abs=5.0)
+    for name in ("gyro_x", "gyro_y", "gyro_z"):
+        assert fits_or_is_named(res.axis(name))

@@ -23,6 +23,10 @@ Rules (all thresholds are parameters):
   IMU) or a static rate above 0.35 rad/s suggests deg/s (or mrad/s) fed as rad/s; a static
   specific force near 1 suggests g, near 1000 suggests mg, instead of m/s^2.
 - Constant channel (max == min): the deviation is zero; error for that axis.
+- Signals that are not noise terms (:meth:`RecordChecker.departures`): a line in the
+  spectrum (vibration in a static record: it would read as quantization Q) and a step in the
+  bias (it would read as rate random walk K); a rate ramp R identified is named a drift ramp
+  (temperature), not a noise term (:func:`imuflow.allan.identify.finish_result`).
 - Model misfit (:func:`check_model_band`): the fitted five-term model must lie inside the
   ``BAND_CONFIDENCE`` (95 %) chi-square band of the measured deviation at the fitted cluster
   times; each run of taus where it does not is named with the measured local slope and what
@@ -36,6 +40,7 @@ import math
 
 import numba
 import numpy as np
+from scipy.ndimage import median_filter
 
 from imuflow.allan.confidence import chi2_interval
 from imuflow.units import DEG, DEG_PER_SQRT_H, STANDARD_GRAVITY
@@ -149,6 +154,14 @@ def estimate_rate(t_ns):
     return 1e9 / float(np.median(d))
 
 
+_SEG = 1024
+_HANN = np.hanning(_SEG)
+_LINE_RATIO = 4.0
+_MAX_MEANS = 1 << 16
+_STEP_W = 30
+_STEP_RATIO = 8.0
+
+
 class RecordChecker:
     """Incremental checks of an IMU record, chunk by chunk, in bounded memory.
 
@@ -197,6 +210,13 @@ class RecordChecker:
         self.first_dir = None
         self.gyro_mean_sum = np.zeros(3)
         self.norm_sum = 0.0
+        # window means kept for the step test, pairs merged beyond _MAX_MEANS (bounded)
+        self._means = np.empty((0, 6))
+        self._mean_scale = 1
+        # Welch periodogram (Hann, _SEG samples) for the line test
+        self._psd = np.zeros((_SEG // 2 + 1, 6))
+        self._n_seg = 0
+        self._tail = np.empty((0, 6))
 
     def process(self, t_ns, gyro, accel):
         """Check one chunk.
@@ -230,6 +250,8 @@ class RecordChecker:
         nm = _scan(data, valid, self._last, self._have_last, self.vmin, self.vmax, self._s1,
                    self._s2, self._nd, self._wsum, self._wn, self.window, means)
         self._windows(means[:nm])
+        self._keep_means(means[:nm])
+        self._welch(data[valid])
         if t_ns is not None:
             t = np.asarray(t_ns)
             if t.shape != (n,):
@@ -286,6 +308,122 @@ class RecordChecker:
             cosang = np.clip(d @ self.first_dir, -1.0, 1.0)
             self.max_tilt = max(self.max_tilt, float(np.arccos(cosang.min())))
 
+    def _keep_means(self, means):
+        """Keep window means (for :meth:`departures`), merging pairs to stay bounded."""
+        if means.shape[0] == 0:
+            return
+        if self._mean_scale > 1:
+            # merge the new windows to the current scale (a partial group is dropped: the
+            # step test needs no sample-exact means)
+            k = means.shape[0] // self._mean_scale * self._mean_scale
+            means = means[:k].reshape(-1, self._mean_scale, 6).mean(axis=1)
+        self._means = np.vstack([self._means, means])
+        while self._means.shape[0] > _MAX_MEANS:
+            k = self._means.shape[0] // 2 * 2
+            self._means = self._means[:k].reshape(-1, 2, 6).mean(axis=1)
+            self._mean_scale *= 2
+
+    def _welch(self, data):
+        """Add the Hann periodograms of the full segments of ``data`` (valid samples)."""
+        x = np.vstack([self._tail, data]) if self._tail.shape[0] else data
+        k = x.shape[0] // _SEG
+        if k:
+            seg = x[:k * _SEG].reshape(k, _SEG, 6)
+            seg = seg - seg.mean(axis=1, keepdims=True)
+            spec = np.fft.rfft(seg * _HANN[None, :, None], axis=1)
+            self._psd += (np.abs(spec) ** 2).sum(axis=0)
+            self._n_seg += k
+        self._tail = x[k * _SEG:].copy()
+
+    def departures(self, axes=("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")):
+        """Findings about signals that are not noise terms: a line in the spectrum of a
+        static record (vibration) and a step in the bias.
+
+        A line: a bin of the Welch periodogram (Hann, 1024 samples) more than
+        ``_LINE_RATIO`` times the median of its 33 neighbours (at 8 or more segments the
+        ratio of an averaged noise periodogram exceeds 4 with probability below 1e-6); its
+        rms amplitude is the excess power summed over the Hann main lobe. Its Allan
+        deviation is a bump near tau = 0.37 / f falling as 1 / tau: it would be read as
+        quantization Q.
+
+        A step: the difference d_k of the means of the ``_STEP_W`` windows after and before
+        window k, more than ``_STEP_RATIO`` times its robust scale (1.4826 MAD over k). A
+        step's Allan deviation rises as sqrt(tau): it would be read as rate random walk K.
+        """
+        out = []
+        fs = self.fs_hz
+        if self._n_seg >= 8:
+            psd = self._psd / self._n_seg * 2.0 / (fs * float(np.sum(_HANN ** 2)))
+            df = fs / _SEG
+            for j, ax in enumerate(axes):
+                p = psd[:, j]
+                ref = median_filter(p, size=33, mode="nearest")
+                ratio = np.where(ref > 0, p / np.where(ref > 0, ref, 1.0), 0.0)
+                ratio[:4] = 0.0                 # the low end is the bias, not a line
+                k = int(np.argmax(ratio))
+                if ratio[k] > _LINE_RATIO:
+                    lobe = slice(max(0, k - 2), k + 3)
+                    power = float(np.sum(np.maximum(p[lobe] - ref[lobe], 0.0)) * df)
+                    unit = "rad/s" if j < 3 else "m/s^2"
+                    out.append(finding(
+                        "vibration_line", "warning",
+                        f"{ax}: a line at {k * df:.4g} Hz of {math.sqrt(power):.3g} {unit} rms in "
+                        f"the spectrum ({ratio[k]:.3g} x the neighbouring level): vibration or "
+                        "interference, not a noise term; its Allan deviation (a bump near tau "
+                        f"= {0.37 / (k * df):.3g} s, then falling as 1/tau) is not quantization "
+                        "Q: filter the line out (a notch) before reading Q and N",
+                        axis=ax, frequency_hz=k * df, rms=math.sqrt(power)))
+        x = self._means
+        w = _STEP_W
+        win_s = self.window * self._mean_scale / fs
+        if x.shape[0] >= 4 * w:
+            # a drift ramp: the window means lie on a line (R^2 > 0.95, residual under a
+            # fifth of the change along the record): a deterministic trend, not a walk
+            # on means of up to 64 windows (at least 30 of them), so that white noise does
+            # not hide a line
+            blk = max(1, min(64, x.shape[0] // 30))
+            nb = x.shape[0] // blk
+            xb = x[:nb * blk].reshape(nb, blk, 6).mean(axis=1)
+            tt = (np.arange(nb) + 0.5) * blk * win_s
+            tc = tt - tt.mean()
+            xc = xb - xb.mean(axis=0)
+            slope = (tc @ xc) / (tc @ tc)
+            resid = xc - tc[:, None] * slope[None, :]
+            ss = np.sum(xc ** 2, axis=0)
+            r2 = 1.0 - np.sum(resid ** 2, axis=0) / np.where(ss > 0, ss, np.inf)
+            change = np.abs(slope) * (tt[-1] - tt[0])
+            rms = np.sqrt(np.mean(resid ** 2, axis=0))
+            for j, ax in enumerate(axes):
+                if r2[j] > 0.95 and rms[j] < 0.2 * change[j]:
+                    per_h, unit = (slope[j] * 3600.0 ** 2 / DEG, "deg/h") if j < 3 else \
+                        (slope[j] * 3600.0, "m/s^2")
+                    out.append(finding(
+                        "drift_ramp", "warning",
+                        f"{ax}: drift ramp of {per_h:.3g} {unit} per h over the record (the "
+                        f"window means lie on a line, R^2 = {r2[j]:.3f}): a deterministic drift "
+                        "(temperature, warm-up), not a noise term; it reads as rate ramp R or "
+                        "rate random walk K: detrend the record before reading K",
+                        axis=ax, rate_ramp=float(slope[j])))
+        if x.shape[0] >= 4 * w:
+            c = np.vstack([np.zeros((1, 6)), np.cumsum(x, axis=0)])
+            k = np.arange(w, x.shape[0] - w + 1)
+            d = (c[k + w] - c[k]) / w - (c[k] - c[k - w]) / w
+            mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0) * 1.4826
+            for j, ax in enumerate(axes):
+                if not mad[j] > 0:
+                    continue
+                i = int(np.argmax(np.abs(d[:, j])))
+                if abs(d[i, j]) > _STEP_RATIO * mad[j]:
+                    unit = "rad/s" if j < 3 else "m/s^2"
+                    out.append(finding(
+                        "bias_step", "warning",
+                        f"{ax}: a step of {d[i, j]:.3g} {unit} in the bias at t = "
+                        f"{k[i] * win_s:.6g} s from the start ({abs(d[i, j]) / mad[j]:.3g} x "
+                        "the scatter of such differences): not a noise term; it reads as rate "
+                        "random walk K (slope +1/2) and raises B: split the record there",
+                        axis=ax, step=float(d[i, j]), t_s=float(k[i] * win_s)))
+        return out
+
     def density(self):
         """White-noise density estimate per channel, std(diff) / sqrt(2 fs) (SI/sqrt(Hz))."""
         nd = int(self._nd[0])
@@ -338,6 +476,7 @@ class RecordChecker:
                     "constant_signal", "error",
                     f"{ax} is constant ({self.vmin[j]:g}): its Allan deviation is zero; the "
                     "channel is missing, saturated or stuck", axis=ax))
+        out.extend(self.departures(axes))
         static = None
         if self.n_windows:
             static = True

@@ -49,9 +49,10 @@ from scipy import optimize, stats
 
 from imuflow.allan.confidence import (ONE_SIGMA, alpha_from_model, chi2_interval, edf_for,
                                       edf_greenhall, noise_alpha_from_slope)
-from imuflow.allan.guards import check_model_band, check_taus
+from imuflow.allan.guards import check_model_band, check_taus, finding
 from imuflow.allan.model import FACTORS, POWERS, TERMS
 from imuflow.allan.result import AXES, TERM_UNITS, AllanResult, AxisResult, NoiseTerm, sensor_of
+from imuflow.units import DEG
 
 __all__ = ["B_FACTOR_SLOPE", "AIC_PENALTY", "fit_slope", "fit_nnls", "select_terms",
            "agreement", "generalised_chi2", "avar_correlation", "finish_result", "edf_segmented"]
@@ -262,6 +263,10 @@ def _nnls_weighted(A, a, sd):
     return x / scale
 
 
+_BIRGE_MIN_DOF = 8
+_BIRGE_FLOOR = 0.25
+
+
 def _sandwich(A, sd, Sigma, cols):
     """Covariance of the WLS coefficients on columns ``cols``."""
     Ac = A[:, cols]
@@ -380,14 +385,18 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         rho = np.eye(k)
     Sigma = rho * np.outer(sd, sd)
     active = np.flatnonzero((c > 0) & free)
-    # lack of fit: when the model misses the data by more than their errors allow, widen
-    # every bound by the Birge ratio sqrt(chi2 / dof) (never narrow them)
+    # the covariance scaled by the reduced chi-square (Birge ratio; as scipy's curve_fit
+    # without absolute_sigma): widens every bound where the model misses the data by more
+    # than their errors allow, and narrows them where the asymptotic tau-tau covariance is
+    # larger than the scatter shows (long records: chi2 / dof about 0.6 in simulation);
+    # with few degrees of freedom the ratio is too noisy to narrow by
     resid = a - model
     dof = k - active.size
     birge = 1.0
     chi2 = generalised_chi2(resid, Sigma)
     if dof > 0:
-        birge = max(1.0, chi2 / dof)
+        birge = chi2 / dof if dof >= _BIRGE_MIN_DOF else max(1.0, chi2 / dof)
+        birge = max(birge, _BIRGE_FLOOR)
     Sigma_b = Sigma * birge
     cov = np.full((5, 5), np.nan)
     if active.size:
@@ -489,8 +498,8 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     info : dict
         :func:`fit_nnls`'s, plus "selection": {"criterion", "selected", "dropped":
         {term: AIC rise when kept}, "aic": of the selection, "alternatives": [(terms,
-        delta AIC, values)] within 2 of the best} and "selection_spread": {term: largest
-        |value - value in an alternative within delta AIC 2|}.
+        delta AIC, values)] within 2 of the best} and "selection_spread": {term: the
+        Akaike-weighted rms of value - value of each candidate model}.
     """
     full, info = fit_nnls(taus, dev, edf, terms=terms, **kw)
     c = info["coeffs"]
@@ -541,10 +550,15 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     chosen_v = values(chosen)
     alts = [(list(k), float(sc - best), v) for k, sc, v in seen
             if set(k) != set(present) and sc - best < penalty]
+    # the spread over the candidate models by their Akaike weights exp(-delta / 2)
+    # (Burnham & Anderson 2002, eq. 4.9: the unconditional variance's selection part)
+    delta = np.array([sc - best for _, sc, _ in seen])
+    w = np.exp(-0.5 * np.maximum(delta, 0.0))
+    w /= w.sum()
     spread = {}
     for t in present:
-        d = [abs(v[t] - chosen_v[t]) for _, _, v in alts]
-        spread[t] = max(d) if d else 0.0
+        d2 = np.array([(v[t] - chosen_v[t]) ** 2 for _, _, v in seen])
+        spread[t] = float(math.sqrt(np.sum(w * d2)))
     info["selection"] = {"criterion": "AIC", "selected": list(present),
                          "dropped": {t: float(g) for t, g in gains.items()},
                          "aic": float(best), "alternatives": alts}
@@ -562,8 +576,8 @@ def _widen(term, spread):
     if spread > 0.25 * (term.hi - term.lo):
         # say so where it matters: the selection spread is a good part of the interval
         note = (note + "; " if note else "") + \
-            f"bounds include a spread of {100 * spread / term.value:.2g} % over models " \
-            "within delta AIC 2"
+            f"bounds include a spread of {100 * spread / term.value:.2g} % over the " \
+            "candidate models (Akaike weights)"
     return NoiseTerm(term.name, term.value, max(0.0, lo), hi, term.unit, term.tau_min_s,
                      term.tau_max_s, term.method, term.valid, note)
 
@@ -724,6 +738,17 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
             band, misfit = check_model_band(dev.taus, y, model, edf, use, axis=name)
         findings.extend(misfit)
         ax_warn.extend(f["message"] for f in misfit)
+        r = terms_out["R"]
+        named = any(f.get("code") == "drift_ramp" and f.get("axis") == name for f in findings)
+        if r.valid and r.value > 0 and not named:
+            # a rate ramp in a static record is a drift (temperature, warm-up), not noise
+            per_h, unit = (r.value * 3600.0 * 3600.0 / DEG, "deg/h") if sensor == "gyro" \
+                else (r.value * 3600.0, "m/s^2")
+            msg = (f"{name}: drift ramp of {per_h:.3g} {unit} per h (R = {r.value:.3g} "
+                   f"{r.unit}): a deterministic drift (temperature?), not a noise term; "
+                   "detrend the record before reading K")
+            findings.append(finding("drift_ramp", "warning", msg, axis=name, rate_ramp=r.value))
+            ax_warn.append(msg)
         sel = info.get("selection", {})
         results.append(AxisResult(axis=name, sensor=sensor, taus=dev.taus.copy(), adev=y.copy(),
                                   lo=lo, hi=hi, edf=edf, n_terms=dev.n_terms.copy(),
