@@ -38,6 +38,15 @@ Two methods:
     transfer function H); each coefficient gets a Satterthwaite EDF 2 C^2 / var(C) and a
     chi-square interval, mapped to the parameter. A term the fit sets to zero is reported
     as not detected, with a one-sided upper bound.
+
+``select_terms``
+    The terms the data support: backward elimination by Akaike's information criterion on
+    the generalised chi2 (a term stays when it lowers chi2 by more than 2); the bounds
+    include the Akaike-weighted spread of each value over the candidate models (Burnham &
+    Anderson 2002, eq. 4.9). :func:`finish_result` then checks the model against the 95 %
+    band of the measured curve (:func:`imuflow.allan.guards.check_model_band`), names each
+    region that does not fit and why, and puts the slope read-offs beside the fit with their
+    agreement (:func:`agreement`).
 """
 
 from __future__ import annotations
@@ -264,7 +273,7 @@ def _nnls_weighted(A, a, sd):
 
 
 _BIRGE_MIN_DOF = 8
-_BIRGE_FLOOR = 0.25
+_BIRGE_FLOOR = 0.5
 
 
 def _sandwich(A, sd, Sigma, cols):
