@@ -17,6 +17,7 @@ Term sets:
           (T / 9): crossovers Q/N, N/B, B/K, K/R at 0.05 s, 1 s, T/80 and T/20.
 
 Usage:  .venv/bin/python benchmarks/bench_allan_coverage.py [--quick] [--seeds 50]
+            [--sets paper,five] [--durations 1200,25200]
         (--quick: 10 seeds and the 20 min record only)
 """
 
@@ -75,10 +76,11 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="10 seeds, 20 min only")
     p.add_argument("--seeds", type=int, default=50)
-    p.add_argument("--sets", default="paper,five")
+    p.add_argument("--sets", default="paper,five", help="term sets, comma-separated")
+    p.add_argument("--durations", default="1200,25200", help="record lengths in s")
     args = p.parse_args(argv)
     seeds = 10 if args.quick else args.seeds
-    durations = [1200.0] if args.quick else [1200.0, 7 * 3600.0]
+    durations = [1200.0] if args.quick else [float(v) for v in args.durations.split(",")]
     sets = args.sets.split(",")
     print(f"{seeds} seeds per case, 68.3 % bounds, octave OADEV at {FS:g} Hz")
     print(f"{'record':>8} {'set':6} {'term':4} {'coverage %':>10} {'median est/true':>16} "

@@ -64,7 +64,7 @@ from imuflow.allan.result import AXES, TERM_UNITS, AllanResult, AxisResult, Nois
 from imuflow.units import DEG
 
 __all__ = ["B_FACTOR_SLOPE", "AIC_PENALTY", "fit_slope", "fit_nnls", "select_terms",
-           "agreement", "generalised_chi2", "avar_correlation", "finish_result", "edf_segmented"]
+           "agreement", "generalised_chi2", "avar_correlation", "mixed_edf_ratio", "finish_result", "edf_segmented"]
 
 B_FACTOR_SLOPE = 0.6648
 """Flat-level factor of the slope method (the paper's Table 1)."""
@@ -251,6 +251,53 @@ def avar_correlation(m, fs_hz, coeffs, span):
     return rho
 
 
+def mixed_edf_ratio(m, fs_hz, coeffs):
+    """EDF of a mix of noise terms over the EDF of its dominant term alone, per tau.
+
+    Greenhall's EDF is for one power law; where two terms share the variance (around every
+    crossover) the estimate scatters less than either alone would suggest. With the
+    asymptotic spectral form of the estimator's variance, var(s^2) ~ int |H|^4 G^2 df, the
+    EDF ratio is Q(G) / Q(G_dom), Q(G) = (int |H|^2 G df)^2 / int |H|^4 G^2 df, for the
+    model's one-sided rate PSD G and that of its dominant term G_dom (discrete Allan
+    transfer function H as in :func:`avar_correlation`); 1 where the dominant term is the
+    deterministic ramp.
+
+    Parameters
+    ----------
+    m : ndarray (k,)
+        Averaging factors.
+    fs_hz : float
+    coeffs : ndarray (5,)
+        C_n of the model.
+
+    Returns
+    -------
+    ratio : ndarray (k,), clipped to [0.5, 10]
+    """
+    m = np.asarray(m, dtype=np.float64)
+    c = np.asarray(coeffs, dtype=np.float64)
+    tau0 = 1.0 / fs_hz
+    f = np.geomspace(1e-3 / (m.max() * tau0), 0.5 * fs_hz, 4000)
+    g = _psd_terms(f, fs_hz) * c[:, None]
+    x = np.pi * f[None, :] * m[:, None] * tau0
+    s4 = np.where(x > 12 * np.pi, 0.375, np.sin(x) ** 4)
+    h2 = 2.0 * s4 / (m[:, None] * np.sin(np.pi * f * tau0)[None, :]) ** 2
+    lf = np.log(f)
+
+    def q(G):
+        num = np.trapezoid(h2 * G * f, lf, axis=-1) ** 2
+        den = np.trapezoid(h2 ** 2 * G ** 2 * f, lf, axis=-1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return num / den
+
+    contrib = c[None, :] * (m[:, None] * tau0) ** POWERS[None, :]
+    dom = np.argmax(contrib, axis=1)
+    g_full = g.sum(axis=0)
+    ratio = q(g_full[None, :]) / q(g[dom])
+    ratio = np.where(np.isfinite(ratio) & (dom != 4), ratio, 1.0)
+    return np.clip(ratio, 0.5, 10.0)
+
+
 # ---------------------------------------------------------------------------------------
 # weighted NNLS
 
@@ -378,6 +425,10 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         if edf_func is not None:
             alpha = alpha_from_model(taus, c)
             full_edf = np.asarray(edf_func(alpha), dtype=np.float64)
+            if fs_hz is not None:
+                mm_all = np.round(taus * fs_hz) if m is None else np.asarray(m, np.float64)
+                ok_m = np.isfinite(mm_all) & (mm_all >= 1)
+                full_edf[ok_m] *= mixed_edf_ratio(mm_all[ok_m], fs_hz, c)
             e = full_edf[idx]
             bad = ~(np.isfinite(e) & (e > 0))
             e[bad] = edf[idx][bad]
@@ -406,6 +457,11 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
     if dof > 0:
         birge = chi2 / dof if dof >= _BIRGE_MIN_DOF else max(1.0, chi2 / dof)
         birge = max(birge, _BIRGE_FLOOR)
+    if dof >= _BIRGE_MIN_DOF:
+        # a covariance scaled by an estimated chi2 / dof has Student-t, not normal, tails
+        # with dof degrees of freedom: the bounds at the two-sided level take t's quantile
+        qt = (1.0 + confidence) / 2.0
+        birge *= (stats.t.ppf(qt, dof) / stats.norm.ppf(qt)) ** 2
     Sigma_b = Sigma * birge
     cov = np.full((5, 5), np.nan)
     if active.size:
@@ -565,7 +621,9 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     w = np.exp(-0.5 * np.maximum(delta, 0.0))
     w /= w.sum()
     spread = {}
-    for t in present:
+    for t in terms:
+        # a dropped term too (its value 0): its upper bound then covers the models that
+        # kept it
         d2 = np.array([(v[t] - chosen_v[t]) ** 2 for _, _, v in seen])
         spread[t] = float(math.sqrt(np.sum(w * d2)))
     info["selection"] = {"criterion": "AIC", "selected": list(present),
@@ -575,14 +633,22 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     return out, info
 
 
-def _widen(term, spread):
-    """The bounds of ``term`` widened in quadrature by the selection spread ``spread``."""
-    if not (term.valid and spread > 0):
+def _widen(term, spread, confidence):
+    """The bounds of ``term`` widened in quadrature by the selection spread ``spread`` (an
+    rms, i.e. one sigma: scaled to the two-sided ``confidence`` by the normal quantile)."""
+    if not spread > 0:
         return term
-    lo = term.value - math.hypot(term.value - term.lo, spread)
-    hi = term.value + math.hypot(term.hi - term.value, spread)
+    zs = stats.norm.ppf((1.0 + confidence) / 2.0) * spread
+    if not term.valid:
+        if term.value != 0.0 or not term.hi > 0:
+            return term
+        # not detected: [0, hi], hi raised to cover the candidate models that kept it
+        return NoiseTerm(term.name, 0.0, 0.0, math.hypot(term.hi, zs), term.unit,
+                         term.tau_min_s, term.tau_max_s, term.method, False, term.note)
+    lo = term.value - math.hypot(term.value - term.lo, zs)
+    hi = term.value + math.hypot(term.hi - term.value, zs)
     note = term.note
-    if spread > 0.25 * (term.hi - term.lo):
+    if zs > 0.25 * (term.hi - term.lo):
         # say so where it matters: the selection spread is a good part of the interval
         note = (note + "; " if note else "") + \
             f"bounds include a spread of {100 * spread / term.value:.2g} % over the " \
@@ -730,11 +796,12 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
             confidence=confidence, terms=terms,
             edf_func=lambda a: edf_segmented(dev, a))
         spread = info.get("selection_spread", {})
-        terms_out = {t: _widen(v, spread.get(t, 0.0)) for t, v in terms_out.items()}
+        terms_out = {t: _widen(v, spread.get(t, 0.0), confidence)
+                     for t, v in terms_out.items()}
         coeffs = info["coeffs"]
         if np.any(coeffs > 0):
             alpha = alpha_from_model(dev.taus, coeffs)
-            edf = edf_segmented(dev, alpha)
+            edf = edf_segmented(dev, alpha) * mixed_edf_ratio(dev.m, dev.fs_hz, coeffs)
         else:
             edf = edf0
         lo, hi = chi2_interval(y, edf, confidence)
