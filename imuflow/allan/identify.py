@@ -52,6 +52,7 @@ Two methods:
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from scipy import optimize, stats
@@ -251,6 +252,26 @@ def avar_correlation(m, fs_hz, coeffs, span):
     return rho
 
 
+@lru_cache(maxsize=64)
+def _allan_kernels(m, fs_hz):
+    """Frequencies (log-spaced) and the quadrature weights of int |H_m|^2 G df and
+    int |H_m|^4 G^2 df for the averaging factors ``m`` (tuple), cached: the same grid serves
+    every refit of a record."""
+    m = np.asarray(m, dtype=np.float64)
+    tau0 = 1.0 / fs_hz
+    f = np.geomspace(1e-3 / (m.max() * tau0), 0.5 * fs_hz, 3000)
+    x = np.pi * f[None, :] * m[:, None] * tau0
+    s4 = np.where(x > 12 * np.pi, 0.375, np.sin(x) ** 4)
+    h2 = 2.0 * s4 / (m[:, None] * np.sin(np.pi * f * tau0)[None, :]) ** 2
+    lf = np.log(f)
+    w = np.empty_like(lf)                              # trapezoid weights in ln f
+    d = np.diff(lf)
+    w[0], w[-1] = d[0] / 2.0, d[-1] / 2.0
+    w[1:-1] = (d[:-1] + d[1:]) / 2.0
+    fw = f * w
+    return f, h2 * fw[None, :], h2 ** 2 * fw[None, :]
+
+
 def mixed_edf_ratio(m, fs_hz, coeffs):
     """EDF of a mix of noise terms over the EDF of its dominant term alone, per tau.
 
@@ -276,24 +297,15 @@ def mixed_edf_ratio(m, fs_hz, coeffs):
     """
     m = np.asarray(m, dtype=np.float64)
     c = np.asarray(coeffs, dtype=np.float64)
-    tau0 = 1.0 / fs_hz
-    f = np.geomspace(1e-3 / (m.max() * tau0), 0.5 * fs_hz, 4000)
-    g = _psd_terms(f, fs_hz) * c[:, None]
-    x = np.pi * f[None, :] * m[:, None] * tau0
-    s4 = np.where(x > 12 * np.pi, 0.375, np.sin(x) ** 4)
-    h2 = 2.0 * s4 / (m[:, None] * np.sin(np.pi * f * tau0)[None, :]) ** 2
-    lf = np.log(f)
-
-    def q(G):
-        num = np.trapezoid(h2 * G * f, lf, axis=-1) ** 2
-        den = np.trapezoid(h2 ** 2 * G ** 2 * f, lf, axis=-1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return num / den
-
-    contrib = c[None, :] * (m[:, None] * tau0) ** POWERS[None, :]
-    dom = np.argmax(contrib, axis=1)
+    f, k1, k2 = _allan_kernels(tuple(m.tolist()), float(fs_hz))
+    g = _psd_terms(f, fs_hz) * c[:, None]               # (5, nf)
     g_full = g.sum(axis=0)
-    ratio = q(g_full[None, :]) / q(g[dom])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q_full = (k1 @ g_full) ** 2 / (k2 @ g_full ** 2)
+        q_term = (k1 @ g.T) ** 2 / (k2 @ (g ** 2).T)    # (k, 5)
+    contrib = c[None, :] * (m[:, None] / fs_hz) ** POWERS[None, :]
+    dom = np.argmax(contrib, axis=1)
+    ratio = q_full / q_term[np.arange(m.size), dom]
     ratio = np.where(np.isfinite(ratio) & (dom != 4), ratio, 1.0)
     return np.clip(ratio, 0.5, 10.0)
 
@@ -775,6 +787,14 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
     rng = (float(dev.taus[fit_mask][0]), float(dev.taus[fit_mask][-1])) if fit_mask.any() \
         else (math.nan, math.nan)
     constant = {w.get("axis") for w in findings if w.get("code") == "constant_signal"}
+    memo = {}
+
+    def edf_of(alpha):
+        # the selection refits ask for the same noise types again and again
+        key = np.asarray(alpha).tobytes()
+        if key not in memo:
+            memo[key] = edf_segmented(dev, alpha)
+        return memo[key].copy()
     results = []
     for j, name in enumerate(axes):
         sensor = sensor_of(name)
@@ -794,7 +814,7 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
             np.where(use, dev.taus, np.nan), np.where(use, y, np.nan), edf0, m=dev.m,
             fs_hz=dev.fs_hz, n_samples=dev.n_samples, order=dev.order, sensor=sensor,
             confidence=confidence, terms=terms,
-            edf_func=lambda a: edf_segmented(dev, a))
+            edf_func=edf_of)
         spread = info.get("selection_spread", {})
         terms_out = {t: _widen(v, spread.get(t, 0.0), confidence)
                      for t, v in terms_out.items()}
