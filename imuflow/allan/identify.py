@@ -38,23 +38,34 @@ Two methods:
     transfer function H); each coefficient gets a Satterthwaite EDF 2 C^2 / var(C) and a
     chi-square interval, mapped to the parameter. A term the fit sets to zero is reported
     as not detected, with a one-sided upper bound.
+
+``select_terms``
+    The terms the data support: backward elimination by Akaike's information criterion on
+    the generalised chi2 (a term stays when it lowers chi2 by more than 2); the bounds
+    include the Akaike-weighted spread of each value over the candidate models (Burnham &
+    Anderson 2002, eq. 4.9). :func:`finish_result` then checks the model against the 95 %
+    band of the measured curve (:func:`imuflow.allan.guards.check_model_band`), names each
+    region that does not fit and why, and puts the slope read-offs beside the fit with their
+    agreement (:func:`agreement`).
 """
 
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from scipy import optimize, stats
 
 from imuflow.allan.confidence import (ONE_SIGMA, alpha_from_model, chi2_interval, edf_for,
                                       edf_greenhall, noise_alpha_from_slope)
-from imuflow.allan.guards import check_taus
+from imuflow.allan.guards import check_model_band, check_taus, finding
 from imuflow.allan.model import FACTORS, POWERS, TERMS
 from imuflow.allan.result import AXES, TERM_UNITS, AllanResult, AxisResult, NoiseTerm, sensor_of
+from imuflow.units import DEG
 
-__all__ = ["B_FACTOR_SLOPE", "fit_slope", "fit_nnls", "avar_correlation", "finish_result",
-           "edf_segmented"]
+__all__ = ["B_FACTOR_SLOPE", "AIC_PENALTY", "fit_slope", "fit_nnls", "select_terms",
+           "agreement", "generalised_chi2", "avar_correlation", "mixed_edf_ratio", "finish_result", "edf_segmented"]
 
 B_FACTOR_SLOPE = 0.6648
 """Flat-level factor of the slope method (the paper's Table 1)."""
@@ -117,6 +128,23 @@ def fit_slope(taus, dev, lo=None, hi=None, *, sensor="gyro", tol=0.1, tol_b=0.1)
         line = np.log(dk) - s * lt
         tol_t = tol_b if t == "B" else tol
         cand = np.abs(local - s) <= tol_t
+        if t == "B" and not cand.any():
+            i = _clear_minimum(dk, hk)
+            if i is not None:
+                # no run within tol of flat, but a clear minimum (both sides rise above its
+                # upper bound): IEEE 952 C.1.3 reads B at the bottom of the curve
+                near = np.abs(local - s) <= 0.25
+                a = b = i
+                while a > 0 and near[a - 1]:
+                    a -= 1
+                while b < near.size - 1 and near[b + 1]:
+                    b += 1
+                value = dk[i] * scale
+                out[t] = NoiseTerm(t, value, value * lk[i] / dk[i], value * hk[i] / dk[i],
+                                   units[t], float(tk[a]), float(tk[b]), "slope", True,
+                                   f"read at the curve's minimum, tau = {tk[i]:g} s (no run "
+                                   f"of slope within {tol_t:g} of 0)")
+                continue
         if cand.any():
             # the run of taus with this slope around its most precise point; a fixed-slope
             # line fitted to it (weighted mean of log(sigma / tau^s))
@@ -150,6 +178,19 @@ def fit_slope(taus, dev, lo=None, hi=None, *, sensor="gyro", tol=0.1, tol_b=0.1)
                 f"no region of slope {s:+g} (closest local slope {local[i]:+.2f}); value and "
                 "hi are upper bounds")
     return out
+
+
+def _clear_minimum(dev, hi):
+    """Index of an interior minimum of ``dev`` that both sides rise above the minimum's
+    upper bound ``hi``, or None."""
+    if dev.size < 3:
+        return None
+    i = int(np.argmin(dev))
+    if i == 0 or i == dev.size - 1 or not np.isfinite(hi[i]):
+        return None
+    if np.max(dev[:i]) > hi[i] and np.max(dev[i + 1:]) > hi[i]:
+        return i
+    return None
 
 
 # ---------------------------------------------------------------------------------------
@@ -211,8 +252,74 @@ def avar_correlation(m, fs_hz, coeffs, span):
     return rho
 
 
+@lru_cache(maxsize=64)
+def _allan_kernels(m, fs_hz):
+    """Frequencies (log-spaced) and the quadrature weights of int |H_m|^2 G df and
+    int |H_m|^4 G^2 df for the averaging factors ``m`` (tuple), cached: the same grid serves
+    every refit of a record."""
+    m = np.asarray(m, dtype=np.float64)
+    tau0 = 1.0 / fs_hz
+    f = np.geomspace(1e-3 / (m.max() * tau0), 0.5 * fs_hz, 3000)
+    x = np.pi * f[None, :] * m[:, None] * tau0
+    s4 = np.where(x > 12 * np.pi, 0.375, np.sin(x) ** 4)
+    h2 = 2.0 * s4 / (m[:, None] * np.sin(np.pi * f * tau0)[None, :]) ** 2
+    lf = np.log(f)
+    w = np.empty_like(lf)                              # trapezoid weights in ln f
+    d = np.diff(lf)
+    w[0], w[-1] = d[0] / 2.0, d[-1] / 2.0
+    w[1:-1] = (d[:-1] + d[1:]) / 2.0
+    fw = f * w
+    return f, h2 * fw[None, :], h2 ** 2 * fw[None, :]
+
+
+def mixed_edf_ratio(m, fs_hz, coeffs):
+    """EDF of a mix of noise terms over the EDF of its dominant term alone, per tau.
+
+    Greenhall's EDF is for one power law; where two terms share the variance (around every
+    crossover) the estimate scatters less than either alone would suggest. With the
+    asymptotic spectral form of the estimator's variance, var(s^2) ~ int |H|^4 G^2 df, the
+    EDF ratio is Q(G) / Q(G_dom), Q(G) = (int |H|^2 G df)^2 / int |H|^4 G^2 df, for the
+    model's one-sided rate PSD G and that of its dominant term G_dom (discrete Allan
+    transfer function H as in :func:`avar_correlation`); 1 where the dominant term is the
+    deterministic ramp.
+
+    Parameters
+    ----------
+    m : ndarray (k,)
+        Averaging factors.
+    fs_hz : float
+    coeffs : ndarray (5,)
+        C_n of the model.
+
+    Returns
+    -------
+    ratio : ndarray (k,), clipped to [0.5, 10]
+    """
+    m = np.asarray(m, dtype=np.float64)
+    c = np.asarray(coeffs, dtype=np.float64)
+    f, k1, k2 = _allan_kernels(tuple(m.tolist()), float(fs_hz))
+    g = _psd_terms(f, fs_hz) * c[:, None]               # (5, nf)
+    g_full = g.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q_full = (k1 @ g_full) ** 2 / (k2 @ g_full ** 2)
+        q_term = (k1 @ g.T) ** 2 / (k2 @ (g ** 2).T)    # (k, 5)
+    contrib = c[None, :] * (m[:, None] / fs_hz) ** POWERS[None, :]
+    dom = np.argmax(contrib, axis=1)
+    ratio = q_full / q_term[np.arange(m.size), dom]
+    ratio = np.where(np.isfinite(ratio) & (dom != 4), ratio, 1.0)
+    return np.clip(ratio, 0.5, 10.0)
+
+
 # ---------------------------------------------------------------------------------------
 # weighted NNLS
+
+
+def generalised_chi2(resid, Sigma):
+    """r' Sigma^-1 r for residuals ``resid`` of correlated estimates with covariance
+    ``Sigma`` (pseudo-inverse: neighbouring octaves are strongly correlated)."""
+    if resid.size == 0:
+        return 0.0
+    return float(resid @ np.linalg.pinv(Sigma, rcond=1e-10, hermitian=True) @ resid)
 
 
 def _nnls_weighted(A, a, sd):
@@ -222,6 +329,10 @@ def _nnls_weighted(A, a, sd):
     scale[scale == 0] = 1.0
     x, _ = optimize.nnls(Aw / scale, a * w, maxiter=50 * A.shape[1])
     return x / scale
+
+
+_BIRGE_MIN_DOF = 8
+_BIRGE_FLOOR = 0.5
 
 
 def _sandwich(A, sd, Sigma, cols):
@@ -239,7 +350,7 @@ def _sandwich(A, sd, Sigma, cols):
 
 def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sensor="gyro",
              confidence=ONE_SIGMA, terms=TERMS, tau_range=None, edf_func=None, iterations=3,
-             correlated=True):
+             correlated=True, drop=(), drop_note=""):
     """Weighted non-negative least-squares fit of the five-term model.
 
     Parameters
@@ -273,12 +384,19 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         Reweighting iterations.
     correlated : bool
         Use the tau-tau correlation for the bounds (needs ``fs_hz`` and ``n_samples``).
+    drop : sequence of str
+        Terms of ``terms`` held at zero in the fit (not supported by the data, see
+        :func:`select_terms`): reported not detected with a one-sided upper bound.
+    drop_note : str
+        Note of the dropped terms.
 
     Returns
     -------
     terms_out : dict[str, NoiseTerm]
     info : dict
-        "coeffs" (C_n), "edf" (final per tau), "alpha", "used" (mask), "cov".
+        "coeffs" (C_n), "edf" (final per tau), "alpha", "used" (mask), "cov", "birge",
+        "tau_range", and for :func:`select_terms` "chi2" (generalised, with the tau-tau
+        correlation), "Sigma" (covariance of the fitted sigma^2) and "idx" (fitted taus).
     """
     taus = np.asarray(taus, dtype=np.float64)
     dev = np.asarray(dev, dtype=np.float64)
@@ -291,6 +409,7 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
     if tau_range is not None:
         use &= (taus >= tau_range[0] * (1 - 1e-9)) & (taus <= tau_range[1] * (1 + 1e-9))
     allowed = np.array([t in terms for t in TERMS])
+    free = allowed & np.array([t not in drop for t in TERMS])
 
     def empty(note):
         out = {t: NoiseTerm(t, math.nan, math.nan, math.nan, units[t], math.nan, math.nan,
@@ -302,8 +421,9 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         return empty("fewer than two usable taus")
     idx = np.flatnonzero(use)
     tu, a = taus[idx], dev[idx] ** 2
-    A = tu[:, None] ** POWERS[None, :]
-    A[:, ~allowed] = 0.0
+    A_all = tu[:, None] ** POWERS[None, :]
+    A = A_all.copy()
+    A[:, ~free] = 0.0
     e = edf[idx].copy()
     sd = a * np.sqrt(2.0 / e)
     c = np.zeros(5)
@@ -317,6 +437,10 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         if edf_func is not None:
             alpha = alpha_from_model(taus, c)
             full_edf = np.asarray(edf_func(alpha), dtype=np.float64)
+            if fs_hz is not None:
+                mm_all = np.round(taus * fs_hz) if m is None else np.asarray(m, np.float64)
+                ok_m = np.isfinite(mm_all) & (mm_all >= 1)
+                full_edf[ok_m] *= mixed_edf_ratio(mm_all[ok_m], fs_hz, c)
             e = full_edf[idx]
             bad = ~(np.isfinite(e) & (e > 0))
             e[bad] = edf[idx][bad]
@@ -332,15 +456,24 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
     else:
         rho = np.eye(k)
     Sigma = rho * np.outer(sd, sd)
-    active = np.flatnonzero((c > 0) & allowed)
-    # lack of fit: when the model misses the data by more than their errors allow, widen
-    # every bound by the Birge ratio sqrt(chi2 / dof) (never narrow them)
+    active = np.flatnonzero((c > 0) & free)
+    # the covariance scaled by the reduced chi-square (Birge ratio; as scipy's curve_fit
+    # without absolute_sigma): widens every bound where the model misses the data by more
+    # than their errors allow, and narrows them where the asymptotic tau-tau covariance is
+    # larger than the scatter shows (long records: chi2 / dof about 0.6 in simulation);
+    # with few degrees of freedom the ratio is too noisy to narrow by
     resid = a - model
     dof = k - active.size
     birge = 1.0
+    chi2 = generalised_chi2(resid, Sigma)
     if dof > 0:
-        chi2 = float(resid @ np.linalg.pinv(Sigma, rcond=1e-10, hermitian=True) @ resid)
-        birge = max(1.0, chi2 / dof)
+        birge = chi2 / dof if dof >= _BIRGE_MIN_DOF else max(1.0, chi2 / dof)
+        birge = max(birge, _BIRGE_FLOOR)
+    if dof >= _BIRGE_MIN_DOF:
+        # a covariance scaled by an estimated chi2 / dof has Student-t, not normal, tails
+        # with dof degrees of freedom: the bounds at the two-sided level take t's quantile
+        qt = (1.0 + confidence) / 2.0
+        birge *= (stats.t.ppf(qt, dof) / stats.norm.ppf(qt)) ** 2
     Sigma_b = Sigma * birge
     cov = np.full((5, 5), np.nan)
     if active.size:
@@ -348,7 +481,9 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         cov[np.ix_(active, active)] = V
     lo_q = (1.0 - confidence) / 2.0
     hi_q = (1.0 + confidence) / 2.0
-    z1 = stats.norm.ppf(confidence)
+    # a dropped term is one whose estimate came out small: its upper bound at the upper
+    # quantile of the two-sided level, not the one-sided one, so that it still covers
+    z1 = stats.norm.ppf(hi_q)
 
     contrib = c[None, :] * tu[:, None] ** POWERS[None, :]
     dominant = np.argmax(contrib, axis=1)
@@ -387,16 +522,193 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
                                math.sqrt(c_hi / f), units[t], tmin, tmax, "nnls", True, note)
         else:
             cols = np.union1d(active, [j]).astype(int)
-            V, B = _sandwich(A, sd, Sigma_b, cols)
+            V, B = _sandwich(A_all, sd, Sigma_b, cols)
             pos = int(np.flatnonzero(cols == j)[0])
             c_free = float((B @ a)[pos])
             up = max(0.0, c_free) + z1 * math.sqrt(max(V[pos, pos], 0.0))
+            why = drop_note if t in drop and drop_note else "not detected"
             out[t] = NoiseTerm(t, 0.0, 0.0, math.sqrt(up / f), units[t], float(tu[0]),
                                float(tu[-1]), "nnls", False,
-                               "not detected; hi is a one-sided upper bound")
+                               f"{why}; hi is a one-sided upper bound")
     info = {"coeffs": c, "edf": full_edf, "alpha": alpha, "used": use, "cov": cov,
-            "birge": birge, "tau_range": (float(tu[0]), float(tu[-1]))}
+            "birge": birge, "tau_range": (float(tu[0]), float(tu[-1])), "chi2": chi2,
+            "Sigma": Sigma, "idx": idx, "n_free": int(active.size)}
     return out, info
+
+
+# ---------------------------------------------------------------------------------------
+# which terms the data support
+
+
+AIC_PENALTY = 2.0
+"""Akaike's penalty per free coefficient: a term stays when it lowers the generalised chi2
+by more than 2, i.e. when its coefficient exceeds about 1.4 times its own standard error."""
+
+
+def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
+    """The terms the data support, by Akaike's information criterion (backward elimination).
+
+    Every term of ``terms`` the full fit keeps is removed in turn; the removal that lowers
+    AIC = chi2 + ``penalty`` x (free coefficients) most is made, and so on until no removal
+    lowers it (Akaike 1974; Burnham & Anderson 2002, ch. 2). chi2 is generalised: the
+    residual of sigma^2 weighed by the inverse covariance of the estimates (tau-tau
+    correlation of :func:`avar_correlation`) of the full model, the same matrix for every
+    candidate so that their chi2 compare.
+
+    Parameters
+    ----------
+    taus, dev, edf : ndarray (k,)
+        As :func:`fit_nnls`.
+    terms : sequence of str
+        Terms allowed.
+    penalty : float
+        Information-criterion penalty per coefficient (2: AIC).
+    **kw
+        Passed to :func:`fit_nnls` (``m``, ``fs_hz``, ``n_samples``, ``order``, ``sensor``,
+        ``confidence``, ``edf_func``).
+
+    Returns
+    -------
+    terms_out : dict[str, NoiseTerm]
+        The fit on the selected terms; a term dropped is not detected, with a one-sided
+        upper bound, and its note says by how much AIC rose when it was kept.
+    info : dict
+        :func:`fit_nnls`'s, plus "selection": {"criterion", "selected", "dropped":
+        {term: AIC rise when kept}, "aic": of the selection, "alternatives": [(terms,
+        delta AIC, values)] within 2 of the best} and "selection_spread": {term: the
+        Akaike-weighted rms of value - value of each candidate model}.
+    """
+    full, info = fit_nnls(taus, dev, edf, terms=terms, **kw)
+    c = info["coeffs"]
+    if "Sigma" not in info or not np.any(c > 0):
+        info["selection"] = {"criterion": "AIC", "selected": [t for t in terms],
+                             "dropped": {}, "aic": math.nan, "alternatives": []}
+        info["selection_spread"] = {}
+        return full, info
+    idx = info["idx"]
+    Sigma = info["Sigma"]
+    a = np.asarray(dev, dtype=np.float64)[idx] ** 2
+    A = np.asarray(taus, dtype=np.float64)[idx][:, None] ** POWERS[None, :]
+    quick = dict(kw, correlated=False)
+
+    def score(coeffs):
+        k = int(np.count_nonzero(coeffs > 0))
+        return generalised_chi2(a - A @ coeffs, Sigma) + penalty * k
+
+    def values(coeffs):
+        return {t: math.sqrt(coeffs[j] / FACTORS[j]) for j, t in enumerate(TERMS)}
+
+    present = [t for j, t in enumerate(TERMS) if c[j] > 0 and t in terms]
+    dropped = [t for t in terms if t not in present]
+    best = score(c)
+    seen = [(tuple(present), best, values(c))]
+    gains = {}
+    while len(present) > 1:
+        trials = []
+        for t in present:
+            _, inf_t = fit_nnls(taus, dev, edf, terms=terms, drop=dropped + [t], **quick)
+            sc = score(inf_t["coeffs"])
+            kept = tuple(x for x in present if x != t)
+            seen.append((kept, sc, values(inf_t["coeffs"])))
+            trials.append((sc, t))
+        sc, t = min(trials)
+        if sc >= best:
+            break
+        gains[t] = best - sc
+        best = sc
+        present.remove(t)
+        dropped.append(t)
+    note = "not supported by the data (AIC, Akaike 1974)"
+    if dropped and any(t in terms for t in dropped):
+        out, info = fit_nnls(taus, dev, edf, terms=terms, drop=dropped, drop_note=note, **kw)
+    else:
+        out = full
+    chosen = info["coeffs"]
+    chosen_v = values(chosen)
+    alts = [(list(k), float(sc - best), v) for k, sc, v in seen
+            if set(k) != set(present) and sc - best < penalty]
+    # the spread over the candidate models by their Akaike weights exp(-delta / 2)
+    # (Burnham & Anderson 2002, eq. 4.9: the unconditional variance's selection part)
+    delta = np.array([sc - best for _, sc, _ in seen])
+    w = np.exp(-0.5 * np.maximum(delta, 0.0))
+    w /= w.sum()
+    spread = {}
+    for t in terms:
+        # a dropped term too (its value 0): its upper bound then covers the models that
+        # kept it
+        d2 = np.array([(v[t] - chosen_v[t]) ** 2 for _, _, v in seen])
+        spread[t] = float(math.sqrt(np.sum(w * d2)))
+    info["selection"] = {"criterion": "AIC", "selected": list(present),
+                         "dropped": {t: float(g) for t, g in gains.items()},
+                         "aic": float(best), "alternatives": alts}
+    info["selection_spread"] = spread
+    return out, info
+
+
+def _widen(term, spread, confidence):
+    """The bounds of ``term`` widened in quadrature by the selection spread ``spread`` (an
+    rms, i.e. one sigma: scaled to the two-sided ``confidence`` by the normal quantile)."""
+    if not spread > 0:
+        return term
+    zs = stats.norm.ppf((1.0 + confidence) / 2.0) * spread
+    if not term.valid:
+        if term.value != 0.0 or not term.hi > 0:
+            return term
+        # not detected: [0, hi], hi raised to cover the candidate models that kept it
+        return NoiseTerm(term.name, 0.0, 0.0, math.hypot(term.hi, zs), term.unit,
+                         term.tau_min_s, term.tau_max_s, term.method, False, term.note)
+    lo = term.value - math.hypot(term.value - term.lo, zs)
+    hi = term.value + math.hypot(term.hi - term.value, zs)
+    note = term.note
+    if zs > 0.25 * (term.hi - term.lo):
+        # say so where it matters: the selection spread is a good part of the interval
+        note = (note + "; " if note else "") + \
+            f"bounds include a spread of {100 * spread / term.value:.2g} % over the " \
+            "candidate models (Akaike weights)"
+    return NoiseTerm(term.name, term.value, max(0.0, lo), hi, term.unit, term.tau_min_s,
+                     term.tau_max_s, term.method, term.valid, note)
+
+
+def agreement(terms, slope, taus, model_dev):
+    """The fit beside the IEEE 952 slope read-offs, term by term.
+
+    For Q, N, K, R the fitted value is compared with the read-off; for B the read-off is
+    the curve's flat level (its minimum / 0.6648), and the fitted model is read the same
+    way, at its own minimum over the fitted taus, so that both come from the flat region.
+
+    Returns
+    -------
+    dict[str, dict]
+        {"fit", "slope", "ratio" (fit / slope), "agree" (the two intervals overlap),
+        "fit_flat_level" (B only: model minimum / 0.6648)}; None where either is missing.
+    """
+    out = {}
+    for t in TERMS:
+        ft, st = terms.get(t), slope.get(t)
+        fit_v, fit_lo, fit_hi = (ft.value, ft.lo, ft.hi) if ft is not None and ft.valid \
+            else (math.nan, math.nan, math.nan)
+        row = {"fit": fit_v}
+        if t == "B":
+            ok = np.isfinite(model_dev) & (model_dev > 0)
+            flat = float(np.min(model_dev[ok])) / B_FACTOR_SLOPE if ok.any() else math.nan
+            row["fit_flat_level"] = flat
+            if math.isfinite(flat) and ft is not None and ft.value > 0:
+                # the model's minimum carries the fit's relative uncertainty of B at most
+                rel_lo = ft.lo / ft.value if ft.valid else 1.0
+                rel_hi = ft.hi / ft.value if ft.valid else 1.0
+                fit_v, fit_lo, fit_hi = flat, flat * rel_lo, flat * rel_hi
+            elif math.isfinite(flat):
+                fit_v = fit_lo = fit_hi = flat
+        if st is not None and st.valid and math.isfinite(fit_v) and fit_v > 0:
+            row["slope"] = st.value
+            row["ratio"] = fit_v / st.value
+            row["agree"] = bool(fit_lo <= st.hi and st.lo <= fit_hi)
+        else:
+            row["slope"] = st.value if st is not None and st.valid else math.nan
+            row["ratio"] = math.nan
+            row["agree"] = None
+        out[t] = row
+    return out
 
 
 # ---------------------------------------------------------------------------------------
@@ -475,6 +787,14 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
     rng = (float(dev.taus[fit_mask][0]), float(dev.taus[fit_mask][-1])) if fit_mask.any() \
         else (math.nan, math.nan)
     constant = {w.get("axis") for w in findings if w.get("code") == "constant_signal"}
+    memo = {}
+
+    def edf_of(alpha):
+        # the selection refits ask for the same noise types again and again
+        key = np.asarray(alpha).tobytes()
+        if key not in memo:
+            memo[key] = edf_segmented(dev, alpha)
+        return memo[key].copy()
     results = []
     for j, name in enumerate(axes):
         sensor = sensor_of(name)
@@ -490,23 +810,49 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
             good[:] = False
             ax_warn.append("constant signal: no model")
         use = fit_mask & good
-        terms_out, info = fit_nnls(
+        terms_out, info = select_terms(
             np.where(use, dev.taus, np.nan), np.where(use, y, np.nan), edf0, m=dev.m,
             fs_hz=dev.fs_hz, n_samples=dev.n_samples, order=dev.order, sensor=sensor,
             confidence=confidence, terms=terms,
-            edf_func=lambda a: edf_segmented(dev, a))
+            edf_func=edf_of)
+        spread = info.get("selection_spread", {})
+        terms_out = {t: _widen(v, spread.get(t, 0.0), confidence)
+                     for t, v in terms_out.items()}
         coeffs = info["coeffs"]
         if np.any(coeffs > 0):
             alpha = alpha_from_model(dev.taus, coeffs)
-            edf = edf_segmented(dev, alpha)
+            edf = edf_segmented(dev, alpha) * mixed_edf_ratio(dev.m, dev.fs_hz, coeffs)
         else:
             edf = edf0
         lo, hi = chi2_interval(y, edf, confidence)
         slope = fit_slope(dev.taus[use], y[use], lo[use], hi[use], sensor=sensor)
+        model = np.sqrt(np.maximum(coeffs[None, :] * dev.taus[:, None] ** POWERS[None, :],
+                                   0.0).sum(axis=1))
+        band, misfit = ({"confidence": None, "inside_fraction": math.nan, "inside": [],
+                         "regions": []}, [])
+        if np.any(coeffs > 0):
+            band, misfit = check_model_band(dev.taus, y, model, edf, use, axis=name)
+        findings.extend(misfit)
+        ax_warn.extend(f["message"] for f in misfit)
+        r = terms_out["R"]
+        named = any(f.get("code") == "drift_ramp" and f.get("axis") == name for f in findings)
+        if r.valid and r.value > 0 and not named:
+            # a rate ramp in a static record is a drift (temperature, warm-up), not noise
+            per_h, unit = (r.value * 3600.0 * 3600.0 / DEG, "deg/h") if sensor == "gyro" \
+                else (r.value * 3600.0, "m/s^2")
+            msg = (f"{name}: drift ramp of {per_h:.3g} {unit} per h (R = {r.value:.3g} "
+                   f"{r.unit}): a deterministic drift (temperature?), not a noise term; "
+                   "detrend the record before reading K")
+            findings.append(finding("drift_ramp", "warning", msg, axis=name, rate_ramp=r.value))
+            ax_warn.append(msg)
+        sel = info.get("selection", {})
         results.append(AxisResult(axis=name, sensor=sensor, taus=dev.taus.copy(), adev=y.copy(),
                                   lo=lo, hi=hi, edf=edf, n_terms=dev.n_terms.copy(),
                                   terms=terms_out, slope=slope, confidence=confidence,
-                                  fit_tau_range=rng, warnings=ax_warn))
+                                  fit_tau_range=rng, warnings=ax_warn, selection=sel,
+                                  band=band,
+                                  agreement=agreement(terms_out, slope, dev.taus[use],
+                                                      model[use])))
     return AllanResult(axes=results, fs_hz=dev.fs_hz, n_samples=dev.n_samples, kind=dev.kind,
                        max_overlap=dev.meta.get("max_overlap"), confidence=confidence,
                        static=static, warnings=findings, sensor_time_ns=sensor_time_ns,
