@@ -81,12 +81,14 @@ def test_result_serialises_to_json():
 def test_paper_tables_3_and_4_reproduced_on_a_7_hour_record():
     """7 h at 100 Hz with the paper's values (gyro N = 0.0325 deg/sqrt(s), B = 0.024 deg/s,
     K = 0.0015 deg/s/sqrt(s); accel N = 0.0076 m/s/sqrt(s), B = 0.00354 m/s^2): every
-    value of Tables 3 and 4 lies inside the identified 95 % bounds (slow: about 10 s)."""
+    value of Tables 3 and 4 lies inside the identified 99.9 % bounds (slow: about 10 s). Five
+    values each inside 95 % bounds on one seed would fail for about one seed in four even
+    with exact bounds; their coverage over seeds is measured in bench_allan_coverage.py."""
     fs, n = 100.0, 7 * 3600 * 100
     gyro = dict(N=0.0325 * DEG, B=0.024 * DEG, K=0.0015 * DEG)
     accel = dict(N=0.0076, B=0.00354)
     t, g, a = imu(n, fs, 2007, gyro, accel)
-    res = analyse_stream(chunked(t, g, a, 1_000_000), fs, confidence=0.95)
+    res = analyse_stream(chunked(t, g, a, 1_000_000), fs, confidence=0.999)
     text = paper_tables(res)
     assert "Table 3" in text and "Table 4" in text
     rows = [ln for ln in text.splitlines() if ln.strip()[:2] in ("N ", "B ", "K ")]
