@@ -41,3 +41,20 @@ class ImuFilterService:
 
     def on_end(self):
         self.send(self.stage.finish())
+
+
+class EveryNthBatch:
+    """Views that plot an IMU service's output every ``log_every``-th non-empty batch
+    (0: never); a subclass's ``draw`` calls :meth:`plot`."""
+
+    def __init__(self, node):
+        self.node = node
+        self.every = node.params["log_every"]
+        self.batches = 0
+
+    def plot(self, out) -> None:
+        if out is None or not len(out):
+            return
+        self.batches += 1
+        if self.every and self.batches % self.every == 0:
+            self.node.plot_imu(out)

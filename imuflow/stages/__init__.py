@@ -6,6 +6,7 @@ Zenoh and no Rerun (see :mod:`imuflow.stages.base` for the contract and
 stage                  service                             module
 =====================  ==================================  ===========================
 :class:`Prefilter`     ``prefilter``                       :mod:`.prefilter`
+:class:`Decimate`      ``decimate``                        :mod:`.decimate`
 :class:`Denoise`       ``wavelet_denoise``                 :mod:`.denoise`
 :class:`Spectrum`      ``spectrum``                        :mod:`.spectrum`
 :class:`AllanMonitor`  ``allan_monitor``                   :mod:`.allan_monitor`
@@ -22,7 +23,7 @@ import importlib
 _HOME = {"AllanMonitor": "allan_monitor", "Denoise": "denoise", "Fusion": "fusion",
          "McapReplay": "source_mcap", "MavlinkSource": "source_mavlink", "NavEval": "nav_eval",
          "ParamError": "base", "Prefilter": "prefilter", "Report": "base", "SimSource": "source_sim",
-         "Spectrum": "spectrum", "SynthSource": "source_synth", "UlogSource": "source_ulog"}
+         "Decimate": "decimate", "Spectrum": "spectrum", "SynthSource": "source_synth", "UlogSource": "source_ulog"}
 __all__ = sorted(_HOME)
 
 

@@ -2,12 +2,12 @@
 
 import numpy as np
 
+from imuflow.runtime.adapters import EveryNthBatch
 
-class PrefilterViews:
+
+class PrefilterViews(EveryNthBatch):
     def __init__(self, node):
-        self.node = node
-        self.every = node.params["log_every"]
-        self.batches = 0
+        super().__init__(node)
         self.design = None
 
     def draw(self, stage, out):
@@ -15,11 +15,7 @@ class PrefilterViews:
             self.design = stage.design
             self.node.log.info("design at %g Hz: %s", stage.rate, self.design.describe())
             self.response(self.design)
-        if out is None or not len(out):
-            return
-        self.batches += 1
-        if self.every and self.batches % self.every == 0:
-            self.node.plot_imu(out)
+        self.plot(out)
 
     def response(self, design):
         """Magnitude response in dB against Hz (a 2D strip; floored at -120 dB)."""
