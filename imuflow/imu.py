@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ImuSamples", "MagSamples"]
+__all__ = ["ImuSamples", "MagSamples", "RotorSpeed"]
 
 
 @dataclass
@@ -119,3 +119,29 @@ class MagSamples:
         """The samples at ``rows`` (a slice, indices or a mask)."""
         return MagSamples(self.t_ns[rows], self.field[rows], self.rate_hz, self.sensor_id,
                           self.frame, None if self.flags is None else self.flags[rows])
+
+
+@dataclass
+class RotorSpeed:
+    """Rotation frequency of a vehicle's rotors (motors): the fundamental of their vibration.
+
+    Attributes
+    ----------
+    t_ns : ndarray (n,) int64
+        Sensor time of each sample, ns.
+    f_hz : ndarray (n,)
+        Rotation frequency, Hz (rev/s).
+    source : str
+        Where it comes from (``"sim"``, ``"esc:1"``).
+    """
+
+    t_ns: np.ndarray
+    f_hz: np.ndarray
+    source: str = ""
+
+    def __post_init__(self):
+        self.t_ns = np.asarray(self.t_ns, dtype=np.int64)
+        self.f_hz = np.asarray(self.f_hz, dtype=np.float64).reshape(self.t_ns.shape[0])
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])

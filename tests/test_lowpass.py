@@ -9,8 +9,8 @@ from hypothesis import given, settings, strategies as st
 from scipy import signal
 
 from conftest import batch_bounds
-from imuflow.dsp.lowpass import (StreamingFir, StreamingNotch, design_lowpass, design_notch,
-                                 herrmann_numtaps)
+from imuflow.dsp.lowpass import (DynamicNotch, StreamingFir, StreamingNotch, design_lowpass,
+                                 design_notch, herrmann_numtaps, notch_sections)
 
 SPECS = [  # fs, passband, stopband, ripple dB, attenuation dB
     (100.0, 10.0, 20.0, 0.1, 60.0),   # the default pipeline at the paper's 100 Hz
@@ -247,3 +247,62 @@ def test_least_squares_design_equals_scipy_firls():
     for n, fp, fst, w in [(3, 0.1, 0.2, 1.0), (35, 0.1, 0.2, 33.0), (201, 0.01, 0.02, 1e3)]:
         ref = signal.firls(n, [0, fp, fst, 0.5], [1, 1, 0, 0], weight=[1, w], fs=1.0)
         np.testing.assert_allclose(firls_lowpass(n, fp, fst, w), ref, rtol=0, atol=1e-12)
+
+
+# -- dynamic notches ------------------------------------------------------------------------
+
+def _sweep(fs, seconds, f0=80.0, f1=200.0):
+    """A line swept linearly from f0 to f1 Hz: its instantaneous frequency and the signal."""
+    t = np.arange(int(seconds * fs)) / fs
+    f = f0 + (f1 - f0) * t / seconds
+    return f, np.sin(2 * np.pi * (f0 * t + (f1 - f0) * t ** 2 / (2 * seconds)))
+
+
+def test_notch_sections_are_scipys_iirnotch():
+    sos = notch_sections(1000.0, [50.0, 123.4, np.nan], [10.0, 3.0, 5.0])
+    for row, (f0, q) in zip(sos, [(50.0, 10.0), (123.4, 3.0)]):
+        b, a = signal.iirnotch(f0, q, fs=1000.0)
+        np.testing.assert_allclose(row, np.concatenate([b, a]), rtol=0, atol=1e-15)
+    assert np.array_equal(sos[2], [1, 0, 0, 1, 0, 0])
+
+
+def test_dynamic_notch_at_a_fixed_target_is_the_fixed_notch():
+    x = np.random.default_rng(2).normal(size=(3000, 2)) + [0.0, 9.81]
+    dn = DynamicNotch(1000.0, 1, q=8.0, f_min_hz=20.0, f_max_hz=400.0, block=7)
+    dn.queue_targets(np.full((3000, 1), 97.0))
+    y = np.concatenate([dn.process(x[a:b]) for a, b in batch_bounds(3000, [1, 13, 500, 2486])])
+    sos = design_notch(1000.0, 97.0, 8.0)
+    ref, _ = signal.sosfilt(sos, x, axis=0, zi=signal.sosfilt_zi(sos)[:, :, None] * x[0])
+    assert np.abs(y - ref).max() < 1e-12
+
+
+def test_dynamic_notch_tracks_a_rotor_line_swept_from_80_to_200_hz():
+    # the rotor speed as target (what source_sim/rotor gives): after 0.1 s the centre is within
+    # 2 Hz of the line (measured 0.01 Hz) and the line is down at least 30 dB (measured > 55)
+    fs = 1000.0
+    f, line = _sweep(fs, 30.0)
+    x = np.column_stack([line, 9.81 + 0.5 * line])
+    dn = DynamicNotch(fs, 1, q=5.0, f_min_hz=50.0, f_max_hz=300.0, slew_hz_s=50.0, block=5)
+    dn.queue_targets(f[:, None])
+    ys, err = [], []
+    for a in range(0, len(x), 100):
+        ys.append(dn.process(x[a:a + 100]))
+        err.append(abs(dn.centre_hz[0] - f[a + 99]))
+    y = np.concatenate(ys)
+    assert max(err[1:]) < 2.0
+    win = np.arange(100, len(x) - 1000, 1000)   # 1 s windows from 0.1 s on
+    att = [20 * np.log10(np.std(x[i:i + 1000, 0]) / np.std(y[i:i + 1000, 0])) for i in win]
+    assert min(att) > 30.0
+    assert abs(y[100:, 1].mean() - 9.81) < 1e-3      # the notch keeps DC (gravity)
+
+
+def test_dynamic_notch_slew_and_frequency_limits():
+    dn = DynamicNotch(1000.0, 2, f_min_hz=50.0, f_max_hz=300.0, slew_hz_s=[10.0, 20.0], block=10)
+    dn.queue_targets(np.tile([100.0, 200.0], (10, 1)))
+    dn.queue_targets(np.tile([150.0, 900.0], (1000, 1)))
+    dn.process(np.zeros((10, 1)))
+    assert np.array_equal(dn.centre_hz, [100.0, 200.0])     # a first target is taken at once
+    dn.process(np.zeros((1000, 1)))                          # 1 s at 10 and 20 Hz/s
+    np.testing.assert_allclose(dn.centre_hz, [110.0, 220.0], atol=1e-9)
+    dn.process(np.zeros((20000, 1)))
+    np.testing.assert_allclose(dn.centre_hz, [150.0, 300.0], atol=1e-9)  # clipped to f_max

@@ -109,3 +109,87 @@ def test_a_stream_wholly_in_the_passband_passes_unchanged():
     np.testing.assert_array_equal(x, s.x)
     assert run.report.info["design"].startswith("none: the stream's Nyquist frequency (2 Hz)")
     assert sum("wholly in the passband" in w.message for w in run.report.warnings) == 1
+
+
+# -- dynamic notches ------------------------------------------------------------------------
+
+SWEEP_S = 60.0
+
+
+def swept_line(fs=1000.0, seconds=SWEEP_S):
+    """Gyro with a line swept 80 -> 200 Hz (2 Hz/s, amplitude 0.2 rad/s) over white noise,
+    accel at rest: the line's frequency per sample and the samples."""
+    t = np.arange(int(seconds * fs)) / fs
+    f = 80.0 + 120.0 * t / seconds
+    line = 0.2 * np.sin(2 * np.pi * (80.0 * t + 60.0 * t ** 2 / seconds))
+    x = np.random.default_rng(0).normal(0, 0.002, (t.size, 6))
+    x[:, :3] += line[:, None]
+    x[:, 5] += 9.81
+    tn = np.round(t * 1e9).astype(np.int64)
+    return f, ImuSamples(tn, x[:, :3], x[:, 3:], rate_hz=fs, sensor_id="s")
+
+
+DYNAMIC = {"notch_mode": "dynamic", "passband_hz": 300.0, "stopband_hz": 400.0,
+           "attenuation_db": 40.0, "fs_hz": 1000.0, "notch_q": 5.0, "notch_slew_hz_s": 20.0}
+
+
+def track(run, f, feed, step=50):
+    """Feed the sweep in batches (``feed(batch, a)`` gives the other inputs first); returns
+    the centre error after each batch (Hz), and the line's attenuation in 1 s windows from
+    5 s on (dB), the low-pass passing it (300/400 Hz) so that the notch alone acts on it."""
+    s = run.x_in
+    err = []
+    for a in range(0, len(s), step):
+        b = s.take(slice(a, a + step))
+        feed(b, a)
+        run.feed("imu", b)
+        err.append(run.stage.dynamic.centre_hz[0] - f[min(a + step, len(f)) - 1])
+    run.finish()
+    out = run.outputs["imu"]
+    t = np.concatenate([o.t_ns for o in out])
+    y = np.concatenate([o.x for o in out])[:, 0]
+    x = s.gyro[np.searchsorted(s.t_ns, t[0]):][:len(y), 0]
+    att = [20 * np.log10(np.std(x[i:i + 1000]) / np.std(y[i:i + 1000]))
+           for i in range(5000, len(y) - 1000, 1000)]
+    return np.abs(np.array(err)), np.array(att)
+
+
+def test_the_dynamic_notch_follows_the_rotor_speed_of_a_sweep():
+    from imuflow.imu import RotorSpeed
+    f, s = swept_line()
+    run = harness.StageRun(Prefilter, DYNAMIC, wired={"imu", "rotor"})
+    run.x_in = s
+    err, att = track(run, f, lambda b, a: run.feed("rotor", RotorSpeed(b.t_ns, f[a:a + len(b)])))
+    # settled from the first batch (0.05 s): within 0.01 Hz; down 38 dB (the noise floor)
+    assert err[1:].max() < 2.0 and att.min() > 30.0
+    assert run.report.counters["rotor_samples"] == len(s)
+
+
+def test_the_dynamic_notch_follows_the_spectrum_peaks_of_a_sweep():
+    # the spectrum stage's reports (512-sample segments, one at most every 0.1 s) drive it: the
+    # first report comes at 0.5 s; from 1 s on within 2 Hz (measured 0.3 Hz) and the line is
+    # down at least 30 dB (measured 34 dB) in every 1 s window from 5 s on
+    from imuflow.stages import Spectrum
+    f, s = swept_line()
+    spec = Spectrum.from_params({"nperseg": 512, "overlap": 0.75, "n_average": 1,
+                                 "report_s": 0.1, "fs_hz": 1000.0})
+    run = harness.StageRun(Prefilter, DYNAMIC, wired={"imu", "peaks"})
+    run.x_in = s
+
+    def feed(b, a):
+        for report in spec.process(b, budget_s=None).reports:
+            run.feed("peaks", report.lines())
+
+    err, att = track(run, f, feed)
+    settled = np.arange(len(err)) * 0.05 >= 1.0
+    assert err[settled].max() < 2.0 and att.min() > 30.0
+    assert run.report.counters["peaks_reports"] > 400       # a new segment every 0.128 s
+
+
+def test_fixed_mode_ignores_peaks_and_a_bad_notch_limit_is_named():
+    from imuflow.dsp.spectrum import VibrationLines
+    run = harness.StageRun(Prefilter, {}, wired={"imu", "peaks"})
+    run.feed("peaks", VibrationLines(0, [0], [50.0], [1.0]))
+    assert run.report.counters["peaks_ignored"] == 1
+    assert [f for f, _ in Prefilter.check({"notch_mode": "dynamic", "notch_max_hz": 60.0})] \
+        == ["notch_max_hz"]

@@ -72,6 +72,8 @@ __all__ = [
     "sos_dc_delay_samples",
     "StreamingFir",
     "StreamingNotch",
+    "notch_sections",
+    "DynamicNotch",
 ]
 
 METHODS = ("remez", "firls")
@@ -716,4 +718,150 @@ class StreamingNotch(_ChannelStream):
         if first and self.initial == "steady":
             self._zi = signal.sosfilt_zi(self.sos)[:, :, None] * x2[0][None, None, :]
         y, self._zi = signal.sosfilt(self.sos, x2, axis=0, zi=self._zi)
+        return y.reshape(x_in.shape) if x_in.ndim == 1 else y
+
+
+def notch_sections(fs_hz: float, f0_hz, q) -> np.ndarray:
+    """Second-order notches at ``f0_hz`` as sections, vectorised: the design of
+    :func:`scipy.signal.iirnotch` (``w0 = 2 pi f0 / fs``, bandwidth ``w0 / Q``,
+    ``beta = tan(bw / 2)``, ``g = 1 / (1 + beta)``, ``b = g [1, -2 cos w0, 1]``,
+    ``a = [1, -2 g cos w0, 2 g - 1]``). A NaN frequency gives the identity section (a notch
+    switched off).
+
+    Returns
+    -------
+    sos : ndarray (len(f0_hz), 6)
+    """
+    f0 = np.atleast_1d(np.asarray(f0_hz, dtype=float))
+    w0 = 2.0 * np.pi * f0 / fs_hz
+    g = 1.0 / (1.0 + np.tan(w0 / np.asarray(q, dtype=float) / 2.0))
+    c = np.cos(w0)
+    sos = np.column_stack([g, -2.0 * g * c, g, np.ones_like(g), -2.0 * g * c, 2.0 * g - 1.0])
+    off = ~np.isfinite(f0)
+    sos[off] = [1.0, 0.0, 0.0, 1.0, 0.0, 0.0]
+    return sos
+
+
+class DynamicNotch(_ChannelStream):
+    """Notches whose centres follow target frequencies that change over the stream: vibration
+    lines tracked in a spectrum, or a rotor speed and its harmonics (the dynamic notch and RPM
+    filters of multirotor flight controllers).
+
+    The signal is filtered in blocks of ``block`` samples; before each block every centre moves
+    toward its target at that block's middle sample by at most ``slew_hz_s`` times the block's
+    duration, within ``[f_min_hz, f_max_hz]`` (a first target is taken at once). The sections
+    are then those of :func:`notch_sections` at the centres, and the filter state (sosfilt's
+    ``zi``) is kept across the retuning, which is what keeps a slow retuning free of
+    transients. A notch without a target yet is the identity; when it first gets one, its state
+    is the steady state for the block's first input (no step on a signal with a mean, such as
+    gravity). Non-finite inputs are held (``n_replaced``).
+
+    Parameters
+    ----------
+    fs_hz : float
+        Sample rate, Hz.
+    n_notches : int
+        Number of notches (tracked lines times harmonics).
+    q : float or array_like (n_notches,)
+        Quality factor ``f0 / bandwidth(-3 dB)`` of each notch.
+    f_min_hz, f_max_hz : float
+        Frequency limits of the centres, Hz (``0 < f_min < f_max < fs/2``).
+    slew_hz_s : float or array_like (n_notches,)
+        Largest change of a centre per second, Hz/s.
+    block : int
+        Samples per retuning.
+    n_channels : int, optional
+
+    Attributes
+    ----------
+    centre_hz : ndarray (n_notches,)
+        The centres now (NaN: no target yet).
+    output_shift_ns : int
+        Group delay at DC of the sections in use, ns (a fraction of a sample).
+    """
+
+    def __init__(self, fs_hz: float, n_notches: int, q=10.0, f_min_hz: float = 20.0,
+                 f_max_hz: float | None = None, slew_hz_s=100.0, block: int = 8,
+                 n_channels: int | None = None):
+        if not (np.isfinite(fs_hz) and fs_hz > 0):
+            raise ValueError(f"fs_hz must be a positive number of Hz, got {fs_hz!r}")
+        f_max_hz = 0.45 * fs_hz if f_max_hz is None else float(f_max_hz)
+        if not 0 < f_min_hz < f_max_hz < fs_hz / 2:
+            raise ValueError(f"need 0 < f_min_hz < f_max_hz < fs/2 = {fs_hz / 2:g}; got "
+                             f"{f_min_hz!r}, {f_max_hz!r}")
+        if int(block) != block or block < 1 or int(n_notches) != n_notches or n_notches < 1:
+            raise ValueError("block and n_notches must be integers >= 1")
+        self.fs_hz = float(fs_hz)
+        self.f_min_hz, self.f_max_hz = float(f_min_hz), f_max_hz
+        self.q = np.broadcast_to(np.asarray(q, dtype=float), (int(n_notches),)).copy()
+        self.slew_hz_s = np.broadcast_to(np.asarray(slew_hz_s, dtype=float), (int(n_notches),)).copy()
+        self.block = int(block)
+        self._k = n_channels
+        self.centre_hz = np.full(int(n_notches), np.nan)
+        self._targets = np.empty((0, int(n_notches)))
+        self.n_replaced = 0
+        self.reset()
+
+    @property
+    def n_notches(self) -> int:
+        return self.centre_hz.size
+
+    @property
+    def output_shift_ns(self) -> int:
+        on = np.isfinite(self.centre_hz)
+        if not on.any():
+            return 0
+        return int(round(sos_dc_delay_samples(notch_sections(self.fs_hz, self.centre_hz[on],
+                                                             self.q[on])) * 1e9 / self.fs_hz))
+
+    def reset(self) -> None:
+        """Forget the signal (``zi``); the centres and the queued targets are kept."""
+        self._zi = None if self._k is None else np.zeros((self.n_notches, 2, self._k))
+        self._last = None if self._k is None else np.zeros(self._k)
+        self._fresh = True
+
+    def queue_targets(self, targets) -> None:
+        """Targets of the next samples to be processed, a row per sample (n, n_notches), Hz
+        (NaN: none, the centre holds). Samples beyond the queue keep the last row's targets."""
+        t = np.asarray(targets, dtype=float).reshape(-1, self.n_notches)
+        self._targets = np.concatenate([self._targets, t])
+
+    def _step(self, target, dt_s):
+        """Move the centres toward ``target`` (slew and frequency limits)."""
+        f = self.centre_hz
+        has = np.isfinite(target)
+        tgt = np.clip(target, self.f_min_hz, self.f_max_hz)
+        new = np.isnan(f) & has
+        move = has & ~new
+        f[new] = tgt[new]
+        lim = self.slew_hz_s * dt_s
+        f[move] += np.clip(tgt[move] - f[move], -lim[move], lim[move])
+        return new
+
+    def process(self, x) -> np.ndarray:
+        """Filter a batch (n, k) or (n,), retuning every ``block`` samples."""
+        x_in, x2, first = self._begin(x)
+        if x2 is None:
+            return np.empty(x_in.shape)
+        n = x2.shape[0]
+        if self._zi is None:
+            self._zi = np.zeros((self.n_notches, 2, x2.shape[1]))
+        tq = self._targets[:n]
+        self._targets = self._targets[n:] if self._targets.shape[0] > n else self._targets[-1:]
+        y = np.empty_like(x2)
+        for a in range(0, n, self.block):
+            b = min(a + self.block, n)
+            mid = (a + b) // 2
+            target = tq[mid] if mid < tq.shape[0] else (tq[-1] if tq.shape[0] else
+                                                        np.full(self.n_notches, np.nan))
+            was = np.isfinite(self.centre_hz)
+            self._step(np.asarray(target, dtype=float), (b - a) / self.fs_hz)
+            sos = notch_sections(self.fs_hz, self.centre_hz, self.q)
+            started = np.isfinite(self.centre_hz) & ~was
+            if started.any():
+                # steady state for the block's first input: a notch has unity DC gain, so
+                # every section of the cascade sees about the same DC level
+                zi1 = signal.sosfilt_zi(sos[started])
+                self._zi[started] = zi1[:, :, None] * x2[a][None, None, :]
+            y[a:b], self._zi = signal.sosfilt(sos, x2[a:b], axis=0, zi=self._zi)
         return y.reshape(x_in.shape) if x_in.ndim == 1 else y

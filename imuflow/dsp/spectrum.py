@@ -36,6 +36,7 @@ __all__ = [
     "motion_band_edge",
     "vibration_peaks",
     "Peaks",
+    "VibrationLines",
     "StreamingSpectrum",
 ]
 
@@ -315,6 +316,39 @@ class Peaks:
     f_hz: np.ndarray
     amplitude: np.ndarray
     excess_db: np.ndarray
+
+
+@dataclass
+class VibrationLines:
+    """The vibration lines of every axis of one PSD, a row per line: what a dynamic notch
+    follows (the ``SpectrumPeaks`` message, :mod:`imuflow.msg.vibration`).
+
+    Attributes
+    ----------
+    t_ns : int
+        Sensor time of the estimate (the end of its last segment), ns.
+    axis : ndarray (p,) int
+        Channel of each line (0-5: gyro x, y, z, accel x, y, z).
+    f_hz, amplitude : ndarray (p,)
+        Line frequency, Hz, and amplitude of the equivalent sinusoid (rad/s or m/s^2).
+    resolution_hz, span_s : float
+        Bin spacing of the PSD, Hz; sensor time its segments cover, s.
+    """
+
+    t_ns: int
+    axis: np.ndarray
+    f_hz: np.ndarray
+    amplitude: np.ndarray
+    resolution_hz: float = 0.0
+    span_s: float = 0.0
+
+    def __post_init__(self):
+        self.axis = np.asarray(self.axis, dtype=np.uint32).reshape(-1)
+        self.f_hz = np.asarray(self.f_hz, dtype=float).reshape(-1)
+        self.amplitude = np.asarray(self.amplitude, dtype=float).reshape(-1)
+
+    def __len__(self) -> int:
+        return int(self.f_hz.size)
 
 
 def vibration_peaks(f_hz, psd, prominence_db: float = 10.0, kernel_bins: int | None = None,

@@ -20,7 +20,7 @@ from google.protobuf.descriptor import FieldDescriptor
 from google.protobuf.message import DecodeError
 
 from imuflow.v1 import (allan_pb2, clock_pb2, common_pb2, gnss_pb2, imu_pb2, mag_pb2, nav_pb2,
-                        status_pb2)
+                        status_pb2, vibration_pb2)
 
 SCHEMA_VERSION = 1
 """Version of the schemas in this tree; carried in every ``Header.schema_version``."""
@@ -31,6 +31,8 @@ MESSAGE_TYPES = {
     "GnssFix": gnss_pb2.GnssFix,
     "NavState": nav_pb2.NavState,
     "AllanModel": allan_pb2.AllanModel,
+    "SpectrumPeaks": vibration_pb2.SpectrumPeaks,
+    "RotorSpeed": vibration_pb2.RotorSpeed,
     "NodeStatus": status_pb2.NodeStatus,
     "Clock": clock_pb2.Clock,
 }

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuflow.dsp.lowpass import (FirDesign, StreamingFir, StreamingNotch, design_lowpass,
-                                 design_notch, herrmann_numtaps)
+from imuflow.dsp.lowpass import (DynamicNotch, FirDesign, StreamingFir, StreamingNotch,
+                                 design_lowpass, design_notch, herrmann_numtaps)
 from imuflow.stages.base import Checked, ParamError, stage_params
 from imuflow.stages.imu_stream import RetimedImuStage
 
@@ -53,6 +53,13 @@ class PrefilterParams:
     fs_hz: float
     notch_hz: list
     notch_q: float
+    notch_mode: str = "fixed"
+    notch_count: int = 1
+    notch_harmonics: int = 1
+    notch_min_hz: float = 20.0
+    notch_max_hz: float = 0.0
+    notch_slew_hz_s: float = 100.0
+    notch_block_s: float = 0.005
 
 
 def design(p: PrefilterParams, fs_hz: float) -> FirDesign:
@@ -82,11 +89,15 @@ def design(p: PrefilterParams, fs_hz: float) -> FirDesign:
 
 
 class _Chain:
-    """FIR then notches, as one filter for TimedStream (their delays add)."""
+    """Filters in series, as one filter for TimedStream (their delays add; a dynamic notch's
+    changes as it retunes)."""
 
     def __init__(self, filters):
         self.filters = filters
-        self.output_shift_ns = sum(f.delay_ns for f in filters)
+
+    @property
+    def output_shift_ns(self):
+        return sum(f.output_shift_ns for f in self.filters)
 
     def process(self, x):
         for f in self.filters:
@@ -124,7 +135,7 @@ class Prefilter(Checked, RetimedImuStage):
         The design in use (made at the first batch and at each change of rate).
     """
 
-    INPUTS = ("imu",)
+    INPUTS = ("imu", "peaks", "rotor")
     OUTPUTS = ("imu",)
 
     DROP_BEFORE_START = True      # see the module docstring: dropped, not clamped
@@ -132,18 +143,62 @@ class Prefilter(Checked, RetimedImuStage):
     RESET_TEXT = "filter state reset"
     RATE_CHANGE_TEXT = "filter redesigned, state reset"
 
-    def __init__(self, params: PrefilterParams, report=None):
+    def __init__(self, params: PrefilterParams, report=None, streams=None):
         super().__init__(report)
         for f in params.notch_hz:
             if not isinstance(f, (int, float)) or not 0 < f < params.fs_hz / 2:
                 raise ParamError("notch_hz", f"{f!r} is not a frequency between 0 and Nyquist "
                                              f"({params.fs_hz / 2:g} Hz)")
         self.params = params
+        self.streams = streams
         self.design: FirDesign | None = None
+        self.tracker = NotchTargets(params, self.report) if params.notch_mode == "dynamic" else None
+        self.dynamic: DynamicNotch | None = None
+        self._batch_targets = None
+        if self.tracker is not None:
+            self._dynamic_notch(params.fs_hz)      # its limits checked at fs_hz
 
     @classmethod
-    def from_params(cls, params=None, report=None) -> "Prefilter":
-        return cls(stage_params(PrefilterParams, "prefilter", params), report)
+    def from_params(cls, params=None, report=None, streams=None) -> "Prefilter":
+        return cls(stage_params(PrefilterParams, "prefilter", params), report, streams)
+
+    def process(self, batch, input: str = "imu"):
+        """An IMU batch (returns the filtered samples), or what the dynamic notches follow:
+        ``peaks`` (:class:`~imuflow.dsp.spectrum.VibrationLines`) or ``rotor``
+        (:class:`~imuflow.imu.RotorSpeed`), which return None."""
+        if input != "imu":
+            if input not in self.INPUTS:
+                raise ValueError(f"unknown input {input!r}; inputs: {', '.join(self.INPUTS)}")
+            if self.tracker is None:
+                self.report.count(f"{input}_ignored")   # notch_mode fixed: nothing follows them
+            else:
+                rotor_wired = self.streams is not None and self.streams.wired("rotor")
+                self.tracker.take(batch, input, rotor_wired)
+            return None
+        if self.tracker is not None:
+            self._batch_targets = self.tracker.at(batch.t_ns)
+            if self.dynamic is not None and self.stream is not None and \
+                    self._stream_rate(batch) == self.rate:
+                self.dynamic.queue_targets(self._batch_targets)
+                self._batch_targets = None
+        out = super().process(batch)
+        if self.dynamic is not None:
+            self.report.info["notch_hz"] = ", ".join(
+                "off" if not np.isfinite(f) else f"{f:.2f}" for f in self.dynamic.centre_hz)
+        return out
+
+    def _dynamic_notch(self, fs_hz) -> DynamicNotch:
+        p = self.params
+        f_max = p.notch_max_hz or 0.45 * fs_hz
+        if not 0 < p.notch_min_hz < f_max < fs_hz / 2:
+            field = "notch_min_hz" if p.notch_min_hz >= f_max else "notch_max_hz"
+            raise ParamError(field, f"need 0 < notch_min_hz ({p.notch_min_hz:g}) < notch_max_hz "
+                                    f"({f_max:g}) < Nyquist ({fs_hz / 2:g} Hz at {fs_hz:g} Hz)")
+        h = np.tile(np.arange(1, p.notch_harmonics + 1), p.notch_count)
+        block = max(1, int(round(p.notch_block_s * fs_hz)))
+        # the k-th harmonic moves k times as fast as its fundamental
+        return DynamicNotch(fs_hz, h.size, q=p.notch_q, f_min_hz=p.notch_min_hz, f_max_hz=f_max,
+                            slew_hz_s=p.notch_slew_hz_s * h, block=block, n_channels=6)
 
     @classmethod
     def describe(cls, params=None) -> list[str]:
@@ -177,12 +232,20 @@ class Prefilter(Checked, RetimedImuStage):
                                  f"(Nyquist {fs_hz / 2:.3g} Hz <= {p.passband_hz:g} Hz): passed "
                                  "through unfiltered")
             self.design = None
+            self.dynamic = None
             self.report.info["design"] = (f"none: the stream's Nyquist frequency "
                                           f"({fs_hz / 2:.3g} Hz) is within the passband")
             self.report.info["delay_ms"] = "0"
             return _PassThrough()
         d = design(p, fs_hz)
         filters = [StreamingFir(d, n_channels=6, initial="steady")]
+        if self.tracker is not None:
+            # first, so that it sees the input at its own times (the rotor speed's)
+            self.dynamic = self._dynamic_notch(fs_hz)
+            if self._batch_targets is not None:
+                self.dynamic.queue_targets(self._batch_targets)
+                self._batch_targets = None
+            filters.insert(0, self.dynamic)
         if p.notch_hz:
             filters.append(StreamingNotch(design_notch(fs_hz, p.notch_hz, p.notch_q), fs_hz,
                                           n_channels=6, initial="steady"))
@@ -204,3 +267,82 @@ class Prefilter(Checked, RetimedImuStage):
                 f"compensated, {self.report.counters.get('dropped_before_start', 0)} samples "
                 f"before the start dropped")
         return out
+
+
+class NotchTargets:
+    """What the dynamic notches follow: the rotor speed and its harmonics when a ``rotor``
+    input is wired (or has sent samples), else the strongest vibration lines of the latest
+    ``peaks`` report (gyro axes first, accel when the gyro shows none), within the notch
+    frequency limits, each with its harmonics. Targets are given per IMU sample: the rotor
+    speed interpolated at the sample time (held past its last sample); a line extrapolated
+    from the middle of the PSD's span (where its estimate stands) along its drift since the
+    previous report (a line that moved by more than ``MATCH_BINS`` bins is a new one: no
+    drift), since the PSD is half a span late; NaN (the notch holds) before the first.
+    """
+
+    MATCH_BINS = 4
+
+    def __init__(self, p: PrefilterParams, report):
+        self.p = p
+        self.report = report
+        self.harmonics = np.arange(1, p.notch_harmonics + 1, dtype=float)
+        self.lines = np.full(p.notch_count, np.nan)     # fundamentals from the peaks, Hz
+        self.drift = np.zeros(p.notch_count)            # their drift, Hz/s
+        self.lines_t = 0                                # sensor time they stand at, ns
+        self.rotor_t = np.empty(0, np.int64)
+        self.rotor_f = np.empty(0)
+
+    def take(self, value, input: str, rotor_wired: bool) -> None:
+        if input == "rotor":
+            self.report.count("rotor_samples", len(value))
+            if len(value) and self.rotor_t.size and value.t_ns[0] <= self.rotor_t[-1]:
+                # time went back: the old samples describe another run
+                self.rotor_t, self.rotor_f = self.rotor_t[:0], self.rotor_f[:0]
+            self.rotor_t = np.concatenate([self.rotor_t, value.t_ns])[-4096:]
+            self.rotor_f = np.concatenate([self.rotor_f, value.f_hz])[-4096:]
+            return
+        self.report.count("peaks_reports")
+        if rotor_wired or self.rotor_t.size:
+            return                           # the rotor speed is the better reference
+        new = self._strongest(value)
+        if new is None:
+            return                           # no line in the limits: the notches hold
+        t_mid = int(value.t_ns - value.span_s * 5e8)
+        dt = (t_mid - self.lines_t) / 1e9
+        tol = self.MATCH_BINS * max(value.resolution_hz, 0.25)
+        drift = np.zeros_like(new)
+        for i, f in enumerate(new):
+            if not np.isfinite(f) or dt <= 0:
+                continue
+            near = np.abs(self.lines - f)
+            j = int(np.nanargmin(near)) if np.isfinite(near).any() else -1
+            if j >= 0 and near[j] < tol:
+                drift[i] = (f - self.lines[j]) / dt
+        self.lines, self.drift, self.lines_t = new, drift, t_mid
+
+    def _strongest(self, v):
+        p = self.p
+        f_max = p.notch_max_hz or np.inf
+        inside = (v.f_hz >= p.notch_min_hz) & (v.f_hz <= f_max)
+        pick = inside & (v.axis < 3)
+        if not pick.any():
+            pick = inside & (v.axis >= 3)
+        f, a = v.f_hz[pick], v.amplitude[pick]
+        out = []
+        sep = max(2.0 * v.resolution_hz, 1.0)   # the same line seen on several axes is one
+        for i in np.argsort(a)[::-1]:
+            if all(abs(f[i] - g) > sep for g in out):
+                out.append(f[i])
+            if len(out) == p.notch_count:
+                break
+        return np.array(out + [np.nan] * (p.notch_count - len(out))) if out else None
+
+    def at(self, t_ns) -> np.ndarray:
+        """Targets (n, notch_count * notch_harmonics) for IMU samples at ``t_ns``, Hz."""
+        t = np.asarray(t_ns)
+        if self.rotor_t.size:
+            f = np.interp(t, self.rotor_t, self.rotor_f)[:, None]
+            f[t < self.rotor_t[0]] = np.nan
+        else:
+            f = self.lines + np.outer((t - self.lines_t) / 1e9, self.drift)
+        return (f[:, :, None] * self.harmonics).reshape(t.size, -1)

@@ -26,7 +26,8 @@ import numpy as np
 from scipy import signal
 
 from imuflow.dsp.repair import hold_nonfinite
-from imuflow.dsp.spectrum import StreamingSpectrum, motion_band_edge, vibration_peaks
+from imuflow.dsp.spectrum import (StreamingSpectrum, VibrationLines, motion_band_edge,
+                                  vibration_peaks)
 from imuflow.dsp.timing import break_reason, find_breaks
 from imuflow.imu import ImuSamples
 from imuflow.stages.base import Checked, ParamError, Report, stage_params
@@ -77,6 +78,15 @@ class SpectrumReport:
     band_edge_hz: np.ndarray = field(default_factory=lambda: np.empty(0))
     peaks: list = field(default_factory=list)
     segments: int = 0
+    span_s: float = 0.0
+
+    def lines(self) -> VibrationLines:
+        """The vibration lines of every axis as one table (what ``spectrum/peaks`` carries)."""
+        axis = np.concatenate([np.full(len(pk.f_hz), i) for i, pk in enumerate(self.peaks)] or [[]])
+        f = np.concatenate([pk.f_hz for pk in self.peaks] or [[]])
+        a = np.concatenate([pk.amplitude for pk in self.peaks] or [[]])
+        df = float(self.f_hz[1] - self.f_hz[0]) if self.f_hz.size > 1 else 0.0
+        return VibrationLines(self.t_ns, axis, f, a, df, self.span_s)
 
     def text(self, with_time: bool = True) -> str:
         """One line for a person: the band edges and the vibration lines with amplitudes."""
@@ -218,8 +228,10 @@ class Spectrum(Checked):
         if psd is None:
             return
         self.reported_segments = self.spec.n_segments
-        self.pending = SpectrumReport(int(t_ns), f, psd.copy(),
-                                      segments=min(self.reported_segments, self.params.n_average))
+        segments = min(self.reported_segments, self.params.n_average)
+        self.pending = SpectrumReport(int(t_ns), f, psd.copy(), segments=segments,
+                                      span_s=(self.spec.hop * (segments - 1) + self.spec.nperseg)
+                                      / self.rate)
 
     def _continue_report(self, t0, budget_s) -> SpectrumReport | None:
         """Estimate the next channels of the pending report; return it once all six are."""

@@ -4,6 +4,8 @@ entry: node.py:Prefilter
 stage: imuflow.stages.prefilter:Prefilter
 inputs:
   imu: {schema: ImuBatch, help: "raw IMU"}
+  peaks: {schema: SpectrumPeaks, required: false, help: "vibration lines (spectrum/peaks) that the dynamic notches follow (notch_mode: dynamic)"}
+  rotor: {schema: RotorSpeed, required: false, help: "rotor speed (source_sim/rotor): when wired the dynamic notches follow it and its harmonics instead of the peaks"}
 outputs:
   imu: {schema: ImuBatch, help: "low-passed IMU; sample times shifted back by the filter delay, so they are true times"}
 params:
@@ -17,6 +19,13 @@ params:
   fs_hz: {type: float, default: 100.0, min: 0.001, unit: Hz, help: "sample rate for the design when the stream does not state its nominal rate (and for imuflow check)"}
   notch_hz: {type: list, default: [], unit: Hz, help: "fixed vibration lines to notch out (second-order notches)"}
   notch_q: {type: float, default: 10.0, min: 0.1, help: "quality factor of the notches"}
+  notch_mode: {type: str, default: fixed, choices: [fixed, dynamic], help: "fixed: only notch_hz; dynamic: also notches that follow the rotor input (when wired) or the peaks input"}
+  notch_count: {type: int, default: 1, min: 1, help: "dynamic: vibration lines followed (the strongest of each peaks report; the rotor speed is one)"}
+  notch_harmonics: {type: int, default: 1, min: 1, help: "dynamic: notches per followed line, at 1, 2, ... times its frequency"}
+  notch_min_hz: {type: float, default: 20.0, min: 0, unit: Hz, help: "dynamic: lowest notch frequency (lines below are not followed, centres clipped to it)"}
+  notch_max_hz: {type: float, default: 0.0, min: 0, unit: Hz, help: "dynamic: highest notch frequency; 0: 0.45 times the sample rate"}
+  notch_slew_hz_s: {type: float, default: 100.0, min: 0, unit: Hz/s, help: "dynamic: fastest change of a fundamental notch (harmonic k: k times it)"}
+  notch_block_s: {type: float, default: 0.005, min: 0, unit: s, help: "dynamic: the notches are retuned every this much sensor time"}
   log_every: {type: int, default: 1, min: 0, help: "log every n-th batch to Rerun (0: never)"}
 example: |
   - id: lpf

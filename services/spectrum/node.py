@@ -3,14 +3,15 @@
 It reports in its status ``info`` (also in the run summary) ``band_edge_hz`` (JSON
 ``{axis: Hz or null}``) and ``peaks`` (JSON ``{axis: [[f_hz, amplitude], ...]}``, strongest
 first, amplitude of the equivalent sinusoid in rad/s or m/s^2), and the counters
-``spectrum_resets`` and ``repaired_samples``. It publishes nothing: there is no ``Spectrum``
-schema yet, so the prefilter cannot follow the peaks live (its ``notch_hz`` is fixed); put what
-this service reports into ``notch_hz`` or ``passband_hz``. Rerun views: :mod:`.views`.
+``spectrum_resets`` and ``repaired_samples``. Each report's lines are also published on
+``peaks`` (``SpectrumPeaks``: a row per line with its axis, frequency and amplitude), which the
+prefilter's dynamic notches follow (``notch_mode: peaks``). Rerun views: :mod:`.views`.
 """
 
 import time
 
 from imuflow.msg import imu as imu_msg
+from imuflow.msg import vibration as vibration_msg
 from imuflow.stages.spectrum import Spectrum as Stage
 
 from .views import SpectrumViews
@@ -21,13 +22,22 @@ class Spectrum:
         self.node = node
         self.stage = Stage.from_params(node.params, report=node)
         self.views = SpectrumViews(node)
+        self.sensor_id = ""
 
     def on_message(self, name, msg):
         t0 = time.perf_counter()
         if len(msg):
-            self.views.draw(self.stage.process(imu_msg.samples_from_message(msg)))
+            samples = imu_msg.samples_from_message(msg)
+            self.sensor_id = samples.sensor_id
+            self.send(self.stage.process(samples))
         self.node.processing_time(time.perf_counter() - t0)
 
+    def send(self, update):
+        for report in update.reports:
+            fields, arrays = vibration_msg.lines_parts(report.lines(), self.sensor_id)
+            self.node.send("peaks", arrays, fields)
+        self.views.draw(update)
+
     def on_end(self):
-        self.views.draw(self.stage.finish())
+        self.send(self.stage.finish())
         self.views.flush()

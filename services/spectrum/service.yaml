@@ -1,10 +1,11 @@
 name: spectrum
-summary: Live Welch PSD and STFT spectrogram of every IMU axis in Rerun; estimates the motion band's upper edge and the vibration lines and reports them in its status.
+summary: Live Welch PSD and STFT spectrogram of every IMU axis in Rerun; estimates the motion band's upper edge and the vibration lines, reports them in its status and publishes the lines (peaks).
 entry: node.py:Spectrum
 stage: imuflow.stages.spectrum:Spectrum
 inputs:
   imu: {schema: ImuBatch, help: "any IMU stream (raw, to see what the prefilter should remove)"}
-outputs: {}
+outputs:
+  peaks: {schema: SpectrumPeaks, help: "the vibration lines of each report (every report_s): axis, frequency, amplitude; what a dynamic notch follows"}
 params:
   nperseg: {type: int, default: 256, min: 16, help: "segment length, samples (frequency resolution fs/nperseg)"}
   overlap: {type: float, default: 0.5, min: 0, max: 0.95, help: "fraction of a segment shared with the next"}
