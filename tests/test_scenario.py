@@ -129,3 +129,36 @@ def test_unknown_config_keys_are_rejected_with_the_accepted_list():
         ScenarioConfig.from_dict({"imu": {"gyro": {"noise": 1}}})
     with pytest.raises(ValueError, match="segments set their own"):
         ScenarioConfig.from_dict({"scenario": "turn", "duration_s": 5})
+
+
+ROTOR = {"speed_hz": [[0, 80], [4, 200]], "gyro": {"amplitude_deg_per_s": 20, "harmonics": [0.5]},
+         "accel": {"amplitude_g": 3, "harmonics": [0.5]}}
+
+
+@pytest.mark.parametrize("rate", [1000.0, 8000.0])
+def test_rotor_vibration_at_the_sensor_rate_follows_the_motor_speed_and_clips(rate):
+    # ideal IMU at rest but a +-25 deg/s gyro range: the rotor's 20 + 10 deg/s peaks clip
+    cfg = {"scenario": "static", "duration_s": 5.0, "rate_hz": rate, "gnss": None,
+           "imu": {"base": "ideal", "gyro": {"range_deg_per_s": 25.0}}, "rotor": ROTOR}
+    sim = Simulator(cfg)
+    out = sim.run(chunk_s=0.37)
+    t = (out["imu"]["t_ns"] - out["imu"]["t_ns"][0]) / 1e9
+    f = np.interp(t, [0.0, 4.0], [80.0, 200.0])
+    assert np.allclose(out["rotor"]["f_hz"], f) and np.array_equal(out["rotor"]["t_ns"], out["imu"]["t_ns"])
+    c = np.where(t < 4.0, 80.0 * t + 15.0 * t ** 2, 80.0 * 4 + 15.0 * 16 + 200.0 * (t - 4.0))
+    line = np.sin(2 * np.pi * c) + 0.5 * np.sin(4 * np.pi * c)
+    u = out["truth"]["gyro"][:1] + np.radians(20.0) * line[:, None]    # every axis shakes
+    expect = np.clip(u, -np.radians(25.0), np.radians(25.0))
+    assert np.abs(out["imu"]["gyro"] - expect).max() < 1e-9
+    at_range = np.abs(u) >= np.radians(25.0)
+    clipped = (out["imu"]["flags"] & 1).astype(bool)
+    assert at_range.any() and np.array_equal(clipped, at_range.any(axis=1))
+    assert np.array_equal(sim.imu_model.clipped_count["gyro"], at_range.sum(axis=0))
+    assert np.abs(out["imu"]["accel"][:, 0] - 3 * 9.80665 * line).max() < 1e-6
+
+
+def test_a_bad_rotor_mapping_names_the_key():
+    with pytest.raises(ValueError, match="rotor: speed_hz is required"):
+        ScenarioConfig.from_dict({"rotor": {"gyro": {"amplitude_deg_per_s": 1}}})
+    with pytest.raises(ValueError, match="rotor.gyro"):
+        ScenarioConfig.from_dict({"rotor": {"speed_hz": [[0, 50]], "gyro": {"amplitude_g": 1}}})

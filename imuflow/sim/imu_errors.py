@@ -6,7 +6,7 @@ what a MEMS IMU reports, for the parameters of :mod:`imuflow.sim.imu_params`
 
 Sensor model, per triad and sample k at time t_k (t measured from the first sample)::
 
-    u_k   = x_true(t_k) + v_lines(t_k) + v_random(t_k)             physical input, incl. vibration
+    u_k   = x_true(t_k) + v_lines(t_k) + v_rotor(t_k) + v_random(t_k)   physical input, incl. vibration
     y_k   = (I + S + M) u_k + b_0 + R t_k + b_BI,k + b_RW,k + n_k   sensor errors
     y_k   = clip(y_k, -range, +range)                               sets flag SAMPLE_CLIPPED
     out_k = quantize(y_k)                                           LSB sqrt(12) Q on the integral
@@ -36,7 +36,8 @@ How each Allan term is realised (closed forms in :mod:`imuflow.sim.imu_params`):
 - ramp R: R t.
 
 Vibration (:mod:`imuflow.sim.vibration`) is added to the physical input before sampling: the
-lines at the sample instants t_k, the random part on the uniform grid of sample numbers.
+lines and the rotor's at the sample instants t_k, the random part on the uniform grid of sample
+numbers.
 
 Streaming and determinism: every random quantity is drawn per fixed block of 65536 samples
 from a generator seeded by ``numpy.random.SeedSequence(seed, spawn_key=(sensor, term, ...,
@@ -131,6 +132,7 @@ class _Triad:
         vib = p.vibration
         self.lines = [(ln.freq_hz * k, ln.phase_rad * k, ln.amplitude * (1.0 if k == 1 else ln.harmonics[k - 2]))
                       for ln in vib.lines for k in range(1, len(ln.harmonics) + 2)]
+        self.rotor = vib.rotor
         self.vib_random = None
         if vib.random is not None:
             m, h = random_vibration_fir(vib.random.psd, float(rate_hz))
@@ -249,7 +251,7 @@ class _Triad:
             take = min(n - done, BLOCK_LEN - r, _SUB_LEN)
             sl = slice(done, done + take)
             t = None
-            if self.lines or self.has_ramp:
+            if self.lines or self.has_ramp or self.rotor is not None:
                 t = (t_ns[sl].astype(np.int64) - t0_ns).astype(float) * 1e-9
             self._piece(t, x_true[sl], slice(r, r + take), out[sl],
                         None if bias_out is None else bias_out[sl], clipped[sl])
@@ -260,8 +262,10 @@ class _Triad:
         # (3,) vector iterates 3 elements at a time); every element sees the same operations
         # in the same order whatever the chunking.
         u = x
-        if self.lines or self.vib_random is not None:
+        if self.lines or self.vib_random is not None or self.rotor is not None:
             u = x.copy()
+            if self.rotor is not None:
+                u += self.rotor.at(t)
             for f, ph, amp in self.lines:
                 s = np.sin(2.0 * math.pi * f * t + ph)
                 for i in range(3):

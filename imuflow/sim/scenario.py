@@ -26,6 +26,10 @@ override it)::
     imu: paper                 # or ideal, or {base: paper, gyro: {...}, accel: {...}}
     gnss: {base: paper, white_sigma_ned_m: [1, 1, 2]}          # or null/false: no GNSS
     truth_decimation: 1        # truth at every n-th IMU sample
+    rotor:                     # rotor vibration following a motor speed (before sampling)
+      speed_hz: [[0, 80], [30, 200]]            # [t_s, Hz] breakpoints, linear, held outside
+      gyro: {amplitude_deg_per_s: 2, harmonics: [0.5]}      # harmonics: 2nd, 3rd, ... relative
+      accel: {amplitude_g: 0.5, harmonics: [0.5, 0.25]}    # (amplitude_m_per_s2 also)
 
 An ``imu`` or ``gnss`` mapping without ``base`` starts from the built-in scenario's own.
 Unknown keys raise ``ValueError`` listing the accepted ones.
@@ -34,6 +38,7 @@ Unknown keys raise ``ValueError`` listing the accepted ones.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -41,8 +46,10 @@ import numpy as np
 
 from imuflow.sim.gnss import GnssParams, GnssSimulator, _empty_fixes, concat_fixes, FIX_KEYS
 from imuflow.sim.checks import check_keys
+from imuflow import units as U
 from imuflow.sim.imu_errors import ImuErrorModel
-from imuflow.sim.imu_params import ImuErrorParams
+from imuflow.sim.imu_params import _LINE_AMPLITUDE_KEYS, ImuErrorParams, _num, _pick
+from imuflow.sim.vibration import MotorSpeed, RotorVibration
 
 _PAPER_START = {"lat_deg": 40.0, "lon_deg": 120.0, "alt_m": 5000.0, "speed_mps": 300.0, "heading_deg": 0.0}
 
@@ -73,7 +80,7 @@ BUILTIN_SCENARIOS = {
 """The built-in scenarios (YAML form; "kind" is internal: paper, static or segments)."""
 
 CONFIG_KEYS = ("scenario", "rate_hz", "seed", "duration_s", "start", "segments", "imu", "gnss",
-               "truth_decimation")
+               "truth_decimation", "rotor")
 """Accepted top-level keys of a scenario configuration."""
 
 _STATIC_START_KEYS = ("lat_deg", "lon_deg", "alt_m", "heading_deg", "roll_deg", "pitch_deg", "t0_ns")
@@ -105,6 +112,9 @@ class ScenarioConfig:
         None: no GNSS.
     truth_decimation : int
         Truth is reported at IMU samples whose index is a multiple of this.
+    rotor : MotorSpeed or None
+        The rotors' speed when the scenario has rotor vibration (then in ``imu``'s
+        ``vibration.rotor`` of the sensors it shakes).
     """
 
     name: str
@@ -117,6 +127,7 @@ class ScenarioConfig:
     imu: ImuErrorParams
     gnss: GnssParams | None
     truth_decimation: int = 1
+    rotor: MotorSpeed | None = None
 
     @classmethod
     def from_dict(cls, d: dict | str | None = None) -> "ScenarioConfig":
@@ -174,7 +185,39 @@ class ScenarioConfig:
         dec = d.get("truth_decimation", 1)
         if not (isinstance(dec, (int, np.integer)) and dec >= 1):
             raise ValueError(f"truth_decimation must be an integer >= 1, got {dec!r}")
-        return cls(name, kind, rate, int(seed), duration, start, segments, imu, gnss_p, int(dec))
+        speed = None
+        if d.get("rotor"):
+            speed, imu = _with_rotor(d["rotor"], imu)
+        return cls(name, kind, rate, int(seed), duration, start, segments, imu, gnss_p, int(dec),
+                   speed)
+
+
+def _with_rotor(d, imu: ImuErrorParams):
+    """The motor speed of a scenario's ``rotor`` mapping, and ``imu`` with its vibration."""
+    if not isinstance(d, dict):
+        raise ValueError(f"rotor must be a mapping with speed_hz, gyro and/or accel; got {d!r}")
+    check_keys(d, ("speed_hz", "gyro", "accel"), "rotor")
+    if "speed_hz" not in d:
+        raise ValueError("rotor: speed_hz is required ([[t_s, f_hz], ...] breakpoints)")
+    speed = MotorSpeed(d["speed_hz"])
+    sensors = {}
+    for sensor in ("gyro", "accel"):
+        sd = d.get(sensor)
+        if not sd:
+            continue
+        where = f"rotor.{sensor}"
+        amp_keys = _LINE_AMPLITUDE_KEYS[sensor]
+        check_keys(sd, [*[k for k, _ in amp_keys], "harmonics", "phase_deg"], where)
+        got = _pick(sd, amp_keys, where)
+        if got is None:
+            raise ValueError(f"{where}: one of {', '.join(k for k, _ in amp_keys)} is required")
+        k, u, v = got
+        rotor = RotorVibration(speed, _num(v, f"{where}.{k}") * u, tuple(sd.get("harmonics") or ()),
+                               float(sd.get("phase_deg", 0.0)) * U.DEG)
+        errors = getattr(imu, sensor)
+        sensors[sensor] = dataclasses.replace(
+            errors, vibration=dataclasses.replace(errors.vibration, rotor=rotor))
+    return speed, dataclasses.replace(imu, **sensors)
 
 
 def _as_config(config) -> ScenarioConfig:
@@ -294,7 +337,9 @@ class Simulator:
             ``truth``: {``t_ns``, ``lat_rad``, ``lon_rad``, ``alt_m``, ``vel_ned``, ``quat``
             [w, x, y, z] body->NED, ``gyro`` and ``accel`` (error-free), ``gyro_bias``
             rad/s and ``accel_bias`` m/s^2 (the true total sensor biases)} at the IMU
-            samples whose index is a multiple of ``truth_decimation``.
+            samples whose index is a multiple of ``truth_decimation``,
+            ``rotor`` (a scenario with rotor vibration only): {``t_ns``, ``f_hz``} the motor
+            speed at each IMU sample, Hz.
         """
         if self._started:
             raise ValueError("Simulator.chunks() runs once; make a new Simulator to run again")
@@ -332,19 +377,29 @@ class Simulator:
                 truth = {k: v[sel] for k, v in rows.items()}
             else:
                 truth = rows
-            yield {"index": index, "t_start_ns": t_start, "t_end_ns": t_end, "last": last,
-                   "imu": {"t_ns": t, "gyro": gyro, "accel": accel, "flags": flags},
-                   "gnss": gnss, "truth": truth}
+            chunk = {"index": index, "t_start_ns": t_start, "t_end_ns": t_end, "last": last,
+                     "imu": {"t_ns": t, "gyro": gyro, "accel": accel, "flags": flags},
+                     "gnss": gnss, "truth": truth}
+            if cfg.rotor is not None:
+                t0 = int(self._source.times(0, 1)[0])
+                chunk["rotor"] = {"t_ns": t, "f_hz": cfg.rotor.freq_at((t - t0) * 1e-9)}
+            yield chunk
 
     def run(self, chunk_s: float = 60.0) -> dict:
-        """The whole scenario at once (concatenated chunks): ``imu``, ``gnss``, ``truth`` dicts."""
-        imu, gnss, truth = [], [], []
+        """The whole scenario at once (concatenated chunks): ``imu``, ``gnss``, ``truth`` dicts
+        (and ``rotor`` with rotor vibration)."""
+        imu, gnss, truth, rotor = [], [], [], []
         for c in self.chunks(chunk_s):
             imu.append(c["imu"])
             gnss.append(c["gnss"])
             truth.append(c["truth"])
+            if "rotor" in c:
+                rotor.append(c["rotor"])
         cat = lambda parts: {k: np.concatenate([p[k] for p in parts], axis=0) for k in parts[0]}  # noqa: E731
-        return {"imu": cat(imu), "gnss": concat_fixes(gnss), "truth": cat(truth)}
+        out = {"imu": cat(imu), "gnss": concat_fixes(gnss), "truth": cat(truth)}
+        if rotor:
+            out["rotor"] = cat(rotor)
+        return out
 
 
 __all__ = ["BUILTIN_SCENARIOS", "CONFIG_KEYS", "ScenarioConfig", "Simulator", "FIX_KEYS"]

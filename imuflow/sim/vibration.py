@@ -1,4 +1,5 @@
-"""Vibration seen by an IMU triad: sinusoidal lines with harmonics and band-limited random
+"""Vibration seen by an IMU triad: sinusoidal lines with harmonics, rotor vibration whose
+fundamental follows a motor speed that changes during the flight, and band-limited random
 vibration, applied to the physical input before sampling.
 
 Vibration is applied to the continuous physical input before sampling, so that it aliases
@@ -11,7 +12,12 @@ at an internal rate M * rate_hz (M = ceil(2.5 f_max / rate_hz)) by an FIR filter
 on white noise, and every M-th internal sample is picked, without an anti-alias filter. The
 streaming realization is :class:`imuflow.sim.imu_errors.ImuErrorModel`'s; random vibration is
 indexed by sample number on that uniform grid (jitter in t_ns moves the lines but not the
-random part).
+random part). Rotor vibration (:class:`RotorVibration`) is a line with harmonics whose
+frequency is the rotation frequency of :class:`MotorSpeed` (a piecewise-linear profile in
+time): its phase is the exact integral ``2 pi k int_0^t f(s) ds`` evaluated at the sample
+instants (harmonic k), so a line swept past the sensor's Nyquist frequency folds back as in a
+real sensor. The amplitude is constant (a real rotor's imbalance force grows with the square of
+its speed; scale ``amplitude`` for the speed of interest).
 """
 
 from __future__ import annotations
@@ -25,7 +31,8 @@ from scipy.signal import firwin2
 
 from imuflow.sim.checks import axis3
 
-__all__ = ["VibrationLine", "RandomVibration", "Vibration", "random_vibration_fir"]
+__all__ = ["VibrationLine", "MotorSpeed", "RotorVibration", "RandomVibration", "Vibration",
+           "random_vibration_fir"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,6 +67,92 @@ class VibrationLine:
         if any(not np.isfinite(x) for x in h):
             raise ValueError(f"vibration line harmonics must be finite numbers, got {self.harmonics!r}")
         object.__setattr__(self, "harmonics", h)
+
+
+@dataclass(frozen=True, eq=False)
+class MotorSpeed:
+    """Rotation frequency of the rotors during the flight: linear between breakpoints, held
+    before the first and after the last.
+
+    Parameters
+    ----------
+    points : sequence of (t_s, f_hz) pairs
+        Time from the first sample, s (strictly increasing, >= 0), and rotation frequency,
+        Hz (> 0).
+    """
+
+    points: tuple
+
+    def __post_init__(self):
+        pts = np.asarray(self.points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 1:
+            raise ValueError(f"motor speed must be a list of [t_s, f_hz] pairs, got {self.points!r}")
+        t, f = pts[:, 0], pts[:, 1]
+        if np.any(~np.isfinite(pts)) or np.any(t < 0) or np.any(np.diff(t) <= 0) or np.any(f <= 0):
+            raise ValueError("motor speed needs times >= 0 s, strictly increasing, and "
+                             f"frequencies > 0 Hz; got {self.points!r}")
+        object.__setattr__(self, "points", tuple((float(a), float(b)) for a, b in pts))
+
+    def freq_at(self, t_s) -> np.ndarray:
+        """Rotation frequency at ``t_s`` (s from the first sample), Hz."""
+        t, f = np.array(self.points).T
+        return np.interp(np.asarray(t_s, dtype=float), t, f)
+
+    def cycles_at(self, t_s) -> np.ndarray:
+        """Revolutions since the first sample, ``int_0^t f(s) ds`` (exact: trapezoids between
+        breakpoints, a linear piece within), at ``t_s`` >= 0 s."""
+        t = np.asarray(t_s, dtype=float)
+        tb, fb = np.array(self.points).T
+        # breakpoints from 0 on, the speed held before the first
+        tb = np.concatenate([[0.0], tb]) if tb[0] > 0 else tb
+        fb = np.concatenate([[fb[0]], fb]) if tb.size > fb.size else fb
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * (fb[1:] + fb[:-1]) * np.diff(tb))])
+        k = np.clip(np.searchsorted(tb, t, side="right") - 1, 0, tb.size - 1)
+        dt = t - tb[k]
+        slope = np.append(np.diff(fb) / np.diff(tb), 0.0)[k]
+        slope = np.where(k == tb.size - 1, 0.0, slope)      # held after the last
+        return cum[k] + fb[k] * dt + 0.5 * slope * dt * dt
+
+
+@dataclass(frozen=True, eq=False)
+class RotorVibration:
+    """Vibration at the rotor's rotation frequency and its harmonics, applied before sampling.
+
+    Parameters
+    ----------
+    speed : MotorSpeed
+    amplitude : array_like, shape (3,) or scalar
+        Peak amplitude of the fundamental per axis, rad/s (gyro) or m/s^2 (accel).
+    harmonics : sequence of float
+        Amplitudes of the 2nd, 3rd, ... harmonics relative to the fundamental (phase-locked).
+    phase_rad : float
+        Phase of the fundamental at the first sample, rad (harmonic k: k times it).
+    """
+
+    speed: MotorSpeed
+    amplitude: np.ndarray
+    harmonics: tuple = ()
+    phase_rad: float = 0.0
+
+    def __post_init__(self):
+        if not isinstance(self.speed, MotorSpeed):
+            raise ValueError("RotorVibration.speed must be a MotorSpeed")
+        object.__setattr__(self, "amplitude", axis3(self.amplitude, "rotor vibration amplitude", nonneg=False))
+        h = tuple(float(x) for x in self.harmonics)
+        if any(not np.isfinite(x) for x in h):
+            raise ValueError(f"rotor vibration harmonics must be finite numbers, got {self.harmonics!r}")
+        object.__setattr__(self, "harmonics", h)
+        object.__setattr__(self, "phase_rad", float(self.phase_rad))
+
+    def at(self, t_s) -> np.ndarray:
+        """The vibration at ``t_s`` (s from the first sample), (n, 3)."""
+        cyc = self.speed.cycles_at(t_s)
+        out = np.zeros((np.size(t_s), 3))
+        for k, rel in enumerate((1.0,) + self.harmonics, start=1):
+            # the fractional revolution first: sin of a large phase loses digits
+            s = np.sin(2.0 * math.pi * np.mod(k * cyc, 1.0) + k * self.phase_rad)
+            out += s[:, None] * (rel * self.amplitude)
+        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,6 +217,7 @@ class Vibration:
 
     lines: tuple = ()
     random: RandomVibration | None = None
+    rotor: RotorVibration | None = None
 
     def __post_init__(self):
         lines = tuple(self.lines)
@@ -132,10 +226,12 @@ class Vibration:
         object.__setattr__(self, "lines", lines)
         if self.random is not None and not isinstance(self.random, RandomVibration):
             raise ValueError("Vibration.random must be a RandomVibration or None")
+        if self.rotor is not None and not isinstance(self.rotor, RotorVibration):
+            raise ValueError("Vibration.rotor must be a RotorVibration or None")
 
     @property
     def active(self) -> bool:
-        return bool(self.lines) or self.random is not None
+        return bool(self.lines) or self.random is not None or self.rotor is not None
 
 
 @functools.lru_cache(maxsize=32)

@@ -10,7 +10,7 @@ import numpy as np
 import yaml
 
 from imuflow.errors import UserInputError
-from imuflow.imu import ImuSamples
+from imuflow.imu import ImuSamples, RotorSpeed
 from imuflow.ins.strapdown import NavSolution
 from imuflow.stages.base import Checked, ParamError, Report, stage_params
 from imuflow.stages.source import Pacer, Source, SourceBatch
@@ -67,9 +67,10 @@ def truth_solution(truth: dict) -> NavSolution:
 
 
 class SimSource(Checked, Source):
-    """The flight simulator as a source: ``imu``, ``gnss`` and ``truth`` outputs."""
+    """The flight simulator as a source: ``imu``, ``gnss`` and ``truth`` outputs, and the motor
+    speed on ``rotor`` when the scenario has rotor vibration."""
 
-    OUTPUTS = ("imu", "gnss", "truth")
+    OUTPUTS = ("imu", "gnss", "truth", "rotor")
 
     def __init__(self, params: SimParams, report=None):
         from imuflow.sim.scenario import Simulator
@@ -117,6 +118,8 @@ class SimSource(Checked, Source):
                    "gnss": dict(chunk["gnss"], sensor_id="sim")}
             if len(chunk["truth"]["t_ns"]):
                 out["truth"] = truth_solution(chunk["truth"])
+            if "rotor" in chunk:
+                out["rotor"] = RotorSpeed(chunk["rotor"]["t_ns"], chunk["rotor"]["f_hz"], "sim")
             self.samples += len(imu["t_ns"])
             self.fixes += len(chunk["gnss"]["t_ns"])
             yield SourceBatch(out, chunk["t_end_ns"] - 1)

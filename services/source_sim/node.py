@@ -1,8 +1,10 @@
-"""Simulator source service: the simulator stage (imuflow/stages/source_sim.py) on three outputs."""
+"""Simulator source service: the simulator stage (imuflow/stages/source_sim.py) on its outputs
+(imu, gnss, truth, and rotor when the scenario has rotor vibration)."""
 
 from imuflow.msg import gnss as gnss_msg
 from imuflow.msg import imu as imu_msg
 from imuflow.msg import nav as nav_msg
+from imuflow.msg import vibration as vibration_msg
 from imuflow.stages.source_sim import SimSource as Stage
 
 
@@ -21,6 +23,9 @@ class SimSource:
             node.send("gnss", arrays, fields, b.watermark_ns)
             if "truth" in b.outputs:
                 node.send("truth", nav_msg.nav_arrays(b.outputs["truth"]), {"kind": "truth"})
+            if "rotor" in b.outputs:
+                fields, arrays = vibration_msg.rotor_parts(b.outputs["rotor"])
+                node.send("rotor", arrays, fields, b.watermark_ns)
             if every and k % every == 0:
                 node.plot_imu(imu, "imu/")
             if node.stopping:
