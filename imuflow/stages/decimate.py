@@ -100,7 +100,7 @@ class Decimate(Checked):
         p = stage.params
         stage._make(p.fs_hz)
         if stage.design is None:
-            return [f"at {p.fs_hz:g} Hz: every {stage.factor}-th sample, unfiltered (naive)"]
+            return [f"at {p.fs_hz:g} Hz: 1 sample in {stage.factor} kept, unfiltered (naive)"]
         return [f"at {p.fs_hz:g} Hz: by {stage.factor} to {p.fs_hz / stage.factor:g} Hz through "
                 + stage.design.describe()]
 

@@ -205,7 +205,14 @@ class Prefilter(Checked, RetimedImuStage):
         """What ``imuflow check`` prints: the design at ``fs_hz``."""
         stage = cls.from_params(params)
         p = stage.params
-        return [f"design at {p.fs_hz:g} Hz: {design(p, p.fs_hz).describe()}"]
+        lines = [f"design at {p.fs_hz:g} Hz: {design(p, p.fs_hz).describe()}"]
+        if stage.tracker is not None:
+            lines.append(f"dynamic notch: {p.notch_count} line(s) x {p.notch_harmonics} "
+                         f"harmonic(s), Q {p.notch_q:g}, {p.notch_min_hz:g}-"
+                         f"{p.notch_max_hz or 0.45 * p.fs_hz:g} Hz, slew {p.notch_slew_hz_s:g} Hz/s, "
+                         f"retuned every {p.notch_block_s * 1e3:g} ms; follows rotor when wired, "
+                         "else peaks")
+        return lines
 
     @classmethod
     def validate(cls, params=None) -> None:
