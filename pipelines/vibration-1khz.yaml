@@ -7,7 +7,8 @@
 #   aliasing: the 2nd harmonic, up to 400 Hz, is removed before the downsampling);
 # - lpf: the paper's prefilter at 500 Hz with a dynamic notch on the rotor's fundamental,
 #   following the simulator's motor speed (sim/rotor; without it, the spectrum's peaks);
-# - ins + eval: the GNSS/INS filter on the prefiltered IMU, against the truth;
+# - out: the prefiltered IMU, wholly below 20 Hz now, decimated to the paper's 100 Hz;
+# - ins + eval: the GNSS/INS filter on it, against the truth;
 # - naive + spec_naive: what a sensor's output data rate does instead (every 10th sample, to
 #   100 Hz, unfiltered): the rotor lines fold into 0-50 Hz, the spectrum shows where.
 # Run from the checkout: `imuflow run pipelines/vibration-1khz.yaml`.
@@ -40,9 +41,13 @@ nodes:
     inputs: {imu: dec/imu, rotor: sim/rotor, peaks: spec/peaks}
     params: {passband_hz: 10, stopband_hz: 20, attenuation_db: 60, fs_hz: 500,
              notch_mode: dynamic, notch_min_hz: 50, notch_max_hz: 240, notch_q: 5}
+  - id: out
+    service: decimate
+    inputs: {imu: lpf/imu}
+    params: {rate_hz: 100, passband_hz: 10, fs_hz: 500}
   - id: ins
     service: gnss_fusion
-    inputs: {imu: lpf/imu, gnss: sim/gnss}
+    inputs: {imu: out/imu, gnss: sim/gnss}
   - id: eval
     service: nav_eval
     inputs: {nav: ins/nav, truth: sim/truth}

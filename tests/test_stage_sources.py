@@ -197,3 +197,17 @@ def test_the_mavlink_source_points_a_ulog_to_source_ulog(tmp_path):
         load(p)
     text = "\n".join(str(x) for x in e.value.errors)
     assert "node 'mav'" in text and "field 'params.url'" in text and "source_ulog" in text
+
+
+def test_the_simulator_publishes_the_rotor_speed_and_reports_clipping():
+    rotor = {"speed_hz": [[0, 100], [2, 150]], "accel": {"amplitude_g": 6}}
+    run = harness.run_source(SimSource, {"scenario": "static", "duration_s": 2.0, "rate_hz": 2000.0,
+                                         "overrides": {"rotor": rotor, "gnss": None}})
+    rotor_out = run.outputs["rotor"]
+    t = np.concatenate([r.t_ns for r in rotor_out])
+    f = np.concatenate([r.f_hz for r in rotor_out])
+    assert np.array_equal(t, np.concatenate([b.t_ns for b in run.outputs["imu"]]))
+    np.testing.assert_allclose(f, np.interp(t / 1e9, [0, 2], [100, 150]))
+    # 6 g of vibration on the paper IMU's +-5 g accelerometer: clipped, counted, warned
+    assert "accel" in run.report.info["clipped"]
+    assert any("range limit" in w.message for w in run.report.warnings)

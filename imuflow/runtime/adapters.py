@@ -22,13 +22,10 @@ class ImuFilterService:
 
     STAGE = None
     VIEWS = None
-    STREAMS = False
-    """True: the stage is told which inputs are wired (``streams=node``)."""
 
     def __init__(self, node):
         self.node = node
-        kw = {"streams": node} if self.STREAMS else {}
-        self.stage = self.STAGE.from_params(node.params, report=node, **kw)
+        self.stage = self.STAGE.from_params(node.params, report=node)
         self.views = self.VIEWS(node)
 
     def on_message(self, name, msg):

@@ -143,14 +143,13 @@ class Prefilter(Checked, RetimedImuStage):
     RESET_TEXT = "filter state reset"
     RATE_CHANGE_TEXT = "filter redesigned, state reset"
 
-    def __init__(self, params: PrefilterParams, report=None, streams=None):
+    def __init__(self, params: PrefilterParams, report=None):
         super().__init__(report)
         for f in params.notch_hz:
             if not isinstance(f, (int, float)) or not 0 < f < params.fs_hz / 2:
                 raise ParamError("notch_hz", f"{f!r} is not a frequency between 0 and Nyquist "
                                              f"({params.fs_hz / 2:g} Hz)")
         self.params = params
-        self.streams = streams
         self.design: FirDesign | None = None
         self.tracker = NotchTargets(params, self.report) if params.notch_mode == "dynamic" else None
         self.dynamic: DynamicNotch | None = None
@@ -159,8 +158,8 @@ class Prefilter(Checked, RetimedImuStage):
             self._dynamic_notch(params.fs_hz)      # its limits checked at fs_hz
 
     @classmethod
-    def from_params(cls, params=None, report=None, streams=None) -> "Prefilter":
-        return cls(stage_params(PrefilterParams, "prefilter", params), report, streams)
+    def from_params(cls, params=None, report=None) -> "Prefilter":
+        return cls(stage_params(PrefilterParams, "prefilter", params), report)
 
     def process(self, batch, input: str = "imu"):
         """An IMU batch (returns the filtered samples), or what the dynamic notches follow:
@@ -172,8 +171,7 @@ class Prefilter(Checked, RetimedImuStage):
             if self.tracker is None:
                 self.report.count(f"{input}_ignored")   # notch_mode fixed: nothing follows them
             else:
-                rotor_wired = self.streams is not None and self.streams.wired("rotor")
-                self.tracker.take(batch, input, rotor_wired)
+                self.tracker.take(batch, input)
             return None
         if self.tracker is not None:
             self._batch_targets = self.tracker.at(batch.t_ns)
@@ -210,7 +208,7 @@ class Prefilter(Checked, RetimedImuStage):
             lines.append(f"dynamic notch: {p.notch_count} line(s) x {p.notch_harmonics} "
                          f"harmonic(s), Q {p.notch_q:g}, {p.notch_min_hz:g}-"
                          f"{p.notch_max_hz or 0.45 * p.fs_hz:g} Hz, slew {p.notch_slew_hz_s:g} Hz/s, "
-                         f"retuned every {p.notch_block_s * 1e3:g} ms; follows rotor when wired, "
+                         f"retuned every {p.notch_block_s * 1e3:g} ms; follows rotor once it sends, "
                          "else peaks")
         return lines
 
@@ -277,8 +275,8 @@ class Prefilter(Checked, RetimedImuStage):
 
 
 class NotchTargets:
-    """What the dynamic notches follow: the rotor speed and its harmonics when a ``rotor``
-    input is wired (or has sent samples), else the strongest vibration lines of the latest
+    """What the dynamic notches follow: the rotor speed and its harmonics once the ``rotor``
+    input has sent samples, else the strongest vibration lines of the latest
     ``peaks`` report (gyro axes first, accel when the gyro shows none), within the notch
     frequency limits, each with its harmonics. Targets are given per IMU sample: the rotor
     speed interpolated at the sample time (held past its last sample); a line extrapolated
@@ -299,7 +297,7 @@ class NotchTargets:
         self.rotor_t = np.empty(0, np.int64)
         self.rotor_f = np.empty(0)
 
-    def take(self, value, input: str, rotor_wired: bool) -> None:
+    def take(self, value, input: str) -> None:
         if input == "rotor":
             self.report.count("rotor_samples", len(value))
             if len(value) and self.rotor_t.size and value.t_ns[0] <= self.rotor_t[-1]:
@@ -309,7 +307,7 @@ class NotchTargets:
             self.rotor_f = np.concatenate([self.rotor_f, value.f_hz])[-4096:]
             return
         self.report.count("peaks_reports")
-        if rotor_wired or self.rotor_t.size:
+        if self.rotor_t.size:
             return                           # the rotor speed is the better reference
         new = self._strongest(value)
         if new is None:

@@ -127,3 +127,9 @@ class SimSource(Checked, Source):
     def finish(self) -> None:
         self.report.info["summary"] = (f"simulated {self.samples} samples ({self.rate:g} Hz), "
                                        f"{self.fixes} GNSS fixes")
+        clipped = self.sim.imu_model.clipped_count
+        if any(c.any() for c in clipped.values()):
+            # a value held at the range limit is not the input: say how often
+            self.report.info["clipped"] = ", ".join(
+                f"{sensor} {'/'.join(str(int(v)) for v in c)}" for sensor, c in clipped.items())
+            self.report.warn(f"values at the sensor's range limit (x/y/z): {self.report.info['clipped']}")

@@ -13,7 +13,6 @@ DECODE = {"peaks": vibration_msg.lines_from_message, "rotor": vibration_msg.roto
 class Prefilter(ImuFilterService):
     STAGE = Stage
     VIEWS = PrefilterViews
-    STREAMS = True          # a wired rotor input wins over the peaks
 
     def on_message(self, name, msg):
         if name == "imu":

@@ -5,7 +5,7 @@ stage: imuflow.stages.prefilter:Prefilter
 inputs:
   imu: {schema: ImuBatch, help: "raw IMU"}
   peaks: {schema: SpectrumPeaks, required: false, help: "vibration lines (spectrum/peaks) that the dynamic notches follow (notch_mode: dynamic)"}
-  rotor: {schema: RotorSpeed, required: false, help: "rotor speed (source_sim/rotor): when wired the dynamic notches follow it and its harmonics instead of the peaks"}
+  rotor: {schema: RotorSpeed, required: false, help: "rotor speed (source_sim/rotor): once it has sent samples the dynamic notches follow it and its harmonics instead of the peaks"}
 outputs:
   imu: {schema: ImuBatch, help: "low-passed IMU; sample times shifted back by the filter delay, so they are true times"}
 params:
@@ -19,7 +19,7 @@ params:
   fs_hz: {type: float, default: 100.0, min: 0.001, unit: Hz, help: "sample rate for the design when the stream does not state its nominal rate (and for imuflow check)"}
   notch_hz: {type: list, default: [], unit: Hz, help: "fixed vibration lines to notch out (second-order notches)"}
   notch_q: {type: float, default: 10.0, min: 0.1, help: "quality factor of the notches"}
-  notch_mode: {type: str, default: fixed, choices: [fixed, dynamic], help: "fixed: only notch_hz; dynamic: also notches that follow the rotor input (when wired) or the peaks input"}
+  notch_mode: {type: str, default: fixed, choices: [fixed, dynamic], help: "fixed: only notch_hz; dynamic: also notches that follow the rotor input (once it sends) or else the peaks input"}
   notch_count: {type: int, default: 1, min: 1, help: "dynamic: vibration lines followed (the strongest of each peaks report; the rotor speed is one)"}
   notch_harmonics: {type: int, default: 1, min: 1, help: "dynamic: notches per followed line, at 1, 2, ... times its frequency"}
   notch_min_hz: {type: float, default: 20.0, min: 0, unit: Hz, help: "dynamic: lowest notch frequency (lines below are not followed, centres clipped to it)"}
