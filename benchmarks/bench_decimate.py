@@ -2,7 +2,9 @@
 optimal FIR (remez, 400/500 Hz, 0.1 dB, 60 dB), streamed in batches, against one call of
 ``scipy.signal.resample_poly`` with the same taps on the whole signal; and the stage
 (:class:`imuflow.stages.decimate.Decimate`, times and arrival times included) through the
-harness. Throughput in input samples per second, counting each axis (6 per instant).
+harness. Throughput in input samples per second, counting each axis (6 per instant). Also
+the dynamic notch (:class:`imuflow.dsp.lowpass.DynamicNotch`, one notch and its 2nd harmonic
+retuned every 5 ms) at 1 kHz, against a fixed notch pair (``StreamingNotch``).
 Best of ``--repeat`` runs.
 
     /work/main/.venv/bin/python benchmarks/bench_decimate.py
@@ -17,11 +19,20 @@ from bench_dsp import best, stream as stream_batches
 from scipy import signal
 
 from imuflow.dsp.decimate import NaiveDecimator, StreamingDecimator
-from imuflow.dsp.lowpass import design_lowpass
+from imuflow.dsp.lowpass import DynamicNotch, StreamingNotch, design_lowpass, design_notch
 from imuflow.imu import ImuSamples
 from imuflow.stages import Decimate, harness
 
 FS, OUT = 8000.0, 1000.0
+
+
+def best_of_built(build, fn, repeat):
+    """Best time of ``fn(build())``, the build not timed."""
+    times = []
+    for _ in range(repeat):
+        obj = build()
+        times.append(best(lambda: fn(obj), 1))
+    return min(times)
 
 
 def stream(dec, x, batch):
@@ -56,7 +67,32 @@ def main(argv=None):
     script = [("imu", s.take(slice(k, k + 800))) for k in range(0, n, 800)]
     params = {"rate_hz": OUT, "passband_hz": 400.0, "stopband_hz": 500.0, "fs_hz": FS}
     t = best(lambda: harness.run(Decimate, script, params), a.repeat)
-    print(f"  Decimate stage (harness), batches of 800    {x.size / t / 1e6:8.1f} M/s")
+    print(f"  Decimate stage (harness), batches of 800    {x.size / t / 1e6:8.1f} M/s"
+          "  (with its design, made at the first batch)")
+
+    def designed():
+        stage = Decimate.from_params(params)
+        stage.process(s.take(slice(0, 0)))          # an empty batch at the rate: the design
+        return stage
+
+    t = best_of_built(designed, lambda stage: harness.run(stage, script), a.repeat)
+    print(f"  Decimate stage (harness), batches of 800    {x.size / t / 1e6:8.1f} M/s"
+          "  (designed beforehand: the streaming rate)")
+
+    x1 = x[: n // 8]                               # the same seconds at 1 kHz
+    f = np.linspace(80.0, 200.0, len(x1))
+
+    def dynamic():
+        dn = DynamicNotch(1000.0, 2, q=5.0, f_min_hz=50.0, f_max_hz=450.0, block=5)
+        dn.queue_targets(np.column_stack([f, 2 * f]))
+        return stream(dn, x1, 100)
+
+    t_dyn = best(dynamic, a.repeat)
+    t_fix = best(lambda: stream(StreamingNotch(design_notch(1000.0, [100.0, 200.0], 5.0), 1000.0),
+                                x1, 100), a.repeat)
+    print(f"1 kHz x 6 axes, two notches, batches of 100 (input samples/s, all axes):")
+    print(f"  DynamicNotch, retuned every 5 samples       {x1.size / t_dyn / 1e6:8.1f} M/s")
+    print(f"  StreamingNotch (fixed)                      {x1.size / t_fix / 1e6:8.1f} M/s")
 
 
 if __name__ == "__main__":

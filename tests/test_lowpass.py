@@ -306,3 +306,17 @@ def test_dynamic_notch_slew_and_frequency_limits():
     np.testing.assert_allclose(dn.centre_hz, [110.0, 220.0], atol=1e-9)
     dn.process(np.zeros((20000, 1)))
     np.testing.assert_allclose(dn.centre_hz, [150.0, 300.0], atol=1e-9)  # clipped to f_max
+
+
+def test_dynamic_notch_output_does_not_depend_on_the_batching():
+    f, line = _sweep(1000.0, 3.0)
+    x = np.column_stack([line, 9.81 + line])
+
+    def run(bounds):
+        dn = DynamicNotch(1000.0, 2, q=4.0, f_min_hz=50.0, f_max_hz=450.0, slew_hz_s=30.0, block=6)
+        dn.queue_targets(np.column_stack([f, 2 * f]))
+        return np.concatenate([dn.process(x[a:b]) for a, b in bounds])
+
+    one = run([(0, len(x))])
+    for sizes in ([1, 5, 7, 600, 1], [999, 1001, 3]):
+        assert np.array_equal(run(batch_bounds(len(x), sizes)), one)

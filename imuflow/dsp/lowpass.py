@@ -57,6 +57,7 @@ import math
 import warnings
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from scipy import signal
 
@@ -747,14 +748,15 @@ class DynamicNotch(_ChannelStream):
     lines tracked in a spectrum, or a rotor speed and its harmonics (the dynamic notch and RPM
     filters of multirotor flight controllers).
 
-    The signal is filtered in blocks of ``block`` samples; before each block every centre moves
-    toward its target at that block's middle sample by at most ``slew_hz_s`` times the block's
+    The stream is cut in blocks of ``block`` samples (counted over the whole stream, so the
+    output does not depend on how it is batched); at the first sample of each block every
+    centre moves toward that sample's target by at most ``slew_hz_s`` times the block's
     duration, within ``[f_min_hz, f_max_hz]`` (a first target is taken at once). The sections
-    are then those of :func:`notch_sections` at the centres, and the filter state (sosfilt's
-    ``zi``) is kept across the retuning, which is what keeps a slow retuning free of
-    transients. A notch without a target yet is the identity; when it first gets one, its state
-    is the steady state for the block's first input (no step on a signal with a mean, such as
-    gravity). Non-finite inputs are held (``n_replaced``).
+    are then those of :func:`notch_sections` at the centres, run in sosfilt's transposed
+    direct form II (compiled with numba), and their state is kept across the retuning, which
+    is what keeps a slow retuning free of transients. A notch without a target yet is the
+    identity; when it first gets one, its state is the steady state for that input (no step on
+    a signal with a mean, such as gravity). Non-finite inputs are held (``n_replaced``).
 
     Parameters
     ----------
@@ -799,6 +801,8 @@ class DynamicNotch(_ChannelStream):
         self._k = n_channels
         self.centre_hz = np.full(int(n_notches), np.nan)
         self._targets = np.empty((0, int(n_notches)))
+        self._coef = np.zeros((int(n_notches), 5))
+        self._into = 0                  # samples into the current retuning block
         self.n_replaced = 0
         self.reset()
 
@@ -826,42 +830,70 @@ class DynamicNotch(_ChannelStream):
         t = np.asarray(targets, dtype=float).reshape(-1, self.n_notches)
         self._targets = np.concatenate([self._targets, t])
 
-    def _step(self, target, dt_s):
-        """Move the centres toward ``target`` (slew and frequency limits)."""
-        f = self.centre_hz
-        has = np.isfinite(target)
-        tgt = np.clip(target, self.f_min_hz, self.f_max_hz)
-        new = np.isnan(f) & has
-        move = has & ~new
-        f[new] = tgt[new]
-        lim = self.slew_hz_s * dt_s
-        f[move] += np.clip(tgt[move] - f[move], -lim[move], lim[move])
-        return new
-
     def process(self, x) -> np.ndarray:
-        """Filter a batch (n, k) or (n,), retuning every ``block`` samples."""
+        """Filter a batch (n, k) or (n,), retuning every ``block`` samples of the stream."""
         x_in, x2, first = self._begin(x)
         if x2 is None:
             return np.empty(x_in.shape)
         n = x2.shape[0]
         if self._zi is None:
             self._zi = np.zeros((self.n_notches, 2, x2.shape[1]))
-        tq = self._targets[:n]
-        self._targets = self._targets[n:] if self._targets.shape[0] > n else self._targets[-1:]
-        y = np.empty_like(x2)
-        for a in range(0, n, self.block):
-            b = min(a + self.block, n)
-            mid = (a + b) // 2
-            target = tq[mid] if mid < tq.shape[0] else (tq[-1] if tq.shape[0] else
-                                                        np.full(self.n_notches, np.nan))
-            was = np.isfinite(self.centre_hz)
-            self._step(np.asarray(target, dtype=float), (b - a) / self.fs_hz)
-            sos = notch_sections(self.fs_hz, self.centre_hz, self.q)
-            started = np.isfinite(self.centre_hz) & ~was
-            if started.any():
-                # steady state for the block's first input: a notch has unity DC gain, so
-                # every section of the cascade sees about the same DC level
-                zi1 = signal.sosfilt_zi(sos[started])
-                self._zi[started] = zi1[:, :, None] * x2[a][None, None, :]
-            y[a:b], self._zi = signal.sosfilt(sos, x2[a:b], axis=0, zi=self._zi)
+        q = self._targets
+        if q.shape[0] >= n:
+            tq, self._targets = q[:n], (q[n:] if q.shape[0] > n else q[-1:])
+        else:               # past the queue: the last targets hold (none yet: NaN)
+            fill = q[-1:] if q.shape[0] else np.full((1, self.n_notches), np.nan)
+            tq = np.concatenate([q, np.repeat(fill, n - q.shape[0], axis=0)])
+            self._targets = fill
+        y, self._into = _notch_kernel(np.ascontiguousarray(x2), np.ascontiguousarray(tq),
+                                      self.centre_hz, self._coef, self._zi, self.q,
+                                      self.slew_hz_s * self.block / self.fs_hz, self.f_min_hz,
+                                      self.f_max_hz, self.fs_hz, self.block, self._into)
         return y.reshape(x_in.shape) if x_in.ndim == 1 else y
+
+
+@numba.njit(cache=True, nogil=True)
+def _notch_kernel(x, targets, centre, coef, zi, q, slew_step, f_min, f_max, fs, block, into):
+    """The time-varying notch cascade of :class:`DynamicNotch`, in place on ``centre``,
+    ``coef`` (m, 5: b0 b1 b2 a1 a2) and ``zi`` (m, 2, k); sections in the transposed direct
+    form II of scipy.signal.sosfilt, retuned at the first sample of each block."""
+    n, k = x.shape
+    m = centre.size
+    y = np.empty_like(x)
+    for i in range(n):
+        if into == 0:
+            for j in range(m):
+                t = targets[i, j]
+                if t != t:
+                    continue                       # no target: the centre holds
+                t = min(max(t, f_min), f_max)
+                new = centre[j] != centre[j]
+                if new:
+                    centre[j] = t                  # a first target is taken at once
+                else:
+                    centre[j] += min(max(t - centre[j], -slew_step[j]), slew_step[j])
+                w0 = 2.0 * np.pi * centre[j] / fs
+                g = 1.0 / (1.0 + np.tan(w0 / q[j] / 2.0))   # scipy.signal.iirnotch
+                c = np.cos(w0)
+                coef[j, 0], coef[j, 1], coef[j, 2] = g, -2.0 * g * c, g
+                coef[j, 3], coef[j, 4] = -2.0 * g * c, 2.0 * g - 1.0
+                if new:
+                    # steady state for this input (unity DC gain: y = u); the sections
+                    # before it pass DC unchanged, so each sees about the same level
+                    for ch in range(k):
+                        zi[j, 0, ch] = (1.0 - g) * x[i, ch]
+                        zi[j, 1, ch] = (1.0 - g) * x[i, ch]
+        into += 1
+        if into == block:
+            into = 0
+        for ch in range(k):
+            u = x[i, ch]
+            for j in range(m):
+                if centre[j] != centre[j]:
+                    continue                       # off: the identity
+                v = coef[j, 0] * u + zi[j, 0, ch]
+                zi[j, 0, ch] = coef[j, 1] * u - coef[j, 3] * v + zi[j, 1, ch]
+                zi[j, 1, ch] = coef[j, 2] * u - coef[j, 4] * v
+                u = v
+            y[i, ch] = u
+    return y, into

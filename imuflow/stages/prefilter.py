@@ -22,6 +22,15 @@ constant before the first sample), not data. Clamping them would stack (N-1)/2 s
 time. So each segment's output starts at its first input time (``imuflow export ros2`` of a
 prefiltered run needs no repair), and a segment of n samples gives n - (N-1) outputs: the
 delay of (N-1)/2 samples lost at each end.
+
+Dynamic notches (``notch_mode: dynamic``): before the low-pass, notches
+(:class:`~imuflow.dsp.lowpass.DynamicNotch`) whose centres follow the vibration: the rotor
+speed of the ``rotor`` input and its harmonics once it has sent samples, else the strongest
+lines of the spectrum's ``peaks`` reports, extrapolated along their drift (:class:`NotchTargets`),
+within ``notch_min_hz``-``notch_max_hz`` and at most ``notch_slew_hz_s``, retuned every
+``notch_block_s``. What they follow arrives on its own inputs and applies to the IMU samples
+processed after it (a rotor speed is interpolated at each sample's time). Their group delay at
+DC, a fraction of a sample that changes with the centres, is compensated with the FIR's.
 """
 
 from __future__ import annotations

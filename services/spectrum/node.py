@@ -5,7 +5,7 @@ It reports in its status ``info`` (also in the run summary) ``band_edge_hz`` (JS
 first, amplitude of the equivalent sinusoid in rad/s or m/s^2), and the counters
 ``spectrum_resets`` and ``repaired_samples``. Each report's lines are also published on
 ``peaks`` (``SpectrumPeaks``: a row per line with its axis, frequency and amplitude), which the
-prefilter's dynamic notches follow (``notch_mode: peaks``). Rerun views: :mod:`.views`.
+prefilter's dynamic notches follow (``notch_mode: dynamic``). Rerun views: :mod:`.views`.
 """
 
 import time
