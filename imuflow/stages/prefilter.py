@@ -62,6 +62,8 @@ class PrefilterParams:
     fs_hz: float
     notch_hz: list
     notch_q: float
+    # the dynamic notch's (defaults as the manifest's, for a stage that builds these params
+    # for its own low-pass: the decimator)
     notch_mode: str = "fixed"
     notch_count: int = 1
     notch_harmonics: int = 1
@@ -295,6 +297,8 @@ class NotchTargets:
     """
 
     MATCH_BINS = 4
+    ROTOR_KEEP = 1_000_000
+    """Rotor samples kept at most (the ones before the IMU's time are dropped as it passes)."""
 
     def __init__(self, p: PrefilterParams, report):
         self.p = p
@@ -312,8 +316,8 @@ class NotchTargets:
             if len(value) and self.rotor_t.size and value.t_ns[0] <= self.rotor_t[-1]:
                 # time went back: the old samples describe another run
                 self.rotor_t, self.rotor_f = self.rotor_t[:0], self.rotor_f[:0]
-            self.rotor_t = np.concatenate([self.rotor_t, value.t_ns])[-4096:]
-            self.rotor_f = np.concatenate([self.rotor_f, value.f_hz])[-4096:]
+            self.rotor_t = np.concatenate([self.rotor_t, value.t_ns])[-self.ROTOR_KEEP:]
+            self.rotor_f = np.concatenate([self.rotor_f, value.f_hz])[-self.ROTOR_KEEP:]
             return
         self.report.count("peaks_reports")
         if self.rotor_t.size:
@@ -357,6 +361,9 @@ class NotchTargets:
         if self.rotor_t.size:
             f = np.interp(t, self.rotor_t, self.rotor_f)[:, None]
             f[t < self.rotor_t[0]] = np.nan
+            if t.size:       # what the IMU has passed is not needed again (one kept to interpolate)
+                k = max(int(np.searchsorted(self.rotor_t, t[-1])) - 1, 0)
+                self.rotor_t, self.rotor_f = self.rotor_t[k:], self.rotor_f[k:]
         else:
             f = self.lines + np.outer((t - self.lines_t) / 1e9, self.drift)
         return (f[:, :, None] * self.harmonics).reshape(t.size, -1)
