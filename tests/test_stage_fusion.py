@@ -32,7 +32,9 @@ def direct(imu, gnss, params):
     decimated at the output rate as the stage documents."""
     nz = noise.datasheet()
     cfg = ekf.EkfConfig(gate_probability=params.get("gate_probability", 0.9999), cov_interval_s=0.01,
-                        max_delay_s=5.0, align="gnss_velocity", heading_rad=0.0)
+                        max_delay_s=5.0, align="gnss_velocity", heading_rad=0.0,
+                        gnss_error_tau_s=params.get("gnss_error_tau_s", 300.0),
+                        gnss_error_share=params.get("gnss_error_share", 0.8))
     f = ekf.Ekf(nz, sigma=ekf.InitialSigma(att_rad=tuple(np.radians([0.5, 0.5, 2.0]))), config=cfg)
     for i in range(len(gnss["t_ns"])):
         h, v = float(gnss["h_acc_m"][i]), float(gnss["v_acc_m"][i])

@@ -1,4 +1,5 @@
-"""Loosely coupled GNSS/INS error-state Kalman filter (closed loop), 15 or 21 states.
+"""Loosely coupled GNSS/INS error-state Kalman filter (closed loop), 15 or 21 states and
+optional Gauss-Markov states (bias-instability components, the receiver's correlated error).
 
 Provides :class:`InitialSigma`, :class:`EkfConfig` and :class:`Ekf`, a streaming filter:
 
@@ -23,6 +24,14 @@ Process model: the transition matrix is ``I + F dt + (F dt)^2 / 2`` with the fas
 (``C_b^n``, specific force) integrated sample by sample between covariance steps; covariance
 steps run every ``cov_interval_s`` (0: every IMU sample), and always right before a
 measurement. Discrete noise: ``(Phi Q Phi^T + Q) / 2`` with ``Q = G Qc G^T dt`` (trapezoid).
+
+Extra states (after the 15 or 21, :mod:`imuflow.ins.error_model`): the receiver's
+correlated position error (``EkfConfig.gnss_error_tau_s``, ``gnss_error_share``: 3 states, a
+first-order Gauss-Markov process per N/E/D axis that takes that share of each fix's stated
+variance, the rest staying white in R; Groves 2013, section 14.3.2; Brown and Hwang 2012,
+section 8.3: a correlated measurement error augmented as states), then the further
+components of the IMU's bias instability (``ImuNoise.gyro_bias_extra``,
+``accel_bias_extra``: 3 states each). Their nominal values decay as Gauss-Markov means do.
 
 Measurements: GNSS antenna position (and velocity where present), lever arm in the body
 frame, applied at the fix's own time: IMU samples up to the fix time are integrated, the
@@ -49,10 +58,12 @@ from .aligner import METHODS as ALIGN_METHODS
 from .aligner import Aligned, Aligner
 from .heading_bank import HeadingBank
 from .earth import jit
-from .error_model import (ACC_DT, ATT, GYRO_BIAS, N_ACC, N_STATES_BIAS, N_STATES_SCALE, POS,
-                          VEL, accumulate, body_to_nav_dcm, error_dynamics, feed_back)
+from .error_model import (ACC_DT, ATT, GYRO_BIAS, KIND_GNSS, KIND_GYRO, N_ACC, N_STATES_BIAS,
+                          N_STATES_SCALE, N_XT, POS, VEL, XT_AXIS, XT_KIND, XT_SIGMA, XT_TAU,
+                          accumulate, body_to_nav_dcm, decay_extra, error_dynamics,
+                          extra_dynamics, feed_back, feed_back_extra)
 from .imu_noise import (ACCEL_GM_TAU, ACCEL_WHITE, GYRO_GM_TAU, GYRO_WHITE, ImuNoise,
-                        bias_transition, process_noise)
+                        bias_transition, extra_noise, extra_transition, process_noise)
 from .kalman import correct, gate_threshold, propagate, transition_matrix
 from .measurements import GnssMeasurement, gnss_position, gnss_velocity, imu_position
 from .strapdown import InsState, NavSolution, _mech_step, check_imu_batch
@@ -147,6 +158,14 @@ class EkfConfig:
         IMU averaging window for levelling / gyrocompassing, s.
     align_min_speed_mps : float
         Speed above which the GNSS course gives the heading, m/s.
+    gnss_error_tau_s : float
+        Correlation time of the receiver's position error, s: with ``gnss_error_share`` > 0
+        the error is 3 Gauss-Markov states (N, E, D) taking that share of each fix's stated
+        variance (0: a white receiver, no states).
+    gnss_error_share : float
+        Share (0 to 1) of a fix's stated position variance that is correlated; the rest is
+        the white measurement noise R. The simulated receiver's default (white 1/1/2 m,
+        Gauss-Markov 2/2/4 m, :mod:`imuflow.sim.gnss`) has 0.8.
     """
 
     lever_arm_m: object = (0.0, 0.0, 0.0)
@@ -169,6 +188,8 @@ class EkfConfig:
     declination_rad: object = None
     align_window_s: float = 1.0
     align_min_speed_mps: float = 5.0
+    gnss_error_tau_s: float = 0.0
+    gnss_error_share: float = 0.0
 
 
 # --------------------------------------------------------------------------------------
@@ -176,28 +197,36 @@ class EkfConfig:
 
 
 @jit
-def _cov_step(nav, acc, P, qpar, k, M, Phi, T1, T2, Q):
+def _cov_step(nav, acc, P, qpar, xtab, k0, xnom, corr, M, Phi, T1, T2, Q):
     """Propagate P over the accumulated interval; clears the accumulators.
 
+    The first ``k0`` states are the navigation and sensor errors, then one per row of the
+    extra-state table ``xtab``, whose nominal values ``xnom`` decay (with ``corr``).
     M, Phi, T1, T2, Q are (k, k) work arrays.
     """
     dt = acc[ACC_DT]
     if dt <= 0.0:
         return
+    k = k0 + xtab.shape[0]
     error_dynamics(nav, acc, k, qpar[GYRO_GM_TAU], qpar[ACCEL_GM_TAU], M)
+    extra_dynamics(acc, xtab, k0, M)
     transition_matrix(M, Phi, T1, k)
     bias_transition(qpar, dt, Phi)
+    extra_transition(xtab, dt, k0, Phi)
     process_noise(nav, qpar, dt, k, Q)
+    extra_noise(xtab, dt, k0, Q)
     propagate(P, Phi, Q, M, T1, T2, k)  # M is free now: work array
+    decay_extra(xtab, dt, xnom, corr)
     for i in range(N_ACC):
         acc[i] = 0.0
 
 
 @jit
-def _ekf_loop(t_ns, gyro, accel, i0, i1, nav, prev, tlast, wlast, corr, acc, P, qpar, k,
-              cov_dt, increment, out, out_pd, out_b, write, M, Phi, T1, T2, Q):
+def _ekf_loop(t_ns, gyro, accel, i0, i1, nav, prev, tlast, wlast, corr, acc, P, qpar, xtab, k0,
+              xnom, cov_dt, increment, out, out_pd, out_b, write, M, Phi, T1, T2, Q):
     work = np.empty(9)
     C = np.empty((3, 3))
+    k = k0 + xtab.shape[0]
     for i in range(i0, i1):
         dt = (t_ns[i] - tlast[0]) * 1e-9
         if dt > 0.0:
@@ -207,9 +236,9 @@ def _ekf_loop(t_ns, gyro, accel, i0, i1, nav, prev, tlast, wlast, corr, acc, P, 
             tlast[0] = t_ns[i]
             for j in range(3):
                 wlast[j] = work[3 + j] / dt
-            accumulate(acc, C, work, dt, k > N_STATES_BIAS)
+            accumulate(acc, C, work, dt, k0 > N_STATES_BIAS)
             if acc[ACC_DT] >= cov_dt - 1e-9:  # slack: ten 1 ms steps may sum below 0.01 s
-                _cov_step(nav, acc, P, qpar, k, M, Phi, T1, T2, Q)
+                _cov_step(nav, acc, P, qpar, xtab, k0, xnom, corr, M, Phi, T1, T2, Q)
         if write:
             for j in range(10):
                 out[i, j] = nav[j]
@@ -226,7 +255,7 @@ class _State:
     """Everything the filter integrates; copied whole for roll-back checkpoints."""
 
     __slots__ = ("nav", "prev", "tlast", "wlast", "corr", "acc", "P", "consecutive",
-                 "reinit", "fix_index")
+                 "reinit", "fix_index", "xnom", "gnss_ready")
 
     def copy(self):
         s = _State()
@@ -285,9 +314,16 @@ class Ekf:
             raise ValueError("config.align 'gnss' needs config.heading_rad")
         if not (cfg.cov_interval_s >= 0):
             raise ValueError("config.cov_interval_s must be >= 0")
-        self.k = N_STATES_SCALE if cfg.scale_factors else N_STATES_BIAS
+        if not (cfg.gnss_error_tau_s >= 0 and 0 <= cfg.gnss_error_share < 1):
+            raise ValueError("config.gnss_error_tau_s must be >= 0 and config.gnss_error_share "
+                             "in [0, 1)")
+        self.k0 = N_STATES_SCALE if cfg.scale_factors else N_STATES_BIAS
+        self._gnss_states = cfg.gnss_error_tau_s > 0 and cfg.gnss_error_share > 0
+        self._share = cfg.gnss_error_share if self._gnss_states else 0.0
         self.noise = noise
         self._qpar = noise.kernel_parameters()
+        self._xtab = self._extra_table(noise)
+        self.k = self.k0 + len(self._xtab)
         self._unseen = deque()     # (t_from_ns, gyro (3,), accel (3,), dt_s): set_unseen_motion
         self._unseen_t = np.empty(0, np.int64)    # their t_from_ns, for look-ups by time
         self._unseen_dt = np.empty(0)              # their dt_s
@@ -295,9 +331,7 @@ class Ekf:
         self.sigma = sigma if sigma is not None else InitialSigma()
         self._lever = _vec3(cfg.lever_arm_m, "config.lever_arm_m")
         self._gate = {m: gate_threshold(cfg.gate_probability, m) for m in range(1, 7)}
-        k = self.k
-        self._M, self._Phi = np.zeros((k, k)), np.zeros((k, k))
-        self._T1, self._T2, self._Q = np.zeros((k, k)), np.zeros((k, k)), np.zeros((k, k))
+        self._work_arrays()
         self._s: _State | None = None
         self._pending = []  # heap of (t_ns, seq, fix)
         self._seq = 0
@@ -334,6 +368,30 @@ class Ekf:
     def initialized(self) -> bool:
         return self._s is not None
 
+    @property
+    def gnss_error_state(self) -> int | None:
+        """Index of the first receiver-error state (N, E, D follow), None without them."""
+        return self.k0 if self._gnss_states else None
+
+    def _extra_table(self, noise: ImuNoise) -> np.ndarray:
+        """The extra-state table: the receiver's error (sigma set per fix), then the IMU's
+        further bias components."""
+        rows = [noise.extra_states()]
+        if self._gnss_states:
+            g = np.zeros((3, N_XT))
+            g[:, XT_KIND], g[:, XT_AXIS], g[:, XT_TAU] = KIND_GNSS, np.arange(3), \
+                self.config.gnss_error_tau_s
+            old = getattr(self, "_xtab", None)
+            if old is not None and len(old) >= 3:
+                g[:, XT_SIGMA] = old[:3, XT_SIGMA]
+            rows.insert(0, g)
+        return np.ascontiguousarray(np.concatenate(rows))
+
+    def _work_arrays(self):
+        k = self.k
+        self._M, self._Phi = np.zeros((k, k)), np.zeros((k, k))
+        self._T1, self._T2, self._Q = np.zeros((k, k)), np.zeros((k, k)), np.zeros((k, k))
+
     def initialize(self, state: InsState, sigma: InitialSigma | None = None):
         """(Re)start the filter from ``state`` with initial uncertainty ``sigma``."""
         if not isinstance(state, InsState):
@@ -351,6 +409,8 @@ class Ekf:
         s.consecutive = 0
         s.reinit = False
         s.fix_index = self._napplied
+        s.xnom = np.zeros(len(self._xtab))
+        s.gnss_ready = False
         self._s = s
         self._t_seen = state.t_ns if self._t_seen is None else max(self._t_seen, state.t_ns)
         self._checkpoints.clear()
@@ -370,6 +430,12 @@ class Ekf:
             as_ = nz["accel_scale_std"] if sg.accel_scale is None else \
                 _vec3(sg.accel_scale, "", True)
             d = np.concatenate([d, gs, as_])
+        # extra states: their stationary sigma (the receiver's: the share of the position's
+        # until the first fix states its accuracy)
+        x = self._xtab[:, XT_SIGMA].copy()
+        if self._gnss_states:
+            x[:3] = math.sqrt(self._share) * _vec3(sg.pos_m, "sigma.pos_m", True)
+        d = np.concatenate([d, x])
         # a zero sigma would make the state unobservable in a bad way; keep it tiny instead
         return np.diag(np.maximum(d, 1e-12) ** 2)
 
@@ -380,6 +446,33 @@ class Ekf:
         self.noise = noise
         self._qpar = noise.kernel_parameters()
         self._unseen_q.clear()
+        old = self._xtab
+        self._xtab = self._extra_table(noise)
+        if len(self._xtab) != len(old):
+            self._relayout(old)
+
+    def _relayout(self, old):
+        """A noise model with another number of bias components: the state and every
+        checkpoint get the new extra states (the components kept where the tables agree,
+        new ones at their stationary variance, uncorrelated)."""
+        self.k = self.k0 + len(self._xtab)
+        self._work_arrays()
+        n_keep = 0   # leading extra rows (receiver error, same components) that carry over
+        while (n_keep < min(len(old), len(self._xtab))
+               and np.array_equal(old[n_keep, [XT_KIND, XT_AXIS, XT_TAU]],
+                                  self._xtab[n_keep, [XT_KIND, XT_AXIS, XT_TAU]])):
+            n_keep += 1
+        keep = self.k0 + n_keep
+        states = ([self._s] if self._s is not None else []) + [c[1] for c in self._checkpoints]
+        for st in states:
+            P = np.diag(np.maximum(np.concatenate([np.zeros(self.k0),
+                                                   self._xtab[:, XT_SIGMA]]), 1e-12) ** 2)
+            P[:keep, :keep] = st.P[:keep, :keep]
+            # a dropped component's nominal value stays in its sensor's correction (part of
+            # the bias estimate), no longer decaying
+            xnom = np.zeros(len(self._xtab))
+            xnom[:n_keep] = st.xnom[:n_keep]
+            st.P, st.xnom = P, xnom
 
     def set_unseen_motion(self, t_from_ns, gyro, accel, dt_s):
         """An IMU stream of snapshots (:mod:`imuflow.ins.snapshot`): from the samples after
@@ -802,7 +895,7 @@ class Ekf:
             o, opd, ob = outs
             write = True
         _ekf_loop(t, g, a, i, j, s.nav, s.prev, s.tlast, s.wlast, s.corr, s.acc, s.P,
-                  qpar, self.k, float(self.config.cov_interval_s),
+                  qpar, self._xtab, self.k0, s.xnom, float(self.config.cov_interval_s),
                   self.config.input == "increment", o, opd, ob, write,
                   self._M, self._Phi, self._T1, self._T2, self._Q)
 
@@ -850,8 +943,8 @@ class Ekf:
     def _flush(self):
         s = self._s
         if s.acc[ACC_DT] > 0.0:
-            _cov_step(s.nav, s.acc, s.P, self._qpar, self.k, self._M, self._Phi, self._T1,
-                      self._T2, self._Q)
+            _cov_step(s.nav, s.acc, s.P, self._qpar, self._xtab, self.k0, s.xnom, s.corr,
+                      self._M, self._Phi, self._T1, self._T2, self._Q)
 
     def _checkpoint(self):
         s = self._s
@@ -891,9 +984,16 @@ class Ekf:
         body_to_nav_dcm(s.nav, C)
         dt = (fix.t_ns - int(s.tlast[0])) * 1e-9
         k = self.k
-        y, H, r = gnss_position(fix, s.nav, C, self._lever, dt, k)
+        y, H, r = gnss_position(fix, s.nav, C, self._lever, dt, k, self.gnss_error_state,
+                                s.xnom[:3] if self._gnss_states else None)
+        if self._gnss_states:
+            self._receiver_error_sigma(fix)
+            r = (1.0 - self._share) * r
         if fix.vel_ned is not None:
             yv, Hv, rv = gnss_velocity(fix, s.nav, C, self._lever, s.wlast, k)
+            gyro = np.flatnonzero(self._xtab[:, XT_KIND] == KIND_GYRO)
+            # the lever arm's rate sees every component of the gyro bias
+            Hv[:, self.k0 + gyro] = Hv[:, GYRO_BIAS + self._xtab[gyro, XT_AXIS].astype(int)]
             y, H, r = np.concatenate([y, yv]), np.vstack([H, Hv]), np.concatenate([r, rv])
         mdim = y.size
         x = np.zeros(k)
@@ -919,9 +1019,28 @@ class Ekf:
             self._log_applied(fix, seq, "rejected_gate", record)
             return
         s.consecutive = 0
-        feed_back(s.nav, s.corr, x, self.k)
+        feed_back(s.nav, s.corr, x, self.k0)
+        feed_back_extra(self._xtab, s.xnom, s.corr, x, self.k0)
         self.stats["fixes_used"] += 1
         self._log_applied(fix, seq, "used", record)
+
+    def _receiver_error_sigma(self, fix, aligned_here=False):
+        """The receiver-error states take ``gnss_error_share`` of the fix's stated variance
+        as their stationary variance; at the first fix their covariance starts there
+        (``aligned_here``: the position was just taken from this fix, so its error is this
+        receiver error plus white noise: they are correlated)."""
+        s = self._s
+        var = self._share * np.square(np.broadcast_to(np.asarray(fix.pos_std_m, float), (3,)))
+        self._xtab[:3, XT_SIGMA] = np.sqrt(var)
+        if s.gnss_ready:
+            return
+        g = slice(self.k0, self.k0 + 3)
+        s.P[g, :] = 0.0
+        s.P[:, g] = 0.0
+        s.P[g, g] = np.diag(np.maximum(var, 1e-24))
+        if aligned_here:
+            s.P[POS:POS + 3, g] = s.P[g, POS:POS + 3] = np.diag(var)
+        s.gnss_ready = True
 
     def _reset_to_fix(self, fix, why):
         s = self._s
@@ -944,6 +1063,10 @@ class Ekf:
             s.P[iv, :] = 0.0
             s.P[:, iv] = 0.0
             s.P[iv, iv] = np.maximum(np.asarray(fix.vel_std_mps)[have] ** 2, np.diag(p0)[iv])
+        if self._gnss_states:   # the position now carries the receiver's error of this fix
+            g = slice(self.k0, self.k0 + 3)
+            pe = np.minimum(np.diag(s.P[g, g]), np.diag(s.P[pos, pos]))
+            s.P[pos, g] = s.P[g, pos] = np.diag(pe)
         s.consecutive = 0
         s.reinit = False
         self.stats["resets_from_gnss"] += 1
@@ -1002,6 +1125,8 @@ class Ekf:
             vel_mps=vel_sig, att_rad=res.std, gyro_bias=sig.gyro_bias,
             accel_bias=sig.accel_bias, gyro_scale=sig.gyro_scale, accel_scale=sig.accel_scale))
         self.sigma = sig
+        if self._gnss_states:
+            self._receiver_error_sigma(fix, aligned_here=True)
         self._aligner.clear()
         self.alignment = res
         self.stats["fixes_used_for_alignment"] += 1

@@ -10,6 +10,13 @@ Error state (estimate minus truth for navigation, truth minus estimate for senso
     ACCEL_BIAS  12:15 ba   accel bias error, m/s^2
     GYRO_SCALE  15:18 sg   gyro scale-factor error (optional, 21 states)
     ACCEL_SCALE 18:21 sa   accel scale-factor error (optional)
+    extra       k0:k       further first-order Gauss-Markov states (optional), one row each
+                           of an extra-state table (:data:`XT_KIND` ... :data:`XT_RW`): the
+                           receiver's correlated position error e (N, E, D, m; measured
+                           minus true, truth minus estimate as the sensor errors) and the
+                           faster components of a bias instability modelled as a sum of
+                           Gauss-Markov processes (:mod:`imuflow.ins.noise`), each entering
+                           like its sensor's bias; k0 is 15 or 21
 
 Sensor model: ``measured = (1 + s) * true + b + noise``.
 
@@ -17,7 +24,9 @@ Dynamics ``x' = F x + G w``: the phi-angle error model in NED (Titterton and Wes
 eqs. 12.6-12.13; Groves 2013, section 14.2.4) with the position error in metres,
 Earth-rate, transport-rate and gravity-gradient couplings, and the sensor errors entering
 through ``C_b^n``; the biases are first-order Gauss-Markov (``-1/tau``, see
-:mod:`imuflow.ins.imu_noise`), the scale factors random constants.
+:mod:`imuflow.ins.imu_noise`), the scale factors random constants; an extra state of a bias
+component enters as its sensor's bias does, a receiver error state only the GNSS measurement
+(:mod:`imuflow.ins.measurements`).
 
 Provides
 --------
@@ -29,9 +38,13 @@ Provides
 - :func:`error_dynamics`: ``M = integral of F dt`` over the accumulated interval, assembled
   from the named 3x3 blocks of F (slow terms at the end of the interval, fast terms from
   the accumulator);
+- :func:`extra_dynamics`: the rows and columns of the extra states in that integral;
 - :func:`body_to_nav_dcm`: ``C_b^n`` of the state's quaternion (in the kernels, and per fix);
 - :func:`feed_back`: the closed-loop reset, the estimated error removed from the nominal
-  navigation state and added to the sensor corrections.
+  navigation state and added to the sensor corrections; :func:`feed_back_extra` the same
+  for the extra states, whose nominal values (the filter's estimate of each process) decay
+  with it (:func:`decay_extra`: the mean of a Gauss-Markov process relaxes as
+  ``exp(-dt / tau)``).
 """
 
 from __future__ import annotations
@@ -45,7 +58,9 @@ from .earth import OMEGA_E, gravity_jit, jit, radii, radii_jit
 __all__ = ["POS", "VEL", "ATT", "GYRO_BIAS", "ACCEL_BIAS", "GYRO_SCALE", "ACCEL_SCALE",
            "N_STATES_BIAS", "N_STATES_SCALE", "STATE_NAMES", "ACC_DT", "ACC_FORCE",
            "ACC_DCM", "ACC_DCM_DTHETA", "ACC_DCM_DV", "N_ACC", "accumulate",
-           "body_to_nav_dcm", "error_dynamics", "feed_back"]
+           "body_to_nav_dcm", "error_dynamics", "feed_back", "XT_KIND", "XT_AXIS", "XT_TAU",
+           "XT_SIGMA", "XT_RW", "N_XT", "KIND_GYRO", "KIND_ACCEL", "KIND_GNSS",
+           "extra_dynamics", "decay_extra", "feed_back_extra"]
 
 # first index of each 3-component block of the error state
 POS, VEL, ATT, GYRO_BIAS, ACCEL_BIAS, GYRO_SCALE, ACCEL_SCALE = 0, 3, 6, 9, 12, 15, 18
@@ -65,6 +80,15 @@ ACC_DCM = 4           # (3, 3) row-major integral of C_b^n dt, s
 ACC_DCM_DTHETA = 13   # (3, 3) sum of C_b^n diag(dtheta), rad (scale-factor states only)
 ACC_DCM_DV = 22       # (3, 3) sum of C_b^n diag(dv), m/s (scale-factor states only)
 N_ACC = 31
+
+# columns of the extra-state table (one row per extra state, state index k0 + row)
+XT_KIND = 0     # KIND_GYRO, KIND_ACCEL: a bias component of that sensor; KIND_GNSS: receiver
+XT_AXIS = 1     # the sensor axis (x, y, z) or the NED axis of the receiver error: 0, 1, 2
+XT_TAU = 2      # correlation time, s
+XT_SIGMA = 3    # stationary 1-sigma (SI unit of the state)
+XT_RW = 4       # random-walk density added to it, unit / sqrt(s)
+N_XT = 5
+KIND_GYRO, KIND_ACCEL, KIND_GNSS = 0, 1, 2
 
 
 @jit
@@ -246,6 +270,62 @@ def error_dynamics(nav, acc, k, gyro_tau_s, accel_tau_s, M):
     for j in range(3):
         M[GYRO_BIAS + j, GYRO_BIAS + j] = -dt / gyro_tau_s[j]
         M[ACCEL_BIAS + j, ACCEL_BIAS + j] = -dt / accel_tau_s[j]
+
+
+@jit
+def extra_dynamics(acc, xtab, k0, M):
+    """Add the extra states' part of ``M = integral of F dt`` (after :func:`error_dynamics`).
+
+    Parameters
+    ----------
+    acc : (N_ACC,)
+        Accumulator of :func:`accumulate`.
+    xtab : (n, N_XT)
+        Extra-state table (columns XT_*), state ``k0 + r`` for row ``r``.
+    k0 : int
+        First extra state (15 or 21).
+    M : (k0 + n, k0 + n)
+        The integral; its extra rows and columns must be zero on entry.
+    """
+    dt = acc[ACC_DT]
+    for r in range(xtab.shape[0]):
+        kind = int(xtab[r, XT_KIND])
+        j = int(xtab[r, XT_AXIS])
+        c = k0 + r
+        # a bias component enters like its sensor's bias: column j of C_b^n
+        if kind == KIND_GYRO:
+            for i in range(3):
+                M[ATT + i, c] -= acc[ACC_DCM + 3 * i + j]
+        elif kind == KIND_ACCEL:
+            for i in range(3):
+                M[VEL + i, c] += acc[ACC_DCM + 3 * i + j]
+        M[c, c] = -dt / xtab[r, XT_TAU]
+
+
+@jit
+def decay_extra(xtab, dt, xnom, corr):
+    """Relax the nominal values ``xnom`` (n,) of the extra states over ``dt`` s as their
+    Gauss-Markov means do, ``exp(-dt / tau)``, and the bias corrections ``corr`` (12,) with
+    them (a bias component's nominal value is part of its sensor's correction)."""
+    for r in range(xtab.shape[0]):
+        d = xnom[r] * math.expm1(-dt / xtab[r, XT_TAU])
+        xnom[r] += d
+        kind = int(xtab[r, XT_KIND])
+        if kind == KIND_GYRO or kind == KIND_ACCEL:
+            corr[3 * kind + int(xtab[r, XT_AXIS])] += d
+
+
+def feed_back_extra(xtab, xnom, corr, x, k0):
+    """Closed-loop reset of the extra states: their estimate ``x[k0:]`` is added to their
+    nominal values ``xnom`` and, for a bias component, to its sensor's correction ``corr``."""
+    n = xtab.shape[0]
+    if not n:
+        return
+    dx = x[k0:k0 + n]
+    xnom += dx
+    kind = xtab[:, XT_KIND].astype(int)
+    imu = kind != KIND_GNSS
+    np.add.at(corr, 3 * kind[imu] + xtab[imu, XT_AXIS].astype(int), dx[imu])
 
 
 def _quat_product(p, q):

@@ -9,7 +9,8 @@ Provides
 --------
 - :class:`GnssMeasurement`: one GNSS fix (antenna position, optional velocity, accuracies).
 - :func:`gnss_position`: the antenna position with the lever arm, in NED metres; the
-  prediction is moved along the velocity from the last IMU sample to the fix time.
+  prediction is moved along the velocity from the last IMU sample to the fix time; with the
+  receiver's correlated error as states, minus that error.
 - :func:`gnss_velocity`: the antenna velocity, with the lever-arm rotation term
   ``C_b^n (w_nb x l)``.
 - :func:`imu_position`: the IMU position under an antenna position (the lever arm undone),
@@ -68,7 +69,8 @@ class GnssMeasurement:
     fix_type: int = 3
 
 
-def gnss_position(fix: GnssMeasurement, nav, C, lever_b, dt_s, k):
+def gnss_position(fix: GnssMeasurement, nav, C, lever_b, dt_s, k, error_state=None,
+                  error_nominal=None):
     """Linearised antenna-position measurement.
 
     Parameters
@@ -84,13 +86,19 @@ def gnss_position(fix: GnssMeasurement, nav, C, lever_b, dt_s, k):
         Fix time minus the state's time, s.
     k : int
         Number of error states.
+    error_state : int, optional
+        First of the receiver's correlated-error states (N, E, D; measured minus true, m),
+        None without them.
+    error_nominal : (3,), optional
+        The filter's estimate of that error, removed from the measurement.
 
     Returns
     -------
     z : (3,)
         Predicted minus measured antenna position, NED, m.
     H : (3, k)
-        ``dz/dx``: identity on the position error, ``[C l x]`` on the attitude error.
+        ``dz/dx``: identity on the position error, ``[C l x]`` on the attitude error, minus
+        identity on the receiver error (``z = dr - e - v``).
     r : (3,)
         Measurement variances, m^2.
     """
@@ -105,6 +113,10 @@ def gnss_position(fix: GnssMeasurement, nav, C, lever_b, dt_s, k):
     H[0, POS] = H[1, POS + 1] = H[2, POS + 2] = 1.0
     # the estimated C = (I - [psi x]) C_true puts the lever arm off by psi x (C l)
     H[:, ATT:ATT + 3] = _skew(lever_n)
+    if error_state is not None:
+        H[0, error_state] = H[1, error_state + 1] = H[2, error_state + 2] = -1.0
+        if error_nominal is not None:
+            z = z + error_nominal
     return z, H, np.square(fix.pos_std_m)
 
 

@@ -13,16 +13,31 @@ it within 8 %, so that reading is taken (a unit slip in the paper). The accelero
 "< 0.3 mg/sqrt(Hz)" is taken as printed.
 
 Allan rule (:func:`noise_from_allan_model`, the one mapping from Allan terms to the filter's
-noise; IEEE Std 952-1997 coefficients, SI): the angle/velocity random walk ``N`` is the white
-noise density, the rate random walk ``K`` the bias random walk, and the bias-instability
-coefficient ``B`` (the Allan floor is ``sqrt(2 ln 2 / pi) B = 0.664 B``) becomes a first-order
-Gauss-Markov bias whose Allan peak equals that floor: a Gauss-Markov process of 1-sigma
-``sigma`` peaks at ``0.4375 sigma`` near ``T = 1.89 tau``, so
-``sigma = 0.664 B / 0.4375 = 1.52 B``, with a chosen correlation time ``tau``.
+noise, used by the ``gnss_fusion`` service and the paper experiment alike; IEEE Std 952-1997
+coefficients, SI): the angle/velocity random walk ``N`` is the white noise density, the rate
+random walk ``K`` the bias random walk, and the bias-instability coefficient ``B`` (flicker
+noise: an Allan floor of ``sqrt(2 ln 2 / pi) B = 0.664 B``) becomes a small sum of first-order
+Gauss-Markov processes fitted to that floor over the cluster times that matter for GNSS
+outages (default 1 s to 1000 s; :func:`flicker_components`). One process cannot do it: a
+Gauss-Markov process of 1-sigma ``sigma`` and time ``tau`` has the Allan variance (IEEE Std
+952-1997 Annex C; Brown and Hwang 2012)
+
+    sigma_A^2(T) = 2 sigma^2 tau / T [1 - tau / (2 T) (3 - 4 exp(-T/tau) + exp(-2T/tau))]
+
+(:func:`gauss_markov_allan_variance`), which peaks at ``0.6174 sigma`` near ``T = 1.89 tau``
+(:data:`GM_ALLAN_PEAK`; an earlier rule here took 0.4375, a factor sqrt(2) low) and falls off
+as ``T^(-1/2)`` above and ``T^(1/2)`` below: one process matched at its peak predicts a bias
+change over a 30 s outage several times smaller than flicker noise has. Three processes with
+log-spaced times (about 0.8, 18 and 320 s for 1-1000 s) hold the floor within 5 %; the
+correlation times and weights come from a non-negative least-squares fit of the Allan
+variance, the ends of the log-spaced grid chosen for the smallest ripple. The same
+construction of flicker noise is the simulator's (:mod:`imuflow.sim.bias_instability`, with
+more processes); the filter takes few because each is three states per sensor.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -30,7 +45,8 @@ import numpy as np
 from imuflow import units
 from imuflow.ins.imu_noise import ImuNoise
 
-__all__ = ["DATASHEET", "datasheet", "noise_from_allan_model"]
+__all__ = ["DATASHEET", "GM_ALLAN_PEAK", "GM_ALLAN_PEAK_AT", "datasheet", "flicker_components",
+           "gauss_markov_allan_variance", "noise_from_allan_model"]
 
 DATASHEET = {
     "gyro_arw": 1.8 * units.DEG_PER_SQRT_H,          # rad/sqrt(s)
@@ -41,21 +57,86 @@ DATASHEET = {
 }
 
 _IEEE_FLAT = math.sqrt(2.0 * math.log(2.0) / math.pi)  # 0.6643: Allan floor = B * this
-_GM_PEAK = 0.4375  # max Allan deviation of a Gauss-Markov process / its sigma, at T ~ 1.89 tau
-
-# (sensor, Allan term) -> (ImuNoise field, factor from the coefficient to the field)
-GM_SIGMA_PER_B = _IEEE_FLAT / _GM_PEAK
-"""1-sigma of the Gauss-Markov bias given to a bias instability B (the rule of the module
-docstring): sigma = GM_SIGMA_PER_B * B."""
 
 _ALLAN_TO_FIELD = {
-    ("gyro", "N"): ("gyro_arw", 1.0),
-    ("gyro", "B"): ("gyro_bias_instability", GM_SIGMA_PER_B),
-    ("gyro", "K"): ("gyro_rrw", 1.0),
-    ("accel", "N"): ("accel_vrw", 1.0),
-    ("accel", "B"): ("accel_bias_instability", GM_SIGMA_PER_B),
-    ("accel", "K"): ("accel_rw", 1.0),
+    ("gyro", "N"): "gyro_arw",
+    ("gyro", "K"): "gyro_rrw",
+    ("accel", "N"): "accel_vrw",
+    ("accel", "K"): "accel_rw",
 }
+"""(sensor, Allan term) -> the ImuNoise field that takes the coefficient as it is."""
+
+
+def gauss_markov_allan_variance(T, sigma, tau):
+    """Allan variance at cluster time ``T`` (s, array_like) of a first-order Gauss-Markov
+    process of stationary 1-sigma ``sigma`` and correlation time ``tau`` s (continuous time,
+    the closed form of the module docstring), in the unit of ``sigma`` squared."""
+    x = np.asarray(T, dtype=float) / tau
+    return 2.0 * sigma ** 2 / x * (1.0 - (3.0 - 4.0 * np.exp(-x) + np.exp(-2.0 * x)) / (2.0 * x))
+
+
+def _gm_peak():
+    from scipy.optimize import minimize_scalar
+
+    r = minimize_scalar(lambda x: -gauss_markov_allan_variance(x, 1.0, 1.0), bounds=(0.5, 5.0),
+                        method="bounded", options={"xatol": 1e-10})
+    return math.sqrt(-r.fun), float(r.x)
+
+
+GM_ALLAN_PEAK, GM_ALLAN_PEAK_AT = _gm_peak()
+"""Largest Allan deviation of a Gauss-Markov process over its sigma (0.6174), and the cluster
+time of that peak over its correlation time (1.893)."""
+
+
+@functools.lru_cache(maxsize=32)
+def flicker_components(n: int = 3, range_s: tuple = (1.0, 1000.0)):
+    """Gauss-Markov processes whose summed Allan deviation is the flicker floor of B = 1.
+
+    Parameters
+    ----------
+    n : int
+        Number of processes (1: the one whose Allan peak is the floor, at the geometric
+        middle of the range).
+    range_s : (float, float)
+        Cluster times over which the floor is held, s.
+
+    Returns
+    -------
+    tau_s : ndarray (n,)
+        Correlation times, s, ascending.
+    sigma_per_b : ndarray (n,)
+        Stationary 1-sigma of each over B (multiply by B).
+    ripple : float
+        Largest relative deviation of the sum's Allan deviation from ``0.6643 B`` over the
+        range (200 log-spaced cluster times).
+    """
+    from scipy.optimize import nnls
+
+    t1, t2 = (float(v) for v in range_s)
+    if not (n >= 1 and 0 < t1 < t2):
+        raise ValueError(f"flicker_components needs n >= 1 and 0 < range_s[0] < range_s[1], "
+                         f"got n={n}, range_s={range_s}")
+    T = np.logspace(math.log10(t1), math.log10(t2), 200)
+
+    def ripple(tau, sig):
+        adev = np.sqrt(sum(gauss_markov_allan_variance(T, s, t) for t, s in zip(tau, sig)))
+        return float(np.max(np.abs(adev / _IEEE_FLAT - 1.0)))
+
+    if n == 1:
+        tau = np.array([math.sqrt(t1 * t2) / GM_ALLAN_PEAK_AT])
+        sig = np.array([_IEEE_FLAT / GM_ALLAN_PEAK])
+        return tau, sig, ripple(tau, sig)
+    best = None
+    # ends of the log-spaced grid of times, in decades from the range's ends
+    for lo in np.linspace(-1.0, 0.5, 16):
+        for hi in np.linspace(-1.0, 0.5, 16):
+            tau = np.logspace(math.log10(t1) + lo, math.log10(t2) + hi, n)
+            A = np.stack([gauss_markov_allan_variance(T, 1.0, t) for t in tau], axis=1)
+            w, _ = nnls(A / _IEEE_FLAT ** 2, np.ones(T.size))
+            r = ripple(tau, np.sqrt(w))
+            if best is None or r < best[2]:
+                best = (tau, np.sqrt(w), r)
+    return best
 
 
 def datasheet(**overrides) -> ImuNoise:
@@ -81,8 +162,8 @@ def _identified(term: dict | None):
     return float(v)
 
 
-def noise_from_allan_model(model: dict, base: ImuNoise | None = None,
-                           tau_s: float = 300.0) -> ImuNoise:
+def noise_from_allan_model(model: dict, base: ImuNoise | None = None, components: int = 3,
+                           range_s: tuple = (1.0, 1000.0)) -> ImuNoise:
     """The filter's noise model from an Allan identification (the rule of the module docstring).
 
     Parameters
@@ -97,8 +178,12 @@ def noise_from_allan_model(model: dict, base: ImuNoise | None = None,
         finite keeps ``base``'s value, and so do the fields Allan variance does not describe:
         the turn-on bias sigmas (a record after the turn-on cannot see the turn-on bias) and
         the scale-factor sigmas.
-    tau_s : float
-        Gauss-Markov correlation time of the bias instability, s.
+    components : int
+        Gauss-Markov processes per axis for the bias instability (:func:`flicker_components`):
+        the slowest is ``*_bias_instability`` / ``*_bias_tau_s``, the others
+        ``*_bias_extra`` (three filter states each).
+    range_s : (float, float)
+        Cluster times over which their Allan deviation holds the flicker floor, s.
 
     Returns
     -------
@@ -107,11 +192,24 @@ def noise_from_allan_model(model: dict, base: ImuNoise | None = None,
     base = base if base is not None else ImuNoise()
     fields = {name: np.array(getattr(base, name), dtype=float)
               for name in base.__dataclass_fields__}
-    fields["gyro_bias_tau_s"] = fields["accel_bias_tau_s"] = tau_s
     terms = {ax["axis"]: ax.get("terms", {}) for ax in model["axes"]}
-    for (sensor, term), (name, factor) in _ALLAN_TO_FIELD.items():
-        for i, xyz in enumerate("xyz"):
-            v = _identified(terms.get(f"{sensor}_{xyz}", {}).get(term))
+
+    def value(sensor, i, term):
+        return _identified(terms.get(f"{sensor}_{'xyz'[i]}", {}).get(term))
+
+    for (sensor, term), name in _ALLAN_TO_FIELD.items():
+        for i in range(3):
+            v = value(sensor, i, term)
             if v is not None:
-                fields[name][i] = v * factor
+                fields[name][i] = v
+    tau, sig, _ = flicker_components(int(components), tuple(float(v) for v in range_s))
+    for sensor in ("gyro", "accel"):
+        b = [value(sensor, i, "B") for i in range(3)]
+        if all(v is None for v in b):
+            continue                      # no bias instability identified: base's model stays
+        have = np.array([v is not None for v in b])
+        bv = np.array([0.0 if v is None else v for v in b])
+        fields[f"{sensor}_bias_instability"][have] = sig[-1] * bv[have]
+        fields[f"{sensor}_bias_tau_s"][have] = tau[-1]
+        fields[f"{sensor}_bias_extra"] = tuple((t, s * bv) for t, s in zip(tau[:-1], sig[:-1]))
     return ImuNoise(**fields)

@@ -28,7 +28,11 @@ GNSS corrects it through a Kalman filter whose process noise comes from the data
   so that fixes are applied at their own time in order; a fix later still is applied by the
   filter's roll-back (``max_delay_s``);
 - with a ``noise`` input wired, waits (``wait_for_model``) for the first model, up to 10 s of
-  IMU, and replaces the process noise at each model;
+  IMU, and replaces the process noise at each model (:func:`imuflow.ins.noise.noise_from_allan_model`:
+  the bias instability as ``bias_components`` Gauss-Markov processes fitted over
+  ``bias_fit_range_s``);
+- models the receiver's correlated position error as filter states (``gnss_error_tau_s``,
+  ``gnss_error_share`` of each fix's stated variance; :class:`imuflow.ins.ekf.EkfConfig`);
 - outputs one row at each multiple of ``1 / output_rate_hz`` (the first IMU sample at or after
   it), each flagged :data:`NavFlag.GNSS_OUTAGE` when no accepted fix is ``outage_s`` older.
 """
@@ -69,7 +73,10 @@ class FusionParams:
     noise_preset: str
     noise: dict
     wait_for_model: bool
-    bias_tau_s: float
+    bias_components: int
+    bias_fit_range_s: list
+    gnss_error_tau_s: float
+    gnss_error_share: float
     output_rate_hz: float
     align: str
     heading_deg: float
@@ -150,6 +157,10 @@ class Fusion(Checked):
             raise ParamError("noise", f"unknown ImuNoise field(s) {', '.join(unknown)}; accepted: "
                                       f"{', '.join(names)}")
         self.noise = ImuNoise(**{**{f: getattr(base, f) for f in names}, **p.noise})
+        r = p.bias_fit_range_s
+        if not (len(r) == 2 and all(isinstance(v, (int, float)) for v in r) and 0 < r[0] < r[1]):
+            raise ParamError("bias_fit_range_s", f"must be [shortest, longest] cluster time in s "
+                                                 f"with 0 < shortest < longest, got {r!r}")
         # which noise model is in use, until (and unless) an Allan model replaces it
         self.report.info["noise_model"] = (
             f"configured: preset {p.noise_preset}{' with params.noise' if p.noise else ''}, "
@@ -160,7 +171,9 @@ class Fusion(Checked):
                             align=p.align, heading_rad=math.radians(p.heading_deg),
                             mag_heading_std_rad=math.radians(p.mag_heading_std_deg),
                             declination_rad=math.radians(p.declination_deg)
-                            if math.isfinite(p.declination_deg) else None)
+                            if math.isfinite(p.declination_deg) else None,
+                            gnss_error_tau_s=p.gnss_error_tau_s,
+                            gnss_error_share=p.gnss_error_share)
         sigma = ekf.InitialSigma(att_rad=tuple(np.radians(p.init_att_sigma_deg)))
         self.ekf = ekf.Ekf(self.noise, sigma=sigma, config=cfg)
         self.period_ns = int(1e9 / p.output_rate_hz)
@@ -308,7 +321,8 @@ class Fusion(Checked):
         return out
 
     def _take_model(self, model: dict) -> None:
-        self.noise = noise.noise_from_allan_model(model, self.noise, self.params.bias_tau_s)
+        self.noise = noise.noise_from_allan_model(model, self.noise, self.params.bias_components,
+                                                  tuple(self.params.bias_fit_range_s))
         self.ekf.set_noise(self.noise)
         self.models += 1
         text = (f"Allan model #{self.models} ({model.get('n_samples', 0)} samples): gyro ARW "
@@ -393,6 +407,9 @@ class Fusion(Checked):
         self._next_out = int(marks[-1]) + self.period_ns
         it, nis = self._new_innovations()
         rows = sol.take(idx)
+        # the navigation and bias states only: the filter's extra states come and go with the
+        # noise model
+        rows.p_diag = rows.p_diag[:, :N_ERROR_STATES]
         rows.alt_datum = self.datum.datum or "ellipsoid"
         std = np.sqrt(np.maximum(rows.p_diag[:, :N_ERROR_STATES], 0.0))
         flags = self._outage_flags(rows.t_ns)

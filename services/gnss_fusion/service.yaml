@@ -1,5 +1,5 @@
 name: gnss_fusion
-summary: Strapdown INS and a loosely coupled 15-state error-state Kalman filter with GNSS; process noise from the Allan monitor's model when wired, else from params.
+summary: Strapdown INS and a loosely coupled 15-state error-state Kalman filter with GNSS (plus Gauss-Markov states for the bias instability's faster components and the receiver's correlated error); process noise from the Allan monitor's model when wired, else from params.
 entry: node.py:GnssFusion
 stage: imuflow.stages.fusion:Fusion
 inputs:
@@ -14,7 +14,10 @@ params:
   noise_preset: {type: str, default: datasheet, choices: [datasheet, none], help: "starting noise model: the paper's data sheet (see imuflow/ins/noise.py) or all zero"}
   noise: {type: dict, default: {}, help: "ImuNoise fields over the preset, SI: gyro_arw rad/sqrt(s), accel_vrw m/s/sqrt(s), gyro_bias_instability rad/s, accel_bias_instability m/s^2, *_bias_tau_s s, gyro_rrw rad/s/sqrt(s), accel_rw m/s^2/sqrt(s), *_bias_init"}
   wait_for_model: {type: bool, default: true, help: "with the noise input wired, hold the IMU until the first model arrives"}
-  bias_tau_s: {type: float, default: 300.0, min: 0.001, unit: s, help: "Gauss-Markov correlation time given to the Allan bias instability"}
+  bias_components: {type: int, default: 3, min: 1, max: 6, help: "first-order Gauss-Markov processes per axis that model the Allan bias instability B (fitted to its flicker floor over bias_fit_range_s, imuflow/ins/noise.py; 3 hold it within 5 % over 1-1000 s, 1 is off by up to 70 %); each beyond the first is 3 more filter states per sensor"}
+  bias_fit_range_s: {type: list, default: [1.0, 1000.0], unit: s, help: "cluster times over which the Gauss-Markov sum holds the flicker floor: the time scales of the GNSS outages to be bridged"}
+  gnss_error_tau_s: {type: float, default: 300.0, min: 0, unit: s, help: "correlation time of the receiver's position error (multipath, ionosphere, orbit and clock errors change over minutes), modelled as 3 Gauss-Markov filter states N/E/D; 0: the receiver's error is white"}
+  gnss_error_share: {type: float, default: 0.8, min: 0, max: 0.99, help: "share of a fix's stated position variance that is correlated (the Gauss-Markov states), the rest white; 0.8 is the simulated receiver's (imuflow/sim/gnss.py: white 1/1/2 m, Gauss-Markov 2/2/4 m); 0: a white receiver"}
   output_rate_hz: {type: float, default: 10.0, min: 0.01, unit: Hz, help: "rate of the nav output"}
   align: {type: str, default: auto, choices: [auto, gnss, gnss_velocity, mag, static, attitude, in_flight], help: "initial alignment (roll and pitch by levelling, position from the fix): auto picks from what is wired and what the data allow (the GNSS course once moving, else the magnetometer when not accelerating, else gyrocompassing at rest, else in_flight) and says which; in_flight: a bank of 12 heading hypotheses weighed by the fixes until one wins (needs horizontal manoeuvres); gnss: heading_deg; gnss_velocity: the GNSS course (a fix without velocity: from the position change); mag: magnetometer with the WMM declination; static: gyrocompassing; attitude: the autopilot's attitude input"}
   heading_deg: {type: float, default: 0.0, unit: deg, help: "initial heading for align: gnss (and static fallback)"}
