@@ -565,3 +565,78 @@ def test_a_fix_inside_a_dropout_sees_the_covariance_of_the_motion_not_seen(fligh
     # densities times 5 and 4 give the position about 1 m more of 1-sigma than the sensor's
     # noise alone (the fix's own 2 m dominates the plain case)
     assert math.sqrt(unseen ** 2 - plain ** 2) > 1.0
+
+
+# --------------------------------------------------------------------------------------
+# extra Gauss-Markov states: a bias instability as a sum of processes, the receiver's
+# correlated error
+
+
+def test_outage_drift_variance_of_a_gauss_markov_sum_matches_its_quadrature(static30):
+    # a gyro bias about east made of three Gauss-Markov processes (stationary from the start)
+    # moves the north position by g int_0^T (T - r)^2 / 2 b(r) dr: its variance by quadrature
+    # of the summed autocovariance sum s_k^2 exp(-|r1 - r2| / tau_k)
+    tr, T = static30, 30.0
+    g = float(earth.gravity(tr.lat_rad[0], tr.alt_m[0]))
+    comps = [(0.8, 2e-4), (18.0, 1.5e-4), (400.0, 1e-4)]
+    ey = lambda s: (0.0, s, 0.0)  # noqa: E731
+    nz = ImuNoise(gyro_bias_instability=ey(comps[2][1]), gyro_bias_tau_s=comps[2][0],
+                  gyro_bias_extra=[(t, ey(s)) for t, s in comps[:2]])
+    sg = InitialSigma(pos_m=TINY, vel_mps=TINY, att_rad=TINY, accel_bias=TINY)
+    ekf = _free_ekf(tr, nz, sg)
+    assert ekf.k == 15 + 6
+    n = 600
+    r = (np.arange(n) + 0.5) * T / n
+    w = g * (T - r) ** 2 / 2 * T / n
+    d = np.abs(r[:, None] - r[None, :])
+    ref = sum(w @ (s * s * np.exp(-d / t)) @ w for t, s in comps)
+    assert ekf.covariance[0, 0] == pytest.approx(ref, rel=0.03)
+
+
+def _receiver_run(gnss_params, cfg, runs=20, rate_hz=50.0):
+    """Mean NEES of the 6 position and velocity states over ``runs`` runs and the epochs
+    after 10 s of a 60 s flight (a turn), IMU with white noise (known to the filter), GNSS
+    from the simulator's receiver model (imuflow.sim.gnss) with per-axis accuracies."""
+    from imuflow.sim.gnss import simulate_gnss
+
+    tr = from_segments([{"kind": "straight", "duration_s": 20},
+                        {"kind": "turn", "duration_s": 20, "angle_deg": 90},
+                        {"kind": "straight", "duration_s": 20}], MC_START, rate_hz)
+    noise = ImuNoise(gyro_arw=0.2 * D2R / 60, accel_vrw=0.05 / 60)
+    sigma = InitialSigma(pos_m=3.0, vel_mps=0.1, att_rad=(0.2 * D2R, 0.2 * D2R, 1.0 * D2R),
+                         gyro_bias=TINY, accel_bias=TINY)
+    ps = np.hypot(gnss_params.white_sigma_ned_m, gnss_params.gm_sigma_ned_m)
+    step = int(round(rate_hz))
+    epochs = np.arange(10 * step, len(tr), step)
+    nees = np.empty((runs, epochs.size))
+    for run in range(runs):
+        rng = np.random.default_rng(100 + run)
+        gyro, accel, bg, ba = imu_with_errors(tr, noise, rng)
+        fx = simulate_gnss(tr.t_ns, tr.lat_rad, tr.lon_rad, tr.alt_m, tr.vel_ned, gnss_params,
+                           seed=run)
+        ekf = Ekf(noise, initial=perturbed_start(tr, sigma, rng), sigma=sigma, config=cfg)
+        ekf.add_gnss_batch(fx["t_ns"], np.radians(fx["lat_deg"]), np.radians(fx["lon_deg"]),
+                           fx["alt_m"], ps, fx["vel_ned"], gnss_params.vel_sigma_ned_mps)
+        sol = ekf.process(tr.t_ns, gyro, accel)
+        x = evaluate.error_state(sol.take(epochs), _sub(tr, epochs), bg[epochs], ba[epochs])[:, :6]
+        sd = np.sqrt(sol.p_diag[epochs, :6])
+        nees[run] = np.sum((x / sd) ** 2, axis=1)
+    return nees.mean()
+
+
+@pytest.mark.parametrize("receiver, filter_cfg, inside", [
+    ("white", {}, True),
+    ("correlated", {"gnss_error_tau_s": 300.0, "gnss_error_share": 0.8}, True),
+    ("correlated", {}, False),     # the correlated error taken as white: over-confident
+])
+def test_nees_is_consistent_with_a_white_and_a_correlated_receiver(receiver, filter_cfg, inside):
+    from imuflow.sim.gnss import GnssParams
+
+    p = GnssParams(white_sigma_ned_m=(1.5, 1.5, 3.0), gm_sigma_ned_m=0.0) if receiver == "white" \
+        else GnssParams()     # white 1/1/2 m + Gauss-Markov 2/2/4 m, 300 s: share 0.8
+    runs = 20
+    mean = _receiver_run(p, EkfConfig(**filter_cfg), runs)
+    # the receiver's correlated error is nearly constant over the flight: about one
+    # independent sample per run, hence the bounds of the runs alone, at 99 %
+    lo, hi = evaluate.nees_bounds(6, runs, 0.99)
+    assert (lo < mean < hi) == inside, (mean, lo, hi)

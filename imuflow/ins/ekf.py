@@ -208,7 +208,7 @@ def _cov_step(nav, acc, P, qpar, xtab, k0, xnom, corr, M, Phi, T1, T2, Q):
     if dt <= 0.0:
         return
     k = k0 + xtab.shape[0]
-    error_dynamics(nav, acc, k, qpar[GYRO_GM_TAU], qpar[ACCEL_GM_TAU], M)
+    error_dynamics(nav, acc, k0, qpar[GYRO_GM_TAU], qpar[ACCEL_GM_TAU], M)
     extra_dynamics(acc, xtab, k0, M)
     transition_matrix(M, Phi, T1, k)
     bias_transition(qpar, dt, Phi)
@@ -425,7 +425,7 @@ class Ekf:
             nz["gyro_bias_total"] if sg.gyro_bias is None else _vec3(sg.gyro_bias, "", True),
             nz["accel_bias_total"] if sg.accel_bias is None else _vec3(sg.accel_bias, "", True),
         ])
-        if self.k == N_STATES_SCALE:
+        if self.k0 == N_STATES_SCALE:
             gs = nz["gyro_scale_std"] if sg.gyro_scale is None else _vec3(sg.gyro_scale, "", True)
             as_ = nz["accel_scale_std"] if sg.accel_scale is None else \
                 _vec3(sg.accel_scale, "", True)

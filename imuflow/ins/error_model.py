@@ -285,9 +285,14 @@ def extra_dynamics(acc, xtab, k0, M):
     k0 : int
         First extra state (15 or 21).
     M : (k0 + n, k0 + n)
-        The integral; its extra rows and columns must be zero on entry.
+        The integral (its first k0 rows and columns from :func:`error_dynamics` with k0).
     """
     dt = acc[ACC_DT]
+    k = k0 + xtab.shape[0]
+    for i in range(k):
+        for c in range(k0, k):
+            M[i, c] = 0.0
+            M[c, i] = 0.0
     for r in range(xtab.shape[0]):
         kind = int(xtab[r, XT_KIND])
         j = int(xtab[r, XT_AXIS])

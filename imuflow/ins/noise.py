@@ -162,7 +162,7 @@ def _identified(term: dict | None):
     return float(v)
 
 
-def noise_from_allan_model(model: dict, base: ImuNoise | None = None, components: int = 3,
+def noise_from_allan_model(model: dict, base: ImuNoise | None = None, components=3,
                            range_s: tuple = (1.0, 1000.0)) -> ImuNoise:
     """The filter's noise model from an Allan identification (the rule of the module docstring).
 
@@ -178,10 +178,11 @@ def noise_from_allan_model(model: dict, base: ImuNoise | None = None, components
         finite keeps ``base``'s value, and so do the fields Allan variance does not describe:
         the turn-on bias sigmas (a record after the turn-on cannot see the turn-on bias) and
         the scale-factor sigmas.
-    components : int
-        Gauss-Markov processes per axis for the bias instability (:func:`flicker_components`):
-        the slowest is ``*_bias_instability`` / ``*_bias_tau_s``, the others
-        ``*_bias_extra`` (three filter states each).
+    components : int or (int, int)
+        Gauss-Markov processes per axis for the bias instability (:func:`flicker_components`),
+        for both sensors or (gyro, accelerometer): the slowest is ``*_bias_instability`` /
+        ``*_bias_tau_s``, the others ``*_bias_extra`` (three filter states each). A bias
+        instability identified as zero on every axis of a sensor gets no extra components.
     range_s : (float, float)
         Cluster times over which their Allan deviation holds the flicker floor, s.
 
@@ -202,8 +203,9 @@ def noise_from_allan_model(model: dict, base: ImuNoise | None = None, components
             v = value(sensor, i, term)
             if v is not None:
                 fields[name][i] = v
-    tau, sig, _ = flicker_components(int(components), tuple(float(v) for v in range_s))
-    for sensor in ("gyro", "accel"):
+    n = np.broadcast_to(np.asarray(components, dtype=int), (2,))
+    for sensor, n_s in zip(("gyro", "accel"), n):
+        tau, sig, _ = flicker_components(int(n_s), tuple(float(v) for v in range_s))
         b = [value(sensor, i, "B") for i in range(3)]
         if all(v is None for v in b):
             continue                      # no bias instability identified: base's model stays
@@ -211,5 +213,6 @@ def noise_from_allan_model(model: dict, base: ImuNoise | None = None, components
         bv = np.array([0.0 if v is None else v for v in b])
         fields[f"{sensor}_bias_instability"][have] = sig[-1] * bv[have]
         fields[f"{sensor}_bias_tau_s"][have] = tau[-1]
-        fields[f"{sensor}_bias_extra"] = tuple((t, s * bv) for t, s in zip(tau[:-1], sig[:-1]))
+        fields[f"{sensor}_bias_extra"] = () if not np.any(bv > 0) else \
+            tuple((t, s * bv) for t, s in zip(tau[:-1], sig[:-1]))
     return ImuNoise(**fields)

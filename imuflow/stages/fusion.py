@@ -73,10 +73,11 @@ class FusionParams:
     noise_preset: str
     noise: dict
     wait_for_model: bool
-    bias_components: int
+    bias_components: list
     bias_fit_range_s: list
     gnss_error_tau_s: float
     gnss_error_share: float
+    s_acc_split: bool
     output_rate_hz: float
     align: str
     heading_deg: float
@@ -157,6 +158,10 @@ class Fusion(Checked):
             raise ParamError("noise", f"unknown ImuNoise field(s) {', '.join(unknown)}; accepted: "
                                       f"{', '.join(names)}")
         self.noise = ImuNoise(**{**{f: getattr(base, f) for f in names}, **p.noise})
+        c = p.bias_components
+        if not (len(c) == 2 and all(isinstance(v, int) and 1 <= v <= 6 for v in c)):
+            raise ParamError("bias_components", f"must be [gyro, accelerometer] numbers of "
+                                                f"Gauss-Markov processes, each 1 to 6, got {c!r}")
         r = p.bias_fit_range_s
         if not (len(r) == 2 and all(isinstance(v, (int, float)) for v in r) and 0 < r[0] < r[1]):
             raise ParamError("bias_fit_range_s", f"must be [shortest, longest] cluster time in s "
@@ -269,7 +274,11 @@ class Fusion(Checked):
         gets ``uere_m`` times its HDOP (VDOP) (counted ``fix_h_acc_from_hdop``: the user
         equivalent range error times the DOP, Kaplan & Hegarty 2006, section 7.3); one that
         states neither ``default_h_acc_m`` horizontal and twice that vertical, and a velocity without one (vel_acc 0)
-        ``default_s_acc_mps``, counted, so a user sees it was assumed. A velocity whose
+        ``default_s_acc_mps``, counted, so a user sees it was assumed. With ``s_acc_split`` a
+        stated speed accuracy ``s_acc`` (one number for a 3-D velocity) is taken as the RMS of
+        the three axes' 1-sigma, split between horizontal and vertical in the ratio of the
+        position's ``v_acc / h_acc`` (the simulated receiver's definition, imuflow/sim/gnss.py;
+        receivers' vertical velocity is noisier as their vertical position is). A velocity whose
         vertical component is NaN is measured horizontally (counted ``fix_velocity_2d``);
         one without a finite horizontal velocity is left out (``fix_without_velocity``)."""
         n = len(fixes["t_ns"])
@@ -312,6 +321,12 @@ class Fusion(Checked):
                     if not math.isfinite(s):
                         s = self.params.default_s_acc_mps
                         self.report.count("fix_default_s_acc")
+                    elif self.params.s_acc_split and math.isfinite(vel[2]):
+                        # one speed accuracy for three axes: their RMS, split as the
+                        # position's accuracy is between horizontal and vertical
+                        r = v / h
+                        sh = s * math.sqrt(3.0 / (2.0 + r * r))
+                        s = (sh, sh, r * sh)
             else:
                 self.report.count("fix_without_velocity")
             out.append(GnssMeasurement(int(fixes["t_ns"][i]), math.radians(fixes["lat_deg"][i]),
@@ -321,7 +336,7 @@ class Fusion(Checked):
         return out
 
     def _take_model(self, model: dict) -> None:
-        self.noise = noise.noise_from_allan_model(model, self.noise, self.params.bias_components,
+        self.noise = noise.noise_from_allan_model(model, self.noise, tuple(self.params.bias_components),
                                                   tuple(self.params.bias_fit_range_s))
         self.ekf.set_noise(self.noise)
         self.models += 1
