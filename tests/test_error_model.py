@@ -151,3 +151,34 @@ def test_error_model_predicts_the_mechanization_error(moving):
         actual = evaluate.error_state(sol, tr, k=9)[-1] - base
         scale = np.abs(actual).reshape(3, 3).max(axis=1).repeat(3)
         assert np.all(np.abs(pred - actual) <= 0.03 * scale), (j, pred, actual)
+
+
+def test_extra_states_enter_like_their_sensor_bias_and_decay():
+    from imuflow.ins.error_model import (ACC_DCM, ACC_DT, KIND_ACCEL, KIND_GNSS, KIND_GYRO, N_ACC,
+                                         decay_extra, extra_dynamics, feed_back_extra)
+
+    acc = np.zeros(N_ACC)
+    acc[ACC_DT] = 0.1
+    C = np.arange(9.0).reshape(3, 3) / 10
+    acc[ACC_DCM:ACC_DCM + 9] = (C * 0.1).ravel()
+    xtab = np.array([[KIND_GYRO, 1, 10.0, 1e-4, 0.0], [KIND_ACCEL, 2, 20.0, 1e-3, 0.0],
+                     [KIND_GNSS, 0, 300.0, 2.0, 0.0]])
+    M = np.full((18, 18), 7.0)
+    extra_dynamics(acc, xtab, 15, M)
+    np.testing.assert_allclose(M[6:9, 15], -C[:, 1] * 0.1)       # gyro y: -C_b^n column y
+    np.testing.assert_allclose(M[3:6, 16], C[:, 2] * 0.1)        # accel z: +C_b^n column z
+    assert not M[:15, 17].any()                                  # the receiver: no dynamics
+    np.testing.assert_allclose(np.diag(M)[15:], [-0.01, -0.005, -0.1 / 300])
+    assert not M[15:, :15].any()
+    xnom, corr = np.array([1.0, 2.0, 3.0]), np.zeros(12)
+    decay_extra(xtab, 5.0, xnom, corr)
+    np.testing.assert_allclose(xnom, [math.exp(-0.5), 2 * math.exp(-0.25), 3 * math.exp(-5 / 300)])
+    np.testing.assert_allclose(corr[[1, 5]], [math.exp(-0.5) - 1, 2 * (math.exp(-0.25) - 1)])
+    assert corr[[0, 2, 3, 4]].tolist() == [0, 0, 0, 0]
+    x = np.zeros(18)
+    x[15:] = [0.5, 0.25, 0.125]
+    before_n, before_c = xnom.copy(), corr.copy()
+    feed_back_extra(xtab, xnom, corr, x, 15)
+    np.testing.assert_allclose(xnom - before_n, [0.5, 0.25, 0.125])
+    np.testing.assert_allclose((corr - before_c)[[1, 5]], [0.5, 0.25])
+    assert np.count_nonzero(corr - before_c) == 2

@@ -145,9 +145,12 @@ def test_covariance_verdict_with_the_scatter_of_the_seeds():
     assert "the data-sheet filter is consistent (actual / 1σ 0.91) and the Allan-tuned filter over-confident (1.45" in s
 
 
-DRIFT = {"T_s": 30.0, "b_identified_deg_s": 0.0239, "gm_sigma_over_b": 1.518, "gm_tau_s": 300.0,
+DRIFT = {"T_s": 30.0, "b_identified_deg_s": 0.0239, "gm_sigma_over_b": [1.518], "gm_tau_s": [300.0],
+         "gm_range_s": (1.0, 1000.0), "gm_ripple": 0.7,
          "filter_gm_m": 4.7, "flicker_m": 23.0, "datasheet_sigma_deg_s": 0.3, "datasheet_tau_s": 3600.0,
          "datasheet_gm_m": 11.2}
+DRIFT3 = {**DRIFT, "gm_sigma_over_b": [1.03, 0.99, 1.04], "gm_tau_s": [0.794, 17.8, 398.0],
+          "gm_ripple": 0.042, "filter_gm_m": 21.5}
 
 
 def test_allan_model_cause():
@@ -161,6 +164,11 @@ def test_allan_model_cause():
         "The Allan-tuned filter's covariance is consistent here, though its model is measurably short")
     s = C.allan_model_cause("over-confident", {**DRIFT, "filter_gm_m": 20.0}, True)
     assert "close to what the simulated flicker has" in s and "reason" not in s
+    s = C.allan_model_cause("consistent", DRIFT3, True)
+    assert s.startswith("`noise_from_allan_model` maps the bias instability B to a sum of 3 first-order "
+                        "Gauss-Markov processes (τ = 0.794, 17.8, 398 s; σ = 1.03, 0.99, 1.04 B) whose "
+                        "Allan deviation holds the flicker floor within 4 % from 1 s to 1000 s")
+    assert "close to what the simulated flicker has: over 30 s" in s and "drifts 21.5 m" in s
 
 
 # --- 3. the GNSS error model ---------------------------------------------------------------------

@@ -105,3 +105,36 @@ def test_bad_values_are_refused(field, value, match):
     with pytest.raises(ValueError, match=match):
         ImuNoise(**{field: value})
 
+
+
+def test_extra_bias_components_become_table_rows_per_axis():
+    from imuflow.ins.error_model import KIND_ACCEL, KIND_GYRO, XT_AXIS, XT_KIND, XT_SIGMA, XT_TAU
+
+    nz = ImuNoise(gyro_bias_extra=[(2.0, (1.0, 2.0, 3.0)), (20.0, 4.0)],
+                  accel_bias_extra=[(5.0, 6.0)])
+    t = nz.extra_states()
+    assert t.shape == (9, 5)
+    np.testing.assert_array_equal(t[:, XT_KIND], [KIND_GYRO] * 6 + [KIND_ACCEL] * 3)
+    np.testing.assert_array_equal(t[:, XT_AXIS], [0, 1, 2] * 3)
+    np.testing.assert_array_equal(t[:, XT_TAU], [2.0] * 3 + [20.0] * 3 + [5.0] * 3)
+    np.testing.assert_array_equal(t[:, XT_SIGMA], [1, 2, 3, 4, 4, 4, 6, 6, 6])
+
+
+def test_extra_states_noise_and_transition_are_the_gauss_markov_ones():
+    from imuflow.ins.imu_noise import extra_noise, extra_transition
+
+    t = ImuNoise(gyro_bias_extra=[(30.0, 2e-4)]).extra_states()
+    Q, Phi = np.zeros((18, 18)), np.eye(18)
+    extra_noise(t, 0.5, 15, Q)
+    extra_transition(t, 0.5, 15, Phi)
+    q = 2 * 2e-4 ** 2 / 30.0
+    ref = quad(lambda s: math.exp(-2 * s / 30.0) * q, 0.0, 0.5)[0]
+    np.testing.assert_allclose(np.diag(Q)[15:], ref, rtol=1e-10)
+    np.testing.assert_allclose(np.diag(Phi)[15:], math.exp(-0.5 / 30.0), rtol=1e-15)
+    assert not Q[:15].any()
+
+
+@pytest.mark.parametrize("extra", [[(0.0, 1.0)], [(1.0, -1.0)], [(1.0, (1.0, 2.0))], [(math.nan, 1.0)]])
+def test_bad_extra_components_are_refused(extra):
+    with pytest.raises(ValueError, match="tau_s > 0, sigma >= 0"):
+        ImuNoise(gyro_bias_extra=extra)

@@ -151,3 +151,18 @@ def test_the_two_component_velocity_update_is_the_textbook_kalman_update():
     assert nis == pytest.approx(y @ np.linalg.solve(S, y), rel=1e-10)
     np.testing.assert_allclose(x, Kg @ y, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(Pk, P_ref, rtol=1e-8, atol=1e-12)
+
+
+def test_the_receiver_error_state_enters_with_minus_identity_and_its_estimate_is_removed():
+    from imuflow.ins.measurements import GnssMeasurement, gnss_position
+
+    nav = np.array([0.7, 2.0, 100.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    fix = GnssMeasurement(0, 0.7, 2.0, 100.0, 2.0)
+    z0, H0, r0 = gnss_position(fix, nav, np.eye(3), np.zeros(3), 0.0, 18)
+    z, H, r = gnss_position(fix, nav, np.eye(3), np.zeros(3), 0.0, 18, 15, np.array([1.0, -2.0, 0.5]))
+    np.testing.assert_array_equal(H[:, 15:18], -np.eye(3))
+    np.testing.assert_array_equal(H[:, :15], H0[:, :15])
+    assert not H0[:, 15:].any()
+    # predicted minus (measured minus the estimated receiver error)
+    np.testing.assert_allclose(z - z0, [1.0, -2.0, 0.5])
+    np.testing.assert_array_equal(r, r0)

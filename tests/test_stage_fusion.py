@@ -38,9 +38,11 @@ def direct(imu, gnss, params):
     f = ekf.Ekf(nz, sigma=ekf.InitialSigma(att_rad=tuple(np.radians([0.5, 0.5, 2.0]))), config=cfg)
     for i in range(len(gnss["t_ns"])):
         h, v = float(gnss["h_acc_m"][i]), float(gnss["v_acc_m"][i])
+        # the stage's s_acc_split: s_acc the RMS of (sh, sh, sh v / h)
+        sh = float(gnss["s_acc_mps"][i]) * math.sqrt(3 / (2 + (v / h) ** 2))
         f.add_gnss(GnssMeasurement(int(gnss["t_ns"][i]), math.radians(gnss["lat_deg"][i]),
                                    math.radians(gnss["lon_deg"][i]), float(gnss["alt_m"][i]), (h, h, v),
-                                   gnss["vel_ned"][i], float(gnss["s_acc_mps"][i]), int(gnss["fix_type"][i])))
+                                   gnss["vel_ned"][i], (sh, sh, sh * v / h), int(gnss["fix_type"][i])))
     sol = f.process(imu.t_ns, imu.gyro, imu.accel)
     marks = np.arange(sol.t_ns[0], sol.t_ns[-1] + 1, 100_000_000)
     return sol.take(np.unique(np.searchsorted(sol.t_ns, marks)))
@@ -151,6 +153,41 @@ def test_an_unknown_noise_field_names_the_param():
     with pytest.raises(ParamError) as e:
         Fusion.from_params({"noise": {"gyro_arw": 1e-3, "gyro_wobble": 2.0}})
     assert e.value.field == "noise" and "gyro_wobble" in e.value.message
+
+
+@pytest.mark.parametrize("field, value", [("bias_components", [3]), ("bias_components", [0, 1]),
+                                          ("bias_components", [3, 1.5]), ("bias_fit_range_s", [10, 1]),
+                                          ("bias_fit_range_s", [0, 100])])
+def test_a_bad_bias_model_param_names_the_param(field, value):
+    with pytest.raises(ParamError) as e:
+        Fusion.from_params({field: value})
+    assert e.value.field == field and repr(value) in e.value.message
+
+
+def test_one_speed_accuracy_is_split_as_the_position_accuracy_is():
+    # s_acc the RMS of the three axes' sigmas, vertical / horizontal = v_acc / h_acc: the
+    # simulated receiver's 0.1, 0.1, 0.2 m/s give s_acc = sqrt(0.06 / 3), h 1, v 2
+    fixes = {"t_ns": np.array([0]), "lat_deg": np.array([40.0]), "lon_deg": np.array([120.0]),
+             "alt_m": np.array([10.0]), "vel_ned": np.array([[1.0, 2.0, 0.5]]),
+             "h_acc_m": np.array([1.0]), "v_acc_m": np.array([2.0]),
+             "s_acc_mps": np.array([math.sqrt(0.06 / 3)])}
+    m = Fusion.from_params()._measurements(fixes)[0]
+    np.testing.assert_allclose(m.vel_std_mps, [0.1, 0.1, 0.2], rtol=1e-12)
+    m = Fusion.from_params({"s_acc_split": False})._measurements(fixes)[0]
+    np.testing.assert_allclose(m.vel_std_mps, math.sqrt(0.06 / 3), rtol=1e-12)
+
+
+def test_an_allan_model_with_b_gives_the_filter_its_gauss_markov_sum(flight):
+    imu, gnss = flight
+    model = {"n_samples": 10, "axes": [
+        {"axis": f"{s}_{a}", "terms": {"N": {"value": n, "valid": True}, "B": {"value": b, "valid": True}}}
+        for s, n, b in (("gyro", 2e-4, 4e-4), ("accel", 3e-3, 3e-3)) for a in "xyz"]}
+    run = harness.run(Fusion, [("gnss", gnss), ("noise", model), ("imu", imu)], {"bias_components": [3, 2]})
+    f = run.stage
+    # 3 receiver-error states, 2 more gyro and 1 more accelerometer processes per axis
+    assert f.ekf.k == 15 + 3 + 6 + 3 and f.ekf.gnss_error_state == 15
+    assert f.noise.gyro_bias_extra.shape == (2, 4) and f.noise.accel_bias_extra.shape == (1, 4)
+    assert all(o.std.shape[1] == 15 for o in run.outputs["nav"])
 
 
 def static_vehicle(yaw_deg=140.4, seconds=20.0, rate=50.0):

@@ -1,8 +1,10 @@
 """What the bias models predict over the paper's 30 s GNSS outage (Ma, Zheng & Wu 2007).
 
-The filter models the gyro bias instability B of an Allan identification as one first-order
-Gauss-Markov process (:func:`imuflow.ins.noise.noise_from_allan_model`), the data-sheet model as a
-1 h Gauss-Markov bias of the repeatability; the simulator makes flicker noise as a sum of
+The filter models the gyro bias instability B of an Allan identification as a small sum of
+first-order Gauss-Markov processes fitted to its flicker floor
+(:func:`imuflow.ins.noise.noise_from_allan_model`, the ``gnss_fusion`` node's
+``bias_components`` over ``bias_fit_range_s``), the data-sheet model as a 1 h Gauss-Markov bias
+of the repeatability; the simulator makes flicker noise as a sum of
 Gauss-Markov processes over the cluster times where its Allan deviation is flat
 (:func:`imuflow.sim.bias_instability.fit_bias_instability`). Provides
 
@@ -54,13 +56,15 @@ def bias_drift_over_outage(T=E.OUTAGE_S[1] - E.OUTAGE_S[0], n=600):
     Returns
     -------
     dict
-        ``T_s``; ``b_identified_deg_s`` (gyro_y B of the Allan prior), ``gm_sigma_over_b`` and
-        ``gm_tau_s`` (the filter's mapping of B), ``filter_gm_m`` (that process),
-        ``flicker_m`` (the simulator's flicker of the paper's gyro), ``datasheet_sigma_deg_s``,
+        ``T_s``; ``b_identified_deg_s`` (gyro_y B of the Allan prior); the filter's mapping of
+        B: ``gm_tau_s`` and ``gm_sigma_over_b`` (its processes), ``gm_range_s`` (the cluster
+        times they are fitted over) and ``gm_ripple`` (their Allan deviation's largest
+        deviation from the floor there); ``filter_gm_m`` (that sum), ``flicker_m`` (the
+        simulator's flicker of the paper's gyro), ``datasheet_sigma_deg_s``,
         ``datasheet_tau_s`` and ``datasheet_gm_m`` (the data-sheet model's bias).
     """
     from imuflow.ins.earth import gravity
-    from imuflow.ins.noise import DATASHEET, GM_SIGMA_PER_B
+    from imuflow.ins.noise import DATASHEET, flicker_components
     from imuflow.sim.bias_instability import fit_bias_instability
     from imuflow.sim.imu_params import ImuErrorParams
     from imuflow.units import DEG_PER_S
@@ -74,13 +78,14 @@ def bias_drift_over_outage(T=E.OUTAGE_S[1] - E.OUTAGE_S[0], n=600):
         return w @ (s2 * (np.exp(-abs(r1 - r2) / tc) - np.exp(-r1 / tc) - np.exp(-r2 / tc) + 1)) @ w
 
     b = C.prior_term("gyro_y", "B")
-    k = GM_SIGMA_PER_B                                     # the filter's sigma = k B
-    tau = C.FUSION["bias_tau_s"]
+    rng = tuple(float(v) for v in C.FUSION["bias_fit_range_s"])
+    tau, k, ripple = flicker_components(int(C.FUSION["bias_components"][0]), rng)  # sigma = k B
     p = ImuErrorParams.paper().gyro
     tc, var_k, _ = fit_bias_instability(*p.bias_instability_tau_s, 1.0 / E.FS_HZ)
     flicker = math.sqrt(sum(var(v * p.bias_instability[1] ** 2, t) for t, v in zip(tc, var_k)))
     ds, ds_tau = DATASHEET["gyro_bias_repeatability"], DATASHEET["bias_tau_s"]
-    return {"T_s": T, "b_identified_deg_s": b / DEG_PER_S, "gm_sigma_over_b": k, "gm_tau_s": tau,
-            "filter_gm_m": math.sqrt(var((k * b) ** 2, tau)), "flicker_m": flicker,
-            "datasheet_sigma_deg_s": ds / DEG_PER_S, "datasheet_tau_s": ds_tau,
+    return {"T_s": T, "b_identified_deg_s": b / DEG_PER_S, "gm_sigma_over_b": [float(v) for v in k],
+            "gm_tau_s": [float(v) for v in tau], "gm_range_s": rng, "gm_ripple": float(ripple),
+            "filter_gm_m": math.sqrt(sum(var((kk * b) ** 2, t) for t, kk in zip(tau, k))),
+            "flicker_m": flicker, "datasheet_sigma_deg_s": ds / DEG_PER_S, "datasheet_tau_s": ds_tau,
             "datasheet_gm_m": math.sqrt(var(ds ** 2, ds_tau))}

@@ -325,8 +325,8 @@ def allan_model_cause(b_word, drift, estimates_as_good):
     ``b_word``: :func:`covariance_verdict` of B; ``drift``:
     :func:`imuflow.experiment.bias_models.bias_drift_over_outage`; ``estimates_as_good``: the
     bias estimates are as good as the exact biases (:func:`bias_as_good`). Rules:
-    the one Gauss-Markov process predicts "far smaller" a bias change than the flicker when
-    its drift is below the flicker's by :data:`SIZE`; it is "the reason" when B is
+    the filter's Gauss-Markov model of B predicts "far smaller" a bias change than the flicker
+    when its drift is below the flicker's by :data:`SIZE`; it is "the reason" when B is
     over-confident; a better model "would not make its error smaller" when the estimates are
     already about as good as the exact biases.
     """
@@ -336,9 +336,18 @@ def allan_model_cause(b_word, drift, estimates_as_good):
             f"deg/s identified) drifts {drift['filter_gm_m']:.1f} m per horizontal axis, the simulated "
             f"flicker {drift['flicker_m']:.1f} m (the data-sheet model's {drift['datasheet_tau_s'] / 3600:g} h "
             f"Gauss-Markov bias of {drift['datasheet_sigma_deg_s']:g} deg/s: {drift['datasheet_gm_m']:.1f} m).")
-    model = (f"`noise_from_allan_model` maps the bias instability B to one first-order Gauss-Markov process "
-             f"(σ = {drift['gm_sigma_over_b']:.2f} B, τ = {drift['gm_tau_s']:g} s) whose Allan peak equals "
-             f"the flicker floor, and such a process predicts a bias change over {T:g} s ")
+    tau, k = drift["gm_tau_s"], drift["gm_sigma_over_b"]
+    if len(tau) == 1:
+        model = (f"`noise_from_allan_model` maps the bias instability B to one first-order Gauss-Markov "
+                 f"process (σ = {k[0]:.2f} B, τ = {tau[0]:.3g} s) whose Allan peak equals the flicker floor, "
+                 f"and such a process predicts a bias change over {T:g} s ")
+    else:
+        lo, hi = drift["gm_range_s"]
+        model = (f"`noise_from_allan_model` maps the bias instability B to a sum of {len(tau)} first-order "
+                 f"Gauss-Markov processes (τ = {', '.join(f'{t:.3g}' for t in tau)} s; σ = "
+                 f"{', '.join(f'{v:.2f}' for v in k)} B) whose Allan deviation holds the flicker floor "
+                 f"within {100 * drift['gm_ripple']:.0f} % from {lo:g} s to {hi:g} s, and that sum predicts "
+                 f"a bias change over {T:g} s ")
     if not short:
         return (f"{model}close to what the simulated flicker has: " + nums)
     head = "The reason is measurable: " if b_word == "over-confident" else (
@@ -376,7 +385,7 @@ def receiver_check(gc):
     """
     d, wh = gc["default"], gc["white"]
     txt = (f"The same flights (A, {d['seeds']} seeds) with a receiver of the same stated accuracy whose "
-           f"error is all white: fixes off by {wh['fix_horizontal_rms_m']:.2f} m, fused "
+           f"error is all white (and the filter told so): fixes off by {wh['fix_horizontal_rms_m']:.2f} m, fused "
            f"{wh['fused_horizontal_rms_m']:.2f} m, NEES {wh['mean_nees']:.1f}; with the default receiver "
            f"{d['fix_horizontal_rms_m']:.2f} m, {d['fused_horizontal_rms_m']:.2f} m, NEES "
            f"{d['mean_nees']:.0f}.")

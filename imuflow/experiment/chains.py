@@ -135,9 +135,9 @@ def prior_term(axis: str, term: str) -> float:
     return float(ax["terms"][term]["value"])
 
 
-def fuse(t_ns, gyro, accel, gnss: dict, node: str = "ins_pre"):
+def fuse(t_ns, gyro, accel, gnss: dict, node: str = "ins_pre", params=None):
     """The fusion node ``node`` offline: every fix, then its noise model if its ``noise``
-    input is wired, then the IMU in one batch.
+    input is wired, then the IMU in one batch; ``params`` (dict) over the node's.
 
     Returns
     -------
@@ -153,7 +153,7 @@ def fuse(t_ns, gyro, accel, gnss: dict, node: str = "ins_pre"):
     if "noise" in GRAPH.nodes[node].inputs:
         script.append(("noise", prior_model()))
     script.append(("imu", ImuSamples(t_ns, gyro, accel, rate_hz=FS_HZ)))
-    run = harness.run(Fusion, script, node_params(node))
+    run = harness.run(Fusion, script, {**node_params(node), **(params or {})})
     from imuflow.ins.rows import NavRows
 
     outs = run.outputs["nav"]
@@ -222,10 +222,10 @@ def evaluate_run(rows, truth_sol, outage_s=OUTAGE_S):
     return err, std, s
 
 
-def run_chain(chain: str, t_ns, x, gnss, truth_sol, cache=None):
+def run_chain(chain: str, t_ns, x, gnss, truth_sol, cache=None, fusion_params=None):
     """One chain on one flight: its pre-processing (cached by ``(prefilter, wavelet)``), the
-    fusion and the evaluation. Returns (t_ns, x) fused, the fusion stage, errors, 1-sigma and
-    the summary of :func:`evaluate_run`."""
+    fusion (``fusion_params`` over its node's) and the evaluation. Returns (t_ns, x) fused, the
+    fusion stage, errors, 1-sigma and the summary of :func:`evaluate_run`."""
     c = CHAINS[chain]
     key = (c.prefilter, c.wavelet)
     if cache is None or key not in cache:
@@ -238,6 +238,6 @@ def run_chain(chain: str, t_ns, x, gnss, truth_sol, cache=None):
             cache[key] = (t, y)
     else:
         t, y = cache[key]
-    rows, fusion = fuse(t, y[:, :3], y[:, 3:], gnss, c.fusion)
+    rows, fusion = fuse(t, y[:, :3], y[:, 3:], gnss, c.fusion, fusion_params)
     err, std, s = evaluate_run(rows, truth_sol)
     return t, y, fusion, err, std, s

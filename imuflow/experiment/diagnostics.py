@@ -98,11 +98,15 @@ RECEIVERS = {
 """GNSS receivers for :func:`gnss_check`: the simulator's default (white 1/1/2 m plus a 300 s
 Gauss-Markov 2/2/4 m) and one with the same stated accuracy, all of it white."""
 
+RECEIVER_FUSION = {"default": {}, "white": {"gnss_error_share": 0.0}}
+"""The fusion params over the node's for each receiver: the filter is told the white one's
+error is white (``gnss_error_share`` 0), the default one's is the node's (its default 0.8)."""
+
 
 def gnss_check(seeds, env="paper", chain="A"):
-    """The same flights with each receiver of :data:`RECEIVERS`: the fixes' own error, the
-    fused error while GNSS is valid, the mean NEES and the outage-end horizontal error
-    (means over ``seeds``)."""
+    """The same flights with each receiver of :data:`RECEIVERS` (the fusion told its error model,
+    :data:`RECEIVER_FUSION`): the fixes' own error, the fused error while GNSS is valid, the
+    mean NEES and the outage-end horizontal error (means over ``seeds``)."""
     from imuflow.sim.scenario import Simulator
 
     out = {}
@@ -113,7 +117,8 @@ def gnss_check(seeds, env="paper", chain="A"):
                            "gnss": gn}).run()
             imu = d["imu"]
             x = np.column_stack([imu["gyro"], imu["accel"]])
-            s = run_chain(chain, imu["t_ns"], x, d["gnss"], truth_solution(d["truth"]))[-1]
+            s = run_chain(chain, imu["t_ns"], x, d["gnss"], truth_solution(d["truth"]),
+                          fusion_params=RECEIVER_FUSION[name])[-1]
             rows.append([_gnss_error(d["gnss"], d["truth"])["horizontal_rms_m"], s["rms_horizontal_gnss_m"],
                          s["mean_nees"], s["outage"]["horizontal_m"] if s["outage"] else math.nan])
         m = np.nanmean(np.array(rows), axis=0)

@@ -227,13 +227,17 @@ def _rules_text():
         "white noise, bias repeatability as a 1 h Gauss-Markov bias and as the initial "
         "uncertainty); B, the Allan model of the simulated 7 h static test "
         "(`recordings/paper-static/allan_model.json`, Tables 3-4 below) through "
-        f"`noise_from_allan_model` with a {f['bias_tau_s']:g} s Gauss-Markov time, over the data sheet's "
+        f"`noise_from_allan_model`, the bias instability as {f['bias_components'][0]} (gyro) and "
+        f"{f['bias_components'][1]} (accelerometer) Gauss-Markov processes fitted to its flicker floor "
+        f"over {f['bias_fit_range_s'][0]:g}-{f['bias_fit_range_s'][1]:g} s, over the data sheet's "
         "initial bias uncertainty (what `gnss_fusion` does with the model message).",
         f"- Fusion: `gnss_fusion` defaults: alignment from the first GNSS velocity (levelling on "
         f"the last 1 s of IMU), initial attitude 1σ {'/'.join(f'{x:g}' for x in f['init_att_sigma_deg'])} deg, "
         f"χ² gate {f['gate_probability']}, covariance step {f['cov_interval_s'] * 1e3:g} ms, "
         f"output {f['output_rate_hz']:g} Hz; GNSS position and velocity with the receiver's "
-        "stated accuracies.",
+        f"stated accuracies, {100 * f['gnss_error_share']:.0f} % of the position variance as a "
+        f"{f['gnss_error_tau_s']:g} s Gauss-Markov error in 3 filter states, the rest white; the "
+        "one speed accuracy split between horizontal and vertical as the position's.",
         "- GNSS: the simulator's default receiver (white 1/1/2 m N/E/D plus a 300 s "
         "Gauss-Markov error of 2/2/4 m, velocity 0.1/0.1/0.2 m/s); the paper states none.",
         f"- Vibration: {E.GYRO_VIB_RMS_DEG_S:g} deg/s RMS per gyro axis and "
