@@ -193,3 +193,13 @@ def test_an_axis_without_b_keeps_its_base_process_and_gets_no_extra_sigma():
     np.testing.assert_allclose(nz.gyro_bias_instability, [1e-4 * sig[-1], 5e-5, 2e-4 * sig[-1]])
     np.testing.assert_allclose(nz.gyro_bias_tau_s, [tau[-1], 3600.0, tau[-1]])
     np.testing.assert_allclose(nz.gyro_bias_extra[:, 2], 0.0)
+
+
+def test_a_bias_instability_identified_as_zero_is_a_constant_bias():
+    base = datasheet()
+    nz = noise_from_allan_model(model({ax: {"N": 1e-3, "B": 0.0} for ax in AXES}), base)
+    np.testing.assert_array_equal(nz.gyro_bias_instability, 0.0)
+    np.testing.assert_array_equal(nz.gyro_bias_tau_s, math.inf)
+    np.testing.assert_array_equal(nz.accel_bias_tau_s, math.inf)
+    assert nz.gyro_bias_extra.shape == (0, 4) and nz.accel_bias_extra.shape == (0, 4)
+    np.testing.assert_array_equal(nz.gyro_bias_init, base.gyro_bias_init)   # the turn-on stays

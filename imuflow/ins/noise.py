@@ -182,7 +182,8 @@ def noise_from_allan_model(model: dict, base: ImuNoise | None = None, components
         Gauss-Markov processes per axis for the bias instability (:func:`flicker_components`),
         for both sensors or (gyro, accelerometer): the slowest is ``*_bias_instability`` /
         ``*_bias_tau_s``, the others ``*_bias_extra`` (three filter states each). A bias
-        instability identified as zero on every axis of a sensor gets no extra components.
+        instability identified as zero on every axis of a sensor gets no extra components, and
+        an axis whose B is zero a constant bias (``tau`` infinite).
     range_s : (float, float)
         Cluster times over which their Allan deviation holds the flicker floor, s.
 
@@ -212,7 +213,9 @@ def noise_from_allan_model(model: dict, base: ImuNoise | None = None, components
         have = np.array([v is not None for v in b])
         bv = np.array([0.0 if v is None else v for v in b])
         fields[f"{sensor}_bias_instability"][have] = sig[-1] * bv[have]
-        fields[f"{sensor}_bias_tau_s"][have] = tau[-1]
+        # no instability: the bias is a random constant (its turn-on value), not a process
+        # relaxing to zero (which would make the filter believe its estimate ever better)
+        fields[f"{sensor}_bias_tau_s"][have] = np.where(bv[have] > 0, tau[-1], math.inf)
         fields[f"{sensor}_bias_extra"] = () if not np.any(bv > 0) else \
             tuple((t, s * bv) for t, s in zip(tau[:-1], sig[:-1]))
     return ImuNoise(**fields)
