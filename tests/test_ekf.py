@@ -640,3 +640,32 @@ def test_nees_is_consistent_with_a_white_and_a_correlated_receiver(receiver, fil
     # independent sample per run, hence the bounds of the runs alone, at 99 %
     lo, hi = evaluate.nees_bounds(6, runs, 0.99)
     assert (lo < mean < hi) == inside, (mean, lo, hi)
+
+
+def test_a_noise_model_with_more_components_keeps_the_state_and_late_fixes_still_replay(flight):
+    import dataclasses
+
+    tr, gyro, accel, fixes = flight
+    cfg = dict(gnss_error_tau_s=300.0, gnss_error_share=0.5)
+    half = len(tr) // 2
+    ekf = _ekf(tr, **cfg)
+    for f in fixes:
+        if f.t_ns <= tr.t_ns[half]:
+            ekf.add_gnss(f)
+    ekf.process(tr.t_ns[:half], gyro[:half], accel[:half])
+    P0 = ekf.covariance
+    assert ekf.k == 18
+    more = dataclasses.replace(MC_NOISE, gyro_bias_extra=[(5.0, 1e-4), (50.0, 1e-4)])
+    ekf.set_noise(more)
+    assert ekf.k == 24
+    P1 = ekf.covariance
+    np.testing.assert_array_equal(P1[:18, :18], P0)       # the receiver's states kept too
+    np.testing.assert_allclose(np.diag(P1)[18:], 1e-8)    # the new ones at their stationary variance
+    assert not P1[:18, 18:].any()
+    # a fix 1 s late rolls back to a checkpoint made before the change
+    late = [f for f in fixes if f.t_ns > tr.t_ns[half]]
+    sol = ekf.process(tr.t_ns[half:half + 200], gyro[half:half + 200], accel[half:half + 200])
+    assert sol.p_diag.shape[1] == 24
+    assert ekf.add_gnss(late[0]) == "replayed"
+    ekf.process(tr.t_ns[half + 200:], gyro[half + 200:], accel[half + 200:])
+    assert np.all(np.isfinite(ekf.covariance)) and ekf.stats["fixes_rejected_gate"] == 0

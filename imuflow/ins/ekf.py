@@ -440,7 +440,12 @@ class Ekf:
         return np.diag(np.maximum(d, 1e-12) ** 2)
 
     def set_noise(self, noise: ImuNoise):
-        """Replace the noise model (e.g. a new Allan identification); applies from now on."""
+        """Replace the noise model (e.g. a new Allan identification); applies from now on.
+
+        A model with another number of bias components changes the number of states
+        (:attr:`k`, and the width of the solutions' ``p_diag``): the state and the roll-back
+        checkpoints keep the states both models have, the new ones start at their stationary
+        variance."""
         if not isinstance(noise, ImuNoise):
             raise ValueError("noise must be an ImuNoise")
         self.noise = noise
