@@ -153,7 +153,9 @@ def test_two_seeds_structure_and_physical_sanity(two_seeds):
         gnss = r["env"]["paper"]["gnss"]["horizontal_rms_m"]
         for v in ("paper/A", "paper/B"):
             run = r["runs"][v]
-            assert run["fixes_used"] >= 260 and run["fixes_rejected"] == 0
+            # a consistent filter's 0.9999 gate rejects 1e-4 of the good fixes (its NIS is
+            # chi-square): about 0.03 of 270 per flight, at most one here
+            assert run["fixes_used"] >= 260 and run["fixes_rejected"] <= 1
             # with GNSS the fused error is of the receiver's size, not more
             assert 0.2 * gnss < run["rms_horizontal_gnss_m"] < 1.5 * gnss
             o = run["outage"]
