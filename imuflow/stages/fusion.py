@@ -28,7 +28,11 @@ GNSS corrects it through a Kalman filter whose process noise comes from the data
   so that fixes are applied at their own time in order; a fix later still is applied by the
   filter's roll-back (``max_delay_s``);
 - with a ``noise`` input wired, waits (``wait_for_model``) for the first model, up to 10 s of
-  IMU, and replaces the process noise at each model;
+  IMU, and replaces the process noise at each model (:func:`imuflow.ins.noise.noise_from_allan_model`:
+  the bias instability as ``bias_components`` Gauss-Markov processes fitted over
+  ``bias_fit_range_s``);
+- models the receiver's correlated position error as filter states (``gnss_error_tau_s``,
+  ``gnss_error_share`` of each fix's stated variance; :class:`imuflow.ins.ekf.EkfConfig`);
 - outputs one row at each multiple of ``1 / output_rate_hz`` (the first IMU sample at or after
   it), each flagged :data:`NavFlag.GNSS_OUTAGE` when no accepted fix is ``outage_s`` older.
 """
@@ -69,7 +73,11 @@ class FusionParams:
     noise_preset: str
     noise: dict
     wait_for_model: bool
-    bias_tau_s: float
+    bias_components: list
+    bias_fit_range_s: list
+    gnss_error_tau_s: float
+    gnss_error_share: float
+    s_acc_split: bool
     output_rate_hz: float
     align: str
     heading_deg: float
@@ -150,6 +158,14 @@ class Fusion(Checked):
             raise ParamError("noise", f"unknown ImuNoise field(s) {', '.join(unknown)}; accepted: "
                                       f"{', '.join(names)}")
         self.noise = ImuNoise(**{**{f: getattr(base, f) for f in names}, **p.noise})
+        c = p.bias_components
+        if not (len(c) == 2 and all(isinstance(v, int) and 1 <= v <= 6 for v in c)):
+            raise ParamError("bias_components", f"must be [gyro, accelerometer] numbers of "
+                                                f"Gauss-Markov processes, each 1 to 6, got {c!r}")
+        r = p.bias_fit_range_s
+        if not (len(r) == 2 and all(isinstance(v, (int, float)) for v in r) and 0 < r[0] < r[1]):
+            raise ParamError("bias_fit_range_s", f"must be [shortest, longest] cluster time in s "
+                                                 f"with 0 < shortest < longest, got {r!r}")
         # which noise model is in use, until (and unless) an Allan model replaces it
         self.report.info["noise_model"] = (
             f"configured: preset {p.noise_preset}{' with params.noise' if p.noise else ''}, "
@@ -160,7 +176,9 @@ class Fusion(Checked):
                             align=p.align, heading_rad=math.radians(p.heading_deg),
                             mag_heading_std_rad=math.radians(p.mag_heading_std_deg),
                             declination_rad=math.radians(p.declination_deg)
-                            if math.isfinite(p.declination_deg) else None)
+                            if math.isfinite(p.declination_deg) else None,
+                            gnss_error_tau_s=p.gnss_error_tau_s,
+                            gnss_error_share=p.gnss_error_share)
         sigma = ekf.InitialSigma(att_rad=tuple(np.radians(p.init_att_sigma_deg)))
         self.ekf = ekf.Ekf(self.noise, sigma=sigma, config=cfg)
         self.period_ns = int(1e9 / p.output_rate_hz)
@@ -256,7 +274,11 @@ class Fusion(Checked):
         gets ``uere_m`` times its HDOP (VDOP) (counted ``fix_h_acc_from_hdop``: the user
         equivalent range error times the DOP, Kaplan & Hegarty 2006, section 7.3); one that
         states neither ``default_h_acc_m`` horizontal and twice that vertical, and a velocity without one (vel_acc 0)
-        ``default_s_acc_mps``, counted, so a user sees it was assumed. A velocity whose
+        ``default_s_acc_mps``, counted, so a user sees it was assumed. With ``s_acc_split`` a
+        stated speed accuracy ``s_acc`` (one number for a 3-D velocity) is taken as the RMS of
+        the three axes' 1-sigma, split between horizontal and vertical in the ratio of the
+        position's ``v_acc / h_acc`` (the simulated receiver's definition, imuflow/sim/gnss.py;
+        receivers' vertical velocity is noisier as their vertical position is). A velocity whose
         vertical component is NaN is measured horizontally (counted ``fix_velocity_2d``);
         one without a finite horizontal velocity is left out (``fix_without_velocity``)."""
         n = len(fixes["t_ns"])
@@ -299,6 +321,12 @@ class Fusion(Checked):
                     if not math.isfinite(s):
                         s = self.params.default_s_acc_mps
                         self.report.count("fix_default_s_acc")
+                    elif self.params.s_acc_split and math.isfinite(vel[2]):
+                        # one speed accuracy for three axes: their RMS, split as the
+                        # position's accuracy is between horizontal and vertical
+                        r = v / h
+                        sh = s * math.sqrt(3.0 / (2.0 + r * r))
+                        s = (sh, sh, r * sh)
             else:
                 self.report.count("fix_without_velocity")
             out.append(GnssMeasurement(int(fixes["t_ns"][i]), math.radians(fixes["lat_deg"][i]),
@@ -308,7 +336,8 @@ class Fusion(Checked):
         return out
 
     def _take_model(self, model: dict) -> None:
-        self.noise = noise.noise_from_allan_model(model, self.noise, self.params.bias_tau_s)
+        self.noise = noise.noise_from_allan_model(model, self.noise, tuple(self.params.bias_components),
+                                                  tuple(self.params.bias_fit_range_s))
         self.ekf.set_noise(self.noise)
         self.models += 1
         text = (f"Allan model #{self.models} ({model.get('n_samples', 0)} samples): gyro ARW "
@@ -393,6 +422,9 @@ class Fusion(Checked):
         self._next_out = int(marks[-1]) + self.period_ns
         it, nis = self._new_innovations()
         rows = sol.take(idx)
+        # the navigation and bias states only: the filter's extra states come and go with the
+        # noise model
+        rows.p_diag = rows.p_diag[:, :N_ERROR_STATES]
         rows.alt_datum = self.datum.datum or "ellipsoid"
         std = np.sqrt(np.maximum(rows.p_diag[:, :N_ERROR_STATES], 0.0))
         flags = self._outage_flags(rows.t_ns)
