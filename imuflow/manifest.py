@@ -34,6 +34,7 @@ from __future__ import annotations
 import functools
 import importlib
 import importlib.metadata
+import math
 import os
 import re
 from dataclasses import dataclass, field
@@ -110,6 +111,8 @@ class Param:
             return f"got {type(value).__name__} {value!r}, expected {self.accepted()}"
         if self.choices and value not in self.choices:
             return f"got {value!r}, expected {self.accepted()}"
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"got {value!r}, expected a finite {self.accepted()}"
         if self.min is not None and value < self.min:
             return f"got {value!r}, below the minimum {self.min}"
         if self.max is not None and value > self.max:
@@ -212,7 +215,7 @@ def resolve(service: str, base_dir: Path | None = None) -> Manifest:
         folder = (base_dir / service).resolve()
         return load_folder(folder)
     if (SERVICES_DIR / service / "service.yaml").is_file():
-        return load_folder(SERVICES_DIR / service)
+        return builtin_manifest(service)
     eps = importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
     for ep in eps:
         if ep.name == service:
@@ -238,6 +241,13 @@ def _from_object(target: str, where: str) -> Manifest:
         with open(raw) as f:
             raw = yaml.safe_load(f)
     return parse_manifest(raw, where, None, entry=target)
+
+
+def is_plugin_folder(manifest: Manifest) -> bool:
+    """True for a service folder outside the built-in ``services/``: its code (``node.py``,
+    ``check:``, a ``stage:`` it names) is anyone's, imported only to run it."""
+    return manifest.folder is not None and \
+        Path(manifest.folder).resolve().parent != SERVICES_DIR.resolve()
 
 
 def service_package(manifest: Manifest) -> str:

@@ -11,17 +11,26 @@ def register(sub):
                                    "on any error.")
     p.add_argument("pipeline", nargs="?", default="pipeline.yaml")
     p.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE")
+    p.add_argument("--plugin-code", action="store_true",
+                   help="also import the code of service folders outside services/ to run their "
+                        "own parameter checks (a pipeline file can name any folder: without "
+                        "this flag check reads their service.yaml only)")
     p.set_defaults(func=main)
 
 
 def main(args):
-    pipe = load_pipeline(args.pipeline, parse_set(args.set))
+    pipe = load_pipeline(args.pipeline, parse_set(args.set), plugin_code=args.plugin_code)
     print(f"{args.pipeline}: ok — pipeline {pipe.name!r}, {len(pipe.nodes)} nodes")
-    from imuflow.manifest import stage_class
+    from imuflow.manifest import is_plugin_folder, stage_class
 
     for n in pipe.nodes.values():
         wiring = ", ".join(f"{i} <- {s}/{o}" for i, (s, o) in n.inputs.items()) or "source"
         print(f"  {n.id:<10} {n.manifest.name:<16} {wiring}")
+        if is_plugin_folder(n.manifest) and not args.plugin_code:
+            if n.id in pipe.unchecked:
+                print(f"      its folder's own parameter check not run (plugin code, "
+                      f"{n.manifest.folder}): --plugin-code runs it")
+            continue
         describe = getattr(stage_class(n.manifest), "describe", None)
         if describe is not None:
             for line in describe(n.params):

@@ -17,15 +17,21 @@ def parse_set(values):
         node, dot, param = key.partition(".")
         if not sep or not dot:
             raise UserError(f"--set takes NODE.PARAM=VALUE, got {item!r}")
-        out.setdefault(node, {})[param] = yaml.safe_load(value)
+        try:
+            out.setdefault(node, {})[param] = yaml.safe_load(value)
+        except yaml.YAMLError as e:
+            raise UserError(f"--set {item!r}: the value is not a YAML value "
+                            f"({getattr(e, 'problem', None) or e})") from None
     return out
 
 
-def load_pipeline(path, overrides=None, only=None):
+def load_pipeline(path, overrides=None, only=None, plugin_code=False):
+    """The checked pipeline, or a UserError listing its problems; ``plugin_code``: also run the
+    parameter checks of service folders outside ``services/`` (their code)."""
     from imuflow.runtime.graph import PipelineError, load
 
     try:
-        return load(path, overrides, only)
+        return load(path, overrides, only, plugin_code)
     except PipelineError as e:
         raise UserError(f"{len(e.errors)} problem(s) in the pipeline:\n" + str(e)) from None
 
@@ -67,7 +73,7 @@ def main(args):
     if not Path(args.pipeline).exists():
         raise UserError(f"{args.pipeline}: no such pipeline file")
     only = [s for s in args.only.split(",") if s] if args.only else None
-    pipe = load_pipeline(args.pipeline, parse_set(args.set), only)
+    pipe = load_pipeline(args.pipeline, parse_set(args.set), only, plugin_code=True)
     from imuflow.runtime.runner import Runner
 
     if args.viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):

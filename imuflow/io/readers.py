@@ -418,8 +418,14 @@ class McapLog(_RosTopics):
         if dec is None:
             from mcap_ros2.decoder import DecoderFactory
 
-            dec = self._decoders[topic] = DecoderFactory().decoder_for(
-                "cdr", self.report.schemas[topic])
+            try:
+                dec = DecoderFactory().decoder_for("cdr", self.report.schemas[topic])
+            except Exception as e:  # a damaged message definition in the schema record
+                dec = e
+            self._decoders[topic] = dec
+        if isinstance(dec, Exception):
+            raise RosDecodeError(f"cannot read the message definition of {schema}: "
+                                 f"{type(dec).__name__}: {dec}")
         try:
             return dec(data)
         except Exception as e:  # a bag with a missing or damaged field

@@ -237,6 +237,10 @@ def check_ulog_file(path: str) -> None:
                         "PX4's logger")
 
 
+class _Runaway(Exception):
+    """pyulog keeps re-reading a damaged file (see :class:`_Tracking`); ``args[0]`` is where."""
+
+
 class _Tracking:
     """The file as pyulog reads it, noting where a read came up short: pyulog stops quietly
     at a message cut by the end of the file, and this tells a cut file from a complete one.
@@ -249,11 +253,18 @@ class _Tracking:
         self._pos = 0                # kept here: the file's own tell() costs a system call
         self.short_at: int | None = None
         self._payload_of: int | None = None   # offset of the header whose payload is next
+        # pyulog resynchronises on damage one byte at a time, re-reading a whole message
+        # (up to 64 kB) per step: on a damaged definitions section that is hours; a healthy
+        # read reads each byte about once
+        self._budget = 8 * os.path.getsize(path) + (1 << 20)
 
     def read(self, n=-1):
         pos = self._pos
         data = self._f.read(n)
         self._pos += len(data)
+        self._budget -= len(data) + 64
+        if self._budget < 0:
+            raise _Runaway(pos)
         if n is not None and n > 0 and len(data) < n and self.short_at is None:
             if self._payload_of is not None:
                 self.short_at = self._payload_of
@@ -315,8 +326,13 @@ def read_ulog(path: str, imu_topic: str = "auto") -> UlogRead:
     try:
         with contextlib.redirect_stdout(printed):   # pyulog prints its corruption notices
             log = ULog(tracked, _topics_to_read(imu_topic))
-    except (ULogException, struct.error, ValueError, IndexError, KeyError, OverflowError) as e:
+    except (ULogException, struct.error, ValueError, IndexError, KeyError, OverflowError,
+            OSError) as e:   # OSError: pyulog seeks before the start on a damaged header
         raise UlogError(f"{path}: pyulog cannot read this ULog ({type(e).__name__}: {e})") from None
+    except _Runaway as e:
+        raise UlogError(f"{path}: damaged at about byte {e.args[0]}: pyulog cannot find the next "
+                        f"valid message (it re-read the file many times over); the file is not "
+                        f"readable as a ULog") from None
     finally:
         tracked.close()
     r = UlogRead(path, os.path.getsize(path))

@@ -39,6 +39,14 @@ ZENOH_KEYS = ("mode", "connect", "listen", "router")
 RERUN_KEYS = ("save", "spawn", "connect", "enabled")
 RECORD_KEYS = ("path", "topics", "rotate_mb", "rotate_s")
 _ID = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
+MAX_FILE_BYTES = 1 << 20
+"""Largest pipeline file read (a pipeline is a few kB; this bounds the parser's work)."""
+MAX_VALUES = 100_000
+"""Most values (mappings, lists, scalars) a pipeline file may expand to: YAML aliases reuse
+a node, so a few hundred bytes of nested aliases ("billion laughs") would otherwise expand to
+billions of values while the file is built and hang ``imuflow check``."""
+MAX_DEPTH = 64
+"""Deepest nesting of mappings and lists (an alias inside its own anchor never ends)."""
 
 
 @dataclass
@@ -95,6 +103,8 @@ class Pipeline:
     record: dict | None = None
     description: str = ""
     only: list[str] | None = None   # ``--only``: the rest of the graph runs elsewhere
+    unchecked: list[str] = field(default_factory=list)  # nodes whose folder's own check
+    #                                                     was not run (plugin code not loaded)
 
     def key(self, node: str, output: str) -> str:
         """The Zenoh key of a node's output."""
@@ -135,10 +145,19 @@ class _Loader:
     def __init__(self, text: str, file: str):
         self.file = file
         self.lines: dict[tuple, int] = {}
+        self.values = 0
         self.root = yaml.compose(text)
 
     def build(self, node=None, path=()):
         node = self.root if node is None else node
+        self.values += 1
+        if self.values > MAX_VALUES or len(path) > MAX_DEPTH:
+            what = (f"it expands to more than {MAX_VALUES} values" if self.values > MAX_VALUES
+                    else f"it nests deeper than {MAX_DEPTH} levels")
+            raise PipelineError([GraphError(
+                self.file, node.start_mark.line + 1, None, None,
+                f"{what} (YAML aliases '*name' that repeat an anchor '&name', or an alias inside "
+                f"its own anchor); a pipeline file is a few nodes: write the values out")])
         self.lines.setdefault(path, node.start_mark.line + 1)
         if isinstance(node, yaml.MappingNode):
             out = {}
@@ -159,7 +178,8 @@ class _Loader:
         return self.lines.get((), None)
 
 
-def load(path: str | Path, overrides: dict | None = None, only: list[str] | None = None) -> Pipeline:
+def load(path: str | Path, overrides: dict | None = None, only: list[str] | None = None,
+         plugin_code: bool = False) -> Pipeline:
     """Load and check a pipeline file; raise :class:`PipelineError` listing every problem.
 
     Parameters
@@ -168,21 +188,43 @@ def load(path: str | Path, overrides: dict | None = None, only: list[str] | None
     overrides : {node_id: {param: value}} applied over the file (``imuflow run --set``)
     only : restrict to these node ids (``--only``); their inputs from other nodes are then
         expected on the shared Zenoh network and are not checked for presence.
+    plugin_code : import the code of service folders outside ``services/`` (their stage's or
+        ``check:`` function's parameter check); False (``imuflow check``, ``graph``) checks
+        their manifests only and lists those nodes in :attr:`Pipeline.unchecked`: a pipeline
+        file can name any folder, and reading it must not run that folder's code.
     """
     path = Path(path)
     file = str(path)
     try:
-        text = path.read_text()
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise PipelineError([GraphError(file, None, None, None, f"{size} bytes: not a pipeline "
+                                            f"file (at most {MAX_FILE_BYTES} bytes read)")])
+        text = path.read_bytes().decode("utf-8")
     except OSError as e:
         raise PipelineError([GraphError(file, None, None, None, f"cannot read: {e.strerror}")]) from None
+    except UnicodeDecodeError as e:
+        line = text_line(path.read_bytes(), e.start)
+        raise PipelineError([GraphError(file, line, None, None, f"not UTF-8 text (byte {e.start} "
+                                        f"is 0x{e.object[e.start]:02x}); a pipeline file is "
+                                        f"YAML text")]) from None
     try:
         loader = _Loader(text, file)
         raw = loader.build() if loader.root is not None else None
+    except RecursionError:
+        raise PipelineError([GraphError(file, None, None, None, f"not a pipeline file: it nests "
+                                        f"deeper than the YAML reader goes (at most {MAX_DEPTH} "
+                                        f"levels are accepted)")]) from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         raise PipelineError([GraphError(file, mark.line + 1 if mark else None, None, None,
                                         f"not valid YAML: {getattr(e, 'problem', e)}")]) from None
-    return check(raw, loader, file, path.parent, overrides or {}, only)
+    return check(raw, loader, file, path.parent, overrides or {}, only, plugin_code)
+
+
+def text_line(data: bytes, offset: int) -> int:
+    """The 1-based line of byte ``offset`` of ``data``."""
+    return data.count(b"\n", 0, offset) + 1
 
 
 class _Errors:
@@ -198,7 +240,7 @@ class _Errors:
 
 
 def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
-          only: list[str] | None) -> Pipeline:
+          only: list[str] | None, plugin_code: bool = False) -> Pipeline:
     """Check a parsed pipeline file against the service manifests.
 
     Every problem is collected (top-level fields, each node, the wiring, cycles) and raised
@@ -211,9 +253,10 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
     loader : the :class:`_Loader` that built ``raw`` (for line numbers)
     file : the file name in the messages
     base_dir : folder that relative service paths are resolved against
-    overrides, only : as :func:`load`
+    overrides, only, plugin_code : as :func:`load`
     """
     err = _Errors(file, loader)
+    unchecked: list[str] = []
     if not isinstance(raw, dict):
         raise PipelineError([GraphError(file, 1, None, None, "a pipeline file is a mapping with "
                                         "'name' and 'nodes'")])
@@ -225,7 +268,8 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
         raise PipelineError(err.errors)
     nodes: dict[str, NodeSpec] = {}
     for i, nraw in enumerate(nodes_raw):
-        spec = _check_node(nraw, ("nodes", i), nodes, defaults, base_dir, overrides, err)
+        spec = _check_node(nraw, ("nodes", i), nodes, defaults, base_dir, overrides, err,
+                           unchecked if not plugin_code else None)
         if spec is not None:
             nodes[spec.id] = spec
     for nid in overrides:
@@ -238,7 +282,7 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
     if err.errors:
         raise PipelineError(err.errors)
     pipe = Pipeline(name, Path(file), nodes, raw.get("zenoh") or {}, raw.get("rerun") or {},
-                    raw.get("record"), raw.get("description", ""))
+                    raw.get("record"), raw.get("description", ""), unchecked=unchecked)
     if only:
         pipe.nodes = _only(nodes, only, file)
         pipe.only = list(only)
@@ -270,9 +314,10 @@ def _check_top_level(raw: dict, file: str, err: _Errors) -> str:
 
 
 def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base_dir: Path,
-                overrides: dict, err: _Errors) -> NodeSpec | None:
+                overrides: dict, err: _Errors, unchecked: list | None = None) -> NodeSpec | None:
     """One entry of ``nodes`` at YAML path ``p``: id, fields, service, params (file, then
-    ``overrides``), inputs, restart policy, required inputs and the service's own check.
+    ``overrides``), inputs, restart policy, required inputs and the service's own check
+    (for a plugin folder only if ``unchecked`` is None, else its id is added there).
     Returns None if the node cannot be built (bad id, duplicate id, unknown service)."""
     if not isinstance(nraw, dict):
         err("each node is a mapping with at least 'id' and 'service'", *p)
@@ -311,7 +356,11 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
         if port.required and iname not in inputs:
             err(f"required input {iname!r} ({port.schema}) is not wired", *p, node=nid,
                 fld=f"inputs.{iname}")
-    _run_service_check(manifest, params, p, nid, err)
+    if unchecked is not None and mf.is_plugin_folder(manifest):
+        if manifest.stage or manifest.check:
+            unchecked.append(nid)
+    else:
+        _run_service_check(manifest, params, p, nid, err)
     return spec
 
 

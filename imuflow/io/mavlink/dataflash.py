@@ -28,6 +28,9 @@ if TYPE_CHECKING:
     from imuflow.io.mavlink.decoder import MavlinkDecoder
 
 _USED = ("IMU", "GPS", "GPA", "MAG", "ATT", "AHR")   # message names without the instance digit
+_NEEDED = {"IMU": ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ"),
+           "GPS": ("Status", "Lat", "Lng", "Alt"), "MAG": ("MagX", "MagY", "MagZ"),
+           "ATT": ("Roll", "Pitch", "Yaw")}   # the columns each message must have to be read
 _GPA_MAX_AGE_NS = units.S   # a GPS row takes the accuracies of a GPA at most this much older
 
 
@@ -48,7 +51,14 @@ def feed(dec: MavlinkDecoder, name: str, cols: dict[str, np.ndarray]) -> None:
     else:
         dec._c["no_clock"] += n
         return
+    need = _NEEDED.get(base if name != "AHR2" else "ATT", ())
+    if any(k not in cols for k in need):   # a FMT without the fields (a damaged log)
+        dec._c["bad_data"] += n
+        return
     suffix = name[len(base):]
+    if not suffix.isdigit() and suffix:
+        dec._c["ignored"] += n
+        return
     if "I" in cols:
         inst = cols["I"].astype(np.int64)
     else:

@@ -200,6 +200,7 @@ def iter_dataflash(path: str | Path, types: Iterable[str] = DATAFLASH_TYPES, sta
     want = set(types)
     lengths = {_DF_FMT_ID: 89}
     fmts: dict[int, tuple[str, np.dtype, dict]] = {}
+    seen_fmt: dict[int, tuple] = {}
     fmt_unpack = struct.Struct("<BB4s16s64s").unpack_from
     with open(path, "rb") as f:
         chunks = _Chunks(f, chunk_bytes)
@@ -231,8 +232,21 @@ def iter_dataflash(path: str | Path, types: Iterable[str] = DATAFLASH_TYPES, sta
                     name = name.split(b"\0")[0].decode("ascii", "replace")
                     fmt = fmt.split(b"\0")[0].decode("ascii", "replace")
                     cols = cols.split(b"\0")[0].decode("ascii", "replace").split(",")
+                    known = seen_fmt.get(ftype)
+                    if known is not None or ftype in lengths:
+                        # ArduPilot defines each type once (FMT itself as 89 bytes): another
+                        # definition is damage, and taking it would misread that type
+                        if known != (name, fmt, cols, flen) and \
+                                not (ftype == _DF_FMT_ID and flen == lengths[ftype]):
+                            stats["bad_formats"] += 1
+                        pos += ln
+                        continue
                     lengths[ftype] = flen
-                    if name in want:
+                    seen_fmt[ftype] = (name, fmt, cols, flen)
+                    if flen < 3:
+                        stats["bad_formats"] += 1
+                        lengths.pop(ftype)
+                    elif name in want:
                         try:
                             dt, divs = _df_dtype(fmt, cols)
                         except (KeyError, ValueError, TypeError):
