@@ -497,6 +497,17 @@ def campaign(target: Target, inputs: int, seed: int = 1, hang_s: float = 1.0,
             finally:
                 signal.setitimer(signal.ITIMER_REAL, 0)
             dt = time.perf_counter() - t0
+            if problem is None and dt > hang_s:   # once more: a first use imports lazily
+                t0 = time.perf_counter()
+                signal.setitimer(signal.ITIMER_REAL, timeout_s)
+                try:
+                    with contextlib.redirect_stdout(io.StringIO()):
+                        target.run(data)
+                except BaseException:  # noqa: BLE001 -- the first run's outcome stands
+                    pass
+                finally:
+                    signal.setitimer(signal.ITIMER_REAL, 0)
+                dt = min(dt, time.perf_counter() - t0)
             res.slowest_s = max(res.slowest_s, dt)
             if problem == "hang" or dt > hang_s:
                 res.hangs += 1

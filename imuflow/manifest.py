@@ -111,13 +111,22 @@ class Param:
             return f"got {type(value).__name__} {value!r}, expected {self.accepted()}"
         if self.choices and value not in self.choices:
             return f"got {value!r}, expected {self.accepted()}"
-        if isinstance(value, float) and not math.isfinite(value):
+        if isinstance(value, float) and not math.isfinite(value) and not _same_special(value, self.default):
+            # NaN compares false with every bound and inf passes a lone minimum; a non-finite
+            # value is accepted only where the manifest gives it a meaning (its default)
             return f"got {value!r}, expected a finite {self.accepted()}"
         if self.min is not None and value < self.min:
             return f"got {value!r}, below the minimum {self.min}"
         if self.max is not None and value > self.max:
             return f"got {value!r}, above the maximum {self.max}"
         return None
+
+
+def _same_special(value: float, default) -> bool:
+    """True if ``value`` (NaN or an infinity) is what the param's ``default`` is too."""
+    if not isinstance(default, float):
+        return False
+    return (math.isnan(value) and math.isnan(default)) or value == default
 
 
 @dataclass

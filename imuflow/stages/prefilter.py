@@ -53,6 +53,8 @@ class PrefilterParams:
     fs_hz: float
     notch_hz: list
     notch_q: float
+    max_gyro_rad_s: float
+    max_accel_m_s2: float
 
 
 def design(p: PrefilterParams, fs_hz: float) -> FirDesign:
@@ -115,6 +117,17 @@ class _PassThrough:
         pass
 
 
+class _Unfiltered(_PassThrough):
+    """The identity at a rate the low-pass cannot be designed for; counts what it passes."""
+
+    def __init__(self, report):
+        self.report = report
+
+    def process(self, x):
+        self.report.count("unfiltered_samples", len(x))
+        return x
+
+
 class Prefilter(Checked, RetimedImuStage):
     """The optimal FIR low-pass of an IMU stream (see the module docstring).
 
@@ -158,8 +171,31 @@ class Prefilter(Checked, RetimedImuStage):
         p = cls.from_params(params).params
         design(p, p.fs_hz)
 
+    def process(self, samples):
+        return super().process(self._screen(samples))
+
+    def _screen(self, samples):
+        """Values beyond any IMU's range (``max_gyro_rad_s``, ``max_accel_m_s2``: 1e30 from a
+        damaged field) become NaN, held like one and counted (``out_of_range_values``): one
+        such value would otherwise ring through the FIR for its whole length."""
+        p = self.params
+        x = samples.x
+        bad = np.abs(x) > np.repeat([p.max_gyro_rad_s, p.max_accel_m_s2], 3)
+        if not bad.any():
+            return samples
+        n = int(bad.sum())
+        if not self.report.counters.get("out_of_range_values"):
+            i = int(np.argmax(bad.any(axis=1)))
+            self.report.warn(f"{n} value(s) beyond the IMU range (|gyro| > {p.max_gyro_rad_s:g} "
+                             f"rad/s or |accel| > {p.max_accel_m_s2:g} m/s^2, e.g. "
+                             f"{x[bad][0]:.3g} at t={samples.t_ns[i] / 1e9:.3f} s): held at "
+                             f"the last good value, as a NaN is", t_ns=int(samples.t_ns[i]))
+        self.report.count("out_of_range_values", n)
+        return samples.with_samples(samples.t_ns, np.where(bad, np.nan, x), samples.arrival_ns)
+
     def _stream_rate(self, samples):
-        return samples.rate_hz or self.params.fs_hz
+        r = samples.rate_hz
+        return r if r and np.isfinite(r) and r > 0 else self.params.fs_hz
 
     def _on_rate_change(self, old, new):
         if self.design is None and self._passes(new):
@@ -181,7 +217,19 @@ class Prefilter(Checked, RetimedImuStage):
                                           f"({fs_hz / 2:.3g} Hz) is within the passband")
             self.report.info["delay_ms"] = "0"
             return _PassThrough()
-        d = design(p, fs_hz)
+        try:
+            d = design(p, fs_hz)
+        except ParamError as e:
+            if fs_hz == p.fs_hz:
+                raise                    # the configured rate: the params are wrong
+            # a stream (or a burst of it) at a rate the specification cannot be met at: the
+            # node must not die for it; its samples pass unfiltered, warned and counted
+            self.report.warn(f"cannot design the low-pass at the stream's {fs_hz:.6g} Hz "
+                             f"({e.message}): its samples pass unfiltered (counted as "
+                             f"unfiltered_samples) until the rate changes")
+            self.design = None
+            self.report.info["design"] = f"none at {fs_hz:.6g} Hz: {e.message}"
+            return _Unfiltered(self.report)
         filters = [StreamingFir(d, n_channels=6, initial="steady")]
         if p.notch_hz:
             filters.append(StreamingNotch(design_notch(fs_hz, p.notch_hz, p.notch_q), fs_hz,

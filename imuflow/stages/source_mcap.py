@@ -268,8 +268,14 @@ class McapReplay(Checked, Source):
             yield c
         report = plan.report
         if report is not None and not report.complete:
-            self.report.count("truncated_files")
-            self.report.warn(f"replay stopped early: {report.error}")
+            if report.damaged_chunks:
+                self.report.count("damaged_chunks", report.damaged_chunks)
+            if report.skipped_bytes:
+                self.report.count("skipped_bytes", report.skipped_bytes)
+            if report.truncated:
+                self.report.count("truncated_files")
+            self.report.warn(("replay stopped early: " if report.truncated else
+                              "replay skipped damaged parts: ") + report.error)
 
     def _fix_batches(self, fixes: list):
         for fix in fixes:

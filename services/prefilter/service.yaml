@@ -17,6 +17,8 @@ params:
   fs_hz: {type: float, default: 100.0, min: 0.001, unit: Hz, help: "sample rate for the design when the stream does not state its nominal rate (and for imuflow check)"}
   notch_hz: {type: list, default: [], unit: Hz, help: "fixed vibration lines to notch out (second-order notches)"}
   notch_q: {type: float, default: 10.0, min: 0.1, help: "quality factor of the notches"}
+  max_gyro_rad_s: {type: float, default: 1000.0, min: 0, unit: rad/s, help: "a gyro value beyond this (no MEMS gyro reaches it: a damaged field) is held like a NaN and counted (out_of_range_values)"}
+  max_accel_m_s2: {type: float, default: 10000.0, min: 0, unit: m/s^2, help: "an accelerometer value beyond this is held like a NaN and counted (out_of_range_values)"}
   log_every: {type: int, default: 1, min: 0, help: "log every n-th batch to Rerun (0: never)"}
 example: |
   - id: lpf

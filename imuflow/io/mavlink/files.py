@@ -42,20 +42,21 @@ class _Chunks:
     """A file read ``chunk_bytes`` at a time, each chunk after the bytes not yet consumed.
 
     Iterating gives the unconsumed rest of the previous chunks plus the next chunk (a last time
-    at the end of the file); the scanner says with :meth:`consumed` how many bytes it used,
-    the rest waits for more. What :attr:`rest` holds after the end was never a whole record.
+    at the end of the file, with :attr:`eof` set); the scanner says with :meth:`consumed` how
+    many bytes it used, the rest waits for more. What :attr:`rest` holds after the end was never
+    a whole record.
     """
 
     def __init__(self, f, chunk_bytes: int):
         self.f = f
         self.chunk_bytes = chunk_bytes
         self.rest = b""
+        self.eof = False
 
     def __iter__(self) -> Iterator[bytes]:
-        eof = False
-        while not eof:
+        while not self.eof:
             more = self.f.read(self.chunk_bytes)
-            eof = not more
+            self.eof = not more
             self.rest += more
             yield self.rest
 
@@ -73,15 +74,33 @@ def concat_batches(batches: Iterable[dict[str, dict[str, np.ndarray]]]) -> dict[
 
 
 # ---------------------------------------------------------------------- tlog files
+def _tlog_record_len(buf: bytes, pos: int, n: int) -> int:
+    """Length of the tlog record at ``pos`` (timestamp and packet), 0 if no MAVLink packet
+    starts after the timestamp, -1 if ``buf`` ends before its length is known."""
+    if pos + 10 > n:
+        return -1
+    mk = buf[pos + 8]
+    if mk == 0xFD:
+        if pos + 11 > n:
+            return -1
+        return 8 + buf[pos + 9] + 12 + (13 if buf[pos + 10] & 1 else 0)
+    if mk == 0xFE:
+        return 8 + buf[pos + 9] + 8
+    return 0
+
+
 def iter_tlog_frames(path: str | Path, stats: dict | None = None,
                      chunk_bytes: int = 1 << 20) -> Iterator[tuple[int, bytes]]:
     """Yield ``(t_us, frame)`` from a ``.tlog``: a big-endian uint64 of Unix microseconds before
     each MAVLink packet (MAVLink 1 or 2, signed or not).
 
-    Bytes that do not start a plausible record (a MAVLink start byte after the timestamp, and
-    a timestamp within 3 days of the previous one, as pymavlink's reader checks) are skipped
-    one by one and counted in ``stats["garbage_bytes"]``; a record cut off by the end of the
-    file too. Memory stays at about ``chunk_bytes``.
+    A record is plausible if a MAVLink start byte follows its timestamp and the timestamp is
+    within 3 days of the previous record's (as pymavlink's reader checks), or, where the
+    times break (the first record, a damaged timestamp, a clock set), of the next record's: two
+    records that agree re-anchor the clock, so one damaged timestamp costs its own record and
+    never the rest of the file. Bytes that do not start a plausible record are skipped one by
+    one and counted in ``stats["garbage_bytes"]``; a record cut off by the end of the file too.
+    Memory stays at about ``chunk_bytes``.
     """
     path, stats = _existing(path, "tlog", stats, "garbage_bytes")
     unpack_q = struct.Struct(">Q").unpack_from
@@ -93,26 +112,29 @@ def iter_tlog_frames(path: str | Path, stats: dict | None = None,
             pos = 0
             n = len(buf)
             garbage = 0
-            while pos + 10 <= n:
-                mk = buf[pos + 8]
-                if mk == 0xFD:
-                    if pos + 11 > n:
-                        break
-                    ln = buf[pos + 9] + 12 + (13 if buf[pos + 10] & 1 else 0)
-                elif mk == 0xFE:
-                    ln = buf[pos + 9] + 8
-                else:
+            while True:
+                ln = _tlog_record_len(buf, pos, n)
+                if ln < 0:
+                    break
+                if ln == 0:
                     pos += 1
                     garbage += 1
                     continue
-                ts = unpack_q(buf, pos)[0]
-                if last_ts is not None and abs(ts - last_ts) > max_jump:
-                    pos += 1
-                    garbage += 1
-                    continue
-                end = pos + 8 + ln
+                end = pos + ln
                 if end > n:
                     break
+                ts = unpack_q(buf, pos)[0]
+                if last_ts is None or abs(ts - last_ts) > max_jump:
+                    # no clock to compare with: the next record must agree with this one
+                    ln2 = _tlog_record_len(buf, end, n)
+                    if ln2 < 0 and not chunks.eof:
+                        break                      # wait for the next record's bytes
+                    if ln2 > 0 and abs(unpack_q(buf, end)[0] - ts) <= max_jump:
+                        pass                       # two records agree: the clock is this one
+                    elif not (ln2 < 0 and last_ts is None):   # (a lone last record is kept)
+                        pos += 1
+                        garbage += 1
+                        continue
                 last_ts = ts
                 yield ts, buf[pos + 8:end]
                 pos = end
@@ -144,10 +166,11 @@ def read_tlog(path: str | Path, *, decoder: MavlinkDecoder | None = None,
         raise ValueError("pass either decoder or decoder keyword arguments, not both")
     stats = {"garbage_bytes": 0}
     feed = decoder.feed_frame
-    n = 0
+    n = frames = 0
     for ts, frame in iter_tlog_frames(path, stats):
         feed(frame, ts * units.US)
         n += 1
+        frames += 1
         if n >= chunk_messages:
             n = 0
             decoder._c["garbage_bytes"] += stats["garbage_bytes"]
@@ -159,6 +182,13 @@ def read_tlog(path: str | Path, *, decoder: MavlinkDecoder | None = None,
     out = decoder.drain(final=True)
     if out:
         yield out
+    if not decoder.counters.get("decoded"):
+        size = Path(path).stat().st_size
+        what = "an empty file" if not size else \
+            f"{size} bytes with no MAVLink packet after an 8-byte timestamp" if frames == 0 else \
+            f"{frames} packet(s), none with a valid checksum (bad_crc {decoder.counters.get('bad_crc', 0)})"
+        raise UserInputError(f"{path}: not a MAVLink telemetry log: {what}; a .tlog holds "
+                             f"MAVLink packets, each after a big-endian uint64 of microseconds")
 
 
 # ---------------------------------------------------------------------- DataFlash files
@@ -311,3 +341,7 @@ def read_dataflash(path: str | Path, *, decoder: MavlinkDecoder | None = None,
     out = decoder.drain(final=True)
     if out:
         yield out
+    if not stats["messages"]:
+        size = Path(path).stat().st_size
+        what = "an empty file" if not size else f"{size} bytes without one A3 95 message"
+        raise UserInputError(f"{path}: not an ArduPilot DataFlash log: {what}")
