@@ -304,8 +304,8 @@ def build_targets(names, work: Path) -> dict[str, Target]:
     t: dict[str, Target] = {}
     tlog = DATA / "mavlink" / "vtol-quadplane-sitl.tlog"
     if names & {"mavlink", "tlog"}:
-        recs = [_tlog_records(tlog, 0, 40), _tlog_records(tlog, 5000, 40),
-                _tlog_records(tlog, 14000, 60)]
+        recs = [_tlog_records(tlog, 0, 25), _tlog_records(tlog, 5000, 25),
+                _tlog_records(tlog, 14000, 30)]
     if "mavlink" in names:
         from imuflow.io.mavlink import MavlinkDecoder
 

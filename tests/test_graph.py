@@ -122,3 +122,107 @@ def test_entry_point_plugin_is_found_by_name(tmp_path):
                        text=True, timeout=120, env={**__import__("os").environ, "PYTHONPATH": str(tmp_path)})
     assert r.returncode == 0, r.stderr
     assert "doubler" in r.stdout
+
+
+BILLION_LAUGHS = """\
+name: t
+a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]
+b: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]
+c: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b]
+d: &d [*c, *c, *c, *c, *c, *c, *c, *c, *c]
+e: &e [*d, *d, *d, *d, *d, *d, *d, *d, *d]
+f: &f [*e, *e, *e, *e, *e, *e, *e, *e, *e]
+g: &g [*f, *f, *f, *f, *f, *f, *f, *f, *f]
+h: &h [*g, *g, *g, *g, *g, *g, *g, *g, *g]
+i: &i [*h, *h, *h, *h, *h, *h, *h, *h, *h]
+nodes: *i
+"""
+
+
+def test_a_billion_laughs_file_is_refused_at_once(tmp_path):
+    # issue 17 finding 13: 9^9 values from a few hundred bytes of aliases hung imuflow check
+    import time
+
+    assert len(BILLION_LAUGHS) < 600
+    t0 = time.perf_counter()
+    errs = errors_of(tmp_path, BILLION_LAUGHS)
+    assert time.perf_counter() - t0 < 5
+    assert "expands to more than 20000 values" in errs[0] and "aliases" in errs[0]
+
+
+@pytest.mark.parametrize("text, expect", [
+    ("name: t\nnodes: &n [*n]\n", "nests deeper than 64"),        # an alias in its own anchor
+    ("[" * 5000 + "]" * 5000, "nests deeper"),
+])
+def test_a_self_referencing_or_deeply_nested_file_is_a_message(tmp_path, text, expect):
+    errs = errors_of(tmp_path, text)
+    assert expect in errs[0] and "p.yaml" in errs[0]
+
+
+def test_a_file_that_is_not_utf8_text_names_the_line(tmp_path):
+    p = tmp_path / "p.yaml"
+    p.write_bytes(GOOD.encode().replace(b"hop/imu", b"hop/\xffimu"))
+    with pytest.raises(PipelineError) as e:
+        load(p)
+    assert "p.yaml:11" in str(e.value.errors[0]) and "not UTF-8" in str(e.value.errors[0])
+
+
+@pytest.mark.parametrize("value", [".nan", ".inf", "-.inf"])
+def test_nan_and_inf_fail_the_range_checks_of_params(tmp_path, value):
+    # issue 17 finding 13: NaN compares false with min and max, so it passed them
+    errs = errors_of(tmp_path, GOOD.replace("rate_hz: 200", f"rate_hz: {value}"))
+    assert "field 'params.rate_hz'" in errs[0] and "expected a finite float" in errs[0]
+
+
+def test_nan_is_accepted_where_the_manifest_gives_it_a_meaning(tmp_path):
+    from imuflow.manifest import builtin_manifest
+
+    spec = builtin_manifest("gnss_fusion").params["declination_deg"]   # NaN: the WMM's
+    assert spec.check(float("nan")) is None and spec.check(float("inf")) is not None
+
+
+PLUGIN = """\
+name: plug
+summary: a folder service whose code must not run at check
+inputs: {imu: {schema: ImuBatch}}
+outputs: {imu: {schema: ImuBatch}}
+params: {factor: {type: float, default: 2.0}}
+entry: node.py:Plug
+check: checks.py:check
+"""
+
+
+def test_check_and_graph_do_not_run_a_service_folders_code(tmp_path):
+    # issue 17 finding 13: a pipeline file names any folder; reading it must not execute it
+    plugin = tmp_path / "plug"
+    plugin.mkdir()
+    (plugin / "service.yaml").write_text(PLUGIN)
+    marker = tmp_path / "ran"
+    (plugin / "checks.py").write_text(
+        f"open({str(marker)!r}, 'w').close()\n"
+        "def check(params):\n    return [('factor', 'too big')] if params['factor'] > 5 else []\n")
+    p = write(tmp_path, GOOD.replace("service: passthrough", "service: ./plug")
+              + "    params: {factor: 9.0}\n".replace("    params", "    params", 1) * 0)
+    p.write_text(p.read_text().replace("service: ./plug\n", "service: ./plug\n    params: {factor: 9.0}\n"))
+    for verb in ("check", "graph"):
+        r = subprocess.run([sys.executable, "-m", "imuflow", verb, str(p)], capture_output=True,
+                           text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        assert not marker.exists(), verb
+    assert "check not run (plugin code" in subprocess.run(
+        [sys.executable, "-m", "imuflow", "check", str(p)], capture_output=True, text=True,
+        timeout=120).stdout
+    r = subprocess.run([sys.executable, "-m", "imuflow", "check", "--plugin-code", str(p)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "too big" in r.stderr and marker.exists()
+    assert load(p).unchecked == ["hop"]
+    with pytest.raises(PipelineError):
+        load(p, plugin_code=True)
+
+
+def test_a_set_value_that_is_not_yaml_is_a_message():
+    from imuflow.cli import UserError
+    from imuflow.cli.run import parse_set
+
+    with pytest.raises(UserError, match=r"--set 'lpf.passband_hz=\\x00': the value is not a YAML value"):
+        parse_set(["lpf.passband_hz=\x00"])

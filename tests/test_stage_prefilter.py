@@ -109,3 +109,71 @@ def test_a_stream_wholly_in_the_passband_passes_unchanged():
     np.testing.assert_array_equal(x, s.x)
     assert run.report.info["design"].startswith("none: the stream's Nyquist frequency (2 Hz)")
     assert sum("wholly in the passband" in w.message for w in run.report.warnings) == 1
+
+
+def test_a_value_beyond_any_imu_range_is_held_and_counted_as_a_nan_is():
+    # issue 17 finding 12: 1e30 (a damaged field) passed through and rang through the FIR
+    s = imu(400)
+    x = s.x.copy()
+    x[50, 1] = 1e30
+    x[60, 4] = -3e5                                        # 30,000 g
+    bad = s.with_samples(s.t_ns, x, s.arrival_ns)
+    nan = x.copy()
+    nan[50, 1] = nan[60, 4] = np.nan
+    run = harness.run(Prefilter, [("imu", bad)])
+    ref = harness.run(Prefilter, [("imu", s.with_samples(s.t_ns, nan, s.arrival_ns))])
+    c = run.report.counters
+    assert c["out_of_range_values"] == 2 and c["repaired_samples"] == 2
+    assert "beyond the IMU range" in run.report.warnings[0].message
+    np.testing.assert_array_equal(joined(run)[1], joined(ref)[1])   # exactly as the NaNs
+    taps, y = fir_reference(hold(nan), RATE)
+    d = (taps.size - 1) // 2
+    close(joined(run)[1], y[d:])
+
+
+def test_a_burst_at_a_rate_it_cannot_design_for_passes_unfiltered_and_counted():
+    # issue 17 finding 12: a 50 kHz burst (the design needs ~13,600 taps) ended the node
+    a = imu(300)
+    burst = imu(200, rate=50_000.0, t0=int(a.t_ns[-1]) + 20_000, seed=5)
+    b = imu(300, t0=int(burst.t_ns[-1]) + 10_000_000, seed=6)
+    run = harness.run(Prefilter, [("imu", a), ("imu", burst), ("imu", b)])
+    c = run.report.counters
+    assert c["unfiltered_samples"] == 200
+    assert any("cannot design the low-pass at the stream's 50000 Hz" in w.message
+               for w in run.report.warnings)
+    t, y = joined(run)
+    taps, _ = fir_reference(a.x, RATE)
+    d = (taps.size - 1) // 2
+    assert np.all(np.isin(burst.t_ns, t))                  # the burst, as it came
+    np.testing.assert_array_equal(y[np.isin(t, burst.t_ns)], burst.x)
+    assert len(t) == 300 + 200 + 300 - 2 * d   # each 100 Hz segment filtered: its first d dropped
+    with pytest.raises(ParamError) as e:                   # at the configured rate: the params
+        Prefilter.from_params({"fs_hz": 50_000.0}).process(burst)
+    assert e.value.field == "max_taps"
+
+
+@pytest.mark.parametrize("rate", [0.0, float("nan"), float("inf"), -100.0])
+def test_a_batch_stating_no_usable_rate_is_filtered_at_fs_hz(rate):
+    s = imu(400)
+    odd = ImuSamples(s.t_ns, s.gyro, s.accel, rate_hz=rate)
+    run = harness.run(Prefilter, [("imu", odd)])
+    ref = harness.run(Prefilter, [("imu", s)])
+    np.testing.assert_array_equal(joined(run)[1], joined(ref)[1])
+
+
+def test_injected_time_jumps_restart_the_filter_and_never_end_it():
+    # issue 17 finding 12: after injected time jumps (forward, back, repeated, beyond int64's
+    # half range) the stage must restart and go on
+    s = imu(1000)
+    t = s.t_ns.copy()
+    t[300:] += 10**15
+    t[600:] -= 2 * 10**15
+    t[700:720] = t[699]
+    t[800] = 2**62
+    jumped = ImuSamples(t, s.gyro, s.accel, rate_hz=RATE)
+    run = harness.run(Prefilter, [("imu", jumped.take(slice(k, k + 100))) for k in range(0, 1000, 100)]
+                      + [("imu", imu(200, rate=50_000.0, t0=int(t[-1]) + 10, seed=8))])
+    c = run.report.counters
+    assert c["filter_resets"] >= 4 and c["unfiltered_samples"] == 200
+    out_t, y = joined(run)
+    assert np.isfinite(y).all() and len(out_t) > 700

@@ -268,10 +268,21 @@ def iter_csv(path: str | Path, opts: CsvOptions = CsvOptions(), chunk: int = 100
                 t_ns = np.round((done + np.arange(len(x))) * (1e9 / opts.rate_hz)).astype(np.int64)
             else:
                 if t_unit is None:
-                    t_unit, why = time_unit_of(t)
+                    ok = np.isfinite(t) if t.dtype.kind == "f" else np.ones(len(t), bool)
+                    t_unit, why = time_unit_of(t[ok] if ok.any() else t)
                     if notes is not None:
                         notes.append(f"time column {cols.names[cols.time]!r} read as {t_unit} "
                                      f"({why}); say --time-unit otherwise")
+                keep = _representable(t, t_unit)
+                if not keep.all():
+                    # a time that is no number, or beyond int64 ns (year 2262): the row is
+                    # skipped and said, its neighbours are read
+                    bad = np.flatnonzero(~keep)
+                    if notes is not None:
+                        notes.append(f"{path}: {bad.size} row(s) in lines {first}-{line_no} "
+                                     f"skipped: their time ({t[bad[0]]!r} first) is not a "
+                                     f"number or is beyond the int64 ns range")
+                    t, x = t[keep], x[keep]
                 t_ns = _to_ns(t, t_unit)
             done += len(x)
             yield t_ns, x[:, 0:3] * g_scale, x[:, 3:6] * a_scale
@@ -286,6 +297,15 @@ def _times(text):
         return text.astype(np.int64)
     except ValueError:
         return text.astype(np.float64)
+
+
+def _representable(t, unit) -> np.ndarray:
+    """True where time ``t`` in ``unit`` is a finite number of int64 nanoseconds."""
+    limit = (2**63 - 1) // TIME_UNITS[unit]
+    if t.dtype.kind == "i":
+        return np.abs(t) <= limit
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(t) & (np.abs(t) < limit * 0.999)
 
 
 def _to_ns(t, unit):

@@ -352,19 +352,37 @@ def read_ulog(path: str, imu_topic: str = "auto") -> UlogRead:
                           + (f" ({notes})" if notes else ""))
     data = _by_instance(r, log.data_list)
     for (name, mid), d in sorted(data.items()):
-        t = d.data["timestamp"]
+        t = d.data.get("timestamp")
+        if t is None or not len(t):
+            r.warnings.append(f"{name}[{mid}]: no timestamp field (a damaged format "
+                              f"definition): topic not read")
+            r.count("unreadable_topics")
+            del data[(name, mid)]
+            continue
         r.topics.append(TopicInfo(name, mid, len(t), int(t[0]) * units.US, int(t[-1]) * units.US))
-    _read_imu(r, data, imu_topic)
-    _read_gnss(r, data)
-    _read_mag(r, data)
+    _guarded(r, "IMU", _read_imu, r, data, imu_topic)
+    _guarded(r, "GNSS", _read_gnss, r, data)
+    _guarded(r, "magnetometer", _read_mag, r, data)
     undulation = _undulation(r.gnss)
     for out, suffix in (("reference", ""), ("truth", TRUTH_SUFFIX)):
-        sol, source = _navigation(r, data, suffix, undulation, out)
+        sol, source = _guarded(r, out, _navigation, r, data, suffix, undulation, out) or (None, None)
         if sol is not None:
             setattr(r, out, sol)
             r.source_of[out] = source
     _read_messages(r, log)
     return r
+
+
+def _guarded(r: UlogRead, what: str, read, *args):
+    """``read(*args)``; a field its topic's format lacks (a damaged or unknown definition)
+    costs that output, warned and counted, not the file."""
+    try:
+        return read(*args)
+    except KeyError as e:
+        r.warnings.append(f"{what}: field {e.args[0]!r} is not in its topic's format (a damaged "
+                          f"or unknown definition): not read")
+        r.count("unreadable_outputs")
+        return None
 
 
 class _Joined:
@@ -399,7 +417,10 @@ def _has(d, name: str) -> bool:
 
 
 def _type(d, name: str) -> str:
-    return next(f.type_str for f in d.field_data if f.field_name == name)
+    t = next((f.type_str for f in d.field_data if f.field_name == name), None)
+    if t is None:
+        raise KeyError(name)
+    return t
 
 
 def _f(d, name: str) -> np.ndarray:

@@ -124,6 +124,17 @@ class Message:
     def __getitem__(self, name: str) -> np.ndarray:
         return self.arrays[name]
 
+    def require(self, *names: str) -> int:
+        """The number of samples, checking that each array ``names`` has one value per
+        sample (an empty array passes the codec's length check but is not a column);
+        :class:`CodecError` names those that do not."""
+        n = len(self)
+        short = [f"{k} ({self.arrays[k].size})" for k in names if self.arrays[k].size != n]
+        if short:
+            raise CodecError(f"{self.schema} of {n} samples lacks values in "
+                             f"{', '.join(short)}")
+        return n
+
     def stack(self, *names: str) -> np.ndarray:
         """Columns ``names`` as one (n, len(names)) float array (e.g. gyro_x, gyro_y, gyro_z)."""
         return np.column_stack([self.arrays[n] for n in names])

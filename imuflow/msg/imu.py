@@ -46,7 +46,7 @@ def _optional(msg, name: str, n: int):
 def samples_from_message(msg) -> ImuSamples:
     """The samples of a decoded ImuBatch :class:`imuflow.msg.codec.Message` (``rate_hz`` 0
     when the message states no nominal rate)."""
-    n = len(msg.arrays["sensor_time_ns"])
+    n = msg.require("sensor_time_ns", *GYRO, *ACCEL)
     f = msg.fields
     return ImuSamples(msg.arrays["sensor_time_ns"], msg.stack(*GYRO), msg.stack(*ACCEL),
                       rate_hz=float(f.nominal_rate_hz), sensor_id=f.sensor_id,

@@ -12,7 +12,7 @@ FIELD = ("mag_x", "mag_y", "mag_z")
 
 def samples_from_message(msg) -> MagSamples:
     """The samples of a decoded MagBatch :class:`imuflow.msg.codec.Message`."""
-    n = msg.arrays["sensor_time_ns"].size
+    n = msg.require("sensor_time_ns", *FIELD)
     flags = msg.arrays["flags"]
     f = msg.fields
     return MagSamples(msg.arrays["sensor_time_ns"], msg.stack(*FIELD), float(f.nominal_rate_hz),

@@ -41,7 +41,7 @@ RECORD_KEYS = ("path", "topics", "rotate_mb", "rotate_s")
 _ID = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
 MAX_FILE_BYTES = 1 << 20
 """Largest pipeline file read (a pipeline is a few kB; this bounds the parser's work)."""
-MAX_VALUES = 100_000
+MAX_VALUES = 20_000
 """Most values (mappings, lists, scalars) a pipeline file may expand to: YAML aliases reuse
 a node, so a few hundred bytes of nested aliases ("billion laughs") would otherwise expand to
 billions of values while the file is built and hang ``imuflow check``."""
@@ -147,6 +147,7 @@ class _Loader:
         self.lines: dict[tuple, int] = {}
         self.values = 0
         self.root = yaml.compose(text)
+        self._scalars = yaml.constructor.SafeConstructor()
 
     def build(self, node=None, path=()):
         node = self.root if node is None else node
@@ -162,13 +163,13 @@ class _Loader:
         if isinstance(node, yaml.MappingNode):
             out = {}
             for k, v in node.value:
-                key = yaml.safe_load(yaml.serialize(k)) if not isinstance(k, yaml.ScalarNode) else k.value
+                key = self._scalars.construct_object(k, deep=True) if not isinstance(k, yaml.ScalarNode) else k.value
                 self.lines[path + (key,)] = k.start_mark.line + 1
                 out[key] = self.build(v, path + (key,))
             return out
         if isinstance(node, yaml.SequenceNode):
             return [self.build(v, path + (i,)) for i, v in enumerate(node.value)]
-        return yaml.safe_load(yaml.serialize(node))
+        return self._scalars.construct_object(node, deep=True)
 
     def line(self, *path) -> int | None:
         while path:

@@ -572,7 +572,11 @@ def run_service(config: NodeConfig) -> int:
                 service.run()
             else:
                 for name, msg in node.events():
-                    service.on_message(name, msg)
+                    try:
+                        service.on_message(name, msg)
+                    except CodecError as e:   # decodes, but its arrays do not make a batch
+                        node.count("decode_errors")
+                        node.warn(f"input {name!r}: {e}; message skipped")
                 if hasattr(service, "on_end"):
                     service.on_end()
         else:
