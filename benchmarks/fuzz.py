@@ -467,8 +467,10 @@ def _alarm(signum, frame):
 
 
 def campaign(target: Target, inputs: int, seed: int = 1, hang_s: float = 1.0,
-             timeout_s: float = 10.0, out: Path | None = None, progress: bool = False) -> Result:
-    """Run ``inputs`` inputs (the seeds first, then mutants) through ``target``."""
+             timeout_s: float = 10.0, out: Path | None = None, progress: bool = False,
+             max_seconds: float | None = None) -> Result:
+    """Run ``inputs`` inputs (the seeds first, then mutants) through ``target``, or as many
+    as fit in ``max_seconds``."""
     rng = np.random.default_rng(seed)
     res = Result(target.name)
     old = signal.signal(signal.SIGALRM, _alarm)
@@ -480,6 +482,8 @@ def campaign(target: Target, inputs: int, seed: int = 1, hang_s: float = 1.0,
     t_start = time.perf_counter()
     try:
         for i in range(inputs):
+            if max_seconds is not None and time.perf_counter() - t_start > max_seconds:
+                break
             data = target.seeds[i] if i < len(target.seeds) else \
                 mutate(rng, target.seeds, target.tokens, target.repair)
             t0 = time.perf_counter()
@@ -547,6 +551,7 @@ def main(argv=None):
     ap.add_argument("--max-mb", type=float, default=3000.0)
     ap.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "imuflow-fuzz")
     ap.add_argument("--json", type=Path, help="append each result as a JSON line here")
+    ap.add_argument("--max-seconds", type=float, help="stop each decoder's run after this long")
     args = ap.parse_args(argv)
     if not DATA.is_dir():
         sys.exit(f"fuzz: the seed logs are not there ({DATA})")
@@ -563,7 +568,9 @@ def main(argv=None):
                                    str(args.inputs), "--seed", str(args.seed), "--hang-s",
                                    str(args.hang_s), "--timeout-s", str(args.timeout_s),
                                    "--max-mb", str(args.max_mb), "--out", str(args.out)]
-                                  + (["--json", str(args.json)] if args.json else []))
+                                  + (["--json", str(args.json)] if args.json else [])
+                                  + (["--max-seconds", str(args.max_seconds)]
+                                     if args.max_seconds else []))
         return rc
     limit = int(args.max_mb * 2**20)
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
@@ -572,7 +579,7 @@ def main(argv=None):
     print(f"{target.name}: {target.what}; {len(target.seeds)} seeds "
           f"({', '.join(str(len(s)) for s in target.seeds)} bytes)", flush=True)
     res = campaign(target, args.inputs, args.seed, args.hang_s, args.timeout_s, args.out,
-                   progress=True)
+                   progress=True, max_seconds=args.max_seconds)
     print("| decoder | inputs | crashes | hangs | time | slowest | peak RSS |")
     print("|---|---|---|---|---|---|---|")
     print(res.line())
