@@ -12,7 +12,8 @@ payload was mutated so that they reach the message handlers). Per target it repo
 - inputs: how many were run,
 - crashes: inputs that raised anything other than the documented clear error (one line per
   distinct place, with the first input saved under ``--out``),
-- hangs: inputs that took more than ``--hang-s`` (1 s; stopped at ``--timeout-s``),
+- hangs: inputs that took more than ``--hang-s`` (1 s) of CPU time, twice (a first use
+  imports lazily), or ran past ``--timeout-s`` of wall-clock time (then stopped),
 - peak memory: the process's peak resident set, MB (address space capped at ``--max-mb``, so
   a runaway allocation is a crash, not a dead machine).
 
@@ -291,7 +292,10 @@ YAML_TOKENS = (b"&a ", b"*a", b"<<: *a\n", b": ", b"- ", b"\n  ", b"[", b"]", b"
                b"!!python/object:os.system ", b"!!binary ", b".nan", b".inf", b"-.inf", b"1e400",
                b"~", b"null", b"true", b"'", b'"', b"\t", b"#", b"---\n", b"...\n", b"%YAML 1.1\n",
                b"? ", b"|\n", b">\n", b"\\x00", b"0x7fffffffffffffff", b"-1", b"1e30",
-               b"service: ./x\n", b"service: os:system\n", b"params: {}\n", b"inputs: {}\n")
+               b"service: ./x\n", b"service: os:system\n", b"params: {}\n", b"inputs: {}\n",
+               b": [1]", b": {a: 1}", b": abc", b": .nan", b": 1e400", b": -1", b": []",
+               b"\n    max_restarts: x", b"\n    backoff_s: [1]", b"\ndefaults: [1]",
+               b"\n    params: [1]", b"\n    inputs: [x]")
 
 
 def build_targets(names, work: Path) -> dict[str, Target]:
@@ -444,13 +448,15 @@ class Result:
     crashes: int = 0
     hangs: int = 0
     seconds: float = 0.0
-    slowest_s: float = 0.0
+    slowest_s: float = 0.0          # CPU time of the slowest input
+    slowest_wall_s: float = 0.0     # its wall-clock time (includes waiting for a core)
     peak_mb: float = 0.0
     distinct: dict = field(default_factory=dict)    # signature -> (count, message, saved file)
 
     def line(self) -> str:
         return (f"| {self.decoder} | {self.inputs} | {self.crashes} | {self.hangs} | "
                 f"{self.seconds:.0f} s | {self.slowest_s:.2f} s | {self.peak_mb:.0f} MB |")
+
 
 
 def _signature(e: BaseException) -> str:
@@ -486,7 +492,7 @@ def campaign(target: Target, inputs: int, seed: int = 1, hang_s: float = 1.0,
                 break
             data = target.seeds[i] if i < len(target.seeds) else \
                 mutate(rng, target.seeds, target.tokens, target.repair)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             signal.setitimer(signal.ITIMER_REAL, timeout_s)
             problem = None
             try:
@@ -500,9 +506,12 @@ def campaign(target: Target, inputs: int, seed: int = 1, hang_s: float = 1.0,
                 problem = e
             finally:
                 signal.setitimer(signal.ITIMER_REAL, 0)
-            dt = time.perf_counter() - t0
+            # the hang criterion is CPU time: on a shared machine the wall clock of an input
+            # includes the time other processes held the cores (the alarm still bounds it)
+            dt = time.process_time() - c0
+            res.slowest_wall_s = max(res.slowest_wall_s, time.perf_counter() - t0)
             if problem is None and dt > hang_s:   # once more: a first use imports lazily
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 signal.setitimer(signal.ITIMER_REAL, timeout_s)
                 try:
                     with contextlib.redirect_stdout(io.StringIO()):
@@ -511,7 +520,7 @@ def campaign(target: Target, inputs: int, seed: int = 1, hang_s: float = 1.0,
                     pass
                 finally:
                     signal.setitimer(signal.ITIMER_REAL, 0)
-                dt = min(dt, time.perf_counter() - t0)
+                dt = min(dt, time.process_time() - t0)
             res.slowest_s = max(res.slowest_s, dt)
             if problem == "hang" or dt > hang_s:
                 res.hangs += 1
@@ -580,7 +589,7 @@ def main(argv=None):
           f"({', '.join(str(len(s)) for s in target.seeds)} bytes)", flush=True)
     res = campaign(target, args.inputs, args.seed, args.hang_s, args.timeout_s, args.out,
                    progress=True, max_seconds=args.max_seconds)
-    print("| decoder | inputs | crashes | hangs | time | slowest | peak RSS |")
+    print("| decoder | inputs | crashes | hangs | time | slowest (CPU) | peak RSS |")
     print("|---|---|---|---|---|---|---|")
     print(res.line())
     for sig, (n, msg, saved) in sorted(res.distinct.items(), key=lambda kv: -kv[1][0]):
@@ -590,6 +599,7 @@ def main(argv=None):
             f.write(json.dumps({"decoder": res.decoder, "inputs": res.inputs,
                                 "crashes": res.crashes, "hangs": res.hangs,
                                 "seconds": round(res.seconds, 1), "slowest_s": round(res.slowest_s, 3),
+                                "slowest_wall_s": round(res.slowest_wall_s, 3),
                                 "peak_mb": round(res.peak_mb), "distinct": res.distinct}) + "\n")
     return 0
 

@@ -226,3 +226,19 @@ def test_a_set_value_that_is_not_yaml_is_a_message():
 
     with pytest.raises(UserError, match=r"--set 'lpf.passband_hz=\\x00': the value is not a YAML value"):
         parse_set(["lpf.passband_hz=\x00"])
+
+
+@pytest.mark.parametrize("line, field", [
+    ("    max_restarts: abc", "max_restarts"), ("    max_restarts: .nan", "max_restarts"),
+    ("    backoff_s: [1]", "backoff_s"), ("    backoff_s: .inf", "backoff_s"),
+    ("    params: [1]", "params"), ("    inputs: [x]", "inputs"),
+])
+def test_a_node_field_of_the_wrong_type_is_a_message_not_a_traceback(tmp_path, line, field):
+    # issue 17 finding 13: these raised ValueError / TypeError / AttributeError in check
+    errs = errors_of(tmp_path, f"name: t\nnodes:\n  - id: synth\n    service: source_synth\n{line}\n")
+    assert f"p.yaml:5: node 'synth', field '{field}'" in errs[0]
+
+
+def test_defaults_that_are_not_a_mapping_are_a_message(tmp_path):
+    errs = errors_of(tmp_path, "name: t\ndefaults: [1]\nnodes:\n  - id: s\n    service: source_synth\n")
+    assert "field 'defaults': must be a mapping" in errs[0]

@@ -263,6 +263,10 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
                                         "'name' and 'nodes'")])
     name = _check_top_level(raw, file, err)
     defaults = raw.get("defaults") or {}
+    if not isinstance(defaults, dict):
+        err("must be a mapping with keys restart, max_restarts, backoff_s", "defaults",
+            fld="defaults")
+        defaults = {}
     nodes_raw = raw.get("nodes")
     if not isinstance(nodes_raw, list) or not nodes_raw:
         err("'nodes' must be a non-empty list of nodes", "nodes", fld="nodes")
@@ -341,18 +345,27 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
     except mf.ManifestError as e:
         err(str(e), *p, "service", node=nid, fld="service")
         return None
-    given = dict(nraw.get("params") or {})
+    given = _mapping(nraw, "params", p, nid, err)
     given.update(overrides.get(nid, {}))
     params = _check_params(manifest, given, p, nid, err, base_dir, set(overrides.get(nid, {})))
-    inputs = _check_inputs(manifest, nraw.get("inputs") or {}, p, nid, err)
+    inputs = _check_inputs(manifest, _mapping(nraw, "inputs", p, nid, err), p, nid, err)
     restart = nraw.get("restart", defaults.get("restart", "on-failure"))
-    if restart not in RESTART_POLICIES:
+    if not isinstance(restart, str) or restart not in RESTART_POLICIES:
         err(f"got {restart!r}; accepted: {', '.join(RESTART_POLICIES)}", *p, "restart",
             node=nid, fld="restart")
-    spec = NodeSpec(nid, service, manifest, params, inputs, restart,
-                    int(nraw.get("max_restarts", defaults.get("max_restarts", 3))),
-                    float(nraw.get("backoff_s", defaults.get("backoff_s", 0.5))),
-                    err.loader.line(*p))
+    max_restarts = nraw.get("max_restarts", defaults.get("max_restarts", 3))
+    if isinstance(max_restarts, bool) or not isinstance(max_restarts, int) or max_restarts < 0:
+        err(f"got {max_restarts!r}; accepted: a whole number >= 0", *p, "max_restarts",
+            node=nid, fld="max_restarts")
+        max_restarts = 3
+    backoff_s = nraw.get("backoff_s", defaults.get("backoff_s", 0.5))
+    if isinstance(backoff_s, bool) or not isinstance(backoff_s, (int, float)) or \
+            not 0 <= backoff_s < float("inf"):
+        err(f"got {backoff_s!r}; accepted: seconds >= 0", *p, "backoff_s", node=nid,
+            fld="backoff_s")
+        backoff_s = 0.5
+    spec = NodeSpec(nid, service, manifest, params, inputs, restart, int(max_restarts),
+                    float(backoff_s), err.loader.line(*p))
     for iname, port in manifest.inputs.items():
         if port.required and iname not in inputs:
             err(f"required input {iname!r} ({port.schema}) is not wired", *p, node=nid,
@@ -363,6 +376,16 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
     else:
         _run_service_check(manifest, params, p, nid, err)
     return spec
+
+
+def _mapping(nraw: dict, key: str, p: tuple, nid: str, err: _Errors) -> dict:
+    """The node's ``key`` (params, inputs) as a dict; anything but a mapping is an error."""
+    value = nraw.get(key) or {}
+    if not isinstance(value, dict):
+        err(f"must be a mapping ({NODE_KEYS[key]}), got {type(value).__name__} {value!r}",
+            *p, key, node=nid, fld=key)
+        return {}
+    return dict(value)
 
 
 def _check_params(manifest: mf.Manifest, given: dict, p: tuple, nid: str, err: _Errors,
