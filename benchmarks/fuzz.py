@@ -510,21 +510,27 @@ def campaign(target: Target, inputs: int, seed: int = 1, hang_s: float = 1.0,
             # includes the time other processes held the cores (the alarm still bounds it)
             dt = time.process_time() - c0
             res.slowest_wall_s = max(res.slowest_wall_s, time.perf_counter() - t0)
-            if problem is None and dt > hang_s:   # once more: a first use imports lazily
-                t0 = time.process_time()
+            if problem == "hang" or (problem is None and dt > hang_s):
+                # once more: a first use imports lazily (scipy can take seconds on a busy
+                # machine); an input that is slow or stopped again is a hang
+                problem = None if problem == "hang" else problem
+                c0 = time.process_time()
                 signal.setitimer(signal.ITIMER_REAL, timeout_s)
                 try:
                     with contextlib.redirect_stdout(io.StringIO()):
                         target.run(data)
+                except Hang:
+                    problem = "hang"
                 except BaseException:  # noqa: BLE001 -- the first run's outcome stands
                     pass
                 finally:
                     signal.setitimer(signal.ITIMER_REAL, 0)
-                dt = min(dt, time.process_time() - t0)
+                dt = min(dt, time.process_time() - c0)
             res.slowest_s = max(res.slowest_s, dt)
             if problem == "hang" or dt > hang_s:
                 res.hangs += 1
-                _keep(res, f"hang ({dt:.1f} s)" if problem == "hang" else f"slow (> {hang_s} s)",
+                _keep(res, f"hang (past {timeout_s:g} s, twice)" if problem == "hang"
+                      else f"slow (> {hang_s} s CPU, twice)",
                       f"{dt:.2f} s", data, out)
             elif problem is not None:
                 res.crashes += 1
