@@ -3,8 +3,9 @@
 imuflow's own recordings hold the very bytes that travelled on Zenoh: one channel per key
 (``imuflow/<pipeline>/<node>/<output>``), message encoding ``protobuf``, and as schema the
 ``FileDescriptorSet`` of the message type, so Foxglove, ``rerun mcap convert`` and any protobuf
-reader decode them. Chunks are zstd-compressed; a file whose writer was killed still reads up to
-its last complete chunk (:func:`iter_messages` reports where it stopped).
+reader decode them. Chunks are zstd-compressed. Reading checks each chunk's CRC, skips a
+damaged chunk and goes on at the next intact one; a file whose writer was killed still reads up
+to its last complete chunk (:func:`iter_messages` counts and says what it skipped and where).
 
 Reference: the MCAP specification, https://mcap.dev/spec.
 """
