@@ -213,3 +213,31 @@ def test_an_empty_or_garbage_tlog_is_a_clear_error(tmp_path, data, what):
         list(mv.read_tlog(path))
     with pytest.raises(UserInputError, match="not an ArduPilot DataFlash log"):
         list(mv.read_dataflash(path))
+
+
+@needs_data
+def test_a_dataflash_column_typed_as_text_is_as_good_as_missing(tmp_path):
+    # found by the DataFlash fuzzing: ValueError "could not convert string to float" from a
+    # FMT whose AccX became 'n' (4 characters) instead of 'f'
+    from imuflow.io.readers import open_log
+
+    raw = BIN.read_bytes()
+    fmt = b"IMU\x00QffffffIIfBBHH"
+    assert fmt in raw
+    path = tmp_path / "text.bin"
+    path.write_bytes(raw.replace(fmt, b"IMU\x00QffffnfIIfBBHH", 1))
+    reader = open_log(path)
+    kinds = {s.name: s.kind for s in reader.streams()}
+    assert "imu0" not in kinds and kinds.get("imu1") == "imu"   # IMU2 has its own format
+    assert reader.counters["bad_data"] > 0
+
+
+def test_a_dataflash_block_whose_rows_are_all_nan_yields_nothing():
+    # found by the DataFlash fuzzing: ValueError from max() of no rows (dataflash.py _chunk)
+    from imuflow.io import mavlink as mv
+
+    dec = mv.MavlinkDecoder(autopilot="ardupilot")
+    nan = np.full(3, np.nan)
+    dec.feed_dataflash("IMU", {"TimeUS": np.array([1, 2, 3], np.uint64), "GyrX": nan,
+                               "GyrY": nan, "GyrZ": nan, "AccX": nan, "AccY": nan, "AccZ": nan})
+    assert dec.drain(final=True) == {} and dec.counters["nan"] == 3

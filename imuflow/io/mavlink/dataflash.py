@@ -44,6 +44,9 @@ def feed(dec: MavlinkDecoder, name: str, cols: dict[str, np.ndarray]) -> None:
     if base not in _USED:
         dec._c["ignored"] += n
         return
+    # only numeric, one-value columns are read: a damaged FMT can type a column as text or
+    # an array, and such a column is then as good as missing
+    cols = {k: v for k, v in cols.items() if v.dtype.kind in "iuf" and v.ndim == 1}
     if "TimeUS" in cols:
         t = cols["TimeUS"].astype(np.int64) * units.US
     elif "TimeMS" in cols:
@@ -92,6 +95,8 @@ def _stream(dec: MavlinkDecoder, name, kind, source, instance, **info) -> Stream
 
 
 def _chunk(s: Stream, t: np.ndarray, data: dict) -> None:
+    if not len(t):                 # every row dropped (NaN) and counted
+        return
     data["t_ns"] = t
     data["arrival_ns"] = t.copy()  # logged on board: no separate arrival clock
     s.chunks.append(data)
