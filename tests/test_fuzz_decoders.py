@@ -241,3 +241,28 @@ def test_a_dataflash_block_whose_rows_are_all_nan_yields_nothing():
     dec.feed_dataflash("IMU", {"TimeUS": np.array([1, 2, 3], np.uint64), "GyrX": nan,
                                "GyrY": nan, "GyrZ": nan, "AccX": nan, "AccY": nan, "AccZ": nan})
     assert dec.drain(final=True) == {} and dec.counters["nan"] == 3
+
+
+def _retype_info(raw: bytes, key: bytes, new_key: bytes, new_value: bytes) -> bytes:
+    """The ULog with its info message ``key`` (e.g. ``b"char[3] sys_name"``) rewritten as
+    ``new_key`` with ``new_value``: an info field of another type, as damage makes it."""
+    i = raw.index(bytes([len(key)]) + key) - 3            # u16 size, 'I', u8 key length
+    assert raw[i + 2:i + 3] == b"I"
+    (size,) = struct.unpack_from("<H", raw, i)
+    body = bytes([len(new_key)]) + new_key + new_value
+    return raw[:i] + struct.pack("<H", len(body)) + b"I" + body + raw[i + 3 + size:]
+
+
+@needs_data
+@pytest.mark.parametrize("key, new_key, new_value", [
+    (b"uint32_t ver_sw_release", b"char[4] ver_sw_release", b"v1.x"),  # TypeError in pyulog
+    (b"char[3] sys_name", b"int32_t sys_name", struct.pack("<i", 7)),    # TypeError str + int
+])
+def test_a_ulog_info_field_of_another_type_does_not_end_the_read(tmp_path, key, new_key, new_value):
+    # found by the ULog fuzzing: TypeError in _system (the system's name and version)
+    from imuflow.io.readers import open_log
+
+    path = tmp_path / "info.ulg"
+    path.write_bytes(_retype_info(ULOG.read_bytes(), key, new_key, new_value))
+    reader = open_log(path)
+    assert reader.log.system.startswith("PX4") and len(next(reader.imu())) > 0

@@ -898,10 +898,15 @@ def _read_messages(r: UlogRead, log) -> None:
 def _system(log) -> str:
     info = log.msg_info_dict
     name = info.get("sys_name", "PX4")
-    v = log.get_version_info()
+    if not isinstance(name, str):    # a damaged info message: its type is not the string's
+        name = "PX4"
+    try:
+        v = log.get_version_info()
+    except TypeError:                # ver_sw_release of another type (a damaged definition)
+        v = None
     if v is not None:
         kind = ("development" if v[3] < 64 else "alpha" if v[3] < 128 else "beta" if v[3] < 192
                 else "RC" if v[3] < 255 else "release")
         name += f" v{v[0]}.{v[1]}.{v[2]} ({kind})"
     hw = info.get("ver_hw")
-    return f"{name} on {hw}" if hw else name
+    return f"{name} on {hw}" if isinstance(hw, str) and hw else name
