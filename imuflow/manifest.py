@@ -38,6 +38,7 @@ from __future__ import annotations
 import functools
 import importlib
 import importlib.metadata
+import math
 import os
 import re
 from dataclasses import dataclass, field
@@ -126,11 +127,22 @@ class Param:
             return f"got {type(value).__name__} {shown}, expected {self.accepted()}"
         if self.choices and value not in self.choices:
             return f"got {shown}, expected {self.accepted()}"
+        if isinstance(value, float) and not math.isfinite(value) and not _same_special(value, self.default):
+            # NaN compares false with every bound and inf passes a lone minimum; a non-finite
+            # value is accepted only where the manifest gives it a meaning (its default)
+            return f"got {shown}, expected a finite {self.accepted()}"
         if self.min is not None and value < self.min:
             return f"got {shown}, below the minimum {self.min}"
         if self.max is not None and value > self.max:
             return f"got {shown}, above the maximum {self.max}"
         return None
+
+
+def _same_special(value: float, default) -> bool:
+    """True if ``value`` (NaN or an infinity) is what the param's ``default`` is too."""
+    if not isinstance(default, float):
+        return False
+    return (math.isnan(value) and math.isnan(default)) or value == default
 
 
 @dataclass
@@ -233,7 +245,7 @@ def resolve(service: str, base_dir: Path | None = None) -> Manifest:
         folder = (base_dir / service).resolve()
         return load_folder(folder)
     if (SERVICES_DIR / service / "service.yaml").is_file():
-        return load_folder(SERVICES_DIR / service)
+        return builtin_manifest(service)
     eps = importlib.metadata.entry_points(group=ENTRY_POINT_GROUP)
     for ep in eps:
         if ep.name == service:
@@ -259,6 +271,13 @@ def _from_object(target: str, where: str) -> Manifest:
         with open(raw) as f:
             raw = yaml.safe_load(f)
     return parse_manifest(raw, where, None, entry=target)
+
+
+def is_plugin_folder(manifest: Manifest) -> bool:
+    """True for a service folder outside the built-in ``services/``: its code (``node.py``,
+    ``check:``, a ``stage:`` it names) is anyone's, imported only to run it."""
+    return manifest.folder is not None and \
+        Path(manifest.folder).resolve().parent != SERVICES_DIR.resolve()
 
 
 def service_package(manifest: Manifest) -> str:

@@ -237,6 +237,10 @@ def check_ulog_file(path: str) -> None:
                         "PX4's logger")
 
 
+class _Runaway(Exception):
+    """pyulog keeps re-reading a damaged file (see :class:`_Tracking`); ``args[0]`` is where."""
+
+
 class _Tracking:
     """The file as pyulog reads it, noting where a read came up short: pyulog stops quietly
     at a message cut by the end of the file, and this tells a cut file from a complete one.
@@ -249,11 +253,18 @@ class _Tracking:
         self._pos = 0                # kept here: the file's own tell() costs a system call
         self.short_at: int | None = None
         self._payload_of: int | None = None   # offset of the header whose payload is next
+        # pyulog resynchronises on damage one byte at a time, re-reading a whole message
+        # (up to 64 kB) per step: on a damaged definitions section that is hours; a healthy
+        # read reads each byte about once
+        self._budget = 8 * os.path.getsize(path) + (1 << 20)
 
     def read(self, n=-1):
         pos = self._pos
         data = self._f.read(n)
         self._pos += len(data)
+        self._budget -= len(data) + 64
+        if self._budget < 0:
+            raise _Runaway(pos)
         if n is not None and n > 0 and len(data) < n and self.short_at is None:
             if self._payload_of is not None:
                 self.short_at = self._payload_of
@@ -315,8 +326,13 @@ def read_ulog(path: str, imu_topic: str = "auto") -> UlogRead:
     try:
         with contextlib.redirect_stdout(printed):   # pyulog prints its corruption notices
             log = ULog(tracked, _topics_to_read(imu_topic))
-    except (ULogException, struct.error, ValueError, IndexError, KeyError, OverflowError) as e:
+    except (ULogException, struct.error, ValueError, IndexError, KeyError, OverflowError,
+            OSError) as e:   # OSError: pyulog seeks before the start on a damaged header
         raise UlogError(f"{path}: pyulog cannot read this ULog ({type(e).__name__}: {e})") from None
+    except _Runaway as e:
+        raise UlogError(f"{path}: damaged at about byte {e.args[0]}: pyulog cannot find the next "
+                        f"valid message (it re-read the file many times over); the file is not "
+                        f"readable as a ULog") from None
     finally:
         tracked.close()
     r = UlogRead(path, os.path.getsize(path))
@@ -336,19 +352,37 @@ def read_ulog(path: str, imu_topic: str = "auto") -> UlogRead:
                           + (f" ({notes})" if notes else ""))
     data = _by_instance(r, log.data_list)
     for (name, mid), d in sorted(data.items()):
-        t = d.data["timestamp"]
+        t = d.data.get("timestamp")
+        if t is None or not len(t):
+            r.warnings.append(f"{name}[{mid}]: no timestamp field (a damaged format "
+                              f"definition): topic not read")
+            r.count("unreadable_topics")
+            del data[(name, mid)]
+            continue
         r.topics.append(TopicInfo(name, mid, len(t), int(t[0]) * units.US, int(t[-1]) * units.US))
-    _read_imu(r, data, imu_topic)
-    _read_gnss(r, data)
-    _read_mag(r, data)
+    _guarded(r, "IMU", _read_imu, r, data, imu_topic)
+    _guarded(r, "GNSS", _read_gnss, r, data)
+    _guarded(r, "magnetometer", _read_mag, r, data)
     undulation = _undulation(r.gnss)
     for out, suffix in (("reference", ""), ("truth", TRUTH_SUFFIX)):
-        sol, source = _navigation(r, data, suffix, undulation, out)
+        sol, source = _guarded(r, out, _navigation, r, data, suffix, undulation, out) or (None, None)
         if sol is not None:
             setattr(r, out, sol)
             r.source_of[out] = source
     _read_messages(r, log)
     return r
+
+
+def _guarded(r: UlogRead, what: str, read, *args):
+    """``read(*args)``; a field its topic's format lacks (a damaged or unknown definition)
+    costs that output, warned and counted, not the file."""
+    try:
+        return read(*args)
+    except KeyError as e:
+        r.warnings.append(f"{what}: field {e.args[0]!r} is not in its topic's format (a damaged "
+                          f"or unknown definition): not read")
+        r.count("unreadable_outputs")
+        return None
 
 
 class _Joined:
@@ -383,7 +417,10 @@ def _has(d, name: str) -> bool:
 
 
 def _type(d, name: str) -> str:
-    return next(f.type_str for f in d.field_data if f.field_name == name)
+    t = next((f.type_str for f in d.field_data if f.field_name == name), None)
+    if t is None:
+        raise KeyError(name)
+    return t
 
 
 def _f(d, name: str) -> np.ndarray:
@@ -861,10 +898,15 @@ def _read_messages(r: UlogRead, log) -> None:
 def _system(log) -> str:
     info = log.msg_info_dict
     name = info.get("sys_name", "PX4")
-    v = log.get_version_info()
+    if not isinstance(name, str):    # a damaged info message: its type is not the string's
+        name = "PX4"
+    try:
+        v = log.get_version_info()
+    except TypeError:                # ver_sw_release of another type (a damaged definition)
+        v = None
     if v is not None:
         kind = ("development" if v[3] < 64 else "alpha" if v[3] < 128 else "beta" if v[3] < 192
                 else "RC" if v[3] < 255 else "release")
         name += f" v{v[0]}.{v[1]}.{v[2]} ({kind})"
     hw = info.get("ver_hw")
-    return f"{name} on {hw}" if hw else name
+    return f"{name} on {hw}" if isinstance(hw, str) and hw else name

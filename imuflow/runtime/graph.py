@@ -45,6 +45,14 @@ ZENOH_KEYS = ("mode", "connect", "listen", "router")
 RERUN_KEYS = ("save", "spawn", "connect", "enabled")
 RECORD_KEYS = ("path", "topics", "rotate_mb", "rotate_s")
 _ID = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
+MAX_FILE_BYTES = 1 << 20
+"""Largest pipeline file read (a pipeline is a few kB; this bounds the parser's work)."""
+MAX_VALUES = 20_000
+"""Most values (mappings, lists, scalars) a pipeline file may expand to: YAML aliases reuse
+a node, so a few hundred bytes of nested aliases ("billion laughs") would otherwise expand to
+billions of values while the file is built and hang ``imuflow check``."""
+MAX_DEPTH = 64
+"""Deepest nesting of mappings and lists (an alias inside its own anchor never ends)."""
 
 
 @dataclass
@@ -101,8 +109,10 @@ class Pipeline:
     rerun: dict = field(default_factory=dict)
     record: dict | None = None
     description: str = ""
-    only: list[str] | None = None
-    timeout_s: float | None = None  # the whole run's wall-clock limit   # ``--only``: the rest of the graph runs elsewhere
+    only: list[str] | None = None   # ``--only``: the rest of the graph runs elsewhere
+    unchecked: list[str] = field(default_factory=list)  # nodes whose folder's own check
+    #                                                     was not run (plugin code not loaded)
+    timeout_s: float | None = None  # the whole run's wall-clock limit
 
     def key(self, node: str, output: str) -> str:
         """The Zenoh key of a node's output."""
@@ -143,21 +153,31 @@ class _Loader:
     def __init__(self, text: str, file: str):
         self.file = file
         self.lines: dict[tuple, int] = {}
+        self.values = 0
         self.root = yaml.compose(text)
+        self._scalars = yaml.constructor.SafeConstructor()
 
     def build(self, node=None, path=()):
         node = self.root if node is None else node
+        self.values += 1
+        if self.values > MAX_VALUES or len(path) > MAX_DEPTH:
+            what = (f"it expands to more than {MAX_VALUES} values" if self.values > MAX_VALUES
+                    else f"it nests deeper than {MAX_DEPTH} levels")
+            raise PipelineError([GraphError(
+                self.file, node.start_mark.line + 1, None, None,
+                f"{what} (YAML aliases '*name' that repeat an anchor '&name', or an alias inside "
+                f"its own anchor); a pipeline file is a few nodes: write the values out")])
         self.lines.setdefault(path, node.start_mark.line + 1)
         if isinstance(node, yaml.MappingNode):
             out = {}
             for k, v in node.value:
-                key = yaml.safe_load(yaml.serialize(k)) if not isinstance(k, yaml.ScalarNode) else k.value
+                key = self._scalars.construct_object(k, deep=True) if not isinstance(k, yaml.ScalarNode) else k.value
                 self.lines[path + (key,)] = k.start_mark.line + 1
                 out[key] = self.build(v, path + (key,))
             return out
         if isinstance(node, yaml.SequenceNode):
             return [self.build(v, path + (i,)) for i, v in enumerate(node.value)]
-        return yaml.safe_load(yaml.serialize(node))
+        return self._scalars.construct_object(node, deep=True)
 
     def line(self, *path) -> int | None:
         while path:
@@ -167,7 +187,8 @@ class _Loader:
         return self.lines.get((), None)
 
 
-def load(path: str | Path, overrides: dict | None = None, only: list[str] | None = None) -> Pipeline:
+def load(path: str | Path, overrides: dict | None = None, only: list[str] | None = None,
+         plugin_code: bool = False) -> Pipeline:
     """Load and check a pipeline file; raise :class:`PipelineError` listing every problem.
 
     Parameters
@@ -176,21 +197,43 @@ def load(path: str | Path, overrides: dict | None = None, only: list[str] | None
     overrides : {node_id: {param: value}} applied over the file (``imuflow run --set``)
     only : restrict to these node ids (``--only``); their inputs from other nodes are then
         expected on the shared Zenoh network and are not checked for presence.
+    plugin_code : import the code of service folders outside ``services/`` (their stage's or
+        ``check:`` function's parameter check); False (``imuflow check``, ``graph``) checks
+        their manifests only and lists those nodes in :attr:`Pipeline.unchecked`: a pipeline
+        file can name any folder, and reading it must not run that folder's code.
     """
     path = Path(path)
     file = str(path)
     try:
-        text = path.read_text()
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise PipelineError([GraphError(file, None, None, None, f"{size} bytes: not a pipeline "
+                                            f"file (at most {MAX_FILE_BYTES} bytes read)")])
+        text = path.read_bytes().decode("utf-8")
     except OSError as e:
         raise PipelineError([GraphError(file, None, None, None, f"cannot read: {e.strerror}")]) from None
+    except UnicodeDecodeError as e:
+        line = text_line(path.read_bytes(), e.start)
+        raise PipelineError([GraphError(file, line, None, None, f"not UTF-8 text (byte {e.start} "
+                                        f"is 0x{e.object[e.start]:02x}); a pipeline file is "
+                                        f"YAML text")]) from None
     try:
         loader = _Loader(text, file)
         raw = loader.build() if loader.root is not None else None
+    except RecursionError:
+        raise PipelineError([GraphError(file, None, None, None, f"not a pipeline file: it nests "
+                                        f"deeper than the YAML reader goes (at most {MAX_DEPTH} "
+                                        f"levels are accepted)")]) from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         raise PipelineError([GraphError(file, mark.line + 1 if mark else None, None, None,
                                         f"not valid YAML: {getattr(e, 'problem', e)}")]) from None
-    return check(raw, loader, file, path.parent, overrides or {}, only)
+    return check(raw, loader, file, path.parent, overrides or {}, only, plugin_code)
+
+
+def text_line(data: bytes, offset: int) -> int:
+    """The 1-based line of byte ``offset`` of ``data``."""
+    return data.count(b"\n", 0, offset) + 1
 
 
 class _Errors:
@@ -206,7 +249,7 @@ class _Errors:
 
 
 def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
-          only: list[str] | None) -> Pipeline:
+          only: list[str] | None, plugin_code: bool = False) -> Pipeline:
     """Check a parsed pipeline file against the service manifests.
 
     Every problem is collected (top-level fields, each node, the wiring, cycles) and raised
@@ -219,21 +262,27 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
     loader : the :class:`_Loader` that built ``raw`` (for line numbers)
     file : the file name in the messages
     base_dir : folder that relative service paths are resolved against
-    overrides, only : as :func:`load`
+    overrides, only, plugin_code : as :func:`load`
     """
     err = _Errors(file, loader)
+    unchecked: list[str] = []
     if not isinstance(raw, dict):
         raise PipelineError([GraphError(file, 1, None, None, "a pipeline file is a mapping with "
                                         "'name' and 'nodes'")])
     name = _check_top_level(raw, file, err)
     defaults = raw.get("defaults") or {}
+    if not isinstance(defaults, dict):
+        err("must be a mapping with keys restart, max_restarts, backoff_s", "defaults",
+            fld="defaults")
+        defaults = {}
     nodes_raw = raw.get("nodes")
     if not isinstance(nodes_raw, list) or not nodes_raw:
         err("'nodes' must be a non-empty list of nodes", "nodes", fld="nodes")
         raise PipelineError(err.errors)
     nodes: dict[str, NodeSpec] = {}
     for i, nraw in enumerate(nodes_raw):
-        spec = _check_node(nraw, ("nodes", i), nodes, defaults, base_dir, overrides, err)
+        spec = _check_node(nraw, ("nodes", i), nodes, defaults, base_dir, overrides, err,
+                           unchecked if not plugin_code else None)
         if spec is not None:
             nodes[spec.id] = spec
     for nid in overrides:
@@ -246,7 +295,7 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
     if err.errors:
         raise PipelineError(err.errors)
     pipe = Pipeline(name, Path(file), nodes, raw.get("zenoh") or {}, raw.get("rerun") or {},
-                    raw.get("record"), raw.get("description", ""),
+                    raw.get("record"), raw.get("description", ""), unchecked=unchecked,
                     timeout_s=raw.get("timeout_s"))
     if only:
         pipe.nodes = _only(nodes, only, file)
@@ -288,9 +337,10 @@ def _positive_seconds(value) -> bool:
 
 
 def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base_dir: Path,
-                overrides: dict, err: _Errors) -> NodeSpec | None:
+                overrides: dict, err: _Errors, unchecked: list | None = None) -> NodeSpec | None:
     """One entry of ``nodes`` at YAML path ``p``: id, fields, service, params (file, then
-    ``overrides``), inputs, restart policy, required inputs and the service's own check.
+    ``overrides``), inputs, restart policy, required inputs and the service's own check
+    (for a plugin folder only if ``unchecked`` is None, else its id is added there).
     Returns None if the node cannot be built (bad id, duplicate id, unknown service)."""
     if not isinstance(nraw, dict):
         err("each node is a mapping with at least 'id' and 'service'", *p)
@@ -313,29 +363,52 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
     except mf.ManifestError as e:
         err(str(e), *p, "service", node=nid, fld="service")
         return None
-    given = dict(nraw.get("params") or {})
+    given = _mapping(nraw, "params", p, nid, err)
     given.update(overrides.get(nid, {}))
     params = _check_params(manifest, given, p, nid, err, base_dir, set(overrides.get(nid, {})))
-    inputs = _check_inputs(manifest, nraw.get("inputs") or {}, p, nid, err)
+    inputs = _check_inputs(manifest, _mapping(nraw, "inputs", p, nid, err), p, nid, err)
     restart = nraw.get("restart", defaults.get("restart", "on-failure"))
-    if restart not in RESTART_POLICIES:
+    if not isinstance(restart, str) or restart not in RESTART_POLICIES:
         err(f"got {restart!r}; accepted: {', '.join(RESTART_POLICIES)}", *p, "restart",
             node=nid, fld="restart")
+    max_restarts = nraw.get("max_restarts", defaults.get("max_restarts", 3))
+    if isinstance(max_restarts, bool) or not isinstance(max_restarts, int) or max_restarts < 0:
+        err(f"got {max_restarts!r}; accepted: a whole number >= 0", *p, "max_restarts",
+            node=nid, fld="max_restarts")
+        max_restarts = 3
+    backoff_s = nraw.get("backoff_s", defaults.get("backoff_s", 0.5))
+    if isinstance(backoff_s, bool) or not isinstance(backoff_s, (int, float)) or \
+            not 0 <= backoff_s < float("inf"):
+        err(f"got {backoff_s!r}; accepted: seconds >= 0", *p, "backoff_s", node=nid,
+            fld="backoff_s")
+        backoff_s = 0.5
     watchdog_s = nraw.get("watchdog_s", defaults.get("watchdog_s", WATCHDOG_S))
     if not (watchdog_s == 0 or _positive_seconds(watchdog_s)):
         err(f"got {watchdog_s!r}; a number of seconds above 0, or 0 for no watchdog", *p,
             "watchdog_s", node=nid, fld="watchdog_s")
         watchdog_s = WATCHDOG_S
-    spec = NodeSpec(nid, service, manifest, params, inputs, restart,
-                    int(nraw.get("max_restarts", defaults.get("max_restarts", 3))),
-                    float(nraw.get("backoff_s", defaults.get("backoff_s", 0.5))),
-                    err.loader.line(*p), watchdog_s=float(watchdog_s))
+    spec = NodeSpec(nid, service, manifest, params, inputs, restart, int(max_restarts),
+                    float(backoff_s), err.loader.line(*p), watchdog_s=float(watchdog_s))
     for iname, port in manifest.inputs.items():
         if port.required and iname not in inputs:
             err(f"required input {iname!r} ({port.schema}) is not wired", *p, node=nid,
                 fld=f"inputs.{iname}")
-    _run_service_check(manifest, params, p, nid, err)
+    if unchecked is not None and mf.is_plugin_folder(manifest):
+        if manifest.stage or manifest.check:
+            unchecked.append(nid)
+    else:
+        _run_service_check(manifest, params, p, nid, err)
     return spec
+
+
+def _mapping(nraw: dict, key: str, p: tuple, nid: str, err: _Errors) -> dict:
+    """The node's ``key`` (params, inputs) as a dict; anything but a mapping is an error."""
+    value = nraw.get(key) or {}
+    if not isinstance(value, dict):
+        err(f"must be a mapping ({NODE_KEYS[key]}), got {type(value).__name__} {value!r}",
+            *p, key, node=nid, fld=key)
+        return {}
+    return dict(value)
 
 
 def _check_params(manifest: mf.Manifest, given: dict, p: tuple, nid: str, err: _Errors,

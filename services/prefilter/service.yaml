@@ -26,6 +26,8 @@ params:
   notch_max_hz: {type: float, default: 0.0, min: 0, unit: Hz, help: "dynamic: highest notch frequency; 0: 0.45 times the sample rate"}
   notch_slew_hz_s: {type: float, default: 100.0, min: 0, unit: Hz/s, help: "dynamic: fastest change of a fundamental notch (harmonic k: k times it)"}
   notch_block_s: {type: float, default: 0.005, min: 0, unit: s, help: "dynamic: the notches are retuned every this much sensor time"}
+  max_gyro_rad_s: {type: float, default: 1000.0, min: 0, unit: rad/s, help: "a gyro value beyond this (no MEMS gyro reaches it: a damaged field) is held like a NaN and counted (out_of_range_values)"}
+  max_accel_m_s2: {type: float, default: 10000.0, min: 0, unit: m/s^2, help: "an accelerometer value beyond this is held like a NaN and counted (out_of_range_values)"}
   log_every: {type: int, default: 1, min: 0, help: "log every n-th batch to Rerun (0: never)"}
 example: |
   - id: lpf

@@ -28,6 +28,9 @@ if TYPE_CHECKING:
     from imuflow.io.mavlink.decoder import MavlinkDecoder
 
 _USED = ("IMU", "GPS", "GPA", "MAG", "ATT", "AHR")   # message names without the instance digit
+_NEEDED = {"IMU": ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ"),
+           "GPS": ("Status", "Lat", "Lng", "Alt"), "MAG": ("MagX", "MagY", "MagZ"),
+           "ATT": ("Roll", "Pitch", "Yaw")}   # the columns each message must have to be read
 _GPA_MAX_AGE_NS = units.S   # a GPS row takes the accuracies of a GPA at most this much older
 
 
@@ -41,6 +44,9 @@ def feed(dec: MavlinkDecoder, name: str, cols: dict[str, np.ndarray]) -> None:
     if base not in _USED:
         dec._c["ignored"] += n
         return
+    # only numeric, one-value columns are read: a damaged FMT can type a column as text or
+    # an array, and such a column is then as good as missing
+    cols = {k: v for k, v in cols.items() if v.dtype.kind in "iuf" and v.ndim == 1}
     if "TimeUS" in cols:
         t = cols["TimeUS"].astype(np.int64) * units.US
     elif "TimeMS" in cols:
@@ -48,7 +54,14 @@ def feed(dec: MavlinkDecoder, name: str, cols: dict[str, np.ndarray]) -> None:
     else:
         dec._c["no_clock"] += n
         return
+    need = _NEEDED.get(base if name != "AHR2" else "ATT", ())
+    if any(k not in cols for k in need):   # a FMT without the fields (a damaged log)
+        dec._c["bad_data"] += n
+        return
     suffix = name[len(base):]
+    if not suffix.isdigit() and suffix:
+        dec._c["ignored"] += n
+        return
     if "I" in cols:
         inst = cols["I"].astype(np.int64)
     else:
@@ -82,6 +95,8 @@ def _stream(dec: MavlinkDecoder, name, kind, source, instance, **info) -> Stream
 
 
 def _chunk(s: Stream, t: np.ndarray, data: dict) -> None:
+    if not len(t):                 # every row dropped (NaN) and counted
+        return
     data["t_ns"] = t
     data["arrival_ns"] = t.copy()  # logged on board: no separate arrival clock
     s.chunks.append(data)
