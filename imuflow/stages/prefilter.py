@@ -203,7 +203,7 @@ class Prefilter(Checked, RetimedImuStage):
                     self._stream_rate(batch) == self.rate:
                 self.dynamic.queue_targets(self._batch_targets)
                 self._batch_targets = None
-        out = super().process(batch)
+        out = super().process(self._screen(batch))
         if self.dynamic is not None:
             self.report.info["notch_hz"] = ", ".join(
                 "off" if not np.isfinite(f) else f"{f:.2f}" for f in self.dynamic.centre_hz)
@@ -241,9 +241,6 @@ class Prefilter(Checked, RetimedImuStage):
         """The params, and the design at ``fs_hz`` (a stream at another rate redesigns)."""
         p = cls.from_params(params).params
         design(p, p.fs_hz)
-
-    def process(self, samples):
-        return super().process(self._screen(samples))
 
     def _screen(self, samples):
         """Values beyond any IMU's range (``max_gyro_rad_s``, ``max_accel_m_s2``: 1e30 from a
