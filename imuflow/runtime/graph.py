@@ -315,7 +315,7 @@ def _check_top_level(raw: dict, file: str, err: _Errors) -> str:
             "name", fld="name")
         name = "pipeline"
     timeout = raw.get("timeout_s")
-    if timeout is not None and not _positive_seconds(timeout):
+    if timeout is not None and not _seconds(timeout):
         err(f"got {timeout!r}; a number of seconds above 0", "timeout_s", fld="timeout_s")
     for section, keys in (("zenoh", ZENOH_KEYS), ("rerun", RERUN_KEYS), ("record", RECORD_KEYS)):
         value = raw.get(section)
@@ -330,10 +330,10 @@ def _check_top_level(raw: dict, file: str, err: _Errors) -> str:
     return name
 
 
-def _positive_seconds(value) -> bool:
-    """A finite number of seconds above 0 (not a bool, not NaN or inf)."""
+def _seconds(value, zero: bool = False) -> bool:
+    """A finite number of seconds above 0 (or 0 where ``zero``); not a bool, NaN or inf."""
     return isinstance(value, (int, float)) and not isinstance(value, bool) and \
-        math.isfinite(value) and value > 0
+        math.isfinite(value) and (value > 0 or (zero and value == 0))
 
 
 def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base_dir: Path,
@@ -377,13 +377,12 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
             node=nid, fld="max_restarts")
         max_restarts = 3
     backoff_s = nraw.get("backoff_s", defaults.get("backoff_s", 0.5))
-    if isinstance(backoff_s, bool) or not isinstance(backoff_s, (int, float)) or \
-            not 0 <= backoff_s < float("inf"):
+    if not _seconds(backoff_s, zero=True):
         err(f"got {backoff_s!r}; accepted: seconds >= 0", *p, "backoff_s", node=nid,
             fld="backoff_s")
         backoff_s = 0.5
     watchdog_s = nraw.get("watchdog_s", defaults.get("watchdog_s", WATCHDOG_S))
-    if not (watchdog_s == 0 or _positive_seconds(watchdog_s)):
+    if not _seconds(watchdog_s, zero=True):
         err(f"got {watchdog_s!r}; a number of seconds above 0, or 0 for no watchdog", *p,
             "watchdog_s", node=nid, fld="watchdog_s")
         watchdog_s = WATCHDOG_S

@@ -138,7 +138,6 @@ class Runner:
         self.quiet = quiet
         self.drain_timeout_s = drain_timeout_s
         self.procs: dict[str, NodeProc] = {}
-        self.statuses: dict[str, object] = {}        # node -> its latest status
         self.run_statuses: dict[str, dict] = {}      # node -> incarnation -> its last status
         self.stop_requested = 0
         self.t_stop: float | None = None   # time.monotonic() of the first stop request
@@ -204,12 +203,14 @@ class Runner:
         except Exception:
             return
         with self._lock:
-            prev = self.statuses.get(st.node)
-            if prev is not None and prev.header.incarnation > st.header.incarnation:
-                return            # a late status of an earlier run of the node
-            self.statuses[st.node] = st
             self.run_statuses.setdefault(st.node, {})[st.header.incarnation] = st
         self.watchdog.observe(st)
+
+    def latest_status(self, nid: str):
+        """The last status of the node's latest run, or None."""
+        with self._lock:
+            runs = self.run_statuses.get(nid)
+            return runs[max(runs)] if runs else None
 
     def _add_recorder(self) -> None:
         rec = self.pipe.record
@@ -412,8 +413,8 @@ class Runner:
     def _gave_up(self, p: NodeProc, code) -> None:
         self.failed.append(p.spec.id)
         with self._lock:
-            st = self.statuses.get(p.spec.id)
-        error = st.last_error if st is not None and st.header.incarnation == p.incarnation else ""
+            st = self.run_statuses.get(p.spec.id, {}).get(p.incarnation)
+        error = st.last_error if st is not None else ""
         self._say(p.spec.id, f"failed for good (exit code {code})" +
                   (f": {error}" if error else "") + "; last log lines:")
         for line in _tail(p.log_path, 15) or ["(the log is empty)"]:
@@ -624,9 +625,8 @@ class Runner:
         # a last look for final statuses that are still in flight
         deadline = time.monotonic() + 1.0
         while time.monotonic() < deadline:
-            with self._lock:
-                if all(getattr(self.statuses.get(n), "final", False) for n in self.procs):
-                    break
+            if all(getattr(self.latest_status(n), "final", False) for n in self.procs):
+                break
             time.sleep(0.02)
         if self.rerun_mode == "save":
             from imuflow.runtime import rerun_sink
@@ -644,8 +644,8 @@ class Runner:
                     self._say("runner", f"Rerun merge failed: {message}")
                     self.failed.append("rerun")
         with self._lock:
-            statuses = dict(self.statuses)
             runs = {nid: dict(r) for nid, r in self.run_statuses.items()}
+        statuses = {nid: r[max(r)] for nid, r in runs.items() if r}
         summary = {nid: {"state": p.state, "restarts": p.incarnation, "exit_codes": p.exit_codes,
                          "counters": _counters_over_runs(runs.get(nid, {})),
                          "runs": [{"incarnation": inc, "counters": dict(st.counters)}
