@@ -1,7 +1,10 @@
 """The full graph at 1 kHz for an hour, and the default pipeline's wall time (issue 7).
 
     .venv/bin/python benchmarks/bench_full_graph.py [--duration-s 3600] [--rate-hz 1000]
-                                                    [--default-runs 3] [--skip-full]
+                                                    [--default-runs 3] [--skip-full] [--speed 1]
+
+With ``--speed 1`` the simulator paces the flight in real time: a soak (an hour of wall time
+for ``--duration-s 3600``), with every process's RSS printed at each ``--soak-marks-min``.
 
 1. A 1 h paper-like flight (the paper's scenario lengthened to ``--duration-s``, level at
    300 m/s due north, GNSS lost 120-150 s) at 1 kHz (3.6 M IMU samples, batches of 1000)
@@ -36,7 +39,7 @@ REPO = Path(__file__).resolve().parents[1]
 IMUFLOW = [sys.executable, "-m", "imuflow"]
 
 
-def full_graph(duration_s: float, rate_hz: float) -> dict:
+def full_graph(duration_s: float, rate_hz: float, speed: float = 0.0) -> dict:
     rare = 60   # log one batch (1 s at 1 kHz) in 60 to Rerun from the IMU stages
     return {
         "name": "full-graph-1khz",
@@ -45,7 +48,8 @@ def full_graph(duration_s: float, rate_hz: float) -> dict:
         "nodes": [
             {"id": "sim", "service": "source_sim",
              "params": {"scenario": "paper", "duration_s": duration_s, "rate_hz": rate_hz,
-                        "batch": 1000, "truth_decimation": 100, "log_every": rare, "seed": 1}},
+                        "batch": 1000, "truth_decimation": 100, "log_every": rare, "seed": 1,
+                        "speed": speed}},
             {"id": "lpf", "service": "prefilter", "inputs": {"imu": "sim/imu"},
              "params": {"passband_hz": 10, "stopband_hz": 20, "attenuation_db": 60,
                         "log_every": rare}},
@@ -107,11 +111,11 @@ def mb(x):
     return f"{x / 1e6:.0f}"
 
 
-def run_full(duration_s: float, rate_hz: float, keep: Path | None, extra=()) -> dict:
+def run_full(duration_s: float, rate_hz: float, keep: Path | None, extra=(), speed: float = 0.0) -> dict:
     work = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="bench_full_graph_"))
     work.mkdir(parents=True, exist_ok=True)
     run_dir = work / "run"
-    pipe = full_graph(duration_s, rate_hz)
+    pipe = full_graph(duration_s, rate_hz, speed)
     text = yaml.safe_dump(pipe, sort_keys=False).replace("{run}", str(run_dir))
     path = work / "full-graph.yaml"
     path.write_text(text)
@@ -121,7 +125,7 @@ def run_full(duration_s: float, rate_hz: float, keep: Path | None, extra=()) -> 
     sampler = MemorySampler(run_dir, proc.pid)
     sampler.t0 = t0
     sampler.start()
-    out, _ = proc.communicate(timeout=1800)
+    out, _ = proc.communicate(timeout=1800 + (duration_s / speed if speed else 0.0))
     wall = time.monotonic() - t0
     sampler.stop.set()
     sampler.join()
@@ -137,7 +141,7 @@ def run_full(duration_s: float, rate_hz: float, keep: Path | None, extra=()) -> 
             "files": files, "run_dir": str(run_dir)}
 
 
-def report_full(r: dict, duration_s: float, rate_hz: float) -> None:
+def report_full(r: dict, duration_s: float, rate_hz: float, marks_min=()) -> None:
     s = r["summary"]
     n_imu = int(round(duration_s * rate_hz)) + 1
     print(f"\n== full graph: {duration_s:g} s at {rate_hz:g} Hz ({n_imu:,} IMU samples) ==")
@@ -179,6 +183,14 @@ def report_full(r: dict, duration_s: float, rate_hz: float) -> None:
         t = [p[0] for p in pts]
         row = [min(pts, key=lambda p: abs(p[0] - (t[0] + k / 10 * (t[-1] - t[0]))))[1] for k in range(11)]
         print(f"{nid:8s} {t[0]:5.1f}-{t[-1]:5.1f} s  " + " ".join(f"{x / 1e6:4.0f}" for x in row))
+    if marks_min:
+        print("\nRSS (MB) at minutes " + ", ".join(f"{m:g}" for m in marks_min)
+              + " of the run (the sample nearest each mark; '-' before a process starts or after it ends):")
+        for nid, pts in r["mem"].items():
+            def near(m):
+                p = min(pts, key=lambda p: abs(p[0] - 60.0 * m))
+                return f"{p[1] / 1e6:6.0f}" if abs(p[0] - 60.0 * m) < 30.0 else f"{'-':>6s}"
+            print(f"{nid:8s} " + " ".join(near(m) for m in marks_min))
     nav = r["nav"]
     print(f"\nnav_eval: RMS while GNSS valid horizontal {nav['rms_horizontal_gnss_m']:.2f} m, "
           f"max {nav['max_horizontal_m']:.1f} m, outages "
@@ -217,6 +229,10 @@ def main(argv=None):
     ap.add_argument("--keep", help="folder for the full graph's run (default: a temporary one)")
     ap.add_argument("--no-rerun", action="store_true", help="run the full graph without Rerun logging "
                     "(to tell the viewer's share of time and memory)")
+    ap.add_argument("--speed", type=float, default=0.0,
+                    help="simulator pacing of the full graph: 0 as fast as it runs, 1 real time (a soak)")
+    ap.add_argument("--soak-marks-min", type=float, nargs="*", default=[0.5, 30, 60],
+                    help="minutes at which every process's RSS is printed (default 0.5 30 60)")
     a = ap.parse_args(argv)
     print(f"Python {sys.version.split()[0]}, {os.cpu_count()} cores, load average "
           + " ".join(f"{x:.1f}" for x in os.getloadavg()))
@@ -224,8 +240,8 @@ def main(argv=None):
         walls = run_default(a.default_runs)
         print(f"default pipeline: min {min(walls):.1f} s, max {max(walls):.1f} s over {len(walls)} runs")
     if not a.skip_full:
-        r = run_full(a.duration_s, a.rate_hz, a.keep, ["--no-rerun"] if a.no_rerun else [])
-        report_full(r, a.duration_s, a.rate_hz)
+        r = run_full(a.duration_s, a.rate_hz, a.keep, ["--no-rerun"] if a.no_rerun else [], a.speed)
+        report_full(r, a.duration_s, a.rate_hz, a.soak_marks_min)
     print("load average at the end " + " ".join(f"{x:.1f}" for x in os.getloadavg()))
 
 

@@ -18,14 +18,19 @@ IMU = ("gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
 
 def topics(path):
     """topic -> {array name: concatenated values} of every ImuBatch topic of a recording."""
-    out, report = {}, ReadReport()
+    out, seqs, report = {}, {}, ReadReport()
     for topic, schema, _, data, _, _ in iter_messages(path, report=report):
         if schema != "ImuBatch":
             continue
         m = codec(schema).decode(data)
+        seqs.setdefault(topic, []).append(m.header.seq)
         if len(m):
             out.setdefault(topic, []).append({k: v.copy() for k, v in m.arrays.items() if v.size})
     assert report.complete, report.error
+    # every batch of each topic recorded once, in order (a shifted or missing batch would
+    # otherwise show up only as a numeric mismatch downstream)
+    for topic, seq in seqs.items():
+        assert seq == list(range(seq[0], seq[0] + len(seq))), (topic, seq)
     return {t: {k: np.concatenate([b[k] for b in bs]) for k in bs[0]} for t, bs in out.items()}
 
 
