@@ -199,11 +199,12 @@ class Codec:
                 parts.append(payload)
         return b"".join(parts)
 
-    def encode_eos(self, header, reason: str, messages: int, samples: int) -> bytes:
-        """The end-of-stream message: arrays empty, ``header.eos`` set."""
+    def encode_eos(self, header, reason: str, messages: int, samples: int, tag: bytes = b"") -> bytes:
+        """The end-of-stream message: arrays empty, ``header.eos`` set (``tag``: see
+        :func:`imuflow.runtime.eos.eos_tag`)."""
         h = Header()
         h.CopyFrom(header)
-        h.eos.CopyFrom(EndOfStream(messages=messages, samples=samples, reason=reason))
+        h.eos.CopyFrom(EndOfStream(messages=messages, samples=samples, reason=reason, tag=tag))
         return self.encode(h)
 
     # -- decoding -------------------------------------------------------------------------

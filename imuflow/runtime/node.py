@@ -39,6 +39,7 @@ import numpy as np
 
 from imuflow.errors import EXIT_USER_ERROR, UserInputError
 from imuflow.manifest import redact
+from imuflow.runtime.eos import eos_is_genuine, eos_tag
 from imuflow.runtime import transport
 from imuflow.msg.codec import SCHEMA_VERSION, CodecError, Header, Message, codec
 from imuflow.msg.imu import ACCEL, GYRO
@@ -72,6 +73,7 @@ class NodeConfig:
     entry: object = None     # resolved Python entry: "path/file.py:Name" or "module:Name"
     service_name: str = ""
     secrets: list = field(default_factory=list)   # params never shown (manifest ``secret``)
+    eos_key: str = ""        # the run's end-of-stream key (imuflow.runtime.eos); never shown
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -93,6 +95,7 @@ class _InputState:
     replayed_until_ns: int | None = None  # a restarted publisher's resent past ends here
     replayed: int = 0             # samples of that past dropped so far
     subscriber: object = None
+    verify_eos: bool = False      # the publisher signs its end-of-stream (same runner)
 
 
 class Node:
@@ -142,7 +145,8 @@ class Node:
             self._samples_out[out] = 0
         self._inputs: dict[str, _InputState] = {}
         for name, spec in config.inputs.items():
-            st = _InputState(name, spec["key"], spec["schema"])
+            st = _InputState(name, spec["key"], spec["schema"],
+                             verify_eos=bool(spec.get("verify_eos")))
             st.subscriber = self.session.declare_subscriber(
                 spec["key"], self._make_callback(name))
             self._inputs[name] = st
@@ -334,6 +338,15 @@ class Node:
         if h.schema_version > SCHEMA_VERSION:
             self.count("newer_schema")
         prev = st.last_seq.get(h.node)
+        if msg.is_eos and st.verify_eos and \
+                not eos_is_genuine(self.config.eos_key, st.key, h.incarnation, h.eos.tag):
+            self.count("forged_eos")
+            n = self.counters["forged_eos"]
+            if n & (n - 1) == 0:   # the 1st, 2nd, 4th, 8th, ...: a flood does not flood the log
+                self.warn(f"input {name!r} ({st.key}): an end-of-stream claiming to be from "
+                          f"{h.node!r} without this run's tag was ignored ({n} so far): it did "
+                          "not come from the publisher")
+            return None
         if msg.is_eos and h.seq >= RUNNER_EOS_SEQ:
             prev = None  # an end-of-stream the runner sent on a dead or finished node's behalf
         if prev is not None:
@@ -488,8 +501,9 @@ class Node:
         for out, spec in self.config.outputs.items():
             try:
                 self._wait_matched(out)
+                tag = eos_tag(self.config.eos_key, spec["key"], self.config.incarnation)
                 payload = codec(spec["schema"]).encode_eos(
-                    self.header(out), reason, self._seq[out], self._samples_out[out])
+                    self.header(out), reason, self._seq[out], self._samples_out[out], tag=tag)
                 self._publishers[out].put(payload)
             except Exception as e:
                 self.log.error("end-of-stream on %r not sent: %s", out, e)

@@ -33,6 +33,7 @@ from imuflow.errors import EXIT_USER_ERROR
 from imuflow.runtime import transport
 from imuflow.runtime.graph import NodeSpec, Pipeline
 from imuflow.manifest import redact, resolve
+from imuflow.runtime.eos import eos_tag, new_run_key
 from imuflow.runtime.node import NodeConfig
 from imuflow.runtime.watchdog import STALL_RESTART_S, Watchdog
 
@@ -138,6 +139,7 @@ class Runner:
         self.quiet = quiet
         self.drain_timeout_s = drain_timeout_s
         self.procs: dict[str, NodeProc] = {}
+        self.eos_key = new_run_key()   # signs every end-of-stream of this run (runtime/eos.py)
         self.run_statuses: dict[str, dict] = {}      # node -> incarnation -> its last status
         self.stop_requested = 0
         self.t_stop: float | None = None   # time.monotonic() of the first stop request
@@ -254,7 +256,11 @@ class Runner:
         for name, (src, out) in spec.inputs.items():
             schema = (spec.manifest.inputs[name].schema if name in spec.manifest.inputs
                       else spec.input_schemas.get(name) or pipe.nodes[src].manifest.outputs[out].schema)
-            inputs[name] = {"key": pipe.key(src, out), "schema": schema}
+            publisher = pipe.nodes.get(src)
+            # only a publisher this runner starts shares its end-of-stream key
+            verify = publisher is not None and not publisher.manifest.is_command and \
+                not spec.manifest.is_command
+            inputs[name] = {"key": pipe.key(src, out), "schema": schema, "verify_eos": verify}
         outputs = {out: {"key": pipe.key(spec.id, out), "schema": port.schema,
                          "consumers": len(pipe.consumers(spec.id, out)),
                          "consumer_nodes": sorted({n for n, _ in pipe.consumers(spec.id, out)})}
@@ -274,7 +280,7 @@ class Runner:
                           outputs=outputs, run_id=self.run_id, run_dir=str(self.run_dir),
                           zenoh_mode=self.node_mode, zenoh_connect=self.node_connect,
                           rerun=rerun, incarnation=incarnation, source=spec.is_source,
-                          entry=entry, secrets=spec.manifest.secrets)
+                          entry=entry, secrets=spec.manifest.secrets, eos_key=self.eos_key)
 
     def _spawn(self, np_: NodeProc) -> None:
         np_.config = self._config(np_.spec, np_.incarnation)
@@ -408,7 +414,8 @@ class Runner:
         spec = p.config.outputs[out]
         h = Header(schema_version=SCHEMA_VERSION, node=p.spec.id, incarnation=p.incarnation,
                    seq=RUNNER_EOS_SEQ, publish_time_ns=time.time_ns())
-        self.session.put(spec["key"], codec(spec["schema"]).encode_eos(h, reason, 0, 0))
+        tag = eos_tag(self.eos_key, spec["key"], p.incarnation)
+        self.session.put(spec["key"], codec(spec["schema"]).encode_eos(h, reason, 0, 0, tag=tag))
 
     def _gave_up(self, p: NodeProc, code) -> None:
         self.failed.append(p.spec.id)

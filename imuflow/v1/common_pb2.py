@@ -24,17 +24,17 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x17imuflow/v1/common.proto\x12\nimuflow.v1\"@\n\x0b\x45ndOfStream\x12\x10\n\x08messages\x18\x01 \x01(\x04\x12\x0f\n\x07samples\x18\x02 \x01(\x04\x12\x0e\n\x06reason\x18\x03 \x01(\t\"\xa5\x01\n\x06Header\x12\x16\n\x0eschema_version\x18\x01 \x01(\r\x12\x0b\n\x03seq\x18\x02 \x01(\x04\x12\x0c\n\x04node\x18\x03 \x01(\t\x12\x13\n\x0bincarnation\x18\x04 \x01(\r\x12\x17\n\x0fpublish_time_ns\x18\x05 \x01(\x03\x12$\n\x03\x65os\x18\x06 \x01(\x0b\x32\x17.imuflow.v1.EndOfStream\x12\x14\n\x0cwatermark_ns\x18\x07 \x01(\x10*/\n\rAltitudeDatum\x12\x11\n\rALT_ELLIPSOID\x10\x00\x12\x0b\n\x07\x41LT_MSL\x10\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x17imuflow/v1/common.proto\x12\nimuflow.v1\"M\n\x0b\x45ndOfStream\x12\x10\n\x08messages\x18\x01 \x01(\x04\x12\x0f\n\x07samples\x18\x02 \x01(\x04\x12\x0e\n\x06reason\x18\x03 \x01(\t\x12\x0b\n\x03tag\x18\x04 \x01(\x0c\"\xa5\x01\n\x06Header\x12\x16\n\x0eschema_version\x18\x01 \x01(\r\x12\x0b\n\x03seq\x18\x02 \x01(\x04\x12\x0c\n\x04node\x18\x03 \x01(\t\x12\x13\n\x0bincarnation\x18\x04 \x01(\r\x12\x17\n\x0fpublish_time_ns\x18\x05 \x01(\x03\x12$\n\x03\x65os\x18\x06 \x01(\x0b\x32\x17.imuflow.v1.EndOfStream\x12\x14\n\x0cwatermark_ns\x18\x07 \x01(\x10*/\n\rAltitudeDatum\x12\x11\n\rALT_ELLIPSOID\x10\x00\x12\x0b\n\x07\x41LT_MSL\x10\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'imuflow.v1.common_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
-  _globals['_ALTITUDEDATUM']._serialized_start=273
-  _globals['_ALTITUDEDATUM']._serialized_end=320
+  _globals['_ALTITUDEDATUM']._serialized_start=286
+  _globals['_ALTITUDEDATUM']._serialized_end=333
   _globals['_ENDOFSTREAM']._serialized_start=39
-  _globals['_ENDOFSTREAM']._serialized_end=103
-  _globals['_HEADER']._serialized_start=106
-  _globals['_HEADER']._serialized_end=271
+  _globals['_ENDOFSTREAM']._serialized_end=116
+  _globals['_HEADER']._serialized_start=119
+  _globals['_HEADER']._serialized_end=284
 # @@protoc_insertion_point(module_scope)

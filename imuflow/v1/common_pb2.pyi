@@ -14,14 +14,16 @@ ALT_ELLIPSOID: AltitudeDatum
 ALT_MSL: AltitudeDatum
 
 class EndOfStream(_message.Message):
-    __slots__ = ("messages", "samples", "reason")
+    __slots__ = ("messages", "samples", "reason", "tag")
     MESSAGES_FIELD_NUMBER: _ClassVar[int]
     SAMPLES_FIELD_NUMBER: _ClassVar[int]
     REASON_FIELD_NUMBER: _ClassVar[int]
+    TAG_FIELD_NUMBER: _ClassVar[int]
     messages: int
     samples: int
     reason: str
-    def __init__(self, messages: _Optional[int] = ..., samples: _Optional[int] = ..., reason: _Optional[str] = ...) -> None: ...
+    tag: bytes
+    def __init__(self, messages: _Optional[int] = ..., samples: _Optional[int] = ..., reason: _Optional[str] = ..., tag: _Optional[bytes] = ...) -> None: ...
 
 class Header(_message.Message):
     __slots__ = ("schema_version", "seq", "node", "incarnation", "publish_time_ns", "eos", "watermark_ns")
