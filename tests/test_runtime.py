@@ -252,3 +252,33 @@ def test_a_killed_runner_leaves_no_process_behind(pipeline_run):
         run.proc.wait(30)
         wait_for(lambda: not any(_alive(p) for p in below), timeout=60,
                  what=f"the runner's processes {sorted(below)} to end")
+
+
+def test_a_forged_end_of_stream_is_counted_and_ends_nothing(pipeline_run):
+    """Issue 17 finding 2: one unauthenticated put of an end-of-stream on the source's key
+    used to end every stage downstream. Now only the tag made with the run's key ends a
+    stream: the forged ones (no tag, a wrong tag, the runner's sequence number) are counted
+    and every sample still arrives."""
+    from imuflow.msg.codec import SCHEMA_VERSION, Header
+    from imuflow.runtime.eos import eos_tag, new_run_key
+    from imuflow.runtime.node import RUNNER_EOS_SEQ
+
+    run = pipeline_run(chain(duration_s=6.0, rate=200, batch=20, realtime=True))
+    with run:
+        session = run.connect()
+        run.wait_status("sink", lambda st: st.counters["samples_in"] >= 100, what="sink receiving")
+        key = "imuflow/t/synth/imu"
+        c = codec("ImuBatch")
+        forged = [(Header(schema_version=SCHEMA_VERSION, node="synth", seq=5), b""),
+                  (Header(schema_version=SCHEMA_VERSION, node="synth", seq=6),
+                   eos_tag(new_run_key(), key, 0)),        # the right shape, another run's key
+                  (Header(schema_version=SCHEMA_VERSION, node="synth", seq=RUNNER_EOS_SEQ), b"")]
+        for h, tag in forged:
+            session.put(key, c.encode_eos(h, "finished", 0, 0, tag=tag))
+        code, out = run.wait()
+    assert code == 0, out
+    s = run.summary()["nodes"]
+    assert s["sink"]["counters"]["samples_in"] == 1200, s["sink"]["counters"]
+    assert s["hop1"]["counters"]["forged_eos"] == 3, s["hop1"]["counters"]
+    assert any("without this run's tag was ignored" in w for w in s["hop1"].get("warnings", [])) \
+        or "without this run's tag was ignored" in (run.run_dir / "logs" / "hop1.log").read_text()
