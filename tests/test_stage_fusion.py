@@ -377,3 +377,36 @@ def test_align_attitude_takes_the_autopilots_attitude_input():
     assert run.report.info["alignment"] == ("aligned (attitude): the autopilot's attitude "
                                             "estimate")
     assert abs(np.degrees(run.outputs["nav"][-1].solution.euler[-1, 2]) + 72.0) < 0.5
+
+
+def test_a_long_flight_keeps_the_fix_table_and_the_innovation_records_bounded():
+    """Flat memory (issue 17): over 600 s with fixes at 1 Hz the stage forgets the fixes no
+    row can need and keeps only the newest innovation records, and the outage flags stay
+    those of every fix (recomputed here from the fixes sent: rows more than outage_s after
+    the last fix)."""
+    from imuflow.sim.scenario import Simulator
+
+    d = Simulator({"scenario": "paper", "seed": 3, "duration_s": 600.0,
+                   "gnss": {"base": "paper", "outages_s": [[500.0, 530.0]]}}).run()
+    i = d["imu"]
+    imu, gnss = ImuSamples(i["t_ns"], i["gyro"], i["accel"], rate_hz=100.0), d["gnss"]
+    streams = Streams({"imu", "gnss"})
+    stage = Fusion.from_params(streams=streams)
+    run = harness.StageRun(stage)
+    for name, batch in chunks(imu, gnss, 5.0):
+        if name == "gnss" and len(batch["t_ns"]):
+            streams.advance("gnss", batch["t_ns"][-1])
+        run.feed(name, batch)
+    streams.end("gnss")
+    run.finish()
+    t, _, flags = rows(run)
+    assert len(gnss["t_ns"]) > 550 and len(stage._fixes) < 100, len(stage._fixes)
+    assert stage.ekf.innovations.maxlen == 10_000
+    fixes = np.sort(gnss["t_ns"])
+    j = np.searchsorted(fixes, t, side="right") - 1
+    since = np.where(j >= 0, t - fixes[np.maximum(j, 0)], np.iinfo(np.int64).max)
+    expect = since > int(stage.params.outage_s * 1e9)
+    # from the first fix used as a measurement on (the one that aligns the filter is not one)
+    aligned = ((flags & NavFlag.ALIGNING) == 0) & (t > t[0] + 3_000_000_000)
+    assert aligned.sum() > 5500 and expect[aligned].sum() > 250
+    assert np.array_equal(((flags & NavFlag.GNSS_OUTAGE) != 0)[aligned], expect[aligned])

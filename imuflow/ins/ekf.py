@@ -166,6 +166,10 @@ class EkfConfig:
         Share (0 to 1) of a fix's stated position variance that is correlated; the rest is
         the white measurement noise R. The simulated receiver's default (white 1/1/2 m,
         Gauss-Markov 2/2/4 m, :mod:`imuflow.sim.gnss`) has 0.8.
+    innovation_history : int
+        Newest innovation records kept in :attr:`Ekf.innovations` (about 0.7 kB each): the
+        default keeps a long offline run's whole history; a stage that reads them as they come
+        keeps only the roll-back window and what it has not read, so its memory stays flat.
     """
 
     lever_arm_m: object = (0.0, 0.0, 0.0)
@@ -190,6 +194,7 @@ class EkfConfig:
     align_min_speed_mps: float = 5.0
     gnss_error_tau_s: float = 0.0
     gnss_error_share: float = 0.0
+    innovation_history: int = 100_000
 
 
 # --------------------------------------------------------------------------------------
@@ -348,7 +353,7 @@ class Ekf:
         self._bank: HeadingBank | None = None   # in-flight alignment under way
         self._t_seen = None  # newest accepted IMU time (also before alignment)
         self.events = deque(maxlen=1000)
-        self.innovations = deque(maxlen=100000)
+        self.innovations = deque(maxlen=max(int(self.config.innovation_history), 1))
         self.stats = dict.fromkeys((
             "imu_samples", "imu_nan", "imu_time_backwards", "imu_gaps", "imu_unaligned",
             "fixes_received", "fixes_used", "fixes_rejected_gate", "fixes_skipped_fix_type",

@@ -178,7 +178,10 @@ class Fusion(Checked):
                             declination_rad=math.radians(p.declination_deg)
                             if math.isfinite(p.declination_deg) else None,
                             gnss_error_tau_s=p.gnss_error_tau_s,
-                            gnss_error_share=p.gnss_error_share)
+                            gnss_error_share=p.gnss_error_share,
+                            # read as they come (_new_innovations): the roll-back window and
+                            # what a batch brings is all that is needed; flat memory
+                            innovation_history=10_000)
         sigma = ekf.InitialSigma(att_rad=tuple(np.radians(p.init_att_sigma_deg)))
         self.ekf = ekf.Ekf(self.noise, sigma=sigma, config=cfg)
         self.period_ns = int(1e9 / p.output_rate_hz)
@@ -448,7 +451,24 @@ class Fusion(Checked):
         return (np.array([int(r["t_ns"]) for r in new], dtype=np.int64),
                 np.array([float(r["nis"]) for r in new]))
 
+    def _forget_fixes(self, before_ns: int) -> None:
+        """Forget the fixes that no row still to come needs (rows come in time order): those
+        older than ``before_ns`` except the newest accepted one, so the table of fixes stays
+        bounded on a flight of any length. ``before_ns`` lies ``outage_s`` plus the filter's
+        roll-back window behind the rows (a late fix re-issues records of that window)."""
+        old = [(t, ok, k) for k, (t, ok) in self._fixes.items() if t < before_ns]
+        if len(old) < 64:       # prune in steps, not on every batch
+            return
+        keep = max(((t, k) for t, ok, k in old if ok), default=None)
+        for _, _, k in old:
+            if keep is None or k != keep[1]:
+                del self._fixes[k]
+        self._fix_times = np.array(sorted(t for t, ok in self._fixes.values() if ok), dtype=np.int64)
+
     def _outage_flags(self, rows_ns) -> np.ndarray:
+        if len(rows_ns):
+            window_s = self.params.outage_s + 4 * max(self.ekf.config.max_delay_s, 1.0)
+            self._forget_fixes(int(rows_ns[0]) - int(window_s * 1e9))
         ft = self._fix_times
         if not ft.size:
             return np.full(len(rows_ns), int(NavFlag.GNSS_OUTAGE), dtype=np.uint32)
