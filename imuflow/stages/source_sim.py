@@ -3,6 +3,8 @@ chunk with the watermark of each chunk (:class:`imuflow.sim.scenario.Simulator`)
 
 from __future__ import annotations
 
+import time
+
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -112,8 +114,13 @@ class SimSource(Checked, Source):
                 break
             imu = chunk["imu"]
             pacer.wait_until(int(imu["t_ns"][-1]), start_ns=int(imu["t_ns"][0]))
+            # paced, a batch exists once its last sample does: that wall time is every sample's
+            # arrival, so the stages downstream (and a sink) can state the latency
+            arrival = (np.full(len(imu["t_ns"]), time.time_ns(), dtype=np.int64)
+                       if self.params.speed > 0 else None)
             out = {"imu": ImuSamples(imu["t_ns"], imu["gyro"], imu["accel"], rate_hz=self.rate,
-                                     sensor_id="sim", frame="FRD", flags=imu["flags"]),
+                                     sensor_id="sim", frame="FRD", flags=imu["flags"],
+                                     arrival_ns=arrival),
                    # an empty fix table between fixes and in outages still advances the watermark
                    "gnss": dict(chunk["gnss"], sensor_id="sim")}
             if len(chunk["truth"]["t_ns"]):
