@@ -12,7 +12,8 @@ Per input (a ``node/output`` of the pipeline), by its schema:
   the diagonal ENU covariance of the stated 1-sigma accuracies;
 - ``NavState`` -> ``/<node>/<output>/fix`` (``foxglove.LocationFix``, the fused track),
   ``.../pose`` (``foxglove.PoseInFrame``) and ``.../tf`` (``foxglove.FrameTransform`` of the
-  body frame ``<node>_frd`` in ``ned``, a local NED frame at the stream's first position;
+  body frame ``<node>_frd`` in ``ned``, one local NED frame at the first position of any
+  navigation input;
   rotation the body FRD -> NED attitude);
 - any other schema -> ``/<node>/<output>``: imuflow's own protobuf bytes with their descriptor
   set (Foxglove decodes them, as in the recording);
@@ -160,7 +161,7 @@ class FoxgloveTopics:
 
         self.clock = SensorClock()
         self._inputs = {name: (topic_of(key), schema) for name, (key, schema) in inputs.items()}
-        self._origin: dict[str, tuple] = {}
+        self._origin: tuple | None = None   # the one local NED frame of every nav topic
         self.fix_schema = _fx_schema(LocationFix)
         self.log_schema = _fx_schema(Log)
         self.pose_schema = _fx_schema(PoseInFrame)
@@ -241,11 +242,11 @@ class FoxgloveTopics:
         times = self.clock.log_times(sol.t_ns)
         ok = np.isfinite(sol.lat_rad) & np.isfinite(sol.lon_rad)
         alt = np.where(np.isfinite(sol.alt_m), sol.alt_m, 0.0)
-        if topic not in self._origin and ok.any():
+        if self._origin is None and ok.any():
             i0 = int(np.argmax(ok))
-            self._origin[topic] = (sol.lat_rad[i0], sol.lon_rad[i0], alt[i0])
-        ned = lla_to_ned(sol.lat_rad, sol.lon_rad, alt, *self._origin[topic]) \
-            if topic in self._origin else np.full((len(times), 3), np.nan)
+            self._origin = (sol.lat_rad[i0], sol.lon_rad[i0], alt[i0])
+        ned = lla_to_ned(sol.lat_rad, sol.lon_rad, alt, *self._origin) \
+            if self._origin is not None else np.full((len(times), 3), np.nan)
         body = f"{topic.strip('/').split('/')[0]}_frd"
         out = []
         for i, t in enumerate(times.tolist()):

@@ -94,8 +94,28 @@ class McapRecorder:
             self._channels[topic] = ch
         return ch
 
+    def _foreign_channel(self, topic: str, schema) -> int:
+        ch = self._channels.get(topic)
+        if ch is None:
+            key = ("foreign", schema.name, schema.encoding)
+            sid = self._schemas.get(key)
+            if sid is None:
+                sid = self._writer.register_schema(name=schema.name, encoding=schema.encoding,
+                                                   data=schema.data)
+                self._schemas[key] = sid
+            ch = self._writer.register_channel(topic=topic, message_encoding=schema.encoding,
+                                               schema_id=sid)
+            self._channels[topic] = ch
+        return ch
+
+    def write_foreign(self, topic: str, schema, data: bytes, log_time_ns: int) -> bool:
+        """Append one message of another schema than imuflow's (``schema`` with ``name``,
+        ``encoding`` and ``data``: the Foxglove channels of
+        :mod:`imuflow.io.foxglove_out`), message encoding that of the schema; as :meth:`write`."""
+        return self.write(topic, "", data, log_time_ns, log_time_ns, foreign=schema)
+
     def write(self, topic: str, schema: str, data: bytes, log_time_ns: int | None = None,
-              publish_time_ns: int | None = None, sequence: int = 0) -> bool:
+              publish_time_ns: int | None = None, sequence: int = 0, foreign=None) -> bool:
         """Append one message (the protobuf bytes of ``schema``) on channel ``topic``; False
         if the recording has failed (see the class docstring) and the message is not in it."""
         if self.error is not None:
@@ -105,7 +125,9 @@ class McapRecorder:
         self.messages += 1
         self._in_chunk += 1
         try:
-            self._writer.add_message(self._channel(topic, schema), log_time=now,
+            channel = self._channel(topic, schema) if foreign is None else \
+                self._foreign_channel(topic, foreign)
+            self._writer.add_message(channel, log_time=now,
                                      publish_time=publish_time_ns or now, data=data,
                                      sequence=sequence & 0xFFFFFFFF)
             clock = time.monotonic()

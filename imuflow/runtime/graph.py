@@ -22,7 +22,7 @@ TOP_LEVEL_KEYS = {
     "description": "free text",
     "zenoh": "{mode: peer|client, connect: [endpoints], listen: [endpoints], router: true|false}",
     "rerun": "{save: PATH, spawn: true, connect: URL, enabled: false}",
-    "record": "{path: PATH.mcap, topics: [patterns]}",
+    "record": "{path: PATH.mcap, topics: [patterns], foxglove: true|false}",
     "defaults": "{restart: never|on-failure|always, max_restarts: N, backoff_s: S, "
                 "watchdog_s: S}",
     "timeout_s": "wall-clock seconds after which the whole run is stopped and counts as failed",
@@ -43,7 +43,7 @@ NODE_KEYS = {
 RESTART_POLICIES = ("never", "on-failure", "always")
 ZENOH_KEYS = ("mode", "connect", "listen", "router")
 RERUN_KEYS = ("save", "spawn", "connect", "enabled")
-RECORD_KEYS = ("path", "topics", "rotate_mb", "rotate_s")
+RECORD_KEYS = ("path", "topics", "rotate_mb", "rotate_s", "foxglove")
 _ID = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
 MAX_FILE_BYTES = 1 << 20
 """Largest pipeline file read (a pipeline is a few kB; this bounds the parser's work)."""
@@ -327,6 +327,9 @@ def _check_top_level(raw: dict, file: str, err: _Errors) -> str:
         for k in value:
             if k not in keys:
                 err(f"unknown key; accepted: {', '.join(keys)}", section, k, fld=f"{section}.{k}")
+        if section == "record" and not isinstance(value.get("foxglove", False), bool):
+            err(f"got {value['foxglove']!r}; accepted: true or false", section, "foxglove",
+                fld="record.foxglove")
     return name
 
 

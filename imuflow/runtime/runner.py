@@ -235,7 +235,7 @@ class Runner:
         self.record_path = (self.run_dir / Path(path).name) if self.out_dir else Path(path).resolve()
         params = manifest.defaults()
         params.update({"path": str(self.record_path)})
-        for k in ("rotate_mb", "rotate_s"):
+        for k in ("rotate_mb", "rotate_s", "foxglove"):
             if k in rec:
                 params[k] = rec[k]
         rid = self.recorder_id()

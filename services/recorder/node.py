@@ -1,9 +1,14 @@
-"""Recorder: the received bytes of every wired topic into one MCAP file."""
+"""Recorder: the received bytes of every wired topic into one MCAP file; with ``foxglove``
+also each topic in Foxglove schemas and the nodes' status log (imuflow/io/foxglove_out.py)."""
 
+from collections import deque
 from pathlib import Path
 
 from imuflow.errors import UserInputError
+from imuflow.io.foxglove_out import FoxgloveTopics, StatusLog
 from imuflow.io.mcap_io import McapRecorder
+from imuflow.runtime import transport
+from imuflow.v1 import status_pb2
 
 
 class Recorder:
@@ -21,13 +26,30 @@ class Recorder:
         self.schemas = {name: spec["schema"] for name, spec in node.config.inputs.items()}
         node.info["path"] = str(path)
         self._said = False
+        self.fox = None
+        if p["foxglove"]:
+            self.fox = FoxgloveTopics({n: (self.keys[n], self.schemas[n]) for n in self.keys})
+            self.status_log, self.logs = StatusLog(), deque()
+            self.statuses = node.session.declare_subscriber(
+                transport.status_key(node.pipeline), self.on_status)
         self._check()
+
+    def on_status(self, sample):       # a Zenoh thread: written by the main thread
+        status = status_pb2.NodeStatus.FromString(sample.payload.to_bytes())
+        self.logs.extend(self.fox.log(self.status_log.update(status)))
 
     def on_message(self, name, msg):
         h = msg.header
-        if not self.rec.write(self.keys[name], self.schemas[name], msg.raw,
-                              publish_time_ns=h.publish_time_ns, sequence=h.seq):
+        ok = self.rec.write(self.keys[name], self.schemas[name], msg.raw,
+                            publish_time_ns=h.publish_time_ns, sequence=h.seq)
+        if self.fox is not None:
+            ok &= self._write_fox(self.fox.convert(name, msg))
+        if not ok:
             self._check()
+
+    def _write_fox(self, outs: list) -> bool:
+        outs = outs + [self.logs.popleft() for _ in range(len(self.logs))]
+        return all([self.rec.write_foreign(o.topic, o.schema, o.data, o.log_time_ns) for o in outs])
 
     def _check(self) -> None:
         """Say once that the recording failed; the counter follows every lost message."""
@@ -42,6 +64,9 @@ class Recorder:
                            "the rest of the pipeline goes on")
 
     def on_end(self):
+        if self.fox is not None:
+            self.statuses.undeclare()
+            self._write_fox([])
         self.rec.close()
         self._check()
         files = ", ".join(map(str, self.rec.files))
