@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schemas/pipeline.schema.json
 # The default pipeline (`make demo`): the paper's flight (Ma, Zheng & Wu 2007, section 5),
 # simulated with the paper's IMU error model, through the paper's IMU pre-processing and a
 # loosely coupled GNSS/INS filter, evaluated against the simulator's truth.

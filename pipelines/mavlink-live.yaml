@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/pipeline.schema.json
 # Live telemetry from a vehicle (or `imuflow mavlink-emulate --udp-out 127.0.0.1:14550 --scenario level`)
 # through the paper's pre-processing and the fusion. Telemetry radios carry the IMU at a few Hz
 # to 50 Hz: set the prefilter edges below the stream's Nyquist rate (the check uses fs_hz); a

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/pipeline.schema.json
 # The A/B experiment of Ma, Zheng & Wu 2007 (section 5, Fig. 7) for one seed, as a graph:
 # the same simulated flight through
 #   (A) direct Kalman integration: the raw IMU into the GNSS/INS filter with the data-sheet

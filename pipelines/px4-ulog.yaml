@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/pipeline.schema.json
 # A real PX4 log through the fusion: PX4's software-in-the-loop simulator (SITL), vehicle on the
 # ground, logged by PX4's logger as a ULog (../shared/data/px4/sample_logging_tagged_and_default_params.ulg,
 # 10.8 s: sensor_combined at 250 Hz, vehicle_gps_position at 19 Hz, the simulator's ground

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/pipeline.schema.json
 # Replay a recording (imuflow's own or a ROS 2 bag with sensor_msgs/Imu and NavSatFix) through
 # the pre-processing and the fusion, as fast as the pipeline takes it.
 name: replay

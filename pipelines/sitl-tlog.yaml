@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/pipeline.schema.json
 # A real log through the fusion: an ArduPilot QuadPlane flown in ArduPilot's simulator (SITL),
 # recorded as MAVLink telemetry (../shared/data/mavlink/vtol-quadplane-sitl.tlog, 207.6 s),
 # RAW_IMU and GPS_RAW_INT into the GNSS/INS filter, evaluated against the simulator's truth

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/pipeline.schema.json
 # Vibration at the sensor rate (issue 15): a multirotor-like IMU sampled at 1 kHz whose rotors
 # speed up from 80 Hz to 200 Hz and settle at 120 Hz during a straight 120 s flight (their
 # vibration, with a phase-locked 2nd harmonic, is added before sampling; the accelerometer's
