@@ -4,6 +4,7 @@ pipeline's node statuses as the /log topic."""
 
 import time
 
+from imuflow.errors import UserInputError
 from imuflow.io.foxglove_out import FoxgloveTopics, LiveServer, StatusLog
 from imuflow.runtime import transport
 from imuflow.v1 import status_pb2
@@ -18,8 +19,7 @@ class FoxgloveBridge:
         try:
             self.server = LiveServer(self.topics.topics(), port=p["port"],
                                      name=f"imuflow {node.pipeline}")
-        except Exception as e:     # the port is taken, or not ours to bind
-            from imuflow.errors import UserInputError
+        except RuntimeError as e:  # FoxgloveError: the port is taken, or not ours to bind
             raise UserInputError(f"param port: cannot serve on 127.0.0.1:{p['port']} ({e}); "
                                  "choose another port, or 0 for a free one") from None
         node.info["url"] = self.server.url
