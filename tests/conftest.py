@@ -20,7 +20,8 @@ import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_DATA = REPO.parent / "shared" / "data"
+# the shared logs beside the checkout; IMUFLOW_SHARED_DATA names them elsewhere (a worktree)
+SHARED_DATA = Path(os.environ.get("IMUFLOW_SHARED_DATA") or REPO.parent / "shared" / "data")
 START_TIMEOUT_S = 120.0
 
 
