@@ -65,3 +65,44 @@ def test_an_unknown_window_names_the_param():
     with pytest.raises(ParamError) as e:
         Spectrum.from_params({"window": "squarish"})
     assert e.value.field == "window" and "hann" in e.value.message
+
+
+def test_the_vibration_metrics_are_ardupilots_levels_clipping_and_the_dominant_lines():
+    """The status carries ArduPilot's level per accel axis (the library's recursion, checked
+    here against scipy's lfilter of its two first-order filters), the clipped samples (flag
+    or beyond the limit) and each sensor's strongest line."""
+    from imuflow.msg.flags import SampleFlag
+
+    n = 4096
+    s = tone(n)
+    ts = s.t_ns / 1e9
+    s.accel[:, 2] += -9.8 + 3.0 * np.sin(2 * np.pi * 40.0 * ts)      # a 40 Hz accel line
+    s.accel[100, 0] = 200.0                                         # beyond 152 m/s^2
+    s.flags = np.zeros(n, np.uint32)
+    s.flags[[10, 20, 30]] = SampleFlag.CLIPPED
+    batches = [("imu", s.take(slice(i, i + 300))) for i in range(0, n, 300)]
+    run = harness.run(Spectrum, batches, {"nperseg": 256, "n_average": 8, "report_s": 5.0})
+    info, c = run.report.info, run.report.counters
+    assert c["accel_clipping"] == 4
+    dt = 1 / RATE
+    af, al = dt / (dt + 1 / (2 * np.pi * 5.0)), dt / (dt + 1 / (2 * np.pi * 2.0))
+    x = s.accel
+    floor = np.column_stack([signal.lfilter([af], [1, af - 1], x[:, k], zi=[(1 - af) * x[0, k]])[0]
+                             for k in range(3)])
+    d2 = (x - floor) ** 2
+    d2[0] = 0.0
+    level = np.sqrt(signal.lfilter([al], [1, al - 1], d2, axis=0)[-1])
+    got = json.loads(info["vibration_m_s2"])
+    np.testing.assert_allclose([got["x"], got["y"], got["z"]], level, rtol=1e-4)
+    dom = json.loads(info["dominant_lines"])
+    assert dom["accel"]["channel"] == "accel_z" and dom["accel"]["f_hz"] == pytest.approx(40.0, abs=0.5)
+    assert dom["gyro"]["channel"] == "gyro_x" and dom["gyro"]["f_hz"] == pytest.approx(12.5, abs=0.5)
+    updates = run.outputs["result"]
+    assert all(u.vibration_t_ns == int(b.t_ns[-1]) for u, (_, b) in zip(updates, batches))
+    assert "clipped samples" in info["summary"]
+
+
+def test_a_negative_clip_limit_names_the_param():
+    with pytest.raises(ParamError) as e:
+        Spectrum.from_params({"clip_limit_m_s2": -1.0})
+    assert e.value.field == "clip_limit_m_s2"

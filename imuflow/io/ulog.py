@@ -12,7 +12,11 @@ data and tagged log messages included; this module reads only the topics it conv
   ``gyro_integral_dt``, at ``timestamp``), ``vehicle_imu`` (``delta_angle`` /
   ``delta_angle_dt``, ``delta_velocity`` / ``delta_velocity_dt``, at ``timestamp_sample``) or
   ``sensor_accel`` + ``sensor_gyro`` (the raw samples, accelerometer interpolated linearly to
-  the gyro's times); clipping bits from ``accelerometer_clipping`` / ``gyro_clipping`` /
+  the gyro's times) or ``sensor_gyro_fifo`` + ``sensor_accel_fifo`` (the sensor's FIFO at its
+  own rate, 1-8 kHz: up to 32 samples a message, ``x[i] * scale`` at ``timestamp_sample -
+  (samples - 1 - i) * dt``, the last sample at ``timestamp_sample`` as PX4's drivers stamp
+  it; a raw value at the int16 limit is clipped; accelerometer interpolated to the gyro's
+  times); ``imu_topic: fastest`` takes the one with the highest sample rate; clipping bits from ``accelerometer_clipping`` / ``gyro_clipping`` /
   ``delta_velocity_clipping`` / ``delta_angle_clipping`` / ``clip_counter`` as
   ``SampleFlag.CLIPPED``, the first sample after a break of the sample clock
   (:func:`imuflow.dsp.timing.find_breaks`) as ``SampleFlag.AFTER_GAP``; the nominal rate is
@@ -22,6 +26,9 @@ data and tagged log messages included; this module reads only the topics it conv
   where the log has it, else MSL, counted), accuracies ``eph``/``epv``/``s_variance_m_s``
   (PX4 states them as 1-sigma m and m/s despite the name of the last), no position without a
   fix (``fix_type`` < 2), extra columns ``alt_msl_m``, ``alt_ellipsoid_m``;
+- ``rotor``: :class:`~imuflow.imu.RotorSpeed` of ``esc_status``: the mean of
+  ``|esc[i].esc_rpm|`` / 60 over the ESCs reporting (``esc_count``, those online where
+  ``esc_online_flags`` says), rev/s: the fundamental a dynamic notch follows;
 - ``mag``: :class:`~imuflow.imu.MagSamples` of ``vehicle_magnetometer`` (what EKF2 uses),
   else ``sensor_mag``, gauss to tesla;
 - ``reference``: EKF2's outputs as a :class:`~imuflow.ins.strapdown.NavSolution`;
@@ -63,7 +70,7 @@ import numpy as np
 from imuflow import units
 from imuflow.dsp.timing import find_breaks
 from imuflow.errors import UserInputError
-from imuflow.imu import ImuSamples, MagSamples
+from imuflow.imu import ImuSamples, MagSamples, RotorSpeed
 from imuflow.ins.strapdown import NavSolution
 from imuflow.msg.flags import SampleFlag
 
@@ -74,8 +81,14 @@ MAGIC = b"ULog\x01\x12\x35"
 """The first 7 bytes of every ULog file (then the version byte and the start time)."""
 HEADER_SIZE = 16
 
-IMU_TOPICS = ("sensor_combined", "vehicle_imu", "sensor_accel+sensor_gyro")
-"""The IMU topics ``imu_topic`` may name (besides ``auto``)."""
+IMU_TOPICS = ("sensor_combined", "vehicle_imu", "sensor_accel+sensor_gyro",
+              "sensor_gyro_fifo+sensor_accel_fifo")
+"""The IMU topics ``imu_topic`` may name (besides ``auto`` and ``fastest``)."""
+AUTO_TOPICS = IMU_TOPICS[:3]
+"""What ``auto`` chooses among (the FIFO only when asked: ``fastest`` or by name)."""
+FIFO_INT16_LIMIT = 32767
+"""A FIFO sample whose raw value reaches the int16 range is at the sensor's range: clipped."""
+ESC_TOPIC = "esc_status"
 IMU_OUTPUTS = ("imu", "imu1", "imu2")
 GNSS_TOPICS = ("vehicle_gps_position", "sensor_gps")
 MAG_TOPICS = ("vehicle_magnetometer", "sensor_mag")
@@ -123,6 +136,11 @@ class UlogRead:
     gnss : dict or None
         Fix table with ``sensor_id``.
     mag : MagSamples or None
+    rotor : RotorSpeed or None
+        ``esc_status`` as rotor speed, rev/s.
+    rates_hz : dict[str, float]
+        The sample rate of each IMU topic the log has (instance 0, FIFO samples counted one by
+        one), Hz: what ``fastest`` chose from.
     reference, truth : NavSolution or None
     source_of : dict[str, str]
         Output -> the topics it came from (``"sensor_combined[0]"``).
@@ -155,6 +173,7 @@ class UlogRead:
     imu: dict = field(default_factory=dict)
     gnss: dict | None = None
     mag: MagSamples | None = None
+    rotor: RotorSpeed | None = None
     reference: NavSolution | None = None
     truth: NavSolution | None = None
     source_of: dict = field(default_factory=dict)
@@ -170,11 +189,12 @@ class UlogRead:
     appended: bool = False
     tagged: bool = False
     dropouts: tuple = (0, 0)
+    rates_hz: dict = field(default_factory=dict)
 
     def outputs(self) -> dict:
         """Output name -> value, for the outputs the log has."""
         out = dict(self.imu)
-        for name in ("gnss", "mag", "reference", "truth"):
+        for name in ("gnss", "mag", "rotor", "reference", "truth"):
             value = getattr(self, name)
             if value is not None and len(_times(value)):
                 out[name] = value
@@ -209,6 +229,9 @@ class UlogRead:
             what = {"gnss": "fixes", "reference": "rows", "truth": "rows"}.get(out, "samples")
             lines.append(f"  {out:<9} <- {self.source_of[out]} ({n} {what}"
                          + (f", {rate:.1f} Hz" if rate else "") + ")")
+        if self.rates_hz:
+            lines.append("  IMU topics: " + ", ".join(f"{t} {hz:.1f} Hz"
+                                                      for t, hz in self.rates_hz.items()))
         if self.unused:
             count = {t.label: t.count for t in self.topics}
             lines.append("  not published: " + ", ".join(f"{u} ({count[u]})" if u in count else u
@@ -289,10 +312,13 @@ class _Tracking:
 
 
 def _topics_to_read(imu_topic: str) -> list[str]:
-    imu = (["sensor_combined", "vehicle_imu", "sensor_accel", "sensor_gyro"] if imu_topic == "auto"
-           else imu_topic.split("+"))
+    if imu_topic in ("auto", "fastest"):
+        imu = sorted({n for t in (AUTO_TOPICS if imu_topic == "auto" else IMU_TOPICS)
+                      for n in t.split("+")})
+    else:
+        imu = imu_topic.split("+")
     nav = list(NAV_TOPICS) + [t + TRUTH_SUFFIX for t in NAV_TOPICS]
-    return imu + list(GNSS_TOPICS) + list(MAG_TOPICS) + nav
+    return imu + list(GNSS_TOPICS) + list(MAG_TOPICS) + [ESC_TOPIC] + nav
 
 
 def read_ulog(path: str, imu_topic: str = "auto") -> UlogRead:
@@ -302,9 +328,10 @@ def read_ulog(path: str, imu_topic: str = "auto") -> UlogRead:
     ----------
     path : str
         The ``.ulg`` file.
-    imu_topic : {"auto", "sensor_combined", "vehicle_imu", "sensor_accel+sensor_gyro"}
-        Where the IMU outputs come from; ``auto``: the one with the most samples in
-        instance 0 (``sensor_combined`` before the others on a tie).
+    imu_topic : {"auto", "fastest", "sensor_combined", "vehicle_imu", "sensor_accel+sensor_gyro", "sensor_gyro_fifo+sensor_accel_fifo"}
+        Where the IMU outputs come from; ``auto``: the one of the first three with the most
+        samples in instance 0 (``sensor_combined`` before the others on a tie); ``fastest``:
+        the one with the highest sample rate in instance 0 (the FIFO's own rate).
 
     Returns
     -------
@@ -318,8 +345,9 @@ def read_ulog(path: str, imu_topic: str = "auto") -> UlogRead:
     from pyulog import ULog
     from pyulog.exceptions import ULogException
 
-    if imu_topic != "auto" and imu_topic not in IMU_TOPICS:
-        raise ValueError(f"imu_topic {imu_topic!r}; accepted: auto, {', '.join(IMU_TOPICS)}")
+    if imu_topic not in ("auto", "fastest") and imu_topic not in IMU_TOPICS:
+        raise ValueError(f"imu_topic {imu_topic!r}; accepted: auto, fastest, "
+                         f"{', '.join(IMU_TOPICS)}")
     check_ulog_file(path)
     tracked = _Tracking(path)
     printed = io.StringIO()
@@ -363,6 +391,7 @@ def read_ulog(path: str, imu_topic: str = "auto") -> UlogRead:
     _guarded(r, "IMU", _read_imu, r, data, imu_topic)
     _guarded(r, "GNSS", _read_gnss, r, data)
     _guarded(r, "magnetometer", _read_mag, r, data)
+    _guarded(r, "rotor", _read_rotor, r, data)
     undulation = _undulation(r.gnss)
     for out, suffix in (("reference", ""), ("truth", TRUTH_SUFFIX)):
         sol, source = _guarded(r, out, _navigation, r, data, suffix, undulation, out) or (None, None)
@@ -500,34 +529,54 @@ def _instances(data: dict, name: str) -> list:
     return [d for (n, _), d in sorted(data.items()) if n == name]
 
 
-def _choose_imu(data: dict, imu_topic: str) -> str | None:
-    counts = {
-        "sensor_combined": len(data[("sensor_combined", 0)].data["timestamp"])
-        if ("sensor_combined", 0) in data else 0,
-        "vehicle_imu": len(data[("vehicle_imu", 0)].data["timestamp"])
-        if ("vehicle_imu", 0) in data else 0,
-        "sensor_accel+sensor_gyro": min(
-            len(data[(n, 0)].data["timestamp"]) if (n, 0) in data else 0
-            for n in ("sensor_accel", "sensor_gyro")),
-    }
+def _fifo_samples(d) -> int:
+    return int(np.sum(np.asarray(d.data["samples"], dtype=np.int64))) if _has(d, "samples") else 0
+
+
+def _topic_rate_hz(d) -> float:
+    """Sample rate of one topic instance, Hz: a FIFO's from its sample interval ``dt`` (us),
+    any other's from the median interval of its times."""
+    if d.name.endswith("_fifo") and _has(d, "dt"):
+        dt = np.asarray(d.data["dt"], dtype=np.float64)
+        dt = dt[dt > 0]
+        return float(1e6 / np.median(dt)) if dt.size else 0.0
+    return _rate_hz(np.sort(_time_ns(d)))
+
+
+def _choose_imu(r: UlogRead, data: dict, imu_topic: str) -> str | None:
+    def n(name):
+        d = data.get((name, 0))
+        if d is None:
+            return 0
+        return _fifo_samples(d) if name.endswith("_fifo") else len(d.data["timestamp"])
+
+    counts = {t: min(n(part) for part in t.split("+")) for t in IMU_TOPICS}
+    for t in IMU_TOPICS:
+        if counts[t]:       # a pair is sent at its gyro's times
+            gyro = next(part for part in t.split("+") if "accel" not in part)
+            r.rates_hz[t] = _topic_rate_hz(data[(gyro, 0)])
+    if imu_topic == "fastest":
+        have = [t for t in IMU_TOPICS if counts[t] and r.rates_hz.get(t, 0) > 0]
+        return max(have, key=lambda k: (r.rates_hz[k], -IMU_TOPICS.index(k))) if have else None
     if imu_topic != "auto":
         return imu_topic if counts[imu_topic] else None
-    best = max(IMU_TOPICS, key=lambda k: (counts[k], -IMU_TOPICS.index(k)))
+    best = max(AUTO_TOPICS, key=lambda k: (counts[k], -AUTO_TOPICS.index(k)))
     return best if counts[best] else None
 
 
 def _read_imu(r: UlogRead, data: dict, imu_topic: str) -> None:
-    chosen = _choose_imu(data, imu_topic)
+    chosen = _choose_imu(r, data, imu_topic)
     if chosen is None:
-        which = "no IMU topic" if imu_topic == "auto" else f"no {imu_topic} data"
+        which = "no IMU topic" if imu_topic in ("auto", "fastest") else f"no {imu_topic} data"
         r.warnings.append(f"{which} in the log (looked for {', '.join(IMU_TOPICS)})")
         return
-    if chosen == "sensor_accel+sensor_gyro":
-        gyros = _instances(data, "sensor_gyro")
-        accels = {d.multi_id: d for d in _instances(data, "sensor_accel")}
+    if "+" in chosen:
+        gname, aname = sorted(chosen.split("+"), key=lambda k: "gyro" not in k)
+        gyros = _instances(data, gname)
+        accels = {d.multi_id: d for d in _instances(data, aname)}
         pairs = [(g, accels[g.multi_id]) for g in gyros if g.multi_id in accels]
-        made = [(f"sensor_accel[{a.multi_id}]+sensor_gyro[{g.multi_id}]",
-                 f"ulog:sensor_accel+sensor_gyro:{g.multi_id}", g, a) for g, a in pairs]
+        made = [(f"{aname}[{a.multi_id}]+{gname}[{g.multi_id}]",
+                 f"ulog:{chosen}:{g.multi_id}", g, a) for g, a in pairs]
     else:
         made = [(f"{chosen}[{d.multi_id}]", f"ulog:{chosen}:{d.multi_id}", d, None)
                 for d in _instances(data, chosen)]
@@ -540,8 +589,10 @@ def _read_imu(r: UlogRead, data: dict, imu_topic: str) -> None:
             t, gyro, acc, flags, integ = _sensor_combined(r, d, out)
         elif chosen == "vehicle_imu":
             t, gyro, acc, flags, integ = _vehicle_imu(r, d, out)
-        else:
+        elif chosen == "sensor_accel+sensor_gyro":
             t, gyro, acc, flags, integ = _raw_pair(r, d, accel, out)
+        else:
+            t, gyro, acc, flags, integ = _fifo_pair(r, d, accel, out)
         order = _in_order(r, label, t)
         t, gyro, acc, flags = t[order], gyro[order], acc[order], flags[order]
         rate = _rate_hz(t)
@@ -557,7 +608,8 @@ def _read_imu(r: UlogRead, data: dict, imu_topic: str) -> None:
             r.warnings.append(f"{label}: {clipped} samples clipped (at the sensor's range)")
         r.imu[out] = ImuSamples(t, gyro, acc, rate, sensor_id, "FRD", flags=flags)
         r.source_of[out] = label
-    for name in ("sensor_combined", "vehicle_imu", "sensor_accel", "sensor_gyro"):
+    for name in ("sensor_combined", "vehicle_imu", "sensor_accel", "sensor_gyro",
+                 "sensor_gyro_fifo", "sensor_accel_fifo"):
         if name not in chosen.split("+"):
             r.unused += [f"{name}[{d.multi_id}]" for d in _instances(data, name)]
 
@@ -641,6 +693,47 @@ def _raw_pair(r, g, a, out):
     flags = clip[order][np.clip(np.searchsorted(ta, t), 0, len(ta) - 1)] if len(ta) else \
         np.zeros(len(t), np.uint32)
     return t, _xyz(g), accel, flags.copy(), None
+
+
+def _fifo_unpack(d):
+    """A FIFO topic's samples one by one: times (ns), values (m, 3) in SI and a clipped mask.
+
+    Message k holds ``samples[k]`` samples ``x[i] * scale[k]`` (i < samples), ``dt[k]`` us
+    apart, the last at ``timestamp_sample[k]`` (vectorised over (messages, 32))."""
+    n = np.asarray(d.data["samples"], dtype=np.int64)
+    width = sum(1 for f in d.field_data if f.field_name.startswith("x["))
+    i = np.arange(width)
+    keep = i[None, :] < n[:, None]
+    t_last = _time_ns(d)
+    dt_ns = np.asarray(d.data["dt"], dtype=np.float64) * 1e3
+    t = t_last[:, None] - np.rint((n[:, None] - 1 - i[None, :]) * dt_ns[:, None]).astype(np.int64)
+    raw = np.stack([np.column_stack([np.asarray(d.data[f"{a}[{k}]"], dtype=np.float64)
+                                     for k in range(width)]) for a in "xyz"], axis=-1)
+    scale = np.asarray(d.data["scale"], dtype=np.float64)
+    values = raw * scale[:, None, None]
+    clipped = np.any(np.abs(raw) >= FIFO_INT16_LIMIT, axis=-1)
+    return t[keep], values[keep], clipped[keep]
+
+
+def _fifo_pair(r, g, a, out):
+    """sensor_gyro_fifo samples with the sensor_accel_fifo samples of the same instance
+    interpolated linearly to their times (NaN outside its span or across a gap)."""
+    t, gyro, gclip = _fifo_unpack(g)
+    ta, acc, aclip = _fifo_unpack(a)
+    order = np.argsort(ta, kind="stable")
+    ta, acc, aclip = ta[order], acc[order], aclip[order]
+    accel = np.column_stack([np.interp(t, ta, acc[:, i]) for i in range(3)])
+    if len(ta) > 1:
+        j = np.clip(np.searchsorted(ta, t), 1, len(ta) - 1)
+        far = (t < ta[0]) | (t > ta[-1]) | (ta[j] - ta[j - 1] > 2 * np.median(np.diff(ta)))
+    else:
+        far = np.ones(len(t), bool)
+    accel[far] = np.nan
+    if far.any():
+        r.count(f"{out}_accel_not_interpolated", int(far.sum()))
+    near = np.clip(np.searchsorted(ta, t), 0, max(len(ta) - 1, 0))
+    clip = gclip | (aclip[near] if len(ta) else False)
+    return t, gyro, accel, clip.astype(np.uint32) * _CLIPPED, None
 
 
 def _coverage(r: UlogRead, label: str, t_ns: np.ndarray, integ_ns: np.ndarray) -> None:
@@ -730,6 +823,36 @@ def _read_mag(r: UlogRead, data: dict) -> None:
     t = t[order]
     r.mag = MagSamples(t, b[order] * units.GAUSS, _rate_hz(t), f"ulog:{d.name}:{d.multi_id}", "FRD")
     r.source_of["mag"] = label
+
+
+def _read_rotor(r: UlogRead, data: dict) -> None:
+    d = data.get((ESC_TOPIC, 0))
+    if d is None:
+        return
+    label = f"{ESC_TOPIC}[0]"
+    k = 0
+    while _has(d, f"esc[{k}].esc_rpm"):
+        k += 1
+    if not k:
+        r.warnings.append(f"{label}: no esc[i].esc_rpm field: no rotor speed")
+        return
+    t = _time_ns(d)
+    rpm = np.abs(np.column_stack([_f(d, f"esc[{i}].esc_rpm") for i in range(k)]))
+    count = (np.asarray(d.data["esc_count"], dtype=np.int64) if _has(d, "esc_count")
+             else np.full(len(t), k))
+    use = np.arange(k)[None, :] < count[:, None]
+    if _has(d, "esc_online_flags"):
+        online = np.asarray(d.data["esc_online_flags"], dtype=np.int64)
+        if np.any(online):
+            use &= ((online[:, None] >> np.arange(k)[None, :]) & 1) == 1
+    n = use.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(n > 0, np.where(use, rpm, 0.0).sum(axis=1) / np.maximum(n, 1) / 60.0, np.nan)
+    if (n == 0).any():
+        r.count("rotor_no_esc", int((n == 0).sum()))
+    order = _in_order(r, label, t)
+    r.rotor = RotorSpeed(t[order], f[order], f"ulog:{ESC_TOPIC}:0")
+    r.source_of["rotor"] = label
 
 
 # -- navigation (EKF2's estimate, the simulator's truth) ------------------------------------

@@ -1,5 +1,7 @@
 """A PX4 ULog flight log as a source stage, through :mod:`imuflow.io.ulog`: ``imu``/``imu1``/
-``imu2``, ``gnss``, ``mag``, ``reference`` (EKF2's estimate) and ``truth`` (SITL ground truth).
+``imu2``, ``gnss``, ``mag``, ``rotor`` (esc_status), ``reference`` (EKF2's estimate) and
+``truth`` (SITL ground truth). ``imu_topic: fastest`` sends the IMU topic with the highest
+sample rate (the sensor FIFO's 1-8 kHz where the log has it) at that rate.
 
 The log is read whole when the stage is built (pyulog's way; see the reader's docstring for
 memory), then sent in time order across topics in batches of ``batch_s`` of sensor time, each
@@ -16,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuflow.imu import ImuSamples
+from imuflow.imu import ImuSamples, RotorSpeed
 from imuflow.io.ulog import IMU_TOPICS, UlogError, check_ulog_file, read_ulog
 from imuflow.stages.base import Checked, ParamError, Report, stage_params
 from imuflow.stages.source import Pacer, Source, SourceBatch
@@ -49,7 +51,7 @@ class UlogSource(Checked, Source):
         What was read (topics, counts, warnings; ``describe()``).
     """
 
-    OUTPUTS = ("imu", "imu1", "imu2", "gnss", "mag", "reference", "truth")
+    OUTPUTS = ("imu", "imu1", "imu2", "gnss", "mag", "rotor", "reference", "truth")
 
     def __init__(self, params: UlogParams, report=None):
         self.params = p = params
@@ -59,12 +61,12 @@ class UlogSource(Checked, Source):
         except UlogError as e:
             raise ParamError("path", str(e)) from None
         log = self.log
-        if p.imu_topic != "auto" and "imu" not in log.imu:
-            have = sorted({t.name for t in log.topics} & {"sensor_combined", "vehicle_imu",
-                                                          "sensor_accel", "sensor_gyro"})
+        if p.imu_topic not in ("auto", "fastest") and "imu" not in log.imu:
+            names = {n for t in IMU_TOPICS for n in t.split("+")}
+            have = sorted({t.name for t in log.topics} & names)
             raise ParamError("imu_topic", f"{p.path} has no {p.imu_topic} data; IMU topics in "
                                           f"it: {', '.join(have) or 'none'}; accepted: auto, "
-                                          f"{', '.join(IMU_TOPICS)}")
+                                          f"fastest, {', '.join(IMU_TOPICS)}")
         self.series = log.outputs()
         if not self.series:
             raise UlogError(f"{p.path}: nothing to send: no IMU, GNSS, magnetometer or "
@@ -81,6 +83,9 @@ class UlogSource(Checked, Source):
         self.report.info["log"] = log.describe()[0]
         for out in self.series:
             self.report.info[f"source_{out}"] = log.source_of[out]
+        if log.rates_hz:
+            self.report.info["imu_topic_rates_hz"] = ", ".join(
+                f"{t} {hz:.1f}" for t, hz in log.rates_hz.items())
         self.sent = {out: 0 for out in self.series}
 
     @classmethod
@@ -143,6 +148,8 @@ def _times(value) -> np.ndarray:
 def _rows(value, i0: int, i1: int):
     """Rows ``i0:i1`` of an output value (its kind's own type)."""
     s = slice(i0, i1)
+    if isinstance(value, RotorSpeed):
+        return RotorSpeed(value.t_ns[s], value.f_hz[s], value.source)
     if not isinstance(value, dict):
         return value.take(s)       # ImuSamples, MagSamples, NavSolution
     return {k: (v[s] if isinstance(v, np.ndarray) else v) for k, v in value.items()}

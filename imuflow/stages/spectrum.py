@@ -11,6 +11,13 @@ the Welch average of the last ``n_average`` segments, the band edge per channel
 (:func:`~imuflow.dsp.spectrum.vibration_peaks`). A NaN/Inf sample is held at the channel's
 last finite value (``repaired_samples``).
 
+Beside the spectrum, the vibration metrics of the autopilots: ArduPilot's vibration level
+per accelerometer axis (:class:`imuflow.dsp.vibration.VibrationLevels`: the RMS above a 5 Hz
+floor, what its ``VIBE`` log and MAVLink ``VIBRATION`` show) on every sample, the clipped
+samples (``accel_clipping``: the sensor's clip flag or an axis beyond ``clip_limit_m_s2``),
+and each report's dominant line per sensor (the strongest of its three axes), in the status
+(``vibration_m_s2``, ``dominant_lines``) and in Rerun.
+
 The six estimates of a report are made a channel at a time over the following batches, at
 least one per batch and more while the batch has spent less than ``budget_s``, so that no
 batch of a live stream waits for all six (about 0.3 ms each for 513 bins).
@@ -29,7 +36,9 @@ from imuflow.dsp.repair import hold_nonfinite
 from imuflow.dsp.spectrum import (StreamingSpectrum, VibrationLines, motion_band_edge,
                                   vibration_peaks)
 from imuflow.dsp.timing import break_reason, find_breaks
+from imuflow.dsp.vibration import VibrationLevels
 from imuflow.imu import ImuSamples
+from imuflow.msg.flags import SampleFlag
 from imuflow.stages.base import Checked, ParamError, Report, stage_params
 
 __all__ = ["Spectrum", "SpectrumParams", "SpectrumReport", "SpectrumUpdate", "CHANNELS"]
@@ -52,6 +61,7 @@ class SpectrumParams:
     prominence_db: float
     max_peaks: int
     fs_hz: float
+    clip_limit_m_s2: float
 
 
 @dataclass
@@ -98,6 +108,21 @@ class SpectrumReport:
         return (f"{head}motion band edge (Hz) {', '.join(parts)}; vibration "
                 "lines: " + ("; ".join(lines) if lines else "none"))
 
+    def dominant(self) -> dict:
+        """The strongest line of each sensor: ``{"gyro": (channel, f_hz, amplitude) or None,
+        "accel": ...}`` (amplitude in rad/s or m/s^2)."""
+        out = {}
+        for sensor, first in (("gyro", 0), ("accel", 3)):
+            best = None
+            for c in range(first, first + 3):
+                pk = self.peaks[c] if c < len(self.peaks) else None
+                if pk is not None and len(pk.f_hz):
+                    i = int(np.argmax(pk.amplitude))
+                    if best is None or pk.amplitude[i] > best[2]:
+                        best = (CHANNELS[c], float(pk.f_hz[i]), float(pk.amplitude[i]))
+            out[sensor] = best
+        return out
+
 
 @dataclass
 class SpectrumUpdate:
@@ -110,11 +135,17 @@ class SpectrumUpdate:
     rows : ndarray (k, nf, 6)
         PSD of each new segment.
     reports : list of SpectrumReport
+    vibration_t_ns : int or None
+        Sensor time of the batch's last accelerometer sample (None: the batch had none).
+    vibration : ndarray (3,)
+        ArduPilot's vibration level per accelerometer axis after it, m/s^2.
     """
 
     t_mid_ns: np.ndarray
     rows: np.ndarray
     reports: list = field(default_factory=list)
+    vibration_t_ns: int | None = None
+    vibration: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 class Spectrum(Checked):
@@ -144,6 +175,11 @@ class Spectrum(Checked):
         self.pending: SpectrumReport | None = None   # being estimated, a channel per batch
         self.latest: SpectrumReport | None = None
         self.n_reports = 0
+        if not params.clip_limit_m_s2 >= 0:
+            raise ParamError("clip_limit_m_s2", f"{params.clip_limit_m_s2!r}: a magnitude in "
+                                                "m/s^2 (0: only the sensor's clip flags)")
+        self.vibe = VibrationLevels(params.clip_limit_m_s2)
+        self._vibe_t: int | None = None
 
     @classmethod
     def from_params(cls, params=None, report=None) -> "Spectrum":
@@ -188,6 +224,7 @@ class Spectrum(Checked):
                 self.spec = self._make(rate)
                 self.rate = rate
                 self.report.info["resolution_hz"] = f"{rate / self.spec.nperseg:.4g}"
+            self._vibration(samples)
             x, self.last, nbad = hold_nonfinite(samples.x, self.last)
             if nbad:
                 self.report.count("repaired_samples", nbad)
@@ -217,11 +254,29 @@ class Spectrum(Checked):
         done = self._continue_report(t0, budget_s) if self.pending is not None else None
         return self._update(rows_t, rows, [done] if done else [])
 
+    def _vibration(self, samples: ImuSamples) -> None:
+        """ArduPilot's levels and the clip count over the batch's accelerometer samples."""
+        flags = samples.flags
+        clipped = None if flags is None else (flags & np.uint32(SampleFlag.CLIPPED)) != 0
+        before = self.vibe.clipping
+        n0 = self.vibe.samples
+        self.vibe.process(samples.t_ns, samples.accel, clipped)
+        if self.vibe.clipping > before:
+            self.report.count("accel_clipping", self.vibe.clipping - before)
+        if self.vibe.samples > n0:
+            good = np.all(np.isfinite(samples.accel), axis=1)
+            self._vibe_t = int(samples.t_ns[np.flatnonzero(good)[-1]])
+            self.report.info["vibration_m_s2"] = json.dumps(
+                {a: float(f"{v:.5g}") for a, v in zip("xyz", self.vibe.level)})
+
     def _update(self, rows_t, rows, reports) -> SpectrumUpdate:
+        vib = dict(vibration_t_ns=self._vibe_t, vibration=self.vibe.level.copy())
+        self._vibe_t = None
         if rows:
-            return SpectrumUpdate(np.concatenate(rows_t).astype(np.int64), np.concatenate(rows), reports)
+            return SpectrumUpdate(np.concatenate(rows_t).astype(np.int64), np.concatenate(rows),
+                                  reports, **vib)
         nf = self.spec.f_hz.size if self.spec is not None else 0
-        return SpectrumUpdate(np.empty(0, np.int64), np.empty((0, nf, 6)), reports)
+        return SpectrumUpdate(np.empty(0, np.int64), np.empty((0, nf, 6)), reports, **vib)
 
     def _start_report(self, t_ns: int) -> None:
         f, psd = self.spec.psd()
@@ -261,6 +316,10 @@ class Spectrum(Checked):
                                         for fr, am in zip(pk.f_hz, pk.amplitude)]
                                     for a, pk in zip(CHANNELS, r.peaks)})
         info["psd_segments"] = str(r.segments)
+        info["dominant_lines"] = json.dumps(
+            {s: (None if d is None else {"channel": d[0], "f_hz": round(d[1], 4),
+                                         "amplitude": float(f"{d[2]:.6g}")})
+             for s, d in r.dominant().items()})
         info["report_t_s"] = f"{r.t_ns / 1e9:.3f}"
 
     def finish(self) -> SpectrumUpdate:
@@ -274,12 +333,16 @@ class Spectrum(Checked):
             self._start_report(self.t_last)
             if self.pending is not None:
                 done.append(self._continue_report(None, None))
+        vibe = (f"; vibration (ArduPilot's, m/s^2) x {self.vibe.level[0]:.4g}, y "
+                f"{self.vibe.level[1]:.4g}, z {self.vibe.level[2]:.4g}, {self.vibe.clipping} "
+                f"clipped samples")
+        self.report.counters.setdefault("accel_clipping", 0)
         if self.latest is None:
             info["summary"] = (f"stream shorter than one segment ({self.spec.nperseg} samples): "
-                               "no spectrum")
+                               "no spectrum" + vibe)
         else:
             info["summary"] = (f"{self.spec.n_segments} segments of {self.spec.nperseg} at "
                                f"{self.rate:g} Hz, {self.n_reports} reports; last: "
-                               + self.latest.text(with_time=False))
+                               + self.latest.text(with_time=False) + vibe)
         return self._update([], [], [r for r in done if r is not None])
 

@@ -5,6 +5,7 @@ from imuflow.msg import gnss as gnss_msg
 from imuflow.msg import imu as imu_msg
 from imuflow.msg import mag as mag_msg
 from imuflow.msg import nav as nav_msg
+from imuflow.msg import vibration as vibration_msg
 from imuflow.stages.source_ulog import UlogSource as Stage
 
 
@@ -23,6 +24,8 @@ class UlogSource:
                     fields, arrays = gnss_msg.message_parts(value)
                 elif output == "mag":
                     fields, arrays = mag_msg.message_parts(value)
+                elif output == "rotor":
+                    fields, arrays = vibration_msg.rotor_parts(value)
                 elif output in ("reference", "truth"):
                     fields, arrays = nav_msg.nav_fields(value, output), nav_msg.nav_arrays(value)
                 else:

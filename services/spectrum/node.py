@@ -3,7 +3,10 @@
 It reports in its status ``info`` (also in the run summary) ``band_edge_hz`` (JSON
 ``{axis: Hz or null}``) and ``peaks`` (JSON ``{axis: [[f_hz, amplitude], ...]}``, strongest
 first, amplitude of the equivalent sinusoid in rad/s or m/s^2), and the counters
-``spectrum_resets`` and ``repaired_samples``. Each report's lines are also published on
+``spectrum_resets`` and ``repaired_samples``; the vibration metrics: ``vibration_m_s2`` (JSON
+``{x, y, z}``: ArduPilot's level per accelerometer axis), ``dominant_lines`` (JSON ``{gyro,
+accel}``: each one's strongest line, ``{channel, f_hz, amplitude}`` or null) and the counter
+``accel_clipping``. Each report's lines are also published on
 ``peaks`` (``SpectrumPeaks``: a row per line with its axis, frequency and amplitude), which the
 prefilter's dynamic notches follow (``notch_mode: dynamic``). Rerun views: :mod:`.views`.
 """

@@ -1,5 +1,5 @@
 name: spectrum
-summary: Live Welch PSD and STFT spectrogram of every IMU axis in Rerun; estimates the motion band's upper edge and the vibration lines, reports them in its status and publishes the lines (peaks).
+summary: Live Welch PSD and STFT spectrogram of every IMU axis in Rerun; estimates the motion band's upper edge and the vibration lines, reports them in its status and publishes the lines (peaks); the autopilots' vibration metrics (ArduPilot's level per accelerometer axis, clipped samples, the dominant line per sensor) in its status and Rerun.
 entry: node.py:Spectrum
 stage: imuflow.stages.spectrum:Spectrum
 inputs:
@@ -19,6 +19,7 @@ params:
   spectrogram_rows: {type: int, default: 32, min: 1, help: "segments per logged spectrogram tile (a tensor frequency x segment x axis; each segment is logged once)"}
   log_spectrogram: {type: bool, default: true, help: "log the spectrogram to Rerun (a tensor: frequency x time x axis, log10 PSD)"}
   fs_hz: {type: float, default: 100.0, min: 0.001, unit: Hz, help: "sample rate when the stream does not state its nominal rate"}
+  clip_limit_m_s2: {type: float, default: 152.0, min: 0, unit: m/s^2, help: "an accelerometer sample with an axis beyond this counts as clipped (accel_clipping), as well as one the sensor flags; ArduPilot's default (16 - 0.5) g; 0: the flags only"}
 example: |
   - id: spec
     service: spectrum
@@ -29,3 +30,5 @@ rerun_views:
   - {kind: spatial2d, origin: psd/gyro, name: "gyro Welch PSD (Hz, log10 (rad/s)²/Hz)"}
   - {kind: spatial2d, origin: psd/accel, name: "accel Welch PSD (Hz, log10 (m/s²)²/Hz)"}
   - {kind: timeseries, origin: band_edge, name: "motion band edge per axis (Hz)"}
+  - {kind: timeseries, origin: vibration, name: "vibration level per accel axis (ArduPilot's VIBE, m/s²)"}
+  - {kind: timeseries, origin: dominant_hz, name: "dominant vibration line per sensor (Hz)"}

@@ -1,7 +1,9 @@
 """What the spectrum draws in Rerun, under ``/<node>/``: ``spectrogram`` (a tensor frequency x
 segment x axis of log10 PSD, in tiles of ``spectrogram_rows`` segments, each segment logged
 once), ``psd/gyro`` and ``psd/accel`` (line strips of (f Hz, log10 PSD) per axis, the
-vibration lines as labelled points), ``band_edge`` (Hz per axis) and a text line per report."""
+vibration lines as labelled points), ``band_edge`` (Hz per axis), a text line per report,
+``vibration`` (ArduPilot's level per accelerometer axis, m/s^2, at each batch's end) and
+``dominant_hz`` (each report's strongest line of the gyro and of the accelerometer, Hz)."""
 
 import numpy as np
 
@@ -27,6 +29,9 @@ class SpectrumViews:
         if self.spectrogram:
             for tm, r in zip(update.t_mid_ns, update.rows):
                 self.add_row(int(tm), r)
+        if update.vibration_t_ns is not None:
+            self.node.plot("vibration", np.array([update.vibration_t_ns]),
+                           update.vibration[None, :], names=["x", "y", "z"])
         for report in update.reports:
             self.report(report)
 
@@ -58,6 +63,10 @@ class SpectrumViews:
     def report(self, r):
         node, rr = self.node, self.node.rr
         node.plot("band_edge", np.array([r.t_ns]), r.band_edge_hz[None, :], names=list(AXES))
+        dom = r.dominant()
+        node.plot("dominant_hz", np.array([r.t_ns]),
+                  np.array([[np.nan if dom[s] is None else dom[s][1] for s in ("gyro", "accel")]]),
+                  names=["gyro", "accel"])
         rr.set_time("sensor_time", duration=np.timedelta64(r.t_ns, "ns"))
         for sensor, cols, first in (("gyro", GYRO, 0), ("accel", ACCEL, 3)):
             self.psd(r, sensor, cols, first)
