@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import REPO, SHARED_DATA, recorded_topics
+from conftest import REPO, SHARED_DATA, recorded_topics, rrd_rows
 from imuflow.dsp.vibration import vibration_levels
 from imuflow.msg import imu as imu_msg
 from ulog_helpers import highrate_log
@@ -21,11 +21,12 @@ pytestmark = pytest.mark.skipif(not SMALL.exists(), reason=f"reference log {SMAL
                                 "(it lives in ../shared/data beside the checkout)")
 
 
-def run_pipeline(pipeline_run, log):
+def run_pipeline(pipeline_run, log, rerun=False):
     pipe = yaml.safe_load((REPO / "pipelines" / "ulog-highrate.yaml").read_text())
     pipe["record"] = {"path": "run/topics.mcap", "topics": ["**"]}
+    pipe.pop("rerun")
     pipe["nodes"][0]["params"]["path"] = str(log)
-    run = pipeline_run(pipe, "--no-rerun")
+    run = pipeline_run(pipe, *([] if rerun else ["--no-rerun"]))
     with run:
         code, out = run.wait(timeout=400)
     assert code == 0, out
@@ -45,7 +46,7 @@ def check_vibration(info, t, accel):
 
 
 def test_the_shared_ulog_runs_at_its_highest_rate_with_the_vibration_metrics(pipeline_run):
-    run, nodes = run_pipeline(pipeline_run, SMALL)
+    run, nodes = run_pipeline(pipeline_run, SMALL, rerun=True)
     px4, spec, lpf = nodes["px4"], nodes["spec"], nodes["lpf"]
     assert px4["info"]["source_imu"] == "sensor_combined[0]"
     assert px4["info"]["imu_topic_rates_hz"] == ("sensor_combined 204.6, vehicle_imu 2.0, "
@@ -64,6 +65,10 @@ def test_the_shared_ulog_runs_at_its_highest_rate_with_the_vibration_metrics(pip
     assert lpf["counters"]["peaks_reports"] >= 1 and "rotor_samples" not in lpf["counters"]
     t2, accel2, _ = imu_of(got["lpf/imu"])
     check_vibration(nodes["spec_lpf"]["info"], t2, accel2)
+    # in Rerun: a level per IMU batch, a dominant line per report
+    rows = rrd_rows(run.run_dir / "pipeline.rrd")
+    assert rows["/spec/vibration"] == len(got["px4/imu"])
+    assert rows["/spec/dominant_hz"] == spec["counters"]["messages_out"]    # a peaks message each
 
 
 def test_a_log_with_a_sensor_fifo_and_esc_status_runs_the_same_file_at_2_khz(pipeline_run, tmp_path):
