@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schemas/pipeline.schema.json
 # A real PX4 log at its highest IMU rate through the vibration chain (issue 15): a CubeOrange
 # on the ground (../shared/data/px4/sample_log_small.ulg, 6.5 s). The source sends the IMU
 # topic with the highest sample rate (imu_topic: fastest): the sensor FIFO
