@@ -148,7 +148,10 @@ def test_bridge_serves_every_sample_fix_pose_and_log_of_a_pipeline_run(pipeline_
     assert {tf.parent_frame_id for tf in decoded["/ins/nav/tf"]} == {"ned"}
 
     logs = {(m.name, m.message) for m in decoded["/log"]}
-    assert ("sim", "running") in logs and ("ins", "running") in logs
+    # a live client sees the statuses from its subscription on (no history): on a busy
+    # machine the first "running" can come before it, the later states always after
+    assert {"sim", "ins"} <= {name for name, _ in logs}, logs
+    assert any(name == "sim" and msg in ("running", "finished") for name, msg in logs), logs
 
 
 def test_recorder_writes_foxglove_channels_that_a_generic_mcap_reader_reads(pipeline_run):
