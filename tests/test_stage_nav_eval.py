@@ -125,7 +125,8 @@ def test_against_the_autopilots_estimate_the_offsets_are_differences_never_error
     ref = truth(500, alt=False)          # GLOBAL_POSITION_INT: no height above the ellipsoid
     ref.quat = np.full((500, 4), np.nan)  # ... and no attitude
     sol, std = estimate(ref, np.full(500, 2.0))
-    run = harness.run(NavEval, [("reference", ref), ("nav", NavRows(sol, std, np.zeros(500, np.uint32)))])
+    run = harness.run(NavEval.from_params(keep_rows=True),
+                      [("reference", ref), ("nav", NavRows(sol, std, np.zeros(500, np.uint32)))])
     s = run.final
     assert s["compared_with"] == "reference" and s["label"] == "difference from the autopilot's estimate"
     assert s["rms_horizontal_gnss_m"] == pytest.approx(2.0, abs=1e-3)

@@ -192,7 +192,8 @@ def evaluate_run(rows, truth_sol, outage_s=OUTAGE_S):
     from imuflow.stages import NavEval, harness
 
     params = node_params("eval_pre")
-    run = harness.run(NavEval, [("truth", truth_sol), ("nav", rows)], params)
+    run = harness.run(NavEval.from_params(params, keep_rows=True),
+                      [("truth", truth_sol), ("nav", rows)])
     ev = run.stage.evaluated
     err = evaluate.NavErrors.concatenate([e.errors for e in ev])
     std = np.concatenate([e.std for e in ev])

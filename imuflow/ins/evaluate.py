@@ -12,7 +12,8 @@ Provides
   "Estimation with Applications to Tracking and Navigation", 2001, section 5.4.2).
 - :func:`outage_intervals`, :func:`outages_from_fixes`, :func:`summarize`,
   :func:`format_summary`: RMS error while GNSS is valid, the error at the end of each
-  outage, maxima.
+  outage, maxima; :class:`RunningSummary` the same over rows that stream in, in bounded
+  memory.
 
 Units: m, m/s, rad; times int64 ns. Attitude error: the rotation vector (NED, rad) of
 ``C_nav C_truth^T``; position error: nav minus truth in local NED metres.
@@ -28,7 +29,8 @@ from .attitude import quat_conjugate, quat_multiply, quat_normalize, quat_to_rot
 from .earth import radii
 
 __all__ = ["NavErrors", "compare", "error_state", "nees", "nees_bounds",
-           "outage_intervals", "outages_from_fixes", "summarize", "format_summary"]
+           "outage_intervals", "outages_from_fixes", "summarize", "format_summary",
+           "RunningSummary"]
 
 
 @dataclass
@@ -244,6 +246,135 @@ def summarize(errors: NavErrors, outages=(), nees_values=None, settle_s=0.0):
     if nees_values is not None:
         res["mean_nees"] = float(np.nanmean(nees_values))
     return res
+
+
+class RunningSummary:
+    """:func:`summarize` of rows that arrive in time order, in memory bounded by the number of
+    outages, not the number of rows: a flight of any length.
+
+    :meth:`add` takes each block of compared rows (their errors, the filter's 1-sigma and
+    whether each is flagged in a GNSS outage); :meth:`result` gives what :func:`summarize`
+    gives on all of them at once, with the outages of :func:`outage_intervals` and the NEES of
+    the states ``nees_cols`` (0-2 position N/E/D, 3-5 velocity N/E/D). ``horizontal_only``
+    gives the summary of the errors with the down error set to 0 and the 3D error to the
+    horizontal one (a basis without a usable height); both views are kept, as which one
+    applies is known only at the end.
+    """
+
+    VIEWS = ("full", "horizontal")
+    NEES_COLS = ((0, 1), (0, 1, 2), (0, 1, 3, 4, 5), (0, 1, 2, 3, 4, 5))
+
+    def __init__(self, settle_s: float = 0.0):
+        self.settle_ns = int(settle_s * 1e9)
+        self.t0: int | None = None
+        self._prev_t: int | None = None
+        self._initial = True         # still in a run of flagged rows at the very start
+        self._run: dict | None = None    # the outage being read (rows flagged, not initial)
+        self._outages: list[dict] = []
+        self._acc = {v: {"n": 0, "h2": 0.0, "d2": 0.0, "ned2": np.zeros(3), "max_h": -np.inf,
+                         "max_d": -np.inf, "any_ok": False} for v in self.VIEWS}
+        self._nees = {cols: [0.0, 0] for cols in self.NEES_COLS}
+
+    @staticmethod
+    def _view(errors: "NavErrors", view: str):
+        if view == "full":
+            return errors.ned, errors.d3
+        ned = errors.ned.copy()
+        ned[:, 2] = 0.0
+        return ned, errors.horizontal
+
+    def add(self, errors: "NavErrors", std, in_outage) -> None:
+        t = np.asarray(errors.t_ns, dtype=np.int64)
+        n = len(t)
+        if not n:
+            return
+        if self.t0 is None:
+            self.t0 = int(t[0])
+        flagged = np.asarray(in_outage, dtype=bool)
+        member = flagged.copy()
+        if self._initial:
+            k = int(np.argmin(flagged)) if not flagged.all() else n
+            member[:k] = False
+            self._initial = k == n
+        after_settle = t >= self.t0 + self.settle_ns
+        views = {v: self._view(errors, v) for v in self.VIEWS}
+        for v, (ned, d3) in views.items():
+            a = self._acc[v]
+            ok = np.all(np.isfinite(ned), axis=1)
+            valid = ok & after_settle & ~member
+            a["n"] += int(valid.sum())
+            a["h2"] += float(np.sum(np.square(errors.horizontal[valid])))
+            a["d2"] += float(np.sum(np.square(d3[valid])))
+            a["ned2"] += np.sum(np.square(ned[valid]), axis=0)
+            a["any_ok"] |= bool(ok.any())
+            with np.errstate(invalid="ignore"):
+                if np.isfinite(errors.horizontal).any():
+                    a["max_h"] = max(a["max_h"], float(np.nanmax(errors.horizontal)))
+                if np.isfinite(d3).any():
+                    a["max_d"] = max(a["max_d"], float(np.nanmax(d3)))
+        # outages: runs of member rows, each from the row before it to its last row
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], member.astype(np.int8), [0]])))
+        for i, j in zip(edges[::2], edges[1::2]):
+            if not (i == 0 and self._run is not None):
+                self._close_run()
+                self._run = {"start_ns": int(t[i - 1]) if i else self._prev_t,
+                             "last": {v: None for v in self.VIEWS}}
+            for v, (ned, d3) in views.items():
+                inside = np.flatnonzero(np.all(np.isfinite(ned[i:j]), axis=1))
+                if inside.size:
+                    r = i + int(inside[-1])
+                    self._run["last"][v] = (int(t[r]), [float(x) for x in ned[r]],
+                                            float(errors.horizontal[r]), float(d3[r]))
+            if j < n:
+                self._close_run()
+        if not member[-1]:
+            self._close_run()
+        e6 = np.column_stack([errors.ned, errors.vel])
+        sd = np.asarray(std)[:, :6]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            z2 = (e6 / sd) ** 2
+        for cols, acc in self._nees.items():
+            nees = np.sum(z2[:, list(cols)], axis=1)
+            keep = ~np.isnan(nees)
+            acc[0] += float(np.sum(nees[keep]))
+            acc[1] += int(keep.sum())
+        self._prev_t = int(t[-1])
+
+    def _close_run(self) -> None:
+        if self._run is not None:
+            self._outages.append(self._run)
+            self._run = None
+
+    def result(self, horizontal_only: bool = False, nees_cols=(0, 1, 2, 3, 4, 5)) -> dict | None:
+        """The summary (keys of :func:`summarize`, ``mean_nees`` included); None before any row."""
+        if self.t0 is None:
+            return None
+        v = "horizontal" if horizontal_only else "full"
+        a = self._acc[v]
+
+        def rms(total):
+            return float(np.sqrt(total / a["n"])) if a["n"] else float("nan")
+
+        res = {
+            "rms_horizontal_gnss_m": rms(a["h2"]),
+            "rms_3d_gnss_m": rms(a["d2"]),
+            "rms_ned_gnss_m": [rms(x) for x in a["ned2"]],
+            "max_horizontal_m": a["max_h"] if a["any_ok"] else float("nan"),
+            "max_3d_m": a["max_d"] if a["any_ok"] else float("nan"),
+            "outages": [],
+        }
+        runs = self._outages + ([self._run] if self._run is not None else [])
+        for run in runs:
+            last = run["last"][v]
+            if last is None:
+                continue
+            t, ned, h, d3 = last
+            res["outages"].append({"start_s": float((run["start_ns"] - self.t0) * 1e-9),
+                                   "end_s": float((t - self.t0) * 1e-9), "ned_m": list(ned),
+                                   "horizontal_m": h, "d3_m": d3})
+        total, count = self._nees[tuple(nees_cols)]
+        res["mean_nees"] = total / count if count else float("nan")
+        return res
 
 
 def format_summary(s) -> str:

@@ -76,14 +76,16 @@ class _Basis:
     compared, and its counters (``nav_before_<kind>``, ``nav_without_<kind>``,
     ``<kind>_without_position``)."""
 
-    def __init__(self, kind: str, params: NavEvalParams, report):
+    def __init__(self, kind: str, params: NavEvalParams, report, keep_rows: bool = False):
         self.kind, self.params, self.report = kind, params, report
+        self.keep_rows = keep_rows
+        self.running = evaluate.RunningSummary(params.settle_s)   # the summary, streamed
         self.has_alt = False
         self.has_vel = False
         self.datum_mismatch: str | None = None   # why heights are not compared
         self.samples: list[NavSolution] = []
         self.pending: list[NavRows] = []        # rows not compared yet
-        self.evaluated: list[Evaluated] = []
+        self.evaluated: list[Evaluated] = []    # only with keep_rows (memory grows with the run)
         self._last_nav_ns = -(1 << 62)
         self._not_aligned = "nav_not_aligned" if kind == "truth" else f"nav_not_aligned_{kind}"
 
@@ -157,36 +159,31 @@ class _Basis:
             err.ned[:, 2] = np.nan
             err.d3[:] = np.nan
         e = Evaluated(err, rows.std, rows.flags, self.kind)
-        self.evaluated.append(e)
+        self.running.add(err, rows.std, (rows.flags & NavFlag.GNSS_OUTAGE) != 0)
+        if self.keep_rows:
+            self.evaluated.append(e)
         return e
+
+    @property
+    def compared(self) -> bool:
+        return self.running.t0 is not None
 
     def summary(self) -> dict | None:
         """The summary of what was compared (None if nothing), outage times in absolute
         sensor time as the user knows the scenario."""
-        if not self.evaluated:
+        if not self.compared:
             return None
-        err = evaluate.NavErrors.concatenate([e.errors for e in self.evaluated])
-        std = np.concatenate([e.std for e in self.evaluated])
-        flags = np.concatenate([e.flags for e in self.evaluated])
-        outages = evaluate.outage_intervals(err.t_ns, (flags & NavFlag.GNSS_OUTAGE) != 0)
+        # no height (SIMSTATE), or heights above another datum: horizontal only
         horizontal_only = not self.has_alt or self.datum_mismatch is not None
-        if horizontal_only:
-            # no height (SIMSTATE), or heights above another datum: horizontal only
-            ned = err.ned.copy()
-            ned[:, 2] = 0.0
-            err = evaluate.NavErrors(err.t_ns, ned, err.horizontal, err.horizontal, err.vel, err.att)
         cols = [0, 1] + ([2] if not horizontal_only else []) + ([3, 4, 5] if self.has_vel else [])
-        e6 = np.column_stack([err.ned, err.vel])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            nees = np.sum((e6[:, cols] / std[:, cols]) ** 2, axis=1)
-        s = evaluate.summarize(err, outages, nees, self.params.settle_s)
+        s = self.running.result(horizontal_only, cols)
         if horizontal_only:
             s["rms_3d_gnss_m"] = s["max_3d_m"] = float("nan")
             s["rms_ned_gnss_m"][2] = float("nan")
             for o in s["outages"]:
                 o["ned_m"][2] = o["d3_m"] = float("nan")
             s["vertical"] = self.datum_mismatch or f"not compared: the {self.kind} has no height"
-        t0 = err.t_ns[0] / 1e9
+        t0 = self.running.t0 / 1e9
         for o in s["outages"]:
             o["start_s"] += t0
             o["end_s"] += t0
@@ -208,6 +205,10 @@ class NavEval:
     :class:`Evaluated` (one per basis), or None; :meth:`finish` returns the summary dict
     (None when nothing could be compared).
 
+    ``keep_rows`` keeps every compared row in :attr:`evaluated` (offline analysis); without
+    it the stage's memory does not grow with the run (the summary is a
+    :class:`~imuflow.ins.evaluate.RunningSummary`).
+
     Attributes
     ----------
     bases : dict
@@ -217,20 +218,22 @@ class NavEval:
     INPUTS = ("nav", "truth", "reference")
     OUTPUTS = ()
 
-    def __init__(self, params: NavEvalParams, report=None):
+    def __init__(self, params: NavEvalParams, report=None, keep_rows: bool = False):
         self.params = params
+        self.keep_rows = keep_rows
         self.report = report if report is not None else Report()
         self.bases: dict[str, _Basis] = {}
         self._recent: list[NavRows] = []
         self._renamed: set = set()
 
     @classmethod
-    def from_params(cls, params=None, report=None) -> "NavEval":
-        return cls(stage_params(NavEvalParams, "nav_eval", params), report)
+    def from_params(cls, params=None, report=None, keep_rows: bool = False) -> "NavEval":
+        return cls(stage_params(NavEvalParams, "nav_eval", params), report, keep_rows)
 
     @property
     def evaluated(self) -> list[Evaluated]:
-        """The rows compared with the summary's basis (the truth if any was compared)."""
+        """The rows compared with the summary's basis (the truth if any was compared); kept
+        only with ``keep_rows`` (the summary itself is streamed, in bounded memory)."""
         b = self._primary()
         return b.evaluated if b is not None else []
 
@@ -264,7 +267,7 @@ class NavEval:
                              f"{LABELS[what]}")
         b = self.bases.get(what)
         if b is None:
-            b = _Basis(what, self.params, self.report)
+            b = _Basis(what, self.params, self.report, self.keep_rows)
             if not b.take(sol):
                 return False
             b.pending = list(self._recent)
@@ -275,7 +278,7 @@ class NavEval:
     def _primary(self) -> _Basis | None:
         for kind in LABELS:
             b = self.bases.get(kind)
-            if b is not None and b.evaluated:
+            if b is not None and b.compared:
                 return b
         return None
 
@@ -291,7 +294,7 @@ class NavEval:
         s = primary.summary()
         self._describe(s, "")
         other = self.bases.get("reference")
-        if primary.kind == "truth" and other is not None and other.evaluated:
+        if primary.kind == "truth" and other is not None and other.compared:
             s["reference"] = other.summary()
             self._describe(s["reference"], "reference_")
         return s
