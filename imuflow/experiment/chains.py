@@ -7,6 +7,13 @@ defaults (:data:`GRAPH`; nothing is copied here), so that a seed here gives the 
 ``imuflow run pipelines/paper-ab.yaml`` prints for that seed. The stages are fed the whole
 flight in one batch; by their contract (a stream of batches equals the offline result) that
 is what the services compute batch by batch.
+
+The sensor-rate chains (issue 15) put a front end before A or B, for the environments sampled
+at :data:`imuflow.experiment.environments.SENSOR_RATE_HZ`: the ``decimate`` stage to the
+paper's 100 Hz, naive (every 10th sample, :data:`NAIVE`) or through the paper's optimal FIR
+as anti-alias filter (:data:`DECIMATE`), and optionally before it the ``prefilter`` stage at
+1 kHz as a dynamic notch that follows the simulator's rotor speed (:data:`NOTCH`), as
+``pipelines/vibration-1khz.yaml`` wires them.
 """
 
 from __future__ import annotations
@@ -17,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 import imuflow
-from imuflow.experiment.environments import FS_HZ, OUTAGE_S
+from imuflow.experiment.environments import FS_HZ, OUTAGE_S, SENSOR_RATE_HZ
 
 PACKAGE = Path(imuflow.__file__).resolve().parent
 GRAPH_FILE = PACKAGE / "pipelines" / "paper-ab.yaml"
@@ -48,15 +55,36 @@ PRIOR_MODEL = Path(node_params("allan")["prior"])
 the pipeline file)."""
 
 
+DECIMATE = {"rate_hz": FS_HZ, "mode": "fir", "fs_hz": SENSOR_RATE_HZ}
+"""The ``decimate`` stage's params of the FIR front end over its manifest's defaults (passband
+40 Hz, stopband at the 50 Hz output Nyquist frequency, 60 dB, Parks-McClellan)."""
+NAIVE = {"rate_hz": FS_HZ, "mode": "naive", "fs_hz": SENSOR_RATE_HZ}
+"""The ``decimate`` stage's params of the naive front end: every 10th sample, unfiltered."""
+NOTCH = {"notch_mode": "dynamic", "notch_harmonics": 2, "notch_q": 5.0, "notch_min_hz": 50.0,
+         "notch_max_hz": 450.0, "passband_hz": 300.0, "stopband_hz": 400.0, "attenuation_db": 40.0,
+         "fs_hz": SENSOR_RATE_HZ}
+"""The ``prefilter`` stage's params of the dynamic notch at 1 kHz: notches at the rotor speed
+and twice it (Q 5), a low-pass wide open (300 Hz passband) so that only the notches act."""
+
+
 @dataclass(frozen=True)
 class Chain:
     """A wiring of :data:`GRAPH`'s nodes between the simulated IMU and a fusion node (which
-    takes the ``allan`` node's model when its ``noise`` input is wired)."""
+    takes the ``allan`` node's model when its ``noise`` input is wired), after an optional
+    sensor-rate front end: ``decimate`` ``"naive"`` or ``"fir"`` (:data:`NAIVE`,
+    :data:`DECIMATE`), with ``notch`` the dynamic notch (:data:`NOTCH`) before it."""
 
     prefilter: bool
     wavelet: bool
     fusion: str          # node id: "ins_direct" or "ins_pre"
     label: str
+    decimate: str | None = None
+    notch: bool = False
+
+    @property
+    def sensor_rate(self) -> bool:
+        """True if the chain takes a sensor-rate IMU (it decimates)."""
+        return self.decimate is not None
 
     @property
     def noise(self) -> str:
@@ -70,6 +98,12 @@ CHAINS = {
     "lpf": Chain(True, False, "ins_pre", "prefilter only, Allan model"),
     "wden": Chain(False, True, "ins_pre", "wavelet only, Allan model"),
     "B": Chain(True, True, "ins_pre", "pre-processed: prefilter + wavelet, Allan model"),
+    "naive-A": Chain(False, False, "ins_direct", "every 10th sample, then A", "naive"),
+    "naive-B": Chain(True, True, "ins_pre", "every 10th sample, then B", "naive"),
+    "fir-A": Chain(False, False, "ins_direct", "FIR decimation, then A", "fir"),
+    "fir-B": Chain(True, True, "ins_pre", "FIR decimation, then B", "fir"),
+    "fir+notch-A": Chain(False, False, "ins_direct", "dynamic notch + FIR decimation, then A", "fir", True),
+    "fir+notch-B": Chain(True, True, "ins_pre", "dynamic notch + FIR decimation, then B", "fir", True),
 }
 """Processing chains between the simulated IMU and the fusion."""
 
@@ -80,11 +114,13 @@ def _samples(t_ns, x, rate_hz=FS_HZ):
     return ImuSamples(t_ns, x[:, :3], x[:, 3:], rate_hz=rate_hz, sensor_id="sim", frame="FRD")
 
 
-def _through(stage_cls, params, t_ns, x):
-    """A whole record through an IMU stage (the service's batches joined, the end flushed)."""
+def _through(stage_cls, params, t_ns, x, rate_hz=FS_HZ, before=()):
+    """A whole record through an IMU stage (the service's batches joined, the end flushed);
+    ``before``: ``(input, value)`` pairs fed first (what a dynamic notch follows)."""
     from imuflow.stages import harness
 
-    outs = harness.run(stage_cls, [("imu", _samples(t_ns, x))], params).outputs["imu"]
+    script = [*before, ("imu", _samples(t_ns, x, rate_hz))]
+    outs = harness.run(stage_cls, script, params).outputs["imu"]
     if not outs:
         return np.empty(0, np.int64), np.empty((0, x.shape[1]))
     return np.concatenate([o.t_ns for o in outs]), np.concatenate([o.x for o in outs])
@@ -99,6 +135,36 @@ def prefilter(t_ns, x, params=PREFILTER):
     from imuflow.stages import Prefilter
 
     return _through(Prefilter, params, t_ns, x)
+
+
+def decimate(t_ns, x, params=DECIMATE):
+    """The ``decimate`` stage on a whole sensor-rate record (n, 6): 1 kHz to 100 Hz, each
+    output at the time of the input sample it is centred on (the end flushed)."""
+    from imuflow.stages import Decimate
+
+    return _through(Decimate, params, t_ns, x, SENSOR_RATE_HZ)
+
+
+def notch(t_ns, x, rotor, params=NOTCH):
+    """The ``prefilter`` stage as a dynamic notch at 1 kHz on a whole record (n, 6), following
+    ``rotor`` (:class:`imuflow.imu.RotorSpeed`, fed before the IMU as the simulator sends it
+    ahead of each batch's samples)."""
+    from imuflow.stages import Prefilter
+
+    return _through(Prefilter, params, t_ns, x, SENSOR_RATE_HZ, before=[("rotor", rotor)])
+
+
+def front_end(chain: str, t_ns, x, rotor=None):
+    """The sensor-rate front end of ``chain`` (notch, decimation) on a record; the record
+    unchanged for a 100 Hz chain."""
+    c = CHAINS[chain]
+    if c.notch:
+        if rotor is None:
+            raise ValueError(f"chain {chain} follows a rotor speed: the environment has none")
+        t_ns, x = notch(t_ns, x, rotor)
+    if c.decimate:
+        t_ns, x = decimate(t_ns, x, NAIVE if c.decimate == "naive" else DECIMATE)
+    return t_ns, x
 
 
 def wavelet(t_ns, x, params=WAVELET):
@@ -222,14 +288,21 @@ def evaluate_run(rows, truth_sol, outage_s=OUTAGE_S):
     return err, std, s
 
 
-def run_chain(chain: str, t_ns, x, gnss, truth_sol, cache=None, fusion_params=None):
-    """One chain on one flight: its pre-processing (cached by ``(prefilter, wavelet)``), the
-    fusion (``fusion_params`` over its node's) and the evaluation. Returns (t_ns, x) fused, the
-    fusion stage, errors, 1-sigma and the summary of :func:`evaluate_run`."""
+def run_chain(chain: str, t_ns, x, gnss, truth_sol, cache=None, fusion_params=None, rotor=None):
+    """One chain on one flight: its front end (:func:`front_end`, ``rotor`` the motor speed)
+    and pre-processing (cached by :func:`cache_key`), the fusion (``fusion_params`` over its
+    node's) and the evaluation. Returns (t_ns, x) fused, the fusion stage, errors, 1-sigma and
+    the summary of :func:`evaluate_run`."""
     c = CHAINS[chain]
-    key = (c.prefilter, c.wavelet)
+    key = cache_key(chain)
     if cache is None or key not in cache:
-        t, y = t_ns, x
+        front = key[:2] + (False, False)
+        if cache is not None and front in cache:
+            t, y = cache[front]
+        else:
+            t, y = front_end(chain, t_ns, x, rotor)
+            if cache is not None:
+                cache[front] = (t, y)
         if c.prefilter:
             t, y = prefilter(t, y)
         if c.wavelet:
@@ -241,3 +314,10 @@ def run_chain(chain: str, t_ns, x, gnss, truth_sol, cache=None, fusion_params=No
     rows, fusion = fuse(t, y[:, :3], y[:, 3:], gnss, c.fusion, fusion_params)
     err, std, s = evaluate_run(rows, truth_sol)
     return t, y, fusion, err, std, s
+
+
+def cache_key(chain: str) -> tuple:
+    """``(decimate, notch, prefilter, wavelet)`` of ``chain``: chains with the same key feed
+    the fusion the same IMU."""
+    c = CHAINS[chain]
+    return (c.decimate, c.notch, c.prefilter, c.wavelet)

@@ -13,6 +13,25 @@ from imuflow.experiment.environments import ENVIRONMENTS, OUTAGE_S
 from imuflow.experiment.free_inertial import free_inertial, sensor_errors_at
 
 
+def imu_error_adev(t_ns, x, truth, tau_s=1.0, rate_hz=None):
+    """Allan deviation at ``tau_s`` of the error of the IMU a fusion was fed: ``x`` (n, 6)
+    at ``t_ns`` minus the simulator's error-free rates and specific forces (truth, linearly
+    interpolated at ``t_ns``), overlapping estimator (:func:`imuflow.allan.deviation.oadev`).
+
+    Returns ``{"gyro": [x, y, z] rad/s, "accel": [x, y, z] m/s^2}``.
+    """
+    from imuflow.allan.deviation import oadev
+
+    tt = (np.asarray(truth["t_ns"]) - truth["t_ns"][0]) * 1e-9
+    t = (np.asarray(t_ns) - truth["t_ns"][0]) * 1e-9
+    ok = (t >= tt[0]) & (t <= tt[-1])
+    true = np.column_stack([np.interp(t[ok], tt, truth[k][:, i]) for k in ("gyro", "accel") for i in range(3)])
+    err = x[ok] - true
+    fs = rate_hz or 1.0 / float(np.median(np.diff(t[ok])))
+    dev = oadev(err, fs, [tau_s]).dev.reshape(-1, 6)[0]
+    return {"gyro": dev[:3].tolist(), "accel": dev[3:].tolist()}
+
+
 def state_errors_at(sol, truth, t_s):
     """The fusion's errors at ``t_s`` (s from the start), estimate minus truth: ``gyro_bias``
     (rad/s), ``accel_bias`` (m/s^2), ``att`` (NED rotation vector, rad), ``vel`` (m/s)."""

@@ -23,15 +23,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imuflow.experiment.chains import CHAINS, run_chain, truth_solution
-from imuflow.experiment.diagnostics import _gnss_error, decompose_outage, state_errors_at
-from imuflow.experiment.environments import ENVIRONMENTS, OUTAGE_S
+from imuflow.experiment.chains import CHAINS, cache_key, run_chain, truth_solution
+from imuflow.experiment.diagnostics import _gnss_error, decompose_outage, imu_error_adev, state_errors_at
+from imuflow.experiment.environments import ENVIRONMENTS, FS_HZ, OUTAGE_S, rate_hz, scenario
 from imuflow.experiment.free_inertial import free_inertial, sensor_errors_at
 
 HEADLINE = ("paper/A", "paper/B")
 """The paper's comparison: its IMU, direct against pre-processed."""
 
-DEFAULT_VARIANTS = tuple(f"{e}/{c}" for e in ENVIRONMENTS for c in CHAINS)
+
+
+def compatible(env: str, chain: str) -> bool:
+    """Whether ``chain`` can run on environment ``env``: a decimating chain on a sensor-rate
+    environment, the others on a 100 Hz one; a dynamic notch where there is a rotor speed."""
+    c = CHAINS[chain]
+    if c.sensor_rate != (rate_hz(env) != FS_HZ):
+        return False
+    return not c.notch or bool(ENVIRONMENTS[env].get("rotor"))
+
+
+DEFAULT_VARIANTS = tuple(f"{e}/{c}" for e in ENVIRONMENTS for c in CHAINS if compatible(e, c))
+"""Every environment with every chain that can run on it."""
 
 
 @dataclass(frozen=True)
@@ -61,7 +73,8 @@ def parse_variants(specs) -> list[Variant]:
             if not hit:
                 raise ValueError(f"unknown variant {part!r}: give ENVIRONMENT/CHAIN with environment "
                                  f"in {', '.join(ENVIRONMENTS)} and chain in {', '.join(CHAINS)} "
-                                 "(shell patterns allowed)")
+                                 "(shell patterns allowed; the chains *-A, *-B decimate and run "
+                                 "only on the @1k environments, the others only on the 100 Hz ones)")
             out += [v for v in hit if v not in out]
     return [Variant(*v.split("/")) for v in out]
 
@@ -86,8 +99,10 @@ def run_seed(seed: int, variants, *, duration_s=None, keep_series=True, free=Tru
         ``{"seed", "runs": {variant: result}, "env": {environment: {...}}}``; a result has
         ``rms_horizontal_gnss_m``, ``rms_ned_gnss_m``, ``outage`` (``ned_m``, ``horizontal_m``,
         ``sigma_ned_m`` (the filter's own 1-sigma there), ``end_s``), ``mean_nees``,
-        ``fixes_used``, ``fixes_rejected``, ``seconds`` and optionally ``t_s`` / ``ned_m``
-        (float32) series.
+        ``fixes_used``, ``fixes_rejected``, ``seconds``, ``adev_1s`` (the Allan deviation at 1 s
+        of the error of the IMU the fusion was fed, per axis: ``gyro`` rad/s, ``accel``
+        m/s^2) and optionally ``t_s`` / ``ned_m`` (float32) series. The free-inertial
+        references are run for the 100 Hz environments only.
     """
     from imuflow.sim.scenario import Simulator
 
@@ -100,21 +115,25 @@ def run_seed(seed: int, variants, *, duration_s=None, keep_series=True, free=Tru
     out = {"seed": int(seed), "runs": {}, "env": {}}
     for env, chains in by_env.items():
         t0 = time.perf_counter()
-        cfg = {"scenario": "paper", "seed": int(seed), "imu": ENVIRONMENTS[env]["imu"]}
-        if duration_s:
-            cfg["duration_s"] = float(duration_s)
-        sim = Simulator(cfg)
+        sim = Simulator(scenario(env, seed, duration_s))
         data = sim.run()
         imu, gnss, truth = data["imu"], data["gnss"], data["truth"]
+        rotor = None
+        if "rotor" in data:
+            from imuflow.imu import RotorSpeed
+
+            rotor = RotorSpeed(data["rotor"]["t_ns"], data["rotor"]["f_hz"], "sim")
         truth_sol = truth_solution(truth)
         t_sim = time.perf_counter() - t0
         x = np.column_stack([imu["gyro"], imu["accel"]])
+        free_env = free and rate_hz(env) == FS_HZ and (duration_s is None or duration_s >= OUTAGE_S[1])
         info = {"gnss": _gnss_error(gnss, truth), "simulate_s": t_sim,
                 "clipped": {k: v.tolist() for k, v in sim.imu_model.clipped_count.items()}}
         cache: dict = {}
         for chain in chains:
             t1 = time.perf_counter()
-            t_ns, y, fusion, err, std, s = run_chain(chain, imu["t_ns"], x, gnss, truth_sol, cache)
+            t_ns, y, fusion, err, std, s = run_chain(chain, imu["t_ns"], x, gnss, truth_sol, cache,
+                                                     rotor=rotor)
             sol, f = fusion.full_rate, fusion.ekf
             res = {"rms_horizontal_gnss_m": s["rms_horizontal_gnss_m"], "rms_ned_gnss_m": s["rms_ned_gnss_m"],
                    "rms_3d_gnss_m": s["rms_3d_gnss_m"], "mean_nees": s["mean_nees"], "outage": s["outage"],
@@ -122,20 +141,21 @@ def run_seed(seed: int, variants, *, duration_s=None, keep_series=True, free=Tru
                    "fixes_used": int(f.stats["fixes_used"]), "fixes_rejected": int(f.stats["fixes_rejected_gate"]),
                    "seconds": time.perf_counter() - t1}
             res["at_outage_start"] = state_errors_at(sol, truth, OUTAGE_S[0])
-            if free and (duration_s is None or duration_s >= OUTAGE_S[1]):
+            res["adev_1s"] = imu_error_adev(t_ns, y, truth, 1.0, FS_HZ)
+            if free_env:
                 res["decomposition"] = decompose_outage(sol, t_ns, y, truth, sim)
             if keep_series:
                 res["t_s"] = ((err.t_ns - truth["t_ns"][0]) / 1e9).astype(np.float32)
                 res["ned_m"] = err.ned.astype(np.float32)
                 res["sigma_ned_m"] = std[:, :3].astype(np.float32)
             out["runs"][f"{env}/{chain}"] = res
-        if free and (duration_s is None or duration_s >= OUTAGE_S[1]):
+        if free_env:
             corr = sensor_errors_at(sim, truth, imu["t_ns"])
             fr = {"raw_sensor_unknown": free_inertial(imu["t_ns"], imu["gyro"], imu["accel"], truth).tolist(),
                   "raw_sensor_known": free_inertial(imu["t_ns"], imu["gyro"], imu["accel"], truth,
                                                     correction=corr).tolist()}
-            if (True, True) in cache:
-                t_ns, y = cache[(True, True)]
+            if cache_key("B") in cache:
+                t_ns, y = cache[cache_key("B")]
                 corr_b = sensor_errors_at(sim, truth, t_ns)
                 fr["pre_sensor_known"] = free_inertial(t_ns, y[:, :3], y[:, 3:], truth,
                                                        correction=corr_b).tolist()
