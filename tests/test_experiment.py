@@ -130,9 +130,11 @@ def test_runner_runs_the_pipelines_nodes_with_their_parameters():
 
 def test_parse_variants_patterns_and_errors():
     names = [v.name for v in R.parse_variants(["paper/*"])]
-    assert names == [f"paper/{c}" for c in C.CHAINS]
-    ab = R.parse_variants(["A,B"])          # a chain alone means it in every environment
-    assert {v.chain for v in ab} == {"A", "B"} and len(ab) == 2 * len(E.ENVIRONMENTS)
+    at_100 = [c for c in C.CHAINS if not C.CHAINS[c].sensor_rate]   # the 1 kHz chains decimate
+    assert names == [f"paper/{c}" for c in at_100]
+    ab = R.parse_variants(["A,B"])          # a chain alone means it in every environment it runs on
+    at_100_envs = [e for e in E.ENVIRONMENTS if E.rate_hz(e) == E.FS_HZ]
+    assert {v.chain for v in ab} == {"A", "B"} and len(ab) == 2 * len(at_100_envs)
     assert {v.chain for v in R.parse_variants(["*/B"])} == {"B"}
     with pytest.raises(ValueError, match="environment in"):
         R.parse_variants(["moon/A"])

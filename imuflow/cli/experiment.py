@@ -22,7 +22,9 @@ def register(sub):
     p.add_argument("--variants", nargs="+", metavar="V",
                    help="ENVIRONMENT/CHAIN names or patterns (e.g. 'paper/*' '*/B' A,B); default: all. "
                         "Environments: paper, white, white+above, white+aliased, paper+above, "
-                        "paper+aliased; chains: A, A+allan, lpf, wden, B")
+                        "paper+aliased (100 Hz; chains A, A+allan, lpf, wden, B), paper@1k, "
+                        "paper@1k+rotor (1 kHz; chains naive-A, naive-B, fir-A, fir-B, and on "
+                        "paper@1k+rotor fir+notch-A, fir+notch-B)")
     p.add_argument("--workers", type=int, default=0, help="processes (default: one per CPU)")
     p.add_argument("--static-hours", type=float, default=7.0,
                    help="length of the static record of Fig. 3 and Tables 3-4 (default 7 h, the paper's)")
@@ -76,7 +78,11 @@ def main(args):
     t0 = time.perf_counter()
     if all(v in names for v in R.HEADLINE):
         figures.plot_fig7(exp["results"], img / "fig7_position_errors.png")
-    figures.plot_variants(agg, names, img / "variants.png")
+    at_100 = [v for v in names if not C.CHAINS[v.split("/")[1]].sensor_rate]
+    if at_100:
+        figures.plot_variants(agg, at_100, img / "variants.png")
+    if len(at_100) < len(names):
+        figures.plot_sensor_rate(exp["results"], img / "fig7_sensor_rate.png")
     extras = {}
     if not args.no_paper_figures:
         sbar = Progress(args.static_hours * 3600 * E.FS_HZ, "samples", "static test", args.quiet)
@@ -107,7 +113,10 @@ def main(args):
     if all(v in names for v in R.HEADLINE):
         print(tables.headline_table(exp["results"], agg))
         print()
-    print(tables.variants_table(agg, names))
+    if at_100:
+        print(tables.variants_table(agg, at_100))
+    if len(at_100) < len(names):
+        print(tables.sensor_rate_table(exp["results"], agg, names))
     print()
     print(f"{len(seeds) * len(names)} flights in {exp['wall_s']:.1f} s ({exp['workers']} processes); "
           f"total {timings['total_s']:.1f} s")

@@ -5,6 +5,8 @@ Provides
 - :func:`plot_fig7`: the analogue of the paper's Fig. 7 (position errors against time, A and
   B, the outage shaded, the outage on log axes with the free-inertial closed forms);
 - :func:`plot_variants`: the outage-end error per variant;
+- :func:`plot_sensor_rate`: the Fig. 7 analogue of the sensor-rate variants (naive and FIR
+  decimation, the dynamic notch; issue 15);
 - :func:`write_rrd`: the Fig. 7 series to a Rerun recording;
 - :func:`new_figure`: a matplotlib figure on the Agg canvas (no display, no global backend
   change), shared with :mod:`imuflow.experiment.paper_results`.
@@ -146,6 +148,60 @@ def plot_variants(agg, variants, png, dpi=100):
     ax.legend(fontsize=7, ncol=3, loc="upper center")
     ax.set_title("Horizontal error at the end of the outage: mean ± std over seeds, per IMU "
                  "environment and chain", fontsize=10)
+    fig.savefig(png, dpi=dpi)
+    return str(png)
+
+
+SENSOR_RATE_LINES = (
+    ("paper@1k/fir-{x}", "k", "-", "no vibration, FIR decimation (the vibration-free run)"),
+    ("paper@1k/naive-{x}", "0.55", "--", "no vibration, naive decimation"),
+    ("paper@1k+rotor/naive-{x}", "tab:red", "-", "rotor vibration, naive decimation"),
+    ("paper@1k+rotor/fir-{x}", "tab:blue", "-", "rotor vibration, FIR decimation"),
+    ("paper@1k+rotor/fir+notch-{x}", "tab:green", ":", "rotor vibration, dynamic notch + FIR decimation"),
+)
+"""The sensor-rate figure's lines: variant (``{x}`` the fusion chain, A or B), colour, style,
+label."""
+
+
+def plot_sensor_rate(results, png, dpi=85):
+    """Fig. 7 analogue of the sensor-rate variants: the horizontal position error against time
+    (RMS over seeds, log axis; the outage shaded), chain A above and chain B below, each
+    front end (:data:`SENSOR_RATE_LINES`); at the bottom the outage-end error of every seed."""
+    fig = new_figure(10, 9.5)
+    axes = fig.subplots(3, 1, gridspec_kw={"height_ratios": [1, 1, 1]})
+    for ax, x in zip(axes[:2], ("A", "B")):
+        for pattern, color, ls, label in SENSOR_RATE_LINES:
+            t, ned = _series(results, pattern.format(x=x))
+            if t is None:
+                continue
+            ax.semilogy(t, _nanrms(np.hypot(ned[..., 0], ned[..., 1])), color=color, ls=ls, lw=1.4,
+                        label=f"{label}: {pattern.format(x=x)}")
+        ax.axvspan(*E.OUTAGE_S, color="0.6", alpha=0.25, lw=0)
+        ax.set_xlim(0, 300)
+        ax.set_ylim(0.3, None)
+        ax.grid(alpha=0.3, which="both")
+        ax.set_ylabel(f"chain {x}: horizontal error,\nRMS over seeds [m]", fontsize=8)
+        ax.legend(fontsize=7, loc="upper left")
+    axes[1].set_xlabel("flight time [s]  (GNSS lost 120-150 s, shaded)", fontsize=8)
+    ax = axes[2]
+    labels = []
+    for i, (pattern, color, _, label) in enumerate(SENSOR_RATE_LINES):
+        for j, x in enumerate(("A", "B")):
+            v = pattern.format(x=x)
+            hor = [np.hypot(*r["runs"][v]["outage"]["ned_m"][:2]) for r in results
+                   if v in r["runs"] and r["runs"][v]["outage"]]
+            k = 2 * i + j
+            ax.semilogy(np.full(len(hor), k) + np.linspace(-0.2, 0.2, len(hor)), hor, "o", ms=3,
+                        color=color, mfc="none" if x == "B" else color)
+            if hor:
+                ax.plot([k - 0.3, k + 0.3], [np.mean(hor)] * 2, color=color, lw=2)
+            labels.append(("rotor " if "+rotor" in v else "no vib. ") + v.split("/")[1])
+    ax.set_xticks(range(len(labels)))
+    ax.set_xticklabels(labels, fontsize=7, rotation=20)
+    ax.set_ylabel("horizontal error at 150 s [m]\n(each seed; bar: mean)", fontsize=8)
+    ax.grid(axis="y", alpha=0.3, which="both")
+    fig.suptitle("Sensor rate (1 kHz, decimated to 100 Hz): horizontal error of the GNSS/INS fusion "
+                 "by front end, direct (A) and pre-processed (B)", fontsize=10)
     fig.savefig(png, dpi=dpi)
     return str(png)
 

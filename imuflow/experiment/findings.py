@@ -496,3 +496,81 @@ def wavelet_levels(std, std_raw):
     return (f"Standard deviation relative to the raw record: {st}: "
             + ("as the paper says, more levels remove more." if falls else
                "unlike the paper's, more levels do not always remove more."))
+
+
+# --- the sensor-rate experiment (issue 15) ----------------------------------------------------
+
+RESTORED = 0.10
+"""The FIR decimation "restores" the vibration-free run when the outage-end error and the 1 s
+Allan deviations are within this relative difference of it (issue 15)."""
+FOLDED = 2.0
+"""Naive decimation "ruins" the navigation when its outage-end error is at least this many
+times the vibration-free run's (issue 15)."""
+
+
+def sensor_rate_verdict(agg, x, free="paper@1k", vib="paper@1k+rotor"):
+    """Chain ``x`` ("A" or "B") at the sensor rate: does the FIR decimation of the vibrating
+    IMU bring the outage-end error and the 1 s Allan deviation of gyro and accelerometer
+    within :data:`RESTORED` of the vibration-free run (``free``/fir-``x``), where the naive
+    decimation is at least :data:`FOLDED` times its outage-end error? Both ratios stated,
+    and the notch's change against the FIR alone."""
+    ref, fir, naive, notch = (agg.get(f"{e}/{c}-{x}") for e, c in
+                              ((free, "fir"), (vib, "fir"), (vib, "naive"), (vib, "fir+notch")))
+    if not (ref and fir and naive):
+        return ""
+    r = {m: fir[m]["mean"] / ref[m]["mean"] for m in ("hor", "adev_gyro", "adev_accel")}
+    k = naive["hor"]["mean"] / ref["hor"]["mean"]
+    restored = all(abs(v - 1.0) <= RESTORED for v in r.values())
+    ruined = k >= FOLDED
+    txt = (f"- **Chain {x}**: naive decimation of the vibrating IMU ends the outage at "
+           f"{naive['hor']['mean']:.1f} m, {k:.2f} times the vibration-free {ref['hor']['mean']:.1f} m "
+           f"({'at least' if ruined else 'less than'} {FOLDED:g} times), with the 1 s Allan deviation "
+           f"{naive['adev_gyro']['mean'] / ref['adev_gyro']['mean']:.1f} times (gyro) and "
+           f"{naive['adev_accel']['mean'] / ref['adev_accel']['mean']:.1f} times (accelerometer) the "
+           f"vibration-free one's. The FIR decimation ends it at {fir['hor']['mean']:.1f} m "
+           f"({pct_change(fir['hor']['mean'], ref['hor']['mean']):+.1f} %), Allan deviation at 1 s "
+           f"{pct_change(fir['adev_gyro']['mean'], ref['adev_gyro']['mean']):+.1f} % (gyro) and "
+           f"{pct_change(fir['adev_accel']['mean'], ref['adev_accel']['mean']):+.1f} % (accelerometer): "
+           f"{'within' if restored else 'not within'} {100 * RESTORED:.0f} % of the vibration-free run")
+    if notch:
+        txt += (f"; the dynamic notch before it: {notch['hor']['mean']:.1f} m "
+                f"({pct_change(notch['hor']['mean'], fir['hor']['mean']):+.1f} % against the FIR alone)")
+    verdict = ("the issue's criterion holds" if restored and ruined else
+               "the issue's criterion does not hold: " + "; ".join(
+                   s for s, bad in ((f"naive decimation is only {k:.2f} times the vibration-free error", not ruined),
+                                    ("the FIR decimation misses the 10 % band", not restored)) if bad))
+    return txt + f". So {verdict}."
+
+
+def naive_white_noise(agg, x, free="paper@1k"):
+    """What naive decimation does without vibration: the white noise of 50-500 Hz folds onto
+    0-50 Hz, so the 1 s Allan deviation (the noise density near 0 Hz) grows by about
+    sqrt(1000 / 100) against the FIR decimation's; the ratio measured, and the outage-end
+    error it gives."""
+    ref, naive = agg.get(f"{free}/fir-{x}"), agg.get(f"{free}/naive-{x}")
+    if not (ref and naive):
+        return ""
+    g = naive["adev_gyro"]["mean"] / ref["adev_gyro"]["mean"]
+    a = naive["adev_accel"]["mean"] / ref["adev_accel"]["mean"]
+    return (f"- **Naive decimation without vibration** (chain {x}): the sensor's white noise above 50 Hz "
+            f"folds into the band too, so the 1 s Allan deviation is {g:.2f} (gyro) and {a:.2f} "
+            f"(accelerometer) times the FIR decimation's (√10 = {math.sqrt(10):.2f} for white noise "
+            f"decimated by 10 without a filter), and the outage ends at {naive['hor']['mean']:.1f} m "
+            f"against {ref['hor']['mean']:.1f} m ({pct_change(naive['hor']['mean'], ref['hor']['mean']):+.0f} %): "
+            "an output data rate without its digital low-pass costs even on a quiet airframe.")
+
+
+def sensor_rate_vs_direct_sampling(agg, x, free="paper@1k", direct="paper"):
+    """The vibration-free FIR-decimated run against the paper's IMU sampled at 100 Hz
+    directly (same chain): the same noise densities near 0 Hz, so the same drift expected
+    (within :data:`CLOSE`)."""
+    ref, d = agg.get(f"{free}/fir-{x}"), agg.get(f"{direct}/{x}")
+    if not (ref and d):
+        return ""
+    ch = pct_change(ref["hor"]["mean"], d["hor"]["mean"])
+    word = "as" if abs(ch) <= 100 * CLOSE else "unlike"
+    return (f"- **Against sampling at 100 Hz** (chain {x}): `{free}/fir-{x}` ends the outage at "
+            f"{ref['hor']['mean']:.1f} m, `{direct}/{x}` (the paper's IMU sampled at 100 Hz) at "
+            f"{d['hor']['mean']:.1f} m ({ch:+.1f} %), {word} expected from the same noise density "
+            f"near 0 Hz; 1 s Allan deviation of the gyro {ref['adev_gyro']['mean'] / d['adev_gyro']['mean']:.2f} "
+            "times the directly sampled one's.")

@@ -26,7 +26,7 @@ from imuflow.experiment.bias_models import bias_drift_over_outage, fast_flicker
 from imuflow.experiment.stats import PAPER_FIG7, paired
 from imuflow.experiment.tables import (closed_form_terms_table, environments_table,
                                        free_inertial_table, headline_table, noise_markdown,
-                                       state_table, variants_table)
+                                       sensor_rate_table, state_table, variants_table)
 
 GNSS_INTERVAL_S = 1.0
 """The simulated receiver's fix interval (the paper's 1 Hz GPS)."""
@@ -41,7 +41,8 @@ def write_report(out_dir, exp, agg, fsum, extras, *, command, timings, diag=None
     (:func:`imuflow.experiment.diagnostics.heading_check`), each optional."""
     out = Path(out_dir)
     results = exp["results"]
-    variants = exp["variants"]
+    sensor_rate = [v for v in exp["variants"] if CH.CHAINS[v.split("/")[1]].sensor_rate]
+    variants = [v for v in exp["variants"] if v not in sensor_rate]
     n = len(exp["seeds"])
     va, vb = R.HEADLINE
     have_headline = va in agg and vb in agg
@@ -51,8 +52,9 @@ def write_report(out_dir, exp, agg, fsum, extras, *, command, timings, diag=None
     w("# The paper's experiment: direct Kalman integration against IMU pre-processing\n")
     w(f"Written by `{command}` on {time.strftime('%Y-%m-%d %H:%M')} ({platform.machine()}, "
       f"{_cpu_count()} CPUs, Python {platform.python_version()}). {n} seeds "
-      f"({exp['seeds'][0]}..{exp['seeds'][-1]}), {len(variants)} variants, "
-      f"{n * len(variants)} simulated flights of 300 s at 100 Hz in {exp['wall_s']:.1f} s "
+      f"({exp['seeds'][0]}..{exp['seeds'][-1]}), {len(exp['variants'])} variants, "
+      f"{n * len(exp['variants'])} simulated flights of 300 s "
+      f"({_rates_phrase(n, variants, sensor_rate)}) in {exp['wall_s']:.1f} s "
       f"({exp['workers']} worker processes); the whole command {timings.get('total_s', math.nan):.1f} s.\n")
     w("Ma, Zheng & Wu, \"Spectral analysis and de-noising of MIMU raw measurement\", Optics and "
       "Precision Engineering 15(2), 2007, section 5: level flight due north at 300 m/s, 5000 m, "
@@ -71,6 +73,92 @@ def write_report(out_dir, exp, agg, fsum, extras, *, command, timings, diag=None
           f"{F.significance_rule(n)}. GNSS valid: rows after 10 s outside 120-150 s.\n")
         w("**In short.** " + _verdict(results, agg, fsum.get("paper"), cf_paper) + "\n")
         w("![Fig. 7 analogue](experiment/fig7_position_errors.png)\n")
+    if variants:
+        _variants_section(w, results, agg, variants, extras, fsum, cf_paper)
+    if sensor_rate:
+        w(sensor_rate_section(results, agg, sensor_rate))
+    if variants:
+        w("### The rules\n")
+        w(_rules_text())
+        w("## Why the numbers differ from the paper's\n")
+        w(_why_text(agg, fsum, cf_paper, extras, diag or {}))
+    if extras:
+        w("## The paper's other results\n")
+        w(_other_results(extras, out, _hor_means(agg)))
+    w("## Reproduce\n")
+    w("```sh\n.venv/bin/imuflow experiment paper            # 20 seeds, every variant; "
+      "writes recordings/runs/experiment-<time>/\n"
+      ".venv/bin/imuflow experiment paper --seeds 5 --variants 'paper/*' --rrd\n"
+      ".venv/bin/imuflow experiment paper --variants 'paper@1k*/*' paper/A paper/B --no-paper-figures"
+      "   # the sensor-rate section\n"
+      ".venv/bin/imuflow run pipelines/paper-ab.yaml   # seed 1 of A and B as a graph of services\n```\n")
+    w("Timings of this run: " + ", ".join(f"{k.replace('_s', '')} {v:.1f} s" for k, v in timings.items()) + ".\n")
+    path = out / md_name
+    path.write_text("\n".join(md))
+    return path
+
+
+def _rates_phrase(n, variants, sensor_rate):
+    parts = [f"{n * len(variants)} at 100 Hz" if variants else "",
+             f"{n * len(sensor_rate)} at {E.SENSOR_RATE_HZ / 1e3:g} kHz" if sensor_rate else ""]
+    return ", ".join(p for p in parts if p)
+
+
+def sensor_rate_section(results, agg, variants):
+    """The sensor-rate experiment (issue 15): the environments and front ends, the table
+    against the vibration-free run, the verdict per fusion chain, the figure."""
+    from imuflow.stages import Decimate, Prefilter
+
+    r = E.ROTOR
+    speeds = " -> ".join(f"{f:g} Hz at {t:g} s" for t, f in r["speed_hz"])
+    fir = Decimate.describe(CH.DECIMATE)[0]
+    notch = Prefilter.describe(CH.NOTCH)
+    m = int(round(E.SENSOR_RATE_HZ / E.FS_HZ))
+    lo, hi = r["band_hz"]
+    envs = list(dict.fromkeys(v.split("/")[0] for v in variants))
+    lines = [
+        f"## Vibration at the sensor rate: decimation and the dynamic notch\n",
+        f"Real autopilots sample at 1-8 kHz and filter before they decimate. Here the paper's IMU "
+        f"is sampled at {E.SENSOR_RATE_HZ:g} Hz (its noise densities unchanged, so the per-sample "
+        f"noise is √{m} times the 100 Hz one's) and decimated to the paper's {E.FS_HZ:g} Hz before "
+        "chain A or B of the paper. The vibration has the RMS of the 100 Hz variants "
+        f"({E.GYRO_VIB_RMS_DEG_S:g} deg/s and {E.ACCEL_VIB_RMS_G:g} g per axis), half in a rotor "
+        f"line whose fundamental follows a motor speed that changes during the flight ({speeds}, "
+        "linear between) with a phase-locked 2nd harmonic at "
+        f"{r['harmonics'][0]:g} of its amplitude, half in a {lo:g}-{hi:g} Hz random airframe band, "
+        f"all below the sensor's {E.SENSOR_RATE_HZ / 2:g} Hz Nyquist frequency. Decimated to "
+        f"{E.FS_HZ:g} Hz without a filter, the fundamental folds to 0-3 Hz, the harmonic to 0-6 Hz "
+        f"and the band onto 0-10 Hz: into the motion band.\n",
+        environments_table(variants) + "\n",
+        "Front ends (the services' stages in-process, as `pipelines/vibration-1khz.yaml` wires them):\n",
+        f"- `naive-*`: every {m}th sample (what a sensor's output data rate without its digital "
+        "low-pass does): the `decimate` stage, `mode: naive`.",
+        f"- `fir-*`: the `decimate` stage, the paper's optimal FIR as anti-alias filter, {fir}.",
+        "- `fir+notch-*`: before it, the `prefilter` stage at 1 kHz as a dynamic notch on the "
+        f"rotor's fundamental and 2nd harmonic, following the simulator's motor speed (`sim/rotor`): "
+        + "; ".join(notch) + ".",
+        "- then `-A`: the raw decimated IMU into the filter with the data-sheet model; `-B`: the "
+        "paper's prefilter and wavelet at 100 Hz and the Allan model (the 100 Hz chains' rules below).\n",
+        sensor_rate_table(results, agg, variants) + "\n",
+        f"Mean ± standard deviation over the {len({r['seed'] for r in results})} seeds. \"vs "
+        "vibration-free\": the ratio of the means to the vibration-free run, `paper@1k` through "
+        "the FIR decimation and the same chain (`fir-A` or `fir-B`); beside the outage error "
+        "the paired difference with its standard error. \"ADEV 1 s\": the overlapping Allan "
+        "deviation at 1 s of the error of the IMU the filter was fed (the decimated, and for B "
+        "the pre-processed, samples minus the simulator's error-free rates and specific forces), "
+        "RMS over the three axes, mean over the seeds.\n",
+    ]
+    if "paper@1k+rotor" in envs and "paper@1k" in envs:
+        lines += [F.sensor_rate_verdict(agg, x) for x in ("A", "B")]
+        lines += [s for s in (F.naive_white_noise(agg, "A"), F.sensor_rate_vs_direct_sampling(agg, "A"),
+                              F.sensor_rate_vs_direct_sampling(agg, "B")) if s]
+        lines.append("")
+    lines.append("![Fig. 7 analogue at the sensor rate](experiment/fig7_sensor_rate.png)\n")
+    return "\n".join(lines) + "\n"
+
+
+def _variants_section(w, results, agg, variants, extras, fsum, cf_paper):
+    """The 100 Hz variants: environments, the table, its figure and the reading of it."""
     w("## What each part buys: the variants\n")
     w("Environments (the IMU the simulator makes) × chains (what runs between the IMU and the "
       "filter). Every run uses the same parameters (the rules below); nothing was tuned to the "
@@ -83,22 +171,6 @@ def write_report(out_dir, exp, agg, fsum, extras, *, command, timings, diag=None
       "over the GNSS-valid rows (6 for a consistent filter).\n")
     w("![variants](experiment/variants.png)\n")
     w(_variant_discussion(agg, extras.get("noise"), fsum.get("paper"), cf_paper))
-    w("### The rules\n")
-    w(_rules_text())
-    w("## Why the numbers differ from the paper's\n")
-    w(_why_text(agg, fsum, cf_paper, extras, diag or {}))
-    if extras:
-        w("## The paper's other results\n")
-        w(_other_results(extras, out, _hor_means(agg)))
-    w("## Reproduce\n")
-    w("```sh\n.venv/bin/imuflow experiment paper            # 20 seeds, every variant; "
-      "writes recordings/runs/experiment-<time>/\n"
-      ".venv/bin/imuflow experiment paper --seeds 5 --variants 'paper/*' --rrd\n"
-      ".venv/bin/imuflow run pipelines/paper-ab.yaml   # seed 1 of A and B as a graph of services\n```\n")
-    w("Timings of this run: " + ", ".join(f"{k.replace('_s', '')} {v:.1f} s" for k, v in timings.items()) + ".\n")
-    path = out / md_name
-    path.write_text("\n".join(md))
-    return path
 
 
 # --- shared numbers ------------------------------------------------------------------------------

@@ -7,7 +7,8 @@ Provides
 - :func:`per_seed`, :func:`aggregate`: per-variant statistics over seeds (mean, standard
   deviation with ddof = 1, RMS) of the horizontal RMS error while GNSS is valid and the
   latitude (north), longitude (east) and altitude errors at the end of the 120-150 s outage;
-- :func:`paired`: the paired difference B - A over the same seeds, with its standard error;
+- :func:`paired`: the paired difference B - A over the same seeds, with its standard error
+  (of any metric of :func:`per_seed`);
 - :func:`free_inertial_summary`: the free-inertial runs (RMS over seeds) beside their closed
   forms, per IMU environment;
 - :func:`state_at_outage`: the fusion's errors at the outage start and the decomposition of
@@ -58,7 +59,15 @@ def per_seed(results, variant):
             "lat": np.abs(ned[:, 0]), "lon": np.abs(ned[:, 1]), "alt": np.abs(ned[:, 2]),
             "hor": np.hypot(ned[:, 0], ned[:, 1]), "ned": ned, "sigma": sig,
             "nees": np.array([x["mean_nees"] for x in rows], float),
-            "rejected": np.array([x["fixes_rejected"] for x in rows], float)}
+            "rejected": np.array([x["fixes_rejected"] for x in rows], float),
+            "adev_gyro": _adev(rows, "gyro"), "adev_accel": _adev(rows, "accel")}
+
+
+def _adev(rows, sensor):
+    """Per seed: the RMS over the three axes of the 1 s Allan deviation of the error of the IMU
+    the fusion was fed (``adev_1s``; rad/s or m/s^2), NaN where a run has none."""
+    return np.array([math.sqrt(np.mean(np.square(x["adev_1s"][sensor]))) if x.get("adev_1s")
+                     else math.nan for x in rows], float)
 
 
 def _stats(x):
@@ -71,13 +80,15 @@ def _stats(x):
 
 
 def aggregate(results, variants):
-    """``{variant: {metric: stats}}`` with stats ``mean, std, rms, n``; also ``ned_rms``
+    """``{variant: {metric: stats}}`` with stats ``mean, std, rms, n``, the metrics
+    :data:`METRICS` and ``adev_gyro`` / ``adev_accel`` (the 1 s Allan deviation of the fed IMU's
+    error, RMS over the axes; rad/s, m/s^2); also ``ned_rms``
     (RMS over seeds of the signed N, E, D errors), ``sigma_rms`` (RMS of the filter's
     1-sigma), ``nees`` and ``rejected`` means."""
     out = {}
     for v in variants:
         p = per_seed(results, v)
-        a = {m: _stats(p[m]) for m in METRICS}
+        a = {m: _stats(p[m]) for m in (*METRICS, "adev_gyro", "adev_accel")}
         a["ned_rms"] = np.sqrt(np.nanmean(p["ned"] ** 2, axis=0)).tolist()
         a["sigma_rms"] = np.sqrt(np.nanmean(p["sigma"] ** 2, axis=0)).tolist()
         a["nees"] = float(np.nanmean(p["nees"]))

@@ -11,6 +11,7 @@ Provides
 - :func:`state_table`: the fusion's errors at the outage start and the decomposition of the
   outage error;
 - :func:`noise_markdown`: what the pre-processing does to a static record;
+- :func:`sensor_rate_table`: the sensor-rate variants against the vibration-free run;
 - :func:`fmt_pm`, :func:`fmt_ned`: the number formats the tables and the report's prose share.
 
 Units: m unless a column says otherwise.
@@ -140,4 +141,34 @@ def noise_markdown(nt):
     for env, rows in nt.items():
         for chain, v in rows.items():
             lines.append(f"| {env} | {chain} | {v['std']:.4f} | {v['adev_1s']:.4f} | {v['adev_10s']:.5f} |")
+    return "\n".join(lines)
+
+
+def sensor_rate_table(results, agg, variants, free_env="paper@1k"):
+    """The sensor-rate variants (the chains that decimate): outage-end error and the 1 s Allan
+    deviation of the IMU fed to the fusion, each against the vibration-free run, which is
+    ``free_env`` through the FIR decimation and the same fusion (``fir-A`` or ``fir-B``)."""
+    from imuflow.units import DEG_PER_S
+
+    lines = ["| variant | chain | GNSS valid: horizontal RMS | outage end: horizontal | vs vibration-free "
+             "(paired, mean ± s.e.) | gyro ADEV 1 s (deg/s) | vs vibration-free | accel ADEV 1 s (m/s²) | "
+             "vs vibration-free | NEES (6 states) | fixes rejected |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for v in variants:
+        env, chain = v.split("/")
+        if not C.CHAINS[chain].sensor_rate or v not in agg:
+            continue
+        a = agg[v]
+        ref = f"{free_env}/fir-{chain.rsplit('-', 1)[1]}"
+        r = agg.get(ref)
+
+        def vs(m):
+            return f"×{a[m]['mean'] / r[m]['mean']:.2f}" if r and v != ref else ""
+
+        pr = paired(results, ref, v, "hor") if r and v != ref else None
+        pd = f" ({pr['mean']:+.1f} ± {pr['se']:.1f})" if pr else ""
+        lines.append(f"| {v} | {C.CHAINS[chain].label} | {fmt_pm(a['gnss_h'], 2)} | {fmt_pm(a['hor'])} | "
+                     f"{vs('hor')}{pd} | {a['adev_gyro']['mean'] / DEG_PER_S:.4f} | {vs('adev_gyro')} | "
+                     f"{a['adev_accel']['mean']:.5f} | {vs('adev_accel')} | {a['nees']:.1f} | "
+                     f"{a['rejected']:.1f} |")
     return "\n".join(lines)
