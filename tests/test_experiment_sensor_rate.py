@@ -219,3 +219,20 @@ def test_aggregate_takes_the_rms_over_axes_of_the_allan_deviation():
     a = stats.aggregate(res, ["v/A"])["v/A"]
     assert a["adev_gyro"]["mean"] == pytest.approx(math.sqrt(25 / 3))
     assert a["adev_accel"]["mean"] == pytest.approx(1.0)
+
+
+def test_cli_writes_the_sensor_rate_section(tmp_path):
+    from imuflow.cli import main
+
+    out = tmp_path / "exp"
+    rc = main(["experiment", "paper", "--seeds", "1", "--variants", "paper@1k/fir-A",
+               "paper@1k+rotor/naive-A,paper@1k+rotor/fir-A", "--out", str(out), "--quiet",
+               "--no-paper-figures", "--workers", "1"])
+    assert rc == 0
+    md = (out / "EXPERIMENT.md").read_text()
+    for s in ("## Vibration at the sensor rate", "| paper@1k+rotor/naive-A |", "**Chain A**",
+              "experiment/fig7_sensor_rate.png", "3 variants, 3 simulated flights of 300 s (3 at 1 kHz)"):
+        assert s in md, s
+    assert "## What each part buys" not in md                    # no 100 Hz variant was run
+    f = out / "experiment" / "fig7_sensor_rate.png"
+    assert f.exists() and 10_000 < f.stat().st_size < 300_000

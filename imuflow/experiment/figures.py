@@ -181,7 +181,8 @@ def plot_sensor_rate(results, png, dpi=85):
         ax.set_ylim(0.3, None)
         ax.grid(alpha=0.3, which="both")
         ax.set_ylabel(f"chain {x}: horizontal error,\nRMS over seeds [m]", fontsize=8)
-        ax.legend(fontsize=7, loc="upper left")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="upper left")
     axes[1].set_xlabel("flight time [s]  (GNSS lost 120-150 s, shaded)", fontsize=8)
     ax = axes[2]
     labels = []
