@@ -75,11 +75,11 @@ def write_report(out_dir, exp, agg, fsum, extras, *, command, timings, diag=None
         w("![Fig. 7 analogue](experiment/fig7_position_errors.png)\n")
     if variants:
         _variants_section(w, results, agg, variants, extras, fsum, cf_paper)
+        w("### The rules\n")
+        w(_rules_text())
     if sensor_rate:
         w(sensor_rate_section(results, agg, sensor_rate))
     if variants:
-        w("### The rules\n")
-        w(_rules_text())
         w("## Why the numbers differ from the paper's\n")
         w(_why_text(agg, fsum, cf_paper, extras, diag or {}))
     if extras:
@@ -138,7 +138,8 @@ def sensor_rate_section(results, agg, variants):
         f"rotor's fundamental and 2nd harmonic, following the simulator's motor speed (`sim/rotor`): "
         + "; ".join(notch) + ".",
         "- then `-A`: the raw decimated IMU into the filter with the data-sheet model; `-B`: the "
-        "paper's prefilter and wavelet at 100 Hz and the Allan model (the 100 Hz chains' rules below).\n",
+        "paper's prefilter and wavelet at 100 Hz and the Allan model (the 100 Hz chains' rules, "
+        "\"The rules\" above).\n",
         sensor_rate_table(results, agg, variants) + "\n",
         f"Mean ± standard deviation over the {len({r['seed'] for r in results})} seeds. \"vs "
         "vibration-free\": the ratio of the means to the vibration-free run, `paper@1k` through "
@@ -153,6 +154,11 @@ def sensor_rate_section(results, agg, variants):
         lines += [s for s in (F.naive_white_noise(agg, "A"), F.sensor_rate_vs_direct_sampling(agg, "A"),
                               F.sensor_rate_vs_direct_sampling(agg, "B")) if s]
         lines.append("")
+    lines.append("The FIR's stopband starts at the output Nyquist frequency, so the rotor lines and the "
+                 "band are attenuated by its full stopband attenuation before the downsampling, and a "
+                 "notch before it has nothing left to remove. A notch pays where a line lies inside a "
+                 "decimator's passband: decimating to 500 Hz, as `pipelines/vibration-1khz.yaml` does "
+                 "with its rotor at 80-200 Hz, or where the FIR is too short for its stopband.\n")
     lines.append("![Fig. 7 analogue at the sensor rate](experiment/fig7_sensor_rate.png)\n")
     return "\n".join(lines) + "\n"
 
