@@ -156,3 +156,31 @@ def test_times_for_a_rate_that_does_not_divide_a_second():
 def test_bad_scenarios_are_refused(segs, start, msg):
     with pytest.raises(ValueError, match=msg):
         from_segments(segs, start, 100.0)
+
+
+def test_a_streamed_trajectory_equals_the_whole_one_whatever_the_windows():
+    """TrajectoryStream (bounded memory: one block and the window) against from_segments
+    over a flight of static, turn, climb and straight segments, read in windows of random
+    lengths that cross its blocks; every value identical."""
+    from imuflow.sim.trajectory import TrajectoryStream
+
+    segs = [{"kind": "static", "duration_s": 3.0},
+            {"kind": "accelerate", "duration_s": 10.0, "to_speed_mps": 40.0},
+            {"kind": "turn", "duration_s": 12.0, "angle_deg": 90.0},
+            {"kind": "climb", "duration_s": 10.0, "climb_m": 50.0},
+            {"kind": "straight", "duration_s": 1400.0}]      # past one block of 131072 rows
+    whole = from_segments(segs, {"lat_deg": 40.0, "lon_deg": 120.0, "alt_m": 100.0}, 100.0)
+    stream = TrajectoryStream(segs, {"lat_deg": 40.0, "lon_deg": 120.0, "alt_m": 100.0}, 100.0)
+    assert len(stream) == len(whole) == 143501
+    rng = np.random.default_rng(3)
+    k = 0
+    while k < len(whole):
+        k1 = k + int(rng.integers(1, 2500))
+        r = stream.rows(k, k1)
+        k1 = min(k1, len(whole))
+        for name in ("t_ns", "lat_rad", "lon_rad", "alt_m", "vel_ned", "quat", "gyro", "accel"):
+            np.testing.assert_array_equal(r[name], getattr(whole, name)[k:k1], err_msg=name)
+        assert len(stream._held["lat"]) <= 131072 + 2500    # bounded: a block and a window
+        k = k1
+    with pytest.raises(ValueError, match="in order"):
+        stream.rows(0, 10)

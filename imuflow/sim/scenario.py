@@ -263,29 +263,24 @@ class _StaticSource:
 
 
 class _TrajectorySource:
-    """Rows of a precomputed :class:`imuflow.sim.trajectory.Trajectory`."""
+    """Rows of the scenario's trajectory, computed as the chunks ask for them
+    (:class:`imuflow.sim.trajectory.TrajectoryStream`: bounded memory for any duration)."""
 
     def __init__(self, cfg: ScenarioConfig):
-        from imuflow.sim import trajectory   # late: written in parallel, and pulls in numba
+        from imuflow.sim import trajectory   # late: pulls in numba
 
-        if cfg.kind == "paper" and cfg.start == _PAPER_START:
-            traj = trajectory.paper_flight(cfg.rate_hz, cfg.duration_s)
-        elif cfg.kind == "paper":    # the paper's straight flight from another start
-            traj = trajectory.from_segments([{"kind": "straight", "duration_s": cfg.duration_s}], cfg.start,
-                                            cfg.rate_hz)
+        if cfg.kind == "paper":    # the paper's straight flight (from its start or another)
+            segments = [{"kind": "straight", "duration_s": cfg.duration_s}]
         else:
-            traj = trajectory.from_segments(cfg.segments, cfg.start, cfg.rate_hz)
-        self.traj = traj
-        self.n = len(traj.t_ns)
+            segments = cfg.segments
+        self.traj = trajectory.TrajectoryStream(segments, cfg.start, cfg.rate_hz)
+        self.n = len(self.traj)
 
     def times(self, k0, k1):
-        return self.traj.t_ns[k0:k1]
+        return self.traj.times(k0, k1)
 
     def rows(self, k0, k1):
-        t = self.traj
-        s = slice(k0, k1)
-        return {"t_ns": t.t_ns[s], "lat_rad": t.lat_rad[s], "lon_rad": t.lon_rad[s], "alt_m": t.alt_m[s],
-                "vel_ned": t.vel_ned[s], "quat": t.quat[s], "gyro": t.gyro[s], "accel": t.accel[s]}
+        return self.traj.rows(k0, k1)
 
 
 class Simulator:

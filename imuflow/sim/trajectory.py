@@ -60,7 +60,8 @@ from imuflow.ins import attitude
 from imuflow.ins.earth import OMEGA_E, _gravity, _radii, gravity_jit, jit, radii_jit
 from imuflow.ins.strapdown import InsState
 
-__all__ = ["Trajectory", "paper_flight", "from_segments", "PAPER_START", "PAPER_SEGMENTS"]
+__all__ = ["Trajectory", "TrajectoryStream", "paper_flight", "from_segments", "PAPER_START",
+           "PAPER_SEGMENTS"]
 
 G0 = 9.80665  # m/s^2, used only to define the coordinated-turn bank angle
 
@@ -451,6 +452,50 @@ def _static_block(m, st, tab, p0, seg):
             "accel": np.broadcast_to(cbn.T @ g, (n, 3))}
 
 
+def _times(t0_ns: int, rate: float, k0: int, k1: int) -> np.ndarray:
+    """Times of samples k0..k1-1, ns (exact multiples of the period when it is whole ns)."""
+    k = np.arange(k0, k1, dtype=np.int64)
+    period = 1e9 / rate
+    if float(period).is_integer():
+        return t0_ns + k * int(period)
+    return t0_ns + np.round(k * period).astype(np.int64)
+
+
+def _compiled(segments, start, rate_hz):
+    rate = float(rate_hz)
+    if not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"rate_hz must be a positive number, got {rate_hz!r}")
+    st, tab, total = _compile(segments, start if start is not None else {
+        "lat_deg": 40.0, "lon_deg": 120.0, "alt_m": 5000.0})
+    n = int(round(total * rate)) + 1
+    if n < 2:
+        raise ValueError("the scenario is shorter than one sample interval")
+    return rate, st, tab, n
+
+
+def _blocks(rate, st, tab, n, block=_BLOCK):
+    """The trajectory's rows in order, ``(k, arrays)`` per block: the first block holds rows
+    0..m, each later one the rows after the previous block's last (the position carried from
+    it: Simpson's rule restarts at a block's first row)."""
+    p = (st["lat"], st["lon"], st["alt"])
+    k0 = 0
+    first = True
+    while k0 < n - 1:
+        m = min(block, n - 1 - k0)
+        t_a, t_b = k0 / rate, (k0 + m) / rate
+        s_a = max(int(np.searchsorted(tab["t0"], t_a, side="right")) - 1, 0)
+        s_b = max(int(np.searchsorted(tab["t0"], t_b, side="left")) - 1, 0)
+        if all(tab["static"][s_a:s_b + 1]) and tab["static"][s_a]:
+            blk = _static_block(m, st, tab, p, s_a)
+        else:
+            blk = _block(k0, m, rate, st, tab, p)
+        lo = 0 if first else 1  # row k0 already given by the previous block
+        yield k0 + lo, {name: arr[lo:] for name, arr in blk.items()}
+        p = (blk["lat"][-1], blk["lon"][-1], blk["alt"][-1])
+        k0 += m
+        first = False
+
+
 def from_segments(segments, start=None, rate_hz: float = 100.0) -> Trajectory:
     """Build a trajectory from scenario segments (format in the module docstring).
 
@@ -467,42 +512,65 @@ def from_segments(segments, start=None, rate_hz: float = 100.0) -> Trajectory:
     Returns
     -------
     Trajectory
-        ``round(total_duration * rate_hz) + 1`` samples from ``start["t0_ns"]``.
+        ``round(total_duration * rate_hz) + 1`` samples from ``start["t0_ns"]``; all of it in
+        memory (136 bytes a sample: :class:`TrajectoryStream` gives the same rows in bounded
+        memory).
     """
-    rate = float(rate_hz)
-    if not (math.isfinite(rate) and rate > 0):
-        raise ValueError(f"rate_hz must be a positive number, got {rate_hz!r}")
-    st, tab, total = _compile(segments, start if start is not None else {
-        "lat_deg": 40.0, "lon_deg": 120.0, "alt_m": 5000.0})
-    n = int(round(total * rate)) + 1
-    if n < 2:
-        raise ValueError("the scenario is shorter than one sample interval")
-    period = 1e9 / rate
-    k = np.arange(n, dtype=np.int64)
-    if float(period).is_integer():
-        t_ns = st["t0_ns"] + k * int(period)
-    else:
-        t_ns = st["t0_ns"] + np.round(k * period).astype(np.int64)
+    rate, st, tab, n = _compiled(segments, start, rate_hz)
     out = {name: np.empty(shp) for name, shp in (
         ("lat", (n,)), ("lon", (n,)), ("alt", (n,)), ("vel", (n, 3)), ("quat", (n, 4)),
         ("gyro", (n, 3)), ("accel", (n, 3)))}
-    p = (st["lat"], st["lon"], st["alt"])
-    k0 = 0
-    first = True
-    while k0 < n - 1:
-        m = min(_BLOCK, n - 1 - k0)
-        t_a, t_b = k0 / rate, (k0 + m) / rate
-        s_a = max(int(np.searchsorted(tab["t0"], t_a, side="right")) - 1, 0)
-        s_b = max(int(np.searchsorted(tab["t0"], t_b, side="left")) - 1, 0)
-        if all(tab["static"][s_a:s_b + 1]) and tab["static"][s_a]:
-            blk = _static_block(m, st, tab, p, s_a)
-        else:
-            blk = _block(k0, m, rate, st, tab, p)
-        lo = 0 if first else 1  # row k0 already written by the previous block
+    for k, blk in _blocks(rate, st, tab, n):
         for name, arr in blk.items():
-            out[name][k0 + lo:k0 + m + 1] = arr[lo:]
-        p = (blk["lat"][-1], blk["lon"][-1], blk["alt"][-1])
-        k0 += m
-        first = False
-    return Trajectory(t_ns, out["lat"], out["lon"], out["alt"], out["vel"], out["quat"],
-                      out["gyro"], out["accel"], rate)
+            out[name][k:k + len(arr)] = arr
+    return Trajectory(_times(st["t0_ns"], rate, 0, n), out["lat"], out["lon"], out["alt"],
+                      out["vel"], out["quat"], out["gyro"], out["accel"], rate)
+
+
+class TrajectoryStream:
+    """The rows of :func:`from_segments` computed as they are asked for, in bounded memory
+    (one block of ``block`` rows and the rows asked for), for a flight of any length.
+
+    :meth:`rows` is asked in order: ``rows(k0, k1)`` then ``rows(k1, k2)`` ... (a window may
+    start anywhere at or after the previous one's start). The values equal those of
+    :func:`from_segments` exactly: the same blocks computed the same way.
+    """
+
+    def __init__(self, segments, start=None, rate_hz: float = 100.0, block: int = _BLOCK):
+        self.rate_hz, self._st, tab, self.n = _compiled(segments, start, rate_hz)
+        self.t0_ns = int(self._st["t0_ns"])
+        self._gen = _blocks(self.rate_hz, self._st, tab, self.n, block)
+        self._k = 0              # first row held
+        self._held: dict | None = None
+
+    def __len__(self):
+        return self.n
+
+    def times(self, k0: int, k1: int) -> np.ndarray:
+        """Times of rows k0..k1-1, ns (any rows, computed)."""
+        return _times(self.t0_ns, self.rate_hz, k0, k1)
+
+    def rows(self, k0: int, k1: int) -> dict:
+        """Rows k0..k1-1: ``t_ns``, ``lat_rad``, ``lon_rad``, ``alt_m``, ``vel_ned``, ``quat``,
+        ``gyro``, ``accel`` (the :class:`Trajectory` attributes; views of the rows held)."""
+        k1 = min(k1, self.n)
+        if k0 < self._k:
+            raise ValueError(f"rows are computed in order: row {k0} is before the rows held "
+                             f"(from {self._k})")
+        held = self._held
+        end = self._k + (len(held["lat"]) if held is not None else 0)
+        if end < k1:
+            # the rows from k0 on that are held, then the next blocks: one copy per block
+            off = min(k0, end) - self._k
+            parts = [{name: v[off:] for name, v in held.items()}] if held is not None else []
+            self._k += off
+            while end < k1:
+                _, blk = next(self._gen)
+                parts.append(blk)
+                end += len(blk["lat"])
+            self._held = held = {name: np.concatenate([p[name] for p in parts]) for name in parts[-1]}
+        i0, i1 = k0 - self._k, k1 - self._k
+        return {"t_ns": self.times(k0, k1), "lat_rad": held["lat"][i0:i1],
+                "lon_rad": held["lon"][i0:i1], "alt_m": held["alt"][i0:i1],
+                "vel_ned": held["vel"][i0:i1], "quat": held["quat"][i0:i1],
+                "gyro": held["gyro"][i0:i1], "accel": held["accel"][i0:i1]}
