@@ -112,6 +112,8 @@ class Node:
             "time_gaps", "time_backwards", "drops", "decode_errors", "publisher_restarts")}
         self.counters["restarts"] = config.incarnation
         self.info: dict[str, str] = {}
+        self._sent_t_ns: int | None = None
+        self._status_text: str | None = None
         self.warnings: list[str] = []
         self.state = "starting"
         self.last_error = ""
@@ -187,14 +189,16 @@ class Node:
         """The Rerun entity path of this node: ``/<node_id>/<path>``."""
         return f"/{self.id}/{path}".rstrip("/")
 
-    def plot(self, path: str, t_ns: np.ndarray, values: np.ndarray, names: list[str] | None = None):
+    def plot(self, path: str, t_ns: np.ndarray, values: np.ndarray, names: list[str] | None = None,
+             colors: list | None = None):
         """Log a batch of scalar series under ``/<node>/<path>`` on the ``sensor_time`` timeline.
 
         Parameters
         ----------
         t_ns : (n,) int64 sensor times, ns
         values : (n,) or (n, k) values; each column is one series
-        names : optional series names (logged once, statically)
+        names : optional series names (logged once, statically, with ``colors``: one RGB per
+            series; by default x/y/z red/green/blue for three series)
         """
         rr = self.rr
         if rr is None or len(t_ns) == 0:
@@ -205,7 +209,10 @@ class Node:
         entity = self.entity(path)
         if names and entity not in self._named:
             self._named.add(entity)
-            rr.log(entity, rr.SeriesLines(names=list(names)), static=True)
+            if colors is None and len(names) == 3:
+                from imuflow.runtime.figure import AXIS_COLORS
+                colors = AXIS_COLORS
+            rr.log(entity, rr.SeriesLines(names=list(names), colors=colors), static=True)
         n, k = values.shape
         rr.send_columns(
             entity,
@@ -215,8 +222,8 @@ class Node:
     def plot_imu(self, samples, prefix: str = "") -> None:
         """Log an :class:`~imuflow.imu.ImuSamples` batch as ``<prefix>gyro`` and
         ``<prefix>accel`` series."""
-        self.plot(f"{prefix}gyro", samples.t_ns, samples.gyro, names=list(GYRO))
-        self.plot(f"{prefix}accel", samples.t_ns, samples.accel, names=list(ACCEL))
+        self.plot(f"{prefix}gyro", samples.t_ns, samples.gyro, names=[n.replace("_", " ") for n in GYRO])
+        self.plot(f"{prefix}accel", samples.t_ns, samples.accel, names=[n.replace("_", " ") for n in ACCEL])
 
     # -- status ---------------------------------------------------------------------------
     def processing_time(self, seconds: float) -> None:
@@ -255,13 +262,62 @@ class Node:
         if self.rr is None:
             return
         if t_ns is None:
-            t_ns = max((st.last_t_ns for st in self._inputs.values() if st.last_t_ns is not None),
-                       default=None)
+            t_ns = self._newest_t_ns()
         if t_ns is not None:
             self.rr.set_time("sensor_time", duration=np.timedelta64(int(t_ns), "ns"))
         self.rr.log(self.entity("log"), self.rr.TextLog(message, level=level))
         if t_ns is not None:
             self.rr.reset_time()
+
+    def _newest_t_ns(self) -> int | None:
+        """The newest sensor time this node has received (or, a source, sent)."""
+        return max([st.last_t_ns for st in self._inputs.values() if st.last_t_ns is not None]
+                   + ([self._sent_t_ns] if self._sent_t_ns is not None else []), default=None)
+
+    def status_markdown(self, final: bool = False) -> str:
+        """The node's status as the Rerun status panel shows it (Markdown, wrapped by the
+        viewer): state, the alignment (a filter's; said in words when it has not aligned),
+        facts, counters and the latest warnings."""
+        lines = [f"### {self.id} ({self.config.service_name}): {self.state}"]
+        info = dict(self.info)
+        if "alignment" in info:
+            aligned = int(self.counters.get("aligned", 0)) > 0
+            at = f" at {info.pop('aligned_at_s')} s" if "aligned_at_s" in info else ""
+            head = f"ALIGNED{at}" if aligned else "NOT ALIGNED"
+            lines.append(f"**Alignment: {head}**: {info.pop('alignment')}")
+        if self.waiting_for:
+            lines.append(f"**Waiting for:** {self.waiting_for}")
+        if self.last_error:
+            lines.append(f"**Error:** {self.last_error}")
+        skip = ("proc_ms_p50", "proc_ms_p99", "proc_ms_max")
+        facts = [f"- **{k}**: {v}" for k, v in info.items() if k not in skip]
+        if facts:
+            lines += ["", "**Facts**", *facts]
+        counters = {k: int(v) for k, v in self.counters.items() if k != "aligned" and v}
+        if counters:
+            lines += ["", "**Counters** (those not 0)", "", "| counter | value |", "|---|---:|",
+                      *(f"| {k} | {v} |" for k, v in sorted(counters.items()))]
+        if self.warnings:
+            lines += ["", f"**Warnings** ({len(self.warnings)} latest)",
+                      *(f"- {w}" for w in self.warnings[-5:][::-1])]
+        return "\n".join(lines)
+
+    def _status_document(self, final: bool = False) -> None:
+        """Log :meth:`status_markdown` to ``/<node>/status`` when it has changed, at the newest
+        sensor time (a document without that time would not show on the sensor-time timeline)."""
+        if self.rr is None:
+            return
+        t_ns = self._newest_t_ns()
+        if t_ns is None:
+            return
+        text = self.status_markdown(final)
+        if text == self._status_text:
+            return
+        self._status_text = text
+        rr = self.rr
+        rr.set_time("sensor_time", duration=np.timedelta64(int(t_ns), "ns"))
+        rr.log(self.entity("status"), rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
+        rr.reset_time()
 
     def status(self, final: bool = False):
         from imuflow.v1 import status_pb2
@@ -284,6 +340,10 @@ class Node:
         return st
 
     def _publish_status(self, final: bool = False) -> None:
+        try:
+            self._status_document(final)
+        except Exception as e:  # recording closing
+            self.log.debug("status document not logged: %s", e)
         try:
             self._status_pub.put(self.status(final).SerializeToString())
         except Exception as e:  # session closing
@@ -463,6 +523,8 @@ class Node:
         spec = self.config.outputs[output]
         payload = codec(spec["schema"]).encode(self.header(output, watermark_ns or 0), fields, arrays)
         n = len(arrays.get("sensor_time_ns", ())) if arrays else 0
+        if n:
+            self._sent_t_ns = max(self._sent_t_ns or 0, int(np.max(arrays["sensor_time_ns"])))
         self.send_bytes(output, payload, n)
 
     def send_bytes(self, output: str, payload: bytes, samples: int = 0) -> None:

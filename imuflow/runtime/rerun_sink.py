@@ -38,41 +38,69 @@ def verify(path: Path) -> tuple[bool, str]:
 # colours of the stages overlaid in one overview plot, in graph order (raw first)
 STAGE_COLORS = [((150, 150, 150), "grey"), ((255, 140, 0), "orange"), ((40, 140, 255), "blue"),
                 ((60, 200, 90), "green"), ((220, 50, 80), "red"), ((190, 90, 230), "violet")]
-ROLE_ORDER = ["signal", "error", "difference", "allan", "map", "accel", "spectrum"]
+ROLE_ORDER = ["signal", "error", "difference", "allan", "track", "map", "accel", "spectrum",
+              "status"]
+WINDOW_S = 20.0
+"""Time series of high-rate signals (roles ``signal``, ``accel``, or a view's ``window_s``)
+show this much sensor time before the cursor: 100 Hz noise over 300 s is a grey band."""
+MAX_CELLS = 6
+OPTIONAL = ("accel", "spectrum", "difference")
+"""Roles left out of the overview, in this order, while it has more than ``MAX_CELLS`` cells
+(each node's tab still shows them)."""
+SEPARATE = ("figure", "document", "spatial2d", "tensor")
+"""View kinds shown side by side in the overview, one per node, never overlaid (a figure's
+axes are its own: gyro and accel Allan deviations, say)."""
 
 
 def blueprint(pipe):
     """The default layout: an overview tab, then one tab per node.
 
-    A service's manifest may list ``rerun_views`` (``{kind: timeseries|map|spatial2d|text,
-    origin: path, name: title, role: ROLE, input: NAME}``; with ``input`` only where the node
-    has that input wired). Views with the same ``role`` from different
-    nodes are overlaid in one overview view, in graph order: ``signal`` (raw, low-passed and
-    de-noised gyro on one plot), ``map`` (truth, GNSS and fused track), ``error`` (position
-    errors with their 3-sigma bounds), ``difference`` (the same from the autopilot's estimate,
-    not an error), ``allan`` (Allan deviation), ``spectrum``.
+    A service's manifest may list ``rerun_views`` (``{kind: timeseries|map|figure|document|
+    spatial2d|text|tensor, origin: path, name: title, role: ROLE, input: NAME, window_s: S}``;
+    with ``input`` only where the node has that input wired). A ``figure`` is a 2D view of an
+    ``imuflow.runtime.figure.Figure`` (titled axes drawn as primitives), framed to the figure's
+    canvas. Views with the same ``role`` from different nodes go into one cell of the
+    overview, in graph order: time series and maps overlaid in one view (``signal``: raw,
+    low-passed and de-noised gyro x; ``map``: truth, GNSS and fused track; ``error``,
+    ``difference``), the other kinds one view each (``allan``: one Allan figure per sensor;
+    ``track``: the local north/east plot; ``status``: the alignment, counters and warnings).
 
-    In the overview the overlaid signals (``signal``, ``accel``) get one colour per stage, named
-    in the title, and show their x axis (y and z are in the legend, one click away; each
-    node's own tab shows all three); time series span the whole recording; the time cursor
-    follows the newest data, so a finished recording opens at its end (the map, the Allan
-    deviation and the status log show their latest state). The overview is a grid of three
-    columns: signal, error, Allan deviation on top; map, accel (or spectrum), status log below.
+    Time series of high-rate signals show the last ``WINDOW_S`` seconds before the time
+    cursor (it follows the newest data, so a finished recording opens at its end); slower
+    series (errors, biases, 3-sigma) span the whole recording. Every node's tab ends with its
+    status document (state, facts, counters, warnings: wrapped text) and its log. The overview
+    is a grid of three columns: signal, error, Allan deviation on top; track, accel (or
+    spectrum), status below.
     """
     import rerun as rr
     import rerun.blueprint as rrb
 
+    from imuflow.runtime.figure import VISUAL_BOUNDS
+
+    def figure_view(**kw):
+        return rrb.Spatial2DView(visual_bounds=rrb.VisualBounds2D(
+            x_range=VISUAL_BOUNDS[0], y_range=VISUAL_BOUNDS[1]), **kw)
+
     kinds = {"timeseries": rrb.TimeSeriesView, "map": rrb.MapView, "spatial2d": rrb.Spatial2DView,
+             "figure": figure_view, "document": rrb.TextDocumentView,
              "text": rrb.TextLogView, "tensor": rrb.TensorView, "barchart": rrb.BarChartView}
-    titles = {"signal": "gyro x (rad/s)", "accel": "accel x (m/s²)",
-              "map": "track: truth green, GNSS orange, fused blue",
-              "error": "error (m): horizontal red, |down| blue, 3σ thin",
+    titles = {"signal": "gyro x (rad/s), last {w:g} s",
+              "accel": "accel x (m/s²), last {w:g} s",
+              "map": "track on the map: truth green, GNSS orange, fused blue",
+              "error": "position error and its 3σ bound (m)",
               "difference": "difference from the autopilot's estimate (m): horizontal red, "
                             "|down| blue, the filter's 3σ thin",
-              "allan": "Allan deviation (log-log)",
               "spectrum": "spectrogram"}
-    whole = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
-                                                  end=rrb.TimeRangeBoundary.infinite()))
+
+    def series_kw(window_s):
+        if not window_s:
+            return {"axis_x": rrb.TimeAxis(view_range=rrb.TimeRange(
+                start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()))}
+        start = rrb.TimeRangeBoundary.cursor_relative(seconds=-float(window_s))
+        end = rrb.TimeRangeBoundary.cursor_relative(seconds=0.0)
+        return {"axis_x": rrb.TimeAxis(view_range=rrb.TimeRange(start=start, end=end)),
+                "time_ranges": [rrb.VisibleTimeRange("sensor_time", start=start, end=end)]}
+
     roles: dict[str, list] = {}
     tabs = []
     for nid in pipe.order():
@@ -81,45 +109,68 @@ def blueprint(pipe):
         for v in n.manifest.rerun_views or []:
             if v.get("input") and v["input"] not in n.inputs:
                 continue        # a view of what an unwired input would have brought
-            cls = kinds.get(v.get("kind", "timeseries"), rrb.TimeSeriesView)
+            kind = v.get("kind", "timeseries")
+            cls = kinds.get(kind, rrb.TimeSeriesView)
             origin = f"/{n.id}/{v.get('origin', '')}".rstrip("/")
-            extra = {"axis_x": whole} if cls is rrb.TimeSeriesView else {}
-            views.append(cls(origin=origin, name=v.get("name", f"{n.id} {v.get('origin', '')}"), **extra))
+            window = v.get("window_s", WINDOW_S if v.get("role") in ("signal", "accel") else 0)
+            extra = series_kw(window) if cls is rrb.TimeSeriesView else {}
+            name = v.get("name", f"{n.id} {v.get('origin', '')}")
+            if window and cls is rrb.TimeSeriesView:
+                name += f", last {window:g} s"
+            if not (kind == "document" and v.get("origin") == "status"):   # the tab has it below
+                views.append(cls(origin=origin, name=name, **extra))
             if v.get("role"):
-                roles.setdefault(v["role"], [cls, []])[1].append((n.id, origin))
-        if not views:
-            views = [rrb.TimeSeriesView(origin=f"/{n.id}", name=n.id, axis_x=whole)]
-        views.append(rrb.TextLogView(origin=f"/{n.id}/log", name=f"{n.id} log"))
+                roles.setdefault(v["role"], [kind, cls, []])[2].append((n.id, origin, name))
+        views.append(rrb.Vertical(
+            rrb.TextDocumentView(origin=f"/{n.id}/status", name=f"{n.id} status"),
+            rrb.TextLogView(origin=f"/{n.id}/log", name=f"{n.id} log", **_log_columns(rrb)),
+            row_shares=[3, 2]))
         tabs.append(rrb.Grid(*views, name=n.id))
 
-    overview = []
+    if "track" in roles:
+        roles.pop("map", None)     # the local north/east plot needs no tiles; maps stay in tabs
+    overview = []      # (role, view or container), one a cell
     for role in sorted(roles, key=lambda r: ROLE_ORDER.index(r) if r in ROLE_ORDER else len(ROLE_ORDER)):
-        cls, members = roles[role]
-        contents = [f"+ {o}/**" for _, o in members]
-        name = titles.get(role, role)
+        kind, cls, members = roles[role]
+        contents = [f"+ {o}/**" for _, o, _ in members]
+        name = titles.get(role, role).format(w=WINDOW_S)
         if role in ("signal", "accel") and cls is rrb.TimeSeriesView:
             overrides, legend = {}, []
-            for k, (nid, origin) in enumerate(members):
+            for k, (nid, origin, _) in enumerate(members):
                 color, cname = STAGE_COLORS[k % len(STAGE_COLORS)]
                 overrides[origin] = rr.SeriesLines(
                     names=[f"{nid} x", f"{nid} y", f"{nid} z"], colors=[color] * 3,
                     widths=[1.0 if k == 0 else 1.6] * 3, visible_series=[True, False, False]).visualizer()
                 legend.append(f"{nid} {cname}")
-            overview.append(rrb.TimeSeriesView(
+            # the legend in the title: Rerun's would list the hidden y and z too
+            overview.append((role, rrb.TimeSeriesView(
                 origin="/", contents=contents, name=f"{name}: " + ", ".join(legend),
-                overrides=overrides, axis_x=whole, plot_legend=rrb.PlotLegend(visible=False)))
+                overrides=overrides, plot_legend=rrb.PlotLegend(visible=False),
+                **series_kw(WINDOW_S))))
         elif cls is rrb.TimeSeriesView:
-            overview.append(rrb.TimeSeriesView(
-                origin="/", contents=contents, name=name, axis_x=whole,
-                plot_legend=rrb.PlotLegend("LeftTop", visible=role != "error")))
+            overview.append((role, rrb.TimeSeriesView(
+                origin="/", contents=contents, name=name, **series_kw(0),
+                plot_legend=rrb.PlotLegend("LeftTop", visible=True))))
+        elif role == "status":
+            cells = [cls(origin=o, name=nm) for _, o, nm in members]
+            cells.append(rrb.TextLogView(
+                origin="/", contents=[f"+ /{nid}/log" for nid in pipe.order()],
+                name="status log (every node)", **_log_columns(rrb)))
+            overview.append((role, rrb.Vertical(*cells, row_shares=[3] * len(members) + [2])))
+        elif kind in SEPARATE:
+            overview += [(role, cls(origin=o, name=nm)) for _, o, nm in members]
         else:
-            overview.append(cls(origin="/", contents=contents, name=name))
+            overview.append((role, cls(origin="/", contents=contents, name=name)))
     if overview:
-        # every node's log entity (an entity filter takes ** only at its end)
-        log = rrb.TextLogView(origin="/", contents=[f"+ /{nid}/log" for nid in pipe.order()],
-                              name="status log (every node)", **_log_columns(rrb))
-        overview.append(log)
-        tabs.insert(0, rrb.Grid(*overview, grid_columns=3, name="overview"))
+        if "status" not in roles:
+            # every node's log entity (an entity filter takes ** only at its end)
+            overview.append(("status", rrb.TextLogView(
+                origin="/", contents=[f"+ /{nid}/log" for nid in pipe.order()],
+                name="status log (every node)", **_log_columns(rrb))))
+        for spare in OPTIONAL:     # six cells stay readable on a laptop screen
+            if len(overview) > MAX_CELLS:
+                overview = [c for c in overview if c[0] != spare]
+        tabs.insert(0, rrb.Grid(*[v for _, v in overview], grid_columns=3, name="overview"))
     return rrb.Blueprint(rrb.Tabs(*tabs),
                          rrb.TimePanel(state="collapsed", timeline="sensor_time", play_state="following"),
                          collapse_panels=True)

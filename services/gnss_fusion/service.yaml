@@ -41,9 +41,11 @@ example: |
     service: gnss_fusion
     inputs: {imu: wden/imu, gnss: sim/gnss, noise: allan/model}
 rerun_views:
-  - {kind: map, origin: map, name: "track: fused, GNSS", role: map}
-  - {kind: timeseries, origin: std, name: "3-sigma position N/E/D (m)"}
+  - {kind: figure, origin: track, name: "track north/east of the first fix (m)", role: track}
+  - {kind: map, origin: map, name: "map: GNSS orange, fused blue", role: map}
+  - {kind: document, origin: status, name: "fusion status: alignment, counters, warnings", role: status}
+  - {kind: timeseries, origin: std, name: "3σ position north/east/down (m)"}
   - {kind: timeseries, origin: bias/gyro, name: "estimated gyro bias (rad/s)"}
   - {kind: timeseries, origin: bias/accel, name: "estimated accel bias (m/s²)"}
   - {kind: timeseries, origin: innovation, name: "GNSS innovations (NIS)"}
-  - {kind: timeseries, origin: aligned, name: "aligned (1) / aligning (0)"}
+  - {kind: timeseries, origin: aligned, name: "aligned (1) or aligning (0)"}

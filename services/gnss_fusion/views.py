@@ -1,10 +1,17 @@
 """What the fusion draws in Rerun: 3-sigma position bounds, estimated biases, the GNSS outage
-flag, the alignment state, innovations (NIS), and the map of the fused track with the fixes
-received. (Why it is not aligned goes to the status log through the node's report.)"""
+flag, the alignment state, innovations (NIS), the map of the fused track with the fixes
+received (the track wide, the fixes small, so the track shows through), and the same in metres
+north/east of the first fix (``track``: a figure that needs no map tiles; the fused track
+drawn above the fixes). (Why it is not aligned goes to the node's status document and log.)"""
 
 import numpy as np
 
+from imuflow.ins.earth import A as WGS84_A
 from imuflow.msg.flags import NavFlag
+from imuflow.runtime.figure import Figure, nice_range
+
+FUSED = (40, 140, 255)
+GNSS = (255, 150, 0)
 
 MAX_MAP_POINTS = 5000     # keep the map light
 
@@ -51,15 +58,47 @@ class FusionViews:
     def map(self, t_ns):
         rr = self.node.rr
         rr.set_time("sensor_time", duration=np.timedelta64(t_ns, "ns"))
-        rr.log(self.node.entity("map/track"), rr.GeoLineStrings(
-            lat_lon=[_thin(np.concatenate(self.track))], colors=[40, 140, 255],
-            radii=rr.Radius.ui_points(1.5)))
+        track = _thin(np.concatenate(self.track))
+        fixes = None
         if self.fix_pts:
             fixes = np.concatenate(self.fix_pts)
             self.fix_pts = [fixes]
+            fixes = _thin(fixes)
             rr.log(self.node.entity("map/gnss"), rr.GeoPoints(
-                lat_lon=_thin(fixes), radii=rr.Radius.ui_points(2.5), colors=[255, 150, 0]))
+                lat_lon=fixes, radii=rr.Radius.ui_points(1.5), colors=[GNSS + (200,)]))
+        rr.log(self.node.entity("map/track"), rr.GeoLineStrings(
+            lat_lon=[track], colors=[FUSED], radii=rr.Radius.ui_points(2.5)))
+        self.local(track, fixes)
         rr.reset_time()
+
+    def local(self, track, fixes):
+        """North/east in metres of the first fix (or the first row), a local tangent plane
+        (spherical Earth of radius a: the view is for reading, not for measuring)."""
+        ref = fixes[0] if fixes is not None and len(fixes) else None
+        ok = np.all(np.isfinite(track), axis=1)
+        if ref is None:
+            if not ok.any():
+                return
+            ref = track[ok][0]
+
+        def ne(ll):
+            lat0 = np.radians(ref[0])
+            return (np.radians(ll[:, 0] - ref[0]) * WGS84_A,
+                    np.radians(ll[:, 1] - ref[1]) * WGS84_A * np.cos(lat0))
+
+        n_t, e_t = ne(track[ok])
+        n_f, e_f = ne(fixes) if fixes is not None else (np.zeros(0), np.zeros(0))
+        n_all, e_all = np.concatenate([n_t, n_f]), np.concatenate([e_t, e_f])
+        if not len(n_all):
+            return
+        fig = Figure(self.node.rr, self.node.entity("track"),
+                     nice_range(e_all.min(), e_all.max(), pad=0.05),
+                     nice_range(n_all.min(), n_all.max(), pad=0.05), "east (m)", "north (m)")
+        fig.axes(legend=[("GNSS fix", GNSS), ("fused", FUSED)])
+        if len(n_f):
+            fig.points("gnss", e_f, n_f, GNSS, radius=1.5, draw_order=1)
+        if len(n_t) >= 2:
+            fig.lines("fused", [(e_t, n_t)], [FUSED], width=1.5, draw_order=2)
 
     def finish(self):
         if self.track and self.node.rr is not None:

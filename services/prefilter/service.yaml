@@ -37,4 +37,4 @@ example: |
 rerun_views:
   - {kind: timeseries, origin: gyro, name: "low-passed gyro (rad/s)", role: signal}
   - {kind: timeseries, origin: accel, name: "low-passed accel (m/s²)", role: accel}
-  - {kind: spatial2d, origin: response, name: "prefilter response (Hz, dB)"}
+  - {kind: figure, origin: response, name: "prefilter magnitude response: gain (dB) against frequency (Hz)"}

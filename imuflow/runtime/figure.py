@@ -1,0 +1,179 @@
+"""A readable 2D figure drawn with Rerun primitives, for what Rerun's time-series view cannot
+show: log axes (the Allan deviation), an x axis other than time (a filter's response in Hz, a
+PSD, a north/east track in metres).
+
+Rerun 0.41's plots have a time x axis and linear axes only, so a figure is drawn into a 2D
+view as line strips and labelled points on a fixed canvas of ``W`` x ``H`` units (y down, as
+in every 2D view): a frame, a grid at "nice" ticks (decades on a log axis), tick labels, the
+axis titles with their units, a legend of coloured names, then the data. Because the canvas
+is fixed, the blueprint frames every figure view the same way (:data:`VISUAL_BOUNDS`).
+
+Data go through :meth:`Figure.xy` (data units to canvas); what falls outside the ranges is
+clipped to the frame so one outlier cannot hide the rest.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+W, H = 1000.0, 500.0
+"""Canvas of the plotting area, 2D-view units (y down)."""
+
+LEGEND_W = 300.0
+"""Width right of the frame for the legend (one coloured name a line)."""
+
+VISUAL_BOUNDS = ((-150.0, W + LEGEND_W), (-70.0, H + 105.0))
+"""x and y ranges a view of a figure shows: the frame, tick labels, titles and legend."""
+
+GRID = (80, 80, 80)
+FRAME = (170, 170, 170)
+TEXT = (200, 200, 200)
+AXIS_COLORS = [(235, 75, 75), (75, 200, 95), (80, 140, 255)]
+"""x red, y green, z blue: the same in every figure and time-series plot."""
+
+
+def nice_ticks(lo: float, hi: float, n: int = 6) -> np.ndarray:
+    """About ``n`` round ticks (1, 2, 5 x 10^k) covering [lo, hi]."""
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
+        return np.array([lo])
+    raw = (hi - lo) / max(n - 1, 1)
+    mag = 10.0 ** math.floor(math.log10(raw))
+    step = next(m * mag for m in (1, 2, 2.5, 5, 10) if m * mag >= raw)
+    first = math.ceil(lo / step - 1e-9) * step
+    ticks = np.arange(first, hi + step * 1e-6, step)
+    return np.round(ticks / step) * step
+
+
+def nice_range(lo: float, hi: float, n: int = 6, pad: float = 0.0) -> tuple[float, float]:
+    """[lo, hi] widened to round ticks (``pad`` of the span added first); a flat or empty
+    range becomes a unit one."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return 0.0, 1.0
+    if hi - lo < 1e-12 * max(1.0, abs(lo), abs(hi)):
+        lo, hi = lo - 0.5 * max(abs(lo), 1.0), hi + 0.5 * max(abs(hi), 1.0)
+    span = hi - lo
+    lo, hi = lo - pad * span, hi + pad * span
+    t = nice_ticks(lo, hi, n)
+    step = t[1] - t[0] if len(t) > 1 else 1.0
+    return float(math.floor(lo / step + 1e-9) * step), float(math.ceil(hi / step - 1e-9) * step)
+
+
+def decade_range(values) -> tuple[float, float]:
+    """The decades enclosing the positive finite ``values``."""
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v) & (v > 0)]
+    if not len(v):
+        return 1e-3, 1.0
+    lo, hi = math.floor(math.log10(v.min())), math.ceil(math.log10(v.max()))
+    return 10.0 ** lo, 10.0 ** max(hi, lo + 1)
+
+
+def _fmt(v: float) -> str:
+    if v == 0:
+        return "0"
+    a = abs(v)
+    if a >= 1e6 or a < 1e-3:
+        return f"{v:.0e}".replace("e-0", "e-").replace("e+0", "e")
+    return f"{v:g}"
+
+
+def _log_label(k: int) -> str:
+    return {0: "1", 1: "10", 2: "100", -1: "0.1", -2: "0.01"}.get(k, f"1e{k}")
+
+
+class Figure:
+    """One figure under entity ``path``: axes ``x_range``, ``y_range`` (data units, log10
+    spaced where ``x_log`` / ``y_log``), titled ``x_title`` / ``y_title`` (with units)."""
+
+    def __init__(self, rr, path: str, x_range, y_range, x_title: str, y_title: str,
+                 x_log: bool = False, y_log: bool = False):
+        self.rr, self.path = rr, path.rstrip("/")
+        self.x_log, self.y_log = x_log, y_log
+        self.x_title, self.y_title = x_title, y_title
+        self.x0, self.x1 = (math.log10(v) for v in x_range) if x_log else map(float, x_range)
+        self.y0, self.y1 = (math.log10(v) for v in y_range) if y_log else map(float, y_range)
+
+    # -- coordinates ------------------------------------------------------------------------
+    def _u(self, v, log, a, b):
+        v = np.asarray(v, dtype=np.float64)
+        if log:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                v = np.where(v > 0, np.log10(np.where(v > 0, v, 1.0)), np.nan)
+        return (v - a) / (b - a)
+
+    def xy(self, x, y) -> np.ndarray:
+        """Canvas points (n, 2) of data ``x``, ``y``: clipped to the frame, non-finite rows
+        dropped."""
+        u = np.clip(self._u(x, self.x_log, self.x0, self.x1), 0.0, 1.0)
+        v = np.clip(self._u(y, self.y_log, self.y0, self.y1), 0.0, 1.0)
+        p = np.column_stack([u * W, (1.0 - v) * H])
+        return p[np.all(np.isfinite(p), axis=1)]
+
+    # -- drawing ----------------------------------------------------------------------------
+    def axes(self, legend: list[tuple[str, tuple]] | None = None, static: bool = False,
+             note: str | None = None) -> None:
+        """Frame, grid, tick labels, axis titles and legend (``[(text, colour)]``)."""
+        rr = self.rr
+        xt = self._ticks(self.x0, self.x1, self.x_log)
+        yt = self._ticks(self.y0, self.y1, self.y_log)
+        grid = [[(u * W, 0.0), (u * W, H)] for u, _ in xt] + [[(0.0, (1 - v) * H), (W, (1 - v) * H)]
+                                                            for v, _ in yt]
+        rr.log(f"{self.path}/axes/grid", rr.LineStrips2D(
+            grid or [[(0, 0), (0, 0)]], colors=[GRID], radii=rr.Radius.ui_points(0.5),
+            draw_order=-20.0), static=static)
+        rr.log(f"{self.path}/axes/frame", rr.LineStrips2D(
+            [[(0, 0), (W, 0), (W, H), (0, H), (0, 0)]], colors=[FRAME],
+            radii=rr.Radius.ui_points(0.8), draw_order=-10.0), static=static)
+        pts = [(u * W, H + 24.0) for u, _ in xt] + [(-60.0, (1 - v) * H) for v, _ in yt] + \
+              [(W / 2, H + 70.0), (W * 0.3, -35.0)]
+        text = [s for _, s in xt] + [s for _, s in yt] + [self.x_title, self.y_title]
+        if note:
+            pts.append((W * 0.75, -35.0))
+            text.append(note)
+        rr.log(f"{self.path}/axes/labels", rr.Points2D(
+            pts, labels=text, colors=[TEXT], radii=rr.Radius.ui_points(0.01), show_labels=True,
+            draw_order=-5.0), static=static)
+        if legend:
+            self.legend(legend, static=static)
+
+    def legend(self, entries: list[tuple[str, tuple]], static: bool = False) -> None:
+        """The names, each in its colour, one a line right of the frame (a label is centred
+        on its point: a column keeps them apart at any zoom)."""
+        rr = self.rr
+        step = min(70.0, H / max(len(entries), 1))
+        rr.log(f"{self.path}/axes/legend", rr.Points2D(
+            [(W + LEGEND_W / 2, 20.0 + step * i) for i in range(len(entries))],
+            labels=[t for t, _ in entries], colors=[c for _, c in entries],
+            radii=rr.Radius.ui_points(0.01), show_labels=True), static=static)
+
+    def lines(self, name: str, curves, colors, width: float = 1.5, draw_order: float = 0.0,
+              static: bool = False) -> None:
+        """``curves``: [(x, y)] in data units, one colour each."""
+        rr = self.rr
+        strips, cols = [], []
+        for (x, y), c in zip(curves, colors):
+            p = self.xy(x, y)
+            if len(p) >= 2:
+                strips.append(p)
+                cols.append(c)
+        if strips:
+            rr.log(f"{self.path}/{name}", rr.LineStrips2D(
+                strips, colors=cols, radii=rr.Radius.ui_points(width), draw_order=draw_order),
+                static=static)
+
+    def points(self, name: str, x, y, color, radius: float = 2.0, labels=None,
+               draw_order: float = 0.0, static: bool = False) -> None:
+        rr = self.rr
+        p = self.xy(x, y)
+        if len(p):
+            rr.log(f"{self.path}/{name}", rr.Points2D(
+                p, colors=[color], radii=rr.Radius.ui_points(radius), labels=labels,
+                show_labels=labels is not None, draw_order=draw_order), static=static)
+
+    def _ticks(self, a, b, log):
+        if log:
+            ks = range(math.ceil(a - 1e-9), math.floor(b + 1e-9) + 1)
+            return [((k - a) / (b - a), _log_label(k)) for k in ks]
+        return [((t - a) / (b - a), _fmt(float(t))) for t in nice_ticks(a, b)]
