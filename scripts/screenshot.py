@@ -3,7 +3,7 @@ on opening the file: the recording's default blueprint, after everything has loa
 picture per tab, each checked for being a readable figure rather than a blank or an error.
 
     .venv/bin/python scripts/screenshot.py RUN.rrd OUT_DIR [--size 1280x800] [--settle-s 20]
-        [--tabs overview,ins] [--prefix NAME-]
+        [--tabs overview,ins] [--prefix NAME-] [--small]
 
 writes OUT_DIR/<prefix><tab>.png for every tab of the blueprint (or those named) and prints,
 per tab, what the check found; exits 1 if a tab failed it.
@@ -254,9 +254,22 @@ class HeadlessViewer:
                 if (not container_key or v.view_id in inside) and v.visible]
 
 
+def small_png(png: bytes, colours: int = 96) -> bytes:
+    """The picture with an adaptive palette of ``colours``: a third of the size, the same to
+    the eye (plots are few colours on a flat background)."""
+    from PIL import Image
+
+    img = Image.open(io.BytesIO(png)).convert("RGB").quantize(colors=colours, dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    img.save(out, format="PNG", optimize=True)
+    return out.getvalue()
+
+
 def screenshot_tabs(rrd: Path, out_dir: Path, size: str = "1280x800", settle_s: float = 20.0,
-                    only: list[str] | None = None, prefix: str = "") -> list[tuple[Path, TabCheck]]:
-    """Render every tab of ``rrd`` (or those named in ``only``) into ``out_dir``; check each."""
+                    only: list[str] | None = None, prefix: str = "",
+                    small: bool = False) -> list[tuple[Path, TabCheck]]:
+    """Render every tab of ``rrd`` (or those named in ``only``) into ``out_dir``; check each
+    (on the picture as rendered; ``small`` writes it with a palette, :func:`small_png`)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     results = []
     with HeadlessViewer(size) as viewer:
@@ -274,7 +287,7 @@ def screenshot_tabs(rrd: Path, out_dir: Path, size: str = "1280x800", settle_s: 
                       viewer.client.take_screenshot(v.view_id))
                      for v in viewer.visible_views(key, bp)]
             path = out_dir / f"{prefix}{file_name(name)}.png"
-            path.write_bytes(whole)
+            path.write_bytes(small_png(whole) if small else whole)
             results.append((path, check_pictures(name, whole, views)))
     return results
 
@@ -291,6 +304,7 @@ def main(argv=None):
     ap.add_argument("--settle-s", type=float, default=20.0, help="longest wait for a picture to settle")
     ap.add_argument("--tabs", help="comma-separated tab names (default: every tab)")
     ap.add_argument("--prefix", default="", help="prefix of the file names")
+    ap.add_argument("--small", action="store_true", help="write palette PNGs (about a third of the size)")
     a = ap.parse_args(argv)
     if not a.rrd.exists():
         raise SystemExit(f"{a.rrd}: no such recording")
@@ -299,7 +313,7 @@ def main(argv=None):
         raise SystemExit(why)
     failed = 0
     for path, chk in screenshot_tabs(a.rrd, a.out_dir, a.size, a.settle_s,
-                                     a.tabs.split(",") if a.tabs else None, a.prefix):
+                                     a.tabs.split(",") if a.tabs else None, a.prefix, a.small):
         print(f"{path}: {path.stat().st_size / 1e3:.0f} kB, {len(chk.views)} views, "
               f"{len(chk.hues)} hues: {'ok' if chk.ok else 'FAILED'}")
         for p in chk.problems:

@@ -230,11 +230,12 @@ def test_gap_resets_nan_is_held_and_counted_and_the_spectrum_finds_the_line(pipe
     assert f0 == pytest.approx(12.5, abs=0.05) and a0 == pytest.approx(0.01, rel=0.1)
     edge = json.loads(info["band_edge_hz"])["gyro_y"]
     assert edge is not None and 0.3 < edge < 3.0, info["band_edge_hz"]
-    # its Rerun entities: spectrogram tensor, PSD strips, band-edge scalars, report text
+    # its Rerun entities: spectrogram and PSD figures, band-edge scalars, report text
     from rerun.chunk import RrdReader
 
     entities = {c.entity_path for c in RrdReader(str(run.run_dir / "pipeline.rrd")).stream().to_chunks()}
-    for e in ("/spec/spectrogram", "/spec/psd/gyro", "/spec/psd/accel", "/spec/psd/gyro/peaks",
+    for e in ("/spec/spectrogram/gyro/image", "/spec/spectrogram/accel/colour_bar",
+              "/spec/psd/gyro/psd", "/spec/psd/accel/psd", "/spec/psd/gyro/peaks",
               "/spec/band_edge", "/spec/log"):
         assert e in entities, (e, sorted(x for x in entities if x.startswith("/spec")))
 

@@ -21,7 +21,7 @@ import numpy as np
 W, H = 1000.0, 500.0
 """Canvas of the plotting area, 2D-view units (y down)."""
 
-LEGEND_W = 300.0
+LEGEND_W = 340.0
 """Width right of the frame for the legend (one coloured name a line)."""
 
 VISUAL_BOUNDS = ((-150.0, W + LEGEND_W), (-70.0, H + 105.0))
@@ -127,10 +127,10 @@ class Figure:
             [[(0, 0), (W, 0), (W, H), (0, H), (0, 0)]], colors=[FRAME],
             radii=rr.Radius.ui_points(0.8), draw_order=-10.0), static=static)
         pts = [(u * W, H + 24.0) for u, _ in xt] + [(-60.0, (1 - v) * H) for v, _ in yt] + \
-              [(W / 2, H + 70.0), (W * 0.3, -35.0)]
+              [(W / 2, H + 70.0), (W * 0.3, -45.0)]
         text = [s for _, s in xt] + [s for _, s in yt] + [self.x_title, self.y_title]
         if note:
-            pts.append((W * 0.75, -35.0))
+            pts.append((W * 0.75, -45.0))
             text.append(note)
         rr.log(f"{self.path}/axes/labels", rr.Points2D(
             pts, labels=text, colors=[TEXT], radii=rr.Radius.ui_points(0.01), show_labels=True,

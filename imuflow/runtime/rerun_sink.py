@@ -84,8 +84,8 @@ def blueprint(pipe):
     kinds = {"timeseries": rrb.TimeSeriesView, "map": rrb.MapView, "spatial2d": rrb.Spatial2DView,
              "figure": figure_view, "document": rrb.TextDocumentView,
              "text": rrb.TextLogView, "tensor": rrb.TensorView, "barchart": rrb.BarChartView}
-    titles = {"signal": "gyro x (rad/s), last {w:g} s",
-              "accel": "accel x (m/s²), last {w:g} s",
+    titles = {"signal": "gyro x (rad/s), {w:g} s",
+              "accel": "accel x (m/s²), {w:g} s",
               "map": "track on the map: truth green, GNSS orange, fused blue",
               "error": "position error and its 3σ bound (m)",
               "difference": "difference from the autopilot's estimate (m): horizontal red, "

@@ -45,8 +45,7 @@ class AllanViews:
                      x_log=True, y_log=True)
         colors = AXIS_COLORS[:len(axes)]
         fig.axes(legend=[(f"{a.axis.split('_')[-1]} measured", c) for a, c in zip(axes, colors)]
-                 + [("identified model", MODEL), ("model bounds (faint)", MODEL),
-                    ("slopes -½, 0, +½", SLOPE)])
+                 + [("model", MODEL), ("its bounds", MODEL + (140,)), ("slopes -½ 0 +½", SLOPE)])
         fig.lines("measured", [(a.taus, a.adev) for a in axes], colors, width=1.8, draw_order=3)
         dense = [np.geomspace(a.taus[0], a.taus[-1], 80) if len(a.taus) else a.taus for a in axes]
         model, bounds = [], []

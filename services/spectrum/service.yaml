@@ -16,8 +16,8 @@ params:
   margin: {type: float, default: 2.0, min: 1, help: "motion band edge: factor over the noise floor below which power counts as noise"}
   prominence_db: {type: float, default: 10.0, min: 0, unit: dB, help: "vibration lines: minimum height over the median-filtered floor"}
   max_peaks: {type: int, default: 5, min: 1, help: "vibration lines reported per axis (strongest first)"}
-  spectrogram_rows: {type: int, default: 32, min: 1, help: "segments per logged spectrogram tile (a tensor frequency x segment x axis; each segment is logged once)"}
-  log_spectrogram: {type: bool, default: true, help: "log the spectrogram to Rerun (a tensor: frequency x time x axis, log10 PSD)"}
+  spectrogram_rows: {type: int, default: 32, min: 1, help: "segments between redraws of the spectrogram figures (each spans the last 30 s)"}
+  log_spectrogram: {type: bool, default: true, help: "draw the spectrogram in Rerun (a figure per sensor: frequency against time, PSD in dB with its colour bar)"}
   fs_hz: {type: float, default: 100.0, min: 0.001, unit: Hz, help: "sample rate when the stream does not state its nominal rate"}
 example: |
   - id: spec
@@ -25,7 +25,8 @@ example: |
     inputs: {imu: sim/imu}
     params: {nperseg: 256, report_s: 2}
 rerun_views:
-  - {kind: tensor, origin: spectrogram, name: "spectrogram (log10 PSD; frequency x time x axis)", role: spectrum}
-  - {kind: spatial2d, origin: psd/gyro, name: "gyro Welch PSD (Hz, log10 (rad/s)²/Hz)"}
-  - {kind: spatial2d, origin: psd/accel, name: "accel Welch PSD (Hz, log10 (m/s²)²/Hz)"}
+  - {kind: figure, origin: spectrogram/gyro, name: "gyro spectrogram: frequency (Hz) against time (s), PSD in dB", role: spectrum}
+  - {kind: figure, origin: spectrogram/accel, name: "accel spectrogram: frequency (Hz) against time (s), PSD in dB"}
+  - {kind: figure, origin: psd/gyro, name: "gyro Welch PSD ((rad/s)²/Hz) against frequency (Hz)"}
+  - {kind: figure, origin: psd/accel, name: "accel Welch PSD ((m/s²)²/Hz) against frequency (Hz)"}
   - {kind: timeseries, origin: band_edge, name: "motion band edge per axis (Hz)"}

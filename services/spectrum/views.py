@@ -1,13 +1,31 @@
-"""What the spectrum draws in Rerun, under ``/<node>/``: ``spectrogram`` (a tensor frequency x
-segment x axis of log10 PSD, in tiles of ``spectrogram_rows`` segments, each segment logged
-once), ``psd/gyro`` and ``psd/accel`` (line strips of (f Hz, log10 PSD) per axis, the
-vibration lines as labelled points), ``band_edge`` (Hz per axis) and a text line per report."""
+"""What the spectrum draws in Rerun, under ``/<node>/``: ``spectrogram/gyro`` and
+``spectrogram/accel`` (figures: time in s against frequency in Hz, the PSD summed over the
+sensor's three axes colour-mapped in dB with its colour bar, over the last ``SPECTROGRAM_S``
+of segments, redrawn every ``spectrogram_rows`` segments), ``psd/gyro`` and ``psd/accel``
+(figures: the Welch PSD per axis on a log axis against Hz, the vibration lines labelled),
+``band_edge`` (Hz per axis) and a text line per report."""
 
 import numpy as np
 
 from imuflow.msg.imu import ACCEL, AXES, GYRO
+from imuflow.runtime.figure import AXIS_COLORS, TEXT, H, W, Figure, decade_range, nice_range
 
-AXIS_COLORS = [[230, 60, 60], [60, 170, 60], [60, 90, 230]]
+UNITS = {"gyro": "(rad/s)²/Hz", "accel": "(m/s²)²/Hz"}
+SPECTROGRAM_S = 30.0
+"""Sensor time a spectrogram figure spans (its newest segments)."""
+MAX_COLUMNS = 400
+DB_RANGE = 60.0
+"""Colour scale: the strongest PSD down to this many dB below it."""
+# a perceptually ordered scale (viridis' anchors): dark blue, blue, green, yellow
+CMAP = np.array([(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37)], float)
+
+
+def colour_map(u):
+    """RGB (uint8) of ``u`` in [0, 1] on :data:`CMAP`."""
+    u = np.clip(np.nan_to_num(u, nan=0.0), 0.0, 1.0) * (len(CMAP) - 1)
+    i = np.minimum(u.astype(int), len(CMAP) - 2)
+    f = (u - i)[..., None]
+    return (CMAP[i] * (1 - f) + CMAP[i + 1] * f).astype(np.uint8)
 
 
 class SpectrumViews:
@@ -16,10 +34,10 @@ class SpectrumViews:
         self.enabled = node.rr is not None
         self.rows_per_tile = node.params["spectrogram_rows"]
         self.spectrogram = self.enabled and node.params["log_spectrogram"]
-        self.tile = None           # spectrogram rows not logged yet: (nf, rows, 6)
-        self.fill = 0
-        self.n_tiles = 0
-        self.t_row = None
+        self.cols_t: list = []      # segment mid times, ns
+        self.cols: list = []        # (nf, 6) PSD rows
+        self.fresh = 0
+        self.f_hz = None
 
     def draw(self, update):
         if not self.enabled:
@@ -28,36 +46,71 @@ class SpectrumViews:
             for tm, r in zip(update.t_mid_ns, update.rows):
                 self.add_row(int(tm), r)
         for report in update.reports:
+            self.f_hz = report.f_hz
             self.report(report)
 
     def add_row(self, t_ns, row):
-        """A spectrogram row (log10 PSD, fs/2 at the top) into the tile; a full tile is logged
-        (a tile of 32 x 513 x 6 float32 costs about 1 ms), and the very first row at once, so
-        that Rerun's one-off set-up of tensor logging (about 40 ms) falls at the start."""
-        if self.tile is None or self.tile.shape[0] != row.shape[0]:
-            self.flush()
-            self.tile = np.empty((row.shape[0], self.rows_per_tile, row.shape[1]), dtype=np.float32)
-            self.fill = 0
-        self.tile[::-1, self.fill] = np.log10(np.maximum(row, 1e-30))
-        self.fill += 1
-        self.t_row = t_ns
-        if self.fill == self.rows_per_tile or self.n_tiles == 0:
+        """A spectrogram column; every ``spectrogram_rows`` columns (and the very first) the
+        figures are redrawn."""
+        if self.cols and self.cols[-1].shape != row.shape:
+            self.cols_t, self.cols = [], []
+        self.cols_t.append(t_ns)
+        self.cols.append(np.asarray(row, dtype=np.float32))
+        while len(self.cols_t) > 2 and (t_ns - self.cols_t[0]) > SPECTROGRAM_S * 1e9:
+            del self.cols_t[0], self.cols[0]
+        self.fresh += 1
+        if self.fresh >= self.rows_per_tile or len(self.cols) == 1:
             self.flush()
 
     def flush(self):
         rr = self.node.rr
-        if rr is None or self.tile is None or not self.fill:
+        if rr is None or not self.cols or not self.fresh:
             return
-        rr.set_time("sensor_time", duration=np.timedelta64(self.t_row, "ns"))
-        rr.log(self.node.entity("spectrogram"),
-               rr.Tensor(self.tile[:, :self.fill], dim_names=["frequency (fs/2 at top)", "segment", "axis"]))
+        self.fresh = 0
+        t = np.asarray(self.cols_t)
+        cube = np.stack(self.cols, axis=1)                    # (nf, n, 6)
+        step = max(1, cube.shape[1] // MAX_COLUMNS)
+        cube, t = cube[:, ::step], t[::step]
+        nf = cube.shape[0]
+        fs2 = float(self.f_hz[-1]) if self.f_hz is not None and len(self.f_hz) == nf else float(nf - 1)
+        rr.set_time("sensor_time", duration=np.timedelta64(int(t[-1]), "ns"))
+        for sensor, first in (("gyro", 0), ("accel", 3)):
+            self.spectrogram_figure(sensor, cube[:, :, first:first + 3].sum(axis=2), t, fs2)
         rr.reset_time()
-        self.fill = 0
-        self.n_tiles += 1
+
+    def spectrogram_figure(self, sensor, psd, t_ns, fs2):
+        rr = self.node.rr
+        db = 10 * np.log10(np.maximum(psd, 1e-30))
+        top = float(np.nanmax(db)) if np.isfinite(db).any() else 0.0
+        top = np.ceil(top / 10) * 10
+        lo = top - DB_RANGE
+        ts = (t_ns - t_ns[0]) / 1e9
+        span = max(float(ts[-1]), 1e-3)
+        fig = Figure(rr, self.node.entity(f"spectrogram/{sensor}"), (0.0, span), (0.0, fs2),
+                     f"time (s) since {t_ns[0] / 1e9:.1f} s", "frequency (Hz)")
+        fig.axes(note=f"PSD of x+y+z, dB re 1 {UNITS[sensor]}")
+        img = colour_map((db[::-1] - lo) / DB_RANGE)        # fs/2 at the top row
+        h, w = img.shape[:2]
+        rr.log(f"{fig.path}/image", rr.Transform3D(translation=[0.0, 0.0, 0.0],
+                                                   scale=[W / w, H / h, 1.0]))
+        rr.log(f"{fig.path}/image", rr.Image(img, draw_order=-30.0))
+        # the colour bar right of the frame, labelled in dB
+        bar = colour_map(np.linspace(1, 0, 64))[:, None, :].repeat(4, axis=1)
+        x0, bw = W + 40.0, 40.0
+        rr.log(f"{fig.path}/colour_bar", rr.Transform3D(translation=[x0, 0.0, 0.0],
+                                                        scale=[bw / 4, H / 64, 1.0]))
+        rr.log(f"{fig.path}/colour_bar", rr.Image(bar))
+        ticks = np.arange(lo, top + 1e-9, 20.0)
+        rr.log(f"{fig.path}/colour_bar_labels", rr.Points2D(
+            [(x0 + bw + 70.0, H * (top - v) / DB_RANGE) for v in ticks] + [(x0 + bw + 40.0, H + 70.0)],
+            labels=[f"{v:.0f} dB" for v in ticks] + ["colour: PSD (dB)"], colors=[TEXT],
+            radii=rr.Radius.ui_points(0.01), show_labels=True))
 
     def report(self, r):
         node, rr = self.node, self.node.rr
-        node.plot("band_edge", np.array([r.t_ns]), r.band_edge_hz[None, :], names=list(AXES))
+        node.plot("band_edge", np.array([r.t_ns]), r.band_edge_hz[None, :],
+                  names=[a.replace("_", " ") for a in AXES],
+                  colors=AXIS_COLORS + [tuple(int(v * 0.6) for v in c) for c in AXIS_COLORS])
         rr.set_time("sensor_time", duration=np.timedelta64(r.t_ns, "ns"))
         for sensor, cols, first in (("gyro", GYRO, 0), ("accel", ACCEL, 3)):
             self.psd(r, sensor, cols, first)
@@ -65,18 +118,18 @@ class SpectrumViews:
         rr.reset_time()
 
     def psd(self, r, sensor, cols, first):
-        rr = self.node.rr
         f = r.f_hz[1:]                                   # the DC bin is detrended away
-        logp = np.log10(np.maximum(r.psd[1:, first:first + 3], 1e-30))
-        rr.log(self.node.entity(f"psd/{sensor}"),
-               rr.LineStrips2D([np.column_stack([f, logp[:, i]]) for i in range(3)],
-                               colors=AXIS_COLORS, labels=[c[-1] for c in cols]))
-        pts, lab, col = [], [], []
+        p = np.maximum(r.psd[1:, first:first + 3], 1e-30)
+        fig = Figure(self.node.rr, self.node.entity(f"psd/{sensor}"), nice_range(0.0, float(f[-1])),
+                     decade_range(p[p > 1e-29]), "frequency (Hz)", f"Welch PSD ({UNITS[sensor]})",
+                     y_log=True)
+        fig.axes(legend=[(c.split("_")[-1], col) for c, col in zip(cols, AXIS_COLORS)])
+        fig.lines("psd", [(f, p[:, i]) for i in range(3)], AXIS_COLORS, width=1.2, draw_order=2)
+        pts, lab = [], []
         for i in range(3):
             for fr in r.peaks[first + i].f_hz:
-                pts.append([fr, np.interp(fr, f, logp[:, i])])
-                lab.append(f"{cols[i][-1]} {fr:.2f} Hz")
-                col.append(AXIS_COLORS[i])
-        rr.log(self.node.entity(f"psd/{sensor}/peaks"),
-               rr.Points2D(np.array(pts).reshape(-1, 2), labels=lab or None, colors=col or None,
-                           radii=[-4.0]))
+                pts.append((fr, np.interp(fr, f, p[:, i])))
+                lab.append(f"{cols[i][-1]} {fr:.1f} Hz")
+        if pts:
+            x, y = np.array(pts).T
+            fig.points("peaks", x, y, TEXT, radius=3.0, labels=lab, draw_order=3)
