@@ -216,7 +216,7 @@ class HeadlessViewer:
         for key, c in containers.items():
             if c.get("container_kind") == "Tabs":
                 return bp, key, {containers.get(k, {}).get("display_name", k): k
-                                 for k in c.get("contents", [])}
+                                 for k in _contents(c)}
         return bp, None, {"overview": ""}
 
     def show_tab(self, bp: dict, tabs_key: str | None, tab_key: str) -> None:
@@ -245,7 +245,7 @@ class HeadlessViewer:
             if c is None:
                 inside.add(key.rsplit("/", 1)[-1])
                 return
-            for k in c.get("contents", []):
+            for k in _contents(c):
                 walk(k)
 
         if container_key:
@@ -254,12 +254,14 @@ class HeadlessViewer:
                 if (not container_key or v.view_id in inside) and v.visible]
 
 
-def small_png(png: bytes, colours: int = 96) -> bytes:
-    """The picture with an adaptive palette of ``colours``: a third of the size, the same to
-    the eye (plots are few colours on a flat background)."""
+def small_png(png: bytes, colours: int = 256) -> bytes:
+    """The picture with an adaptive palette of ``colours``: a quarter of the size, the same to
+    the eye (plots are few colours on a flat background). Maximum coverage keeps a curve's
+    colour that few pixels have (median cut, the default, turned a green curve grey here)."""
     from PIL import Image
 
-    img = Image.open(io.BytesIO(png)).convert("RGB").quantize(colors=colours, dither=Image.Dither.NONE)
+    img = Image.open(io.BytesIO(png)).convert("RGB").quantize(
+        colors=colours, method=Image.Quantize.MAXCOVERAGE, dither=Image.Dither.NONE)
     out = io.BytesIO()
     img.save(out, format="PNG", optimize=True)
     return out.getvalue()
@@ -290,6 +292,12 @@ def screenshot_tabs(rrd: Path, out_dir: Path, size: str = "1280x800", settle_s: 
             path.write_bytes(small_png(whole) if small else whole)
             results.append((path, check_pictures(name, whole, views)))
     return results
+
+
+def _contents(container: dict) -> list[str]:
+    """A container's children (the viewer gives a single child as a string, not a list)."""
+    c = container.get("contents", [])
+    return [c] if isinstance(c, str) else list(c)
 
 
 def file_name(tab: str) -> str:

@@ -26,6 +26,7 @@ from test_source_mavlink import free_udp_port
 
 spec = importlib.util.spec_from_file_location("screenshot", REPO / "scripts" / "screenshot.py")
 shot = importlib.util.module_from_spec(spec)
+sys.modules["screenshot"] = shot          # its dataclasses look their module up
 spec.loader.exec_module(shot)
 
 VULKAN, WHY = shot.vulkan_available()

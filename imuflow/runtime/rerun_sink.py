@@ -121,11 +121,11 @@ def blueprint(pipe):
                 views.append(cls(origin=origin, name=name, **extra))
             if v.get("role"):
                 roles.setdefault(v["role"], [kind, cls, []])[2].append((n.id, origin, name))
-        views.append(rrb.Vertical(
+        status = rrb.Vertical(
             rrb.TextDocumentView(origin=f"/{n.id}/status", name=f"{n.id} status"),
             rrb.TextLogView(origin=f"/{n.id}/log", name=f"{n.id} log", **_log_columns(rrb)),
-            row_shares=[3, 2]))
-        tabs.append(rrb.Grid(*views, name=n.id))
+            row_shares=[3, 2])
+        tabs.append(_node_tab(rrb, n.id, views, status))
 
     if "track" in roles:
         roles.pop("map", None)     # the local north/east plot needs no tiles; maps stay in tabs
@@ -136,11 +136,12 @@ def blueprint(pipe):
         name = titles.get(role, role).format(w=WINDOW_S)
         if role in ("signal", "accel") and cls is rrb.TimeSeriesView:
             overrides, legend = {}, []
-            for k, (nid, origin, _) in enumerate(members):
+            first = 0 if not pipe.nodes[members[0][0]].inputs else 1   # grey for the raw source only
+            for k, (nid, origin, _) in enumerate(members, start=first):
                 color, cname = STAGE_COLORS[k % len(STAGE_COLORS)]
                 overrides[origin] = rr.SeriesLines(
                     names=[f"{nid} x", f"{nid} y", f"{nid} z"], colors=[color] * 3,
-                    widths=[1.0 if k == 0 else 1.6] * 3, visible_series=[True, False, False]).visualizer()
+                    widths=[1.0 if k == first == 0 else 1.6] * 3, visible_series=[True, False, False]).visualizer()
                 legend.append(f"{nid} {cname}")
             # the legend in the title: Rerun's would list the hidden y and z too
             overview.append((role, rrb.TimeSeriesView(
@@ -174,6 +175,24 @@ def blueprint(pipe):
     return rrb.Blueprint(rrb.Tabs(*tabs),
                          rrb.TimePanel(state="collapsed", timeline="sensor_time", play_state="following"),
                          collapse_panels=True)
+
+
+def _node_tab(rrb, name, views, status):
+    """A node's tab: its figures and maps in a row on top (they need room: tick labels and a
+    legend), its time series below, its status (wrapped text) and log in a column on the
+    right, the height of the tab."""
+    spatial = [v for v in views if not isinstance(v, rrb.TimeSeriesView)]
+    series = [v for v in views if isinstance(v, rrb.TimeSeriesView)]
+    rows = []
+    if spatial:
+        rows.append(rrb.Horizontal(*spatial) if len(spatial) > 1 else spatial[0])
+    if series:
+        rows.append(rrb.Horizontal(*series) if len(series) <= 2 or (spatial and len(series) <= 3)
+                    else rrb.Grid(*series, grid_columns=3 if len(series) > 4 else 2))
+    if not rows:
+        return rrb.Horizontal(status, name=name)
+    main = rows[0] if len(rows) == 1 else rrb.Vertical(*rows, row_shares=[1, 1])
+    return rrb.Horizontal(main, status, column_shares=[3, 1], name=name)
 
 
 def _log_columns(rrb) -> dict:

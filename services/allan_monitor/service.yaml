@@ -24,9 +24,9 @@ example: |
     inputs: {imu: sim/imu}
     params: {prior: recordings/paper-static/allan_model.json}
 rerun_views:
-  - {kind: figure, origin: adev/gyro, name: "gyro Allan deviation (rad/s) against τ (s), log-log", role: allan}
-  - {kind: figure, origin: adev/accel, name: "accel Allan deviation (m/s²) against τ (s), log-log", role: allan}
-  - {kind: timeseries, origin: params/gyro/N, name: "identified gyro angle random walk N (rad/√s)"}
-  - {kind: timeseries, origin: params/gyro/B, name: "identified gyro bias instability B (rad/s)"}
-  - {kind: timeseries, origin: params/accel/N, name: "identified accel velocity random walk N (m/s/√s)"}
-  - {kind: timeseries, origin: params/accel/B, name: "identified accel bias instability B (m/s²)"}
+  - {kind: figure, origin: adev/gyro, name: "gyro Allan deviation (log-log)", role: allan}
+  - {kind: figure, origin: adev/accel, name: "accel Allan deviation (log-log)", role: allan}
+  - {kind: timeseries, origin: params/gyro/N, name: "gyro N, angle random walk (rad/√s)"}
+  - {kind: timeseries, origin: params/gyro/B, name: "gyro B, bias instability (rad/s)"}
+  - {kind: timeseries, origin: params/accel/N, name: "accel N, velocity random walk (m/s/√s)"}
+  - {kind: timeseries, origin: params/accel/B, name: "accel B, bias instability (m/s²)"}

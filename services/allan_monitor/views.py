@@ -46,7 +46,7 @@ class AllanViews:
         colors = AXIS_COLORS[:len(axes)]
         fig.axes(legend=[(f"{a.axis.split('_')[-1]} measured", c) for a, c in zip(axes, colors)]
                  + [("model", MODEL), ("its bounds", MODEL + (140,)), ("slopes -½ 0 +½", SLOPE)])
-        fig.lines("measured", [(a.taus, a.adev) for a in axes], colors, width=1.8, draw_order=3)
+        fig.lines("measured", [(a.taus, a.adev) for a in axes], colors, width=1.8, draw_order=5)
         dense = [np.geomspace(a.taus[0], a.taus[-1], 80) if len(a.taus) else a.taus for a in axes]
         model, bounds = [], []
         for a, tt in zip(axes, dense):

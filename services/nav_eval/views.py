@@ -5,7 +5,7 @@ as *differences*, under their own names; and the truth's and the reference's tra
 import numpy as np
 
 NAMES = ["north", "east", "down", "+3σ N", "+3σ E", "+3σ D", "-3σ N", "-3σ E", "-3σ D"]
-BOUNDS = ["horizontal", "3σ horizontal: 3 sqrt(σN² + σE²)", "|down|", "3σ down"]
+BOUNDS = ["horizontal", "3σ horizontal", "|down|", "3σ down"]   # 3σ horizontal: 3 sqrt(σN² + σE²)
 NED_COLORS = [(235, 70, 70), (70, 200, 90), (70, 130, 245)]   # north red, east green, down blue
 TRACK_COLORS = {"truth": [40, 200, 40], "reference": [200, 120, 40]}
 

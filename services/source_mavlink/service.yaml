@@ -29,3 +29,6 @@ example: |
   - id: mav
     service: source_mavlink
     params: {url: "udpin:127.0.0.1:14550", rate_hz: 50, system_id: 1}
+rerun_views:
+  - {kind: timeseries, origin: imu/gyro, name: "raw gyro (rad/s)", role: signal}
+  - {kind: timeseries, origin: imu/accel, name: "raw accel (m/s²)", role: accel}

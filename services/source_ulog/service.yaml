@@ -20,3 +20,6 @@ example: |
   - id: px4
     service: source_ulog
     params: {path: flight.ulg}
+rerun_views:
+  - {kind: timeseries, origin: imu/gyro, name: "raw gyro (rad/s)", role: signal}
+  - {kind: timeseries, origin: imu/accel, name: "raw accel (m/s²)", role: accel}

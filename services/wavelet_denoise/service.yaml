@@ -24,4 +24,5 @@ example: |
 rerun_views:
   - {kind: timeseries, origin: gyro, name: "de-noised gyro (rad/s)", role: signal}
   - {kind: timeseries, origin: accel, name: "de-noised accel (m/s²)", role: accel}
-  - {kind: timeseries, origin: removed, name: "removed by de-noising"}
+  - {kind: timeseries, origin: removed/gyro, name: "gyro removed by de-noising (rad/s)", window_s: 20}
+  - {kind: timeseries, origin: removed/accel, name: "accel removed by de-noising (m/s²)", window_s: 20}

@@ -1,6 +1,5 @@
-"""What the de-noiser draws in Rerun: the de-noised signal and what it removed."""
-
-from imuflow.msg.imu import AXES
+"""What the de-noiser draws in Rerun: the de-noised signal and what it removed, gyro and
+accel apart (their units differ)."""
 
 
 class DenoiseViews:
@@ -15,4 +14,7 @@ class DenoiseViews:
         self.batches += 1
         if self.every and self.batches % self.every == 0:
             self.node.plot_imu(out)
-            self.node.plot("removed", out.t_ns, stage.removed, names=[f"{n} removed" for n in AXES])
+            self.node.plot("removed/gyro", out.t_ns, stage.removed[:, :3],
+                           names=["gyro x removed", "gyro y removed", "gyro z removed"])
+            self.node.plot("removed/accel", out.t_ns, stage.removed[:, 3:],
+                           names=["accel x removed", "accel y removed", "accel z removed"])
