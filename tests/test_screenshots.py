@@ -138,23 +138,22 @@ def status_texts(rrd, entity):
     return out
 
 
-@needs_vulkan
-def test_live_mavlink_run_without_alignment_says_so_on_screen(pipeline_run, tmp_path):
-    """mavlink-live.yaml over real UDP with the emulator's vehicle at rest and the fusion told
-    to align on the GNSS course: it never aligns, and every tab is still a readable figure,
-    the status panel saying NOT ALIGNED and why."""
+def live_run(pipeline_run, scenario, align):
+    """pipelines/mavlink-live.yaml over real UDP while the emulator flies ``scenario`` for 40 s
+    of vehicle time (at 4x); the fusion aligning as ``align`` says. The Rerun recording and
+    the pipeline's node ids."""
     pipe = yaml.safe_load((REPO / "pipelines" / "mavlink-live.yaml").read_text())
     port = free_udp_port()
     pipe["rerun"] = {"save": "run/pipeline.rrd"}
     pipe["record"] = {"path": "run/topics.mcap", "topics": ["**"]}
     nodes = {n["id"]: n for n in pipe["nodes"]}
     nodes["mav"]["params"]["url"] = f"udpin:127.0.0.1:{port}"
-    nodes["ins"]["params"]["align"] = "gnss_velocity"
+    nodes["ins"]["params"]["align"] = align
     run = pipeline_run(pipe)
     with run:
         run.wait_status("mav", lambda st: st.state == "running", what="the MAVLink source")
         emu = subprocess.run([sys.executable, "-m", "imuflow", "mavlink-emulate", "--udp-out",
-                              f"127.0.0.1:{port}", "--scenario", "static", "--duration", "40",
+                              f"127.0.0.1:{port}", "--scenario", scenario, "--duration", "40",
                               "--speed", "4"], capture_output=True, text=True, timeout=300)
         assert emu.returncode == 0, emu.stderr
         run.wait_status("ins", lambda st: st.counters.get("messages_in", 0) > 0, timeout=60,
@@ -162,8 +161,28 @@ def test_live_mavlink_run_without_alignment_says_so_on_screen(pipeline_run, tmp_
         run.proc.send_signal(2)   # SIGINT: stop the live source, drain
         code, out = run.wait()
     assert code == 0, out
-    rrd = run.run_dir / "pipeline.rrd"
-    texts = status_texts(rrd, "/ins/status")
-    assert texts and "**Alignment: NOT ALIGNED**" in texts[-1], texts[-1:]
+    return run.run_dir / "pipeline.rrd", list(nodes)
+
+
+@needs_vulkan
+def test_every_tab_of_a_live_mavlink_run_is_a_readable_figure(pipeline_run, tmp_path):
+    rrd, nodes = live_run(pipeline_run, "level", "auto")
+    assert "**Alignment: ALIGNED" in status_texts(rrd, "/ins/status")[-1]
     results = shot.screenshot_tabs(rrd, tmp_path / "shots", settle_s=15, prefix="live-")
     check_all(results, ["overview", *nodes, "record"])
+
+
+@needs_vulkan
+def test_live_mavlink_run_without_alignment_says_so_on_screen(pipeline_run, tmp_path):
+    """The emulator's vehicle at rest, the fusion told to align on the GNSS course: it never
+    aligns. The fusion's status panel on the overview says NOT ALIGNED and why; the overview
+    is no error screen; what stays empty is only what the navigation output would draw."""
+    rrd, nodes = live_run(pipeline_run, "static", "gnss_velocity")
+    last = status_texts(rrd, "/ins/status")[-1]
+    assert "**Alignment: NOT ALIGNED**" in last and "GNSS speed" in last, last
+    (_, chk), = shot.screenshot_tabs(rrd, tmp_path / "shots", settle_s=15, only=["overview"])
+    status = [v for v in chk.views if v.startswith("fusion status")]
+    assert status and chk.views[status[0]].ink > shot.MIN_INK, chk.views
+    for p in chk.problems:
+        assert "viewer reports" not in p and "distinct colour" not in p, chk.problems
+        assert "error" in p, chk.problems      # only the position error has nothing to draw

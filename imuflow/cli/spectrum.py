@@ -310,40 +310,58 @@ def paper_fig4(args):
 
 
 def write_fig4_rrd(data, path):
-    """The arrays of Fig. 4 as a Rerun recording: per rate, the FT as a line strip (Hz,
-    amplitude) with the true and folded line positions, each STFT and the CWT as tensors."""
+    """The arrays of Fig. 4 as a Rerun recording, one tab per rate, each panel a figure with
+    titled axes (``imuflow.runtime.figure``): the FT amplitude against Hz with the true and
+    folded line positions, each STFT (dB) and the CWT (|C|) against time and frequency or
+    scale, colour-mapped with a colour bar."""
     import numpy as np
     import rerun as rr
     import rerun.blueprint as rrb
 
+    from imuflow.runtime.figure import VISUAL_BOUNDS, Figure, nice_range
+
+    bounds = rrb.VisualBounds2D(x_range=VISUAL_BOUNDS[0], y_range=VISUAL_BOUNDS[1])
     tabs = []
     for fs, r in data.rates.items():
         base = f"/fig4/fs_{fs:g}Hz"
-        views = [rrb.Spatial2DView(origin=f"{base}/ft", name=f"FT amplitude, fs {fs:g} Hz")]
-        views += [rrb.TensorView(origin=f"{base}/stft_{w}", name=f"STFT Hamming {w} (dB)")
-                  for w in sorted(r.stft)]
-        views.append(rrb.TensorView(origin=f"{base}/cwt", name="CWT db5 |C|, scales 1..6"))
-        tabs.append(rrb.Grid(*views, name=f"fs {fs:g} Hz"))
+        views = [rrb.Spatial2DView(origin=f"{base}/ft", name=f"FT amplitude against frequency, fs {fs:g} Hz",
+                                   visual_bounds=bounds)]
+        views += [rrb.Spatial2DView(origin=f"{base}/stft_{w}", name=f"STFT, Hamming window of {w} (dB)",
+                                    visual_bounds=bounds) for w in sorted(r.stft)]
+        views.append(rrb.Spatial2DView(origin=f"{base}/cwt", name="CWT db5 |C| against time and scale",
+                                       visual_bounds=bounds))
+        tabs.append(rrb.Grid(*views, rrb.TextDocumentView(origin="/fig4/caption", name="caption"),
+                             name=f"fs {fs:g} Hz"))
     rec = rr.RecordingStream("imuflow-fig4", send_properties=False)
     rec.save(str(path), default_blueprint=rrb.Blueprint(rrb.Tabs(*tabs), collapse_panels=True))
     rec.log("/fig4/caption", rr.TextDocument(
         "Ma, Zheng & Wu 2007, Fig. 4: sum of sines 1..89 Hz every 2 Hz sampled at 200, 100 and "
         "50 Hz. FT (single-sided amplitude, 1 per unaliased line), STFT with Hamming windows of "
-        "4 and 512 (magnitude in dB, frequency fs/2 at the top), db5 CWT |C| over scales 1..6. "
-        "Lines above fs/2 fold onto |f - m fs| (the orange points)."), static=True)
+        "4 and 512 (magnitude in dB), db5 CWT |C| over scales 1..6. Lines above fs/2 fold onto "
+        "|f - m fs| (the orange points)."), static=True)
     for fs, r in data.rates.items():
         base = f"/fig4/fs_{fs:g}Hz"
-        rec.log(f"{base}/ft/amplitude",
-                rr.LineStrips2D([np.column_stack([r.ft_f_hz, r.ft_amplitude])], colors=[[40, 110, 200]]),
-                static=True)
-        rec.log(f"{base}/ft/true_lines", rr.Points2D(np.column_stack([data.lines_hz, np.full(data.lines_hz.size, -0.1)]),
-                                                     colors=[[128, 128, 128]], radii=[-2.0]), static=True)
-        rec.log(f"{base}/ft/folded", rr.Points2D(np.column_stack([r.folded_hz, np.full(r.folded_hz.size, -0.2)]),
-                                                 colors=[[240, 140, 30]], radii=[-2.0]), static=True)
+        amp_hi = nice_range(0.0, float(np.max(r.ft_amplitude)) * 1.1)[1]
+        fig = Figure(rr, f"{base}/ft", (0.0, fs / 2), (-0.15 * amp_hi, amp_hi), "frequency (Hz)",
+                     "FT amplitude (1 per line)", rec=rec)
+        fig.axes(legend=[("FT", (80, 140, 255)), ("true lines", (160, 160, 160)),
+                         ("folded lines", (240, 140, 30))], static=True)
+        fig.lines("amplitude", [(r.ft_f_hz, r.ft_amplitude)], [(80, 140, 255)], width=1.2, static=True)
+        inside = data.lines_hz[data.lines_hz <= fs / 2]
+        fig.points("true_lines", inside, np.full(inside.size, -0.05 * amp_hi), (160, 160, 160),
+                   radius=2.0, static=True)
+        fig.points("folded", r.folded_hz, np.full(r.folded_hz.size, -0.1 * amp_hi), (240, 140, 30),
+                   radius=2.0, static=True)
         for w, (f, t, s) in sorted(r.stft.items()):
-            db = (20 * np.log10(np.maximum(s.T, 1e-6)))[::-1].astype(np.float32)   # (nf, nt)
-            rec.log(f"{base}/stft_{w}", rr.Tensor(db, dim_names=["frequency (fs/2 at top)", "time"]),
-                    static=True)
-        rec.log(f"{base}/cwt", rr.Tensor(np.abs(r.cwt_coefs).T.astype(np.float32),
-                                         dim_names=["scale", "time"]), static=True)
+            db = 20 * np.log10(np.maximum(s.T, 1e-6))                      # (nf, nt)
+            top = float(np.ceil(np.max(db) / 10) * 10)
+            fig = Figure(rr, f"{base}/stft_{w}", (float(t[0]), float(t[-1])), (0.0, fs / 2),
+                         "time (s)", "frequency (Hz)", rec=rec)
+            fig.axes(static=True)
+            fig.image("image", db[::-1], top - 80.0, top, "magnitude (dB)", static=True)
+        c = np.abs(r.cwt_coefs).T                                         # (scales, n)
+        fig = Figure(rr, f"{base}/cwt", (float(r.t_s[0]), float(r.t_s[-1])), (0.5, c.shape[0] + 0.5),
+                     "time (s)", "wavelet scale", rec=rec)
+        fig.axes(static=True)
+        fig.image("image", c[::-1], 0.0, float(np.max(c)), "|C|", static=True)
     rec.disconnect()

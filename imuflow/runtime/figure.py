@@ -34,6 +34,18 @@ AXIS_COLORS = [(235, 75, 75), (75, 200, 95), (80, 140, 255)]
 """x red, y green, z blue: the same in every figure and time-series plot."""
 
 
+# a perceptually ordered colour scale (viridis' anchors): dark violet, blue, teal, green, yellow
+CMAP = np.array([(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37)], float)
+
+
+def colour_map(u) -> np.ndarray:
+    """RGB (uint8) of ``u`` in [0, 1] (clipped; NaN as 0) on :data:`CMAP`."""
+    u = np.clip(np.nan_to_num(np.asarray(u, dtype=np.float64), nan=0.0), 0.0, 1.0) * (len(CMAP) - 1)
+    i = np.minimum(u.astype(int), len(CMAP) - 2)
+    f = (u - i)[..., None]
+    return (CMAP[i] * (1 - f) + CMAP[i + 1] * f).astype(np.uint8)
+
+
 def nice_ticks(lo: float, hi: float, n: int = 6) -> np.ndarray:
     """About ``n`` round ticks (1, 2, 5 x 10^k) covering [lo, hi]."""
     if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
@@ -85,11 +97,14 @@ def _log_label(k: int) -> str:
 
 class Figure:
     """One figure under entity ``path``: axes ``x_range``, ``y_range`` (data units, log10
-    spaced where ``x_log`` / ``y_log``), titled ``x_title`` / ``y_title`` (with units)."""
+    spaced where ``x_log`` / ``y_log``), titled ``x_title`` / ``y_title`` (with units);
+    ``rr`` the rerun module, ``rec`` a ``RecordingStream`` to log to (default: the global
+    recording)."""
 
     def __init__(self, rr, path: str, x_range, y_range, x_title: str, y_title: str,
-                 x_log: bool = False, y_log: bool = False):
+                 x_log: bool = False, y_log: bool = False, rec=None):
         self.rr, self.path = rr, path.rstrip("/")
+        self.log = rec.log if rec is not None else rr.log     # a recording of its own, or the global one
         self.x_log, self.y_log = x_log, y_log
         self.x_title, self.y_title = x_title, y_title
         self.x0, self.x1 = (math.log10(v) for v in x_range) if x_log else map(float, x_range)
@@ -120,10 +135,10 @@ class Figure:
         yt = self._ticks(self.y0, self.y1, self.y_log)
         grid = [[(u * W, 0.0), (u * W, H)] for u, _ in xt] + [[(0.0, (1 - v) * H), (W, (1 - v) * H)]
                                                             for v, _ in yt]
-        rr.log(f"{self.path}/axes/grid", rr.LineStrips2D(
+        self.log(f"{self.path}/axes/grid", rr.LineStrips2D(
             grid or [[(0, 0), (0, 0)]], colors=[GRID], radii=rr.Radius.ui_points(0.5),
             draw_order=-20.0), static=static)
-        rr.log(f"{self.path}/axes/frame", rr.LineStrips2D(
+        self.log(f"{self.path}/axes/frame", rr.LineStrips2D(
             [[(0, 0), (W, 0), (W, H), (0, H), (0, 0)]], colors=[FRAME],
             radii=rr.Radius.ui_points(0.8), draw_order=-10.0), static=static)
         pts = [(u * W, H + 24.0) for u, _ in xt] + [(-60.0, (1 - v) * H) for v, _ in yt] + \
@@ -132,7 +147,7 @@ class Figure:
         if note:
             pts.append((W * 0.75, -45.0))
             text.append(note)
-        rr.log(f"{self.path}/axes/labels", rr.Points2D(
+        self.log(f"{self.path}/axes/labels", rr.Points2D(
             pts, labels=text, colors=[TEXT], radii=rr.Radius.ui_points(0.01), show_labels=True,
             draw_order=-5.0), static=static)
         if legend:
@@ -143,7 +158,7 @@ class Figure:
         on its point: a column keeps them apart at any zoom)."""
         rr = self.rr
         step = min(70.0, H / max(len(entries), 1))
-        rr.log(f"{self.path}/axes/legend", rr.Points2D(
+        self.log(f"{self.path}/axes/legend", rr.Points2D(
             [(W + LEGEND_W / 2, 20.0 + step * i) for i in range(len(entries))],
             labels=[t for t, _ in entries], colors=[c for _, c in entries],
             radii=rr.Radius.ui_points(0.01), show_labels=True), static=static)
@@ -159,7 +174,7 @@ class Figure:
                 strips.append(p)
                 cols.append(c)
         if strips:
-            rr.log(f"{self.path}/{name}", rr.LineStrips2D(
+            self.log(f"{self.path}/{name}", rr.LineStrips2D(
                 strips, colors=cols, radii=rr.Radius.ui_points(width), draw_order=draw_order),
                 static=static)
 
@@ -168,9 +183,33 @@ class Figure:
         rr = self.rr
         p = self.xy(x, y)
         if len(p):
-            rr.log(f"{self.path}/{name}", rr.Points2D(
+            self.log(f"{self.path}/{name}", rr.Points2D(
                 p, colors=[color], radii=rr.Radius.ui_points(radius), labels=labels,
                 show_labels=labels is not None, draw_order=draw_order), static=static)
+
+    def image(self, name: str, values, lo: float, hi: float, unit: str,
+              static: bool = False) -> None:
+        """``values`` (rows, columns; the first row at the top of the frame, i.e. the high end
+        of a y axis) colour-mapped over [lo, hi] filling the frame, and its colour bar right of
+        the frame, labelled in ``unit``."""
+        rr = self.rr
+        v = np.asarray(values, dtype=np.float64)
+        img = colour_map((v - lo) / (hi - lo if hi > lo else 1.0))
+        h, w = img.shape[:2]
+        self.log(f"{self.path}/{name}", rr.Transform3D(scale=[W / w, H / h, 1.0]), static=static)
+        self.log(f"{self.path}/{name}", rr.Image(img, draw_order=-30.0), static=static)
+        bar = colour_map(np.linspace(1, 0, 64))[:, None, :].repeat(4, axis=1)
+        x0, bw = W + 30.0, 36.0
+        self.log(f"{self.path}/colour_bar", rr.Transform3D(translation=[x0, 0.0, 0.0],
+                                                         scale=[bw / 4, H / 64, 1.0]), static=static)
+        self.log(f"{self.path}/colour_bar", rr.Image(bar), static=static)
+        ticks = nice_ticks(lo, hi, 5)
+        ticks = ticks[(ticks >= lo - 1e-9) & (ticks <= hi + 1e-9)]
+        self.log(f"{self.path}/colour_bar_labels", rr.Points2D(
+            [(x0 + bw + 75.0, H * (hi - t) / (hi - lo if hi > lo else 1.0)) for t in ticks]
+            + [(x0 + bw + 60.0, -35.0)],
+            labels=[_fmt(float(t)) for t in ticks] + [unit], colors=[TEXT],
+            radii=rr.Radius.ui_points(0.01), show_labels=True), static=static)
 
     def _ticks(self, a, b, log):
         if log:

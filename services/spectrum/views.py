@@ -8,7 +8,7 @@ of segments, redrawn every ``spectrogram_rows`` segments), ``psd/gyro`` and ``ps
 import numpy as np
 
 from imuflow.msg.imu import ACCEL, AXES, GYRO
-from imuflow.runtime.figure import AXIS_COLORS, TEXT, H, W, Figure, decade_range, nice_range
+from imuflow.runtime.figure import AXIS_COLORS, TEXT, Figure, decade_range, nice_range
 
 UNITS = {"gyro": "(rad/s)²/Hz", "accel": "(m/s²)²/Hz"}
 SPECTROGRAM_S = 30.0
@@ -16,18 +16,6 @@ SPECTROGRAM_S = 30.0
 MAX_COLUMNS = 400
 DB_RANGE = 60.0
 """Colour scale: the strongest PSD down to this many dB below it."""
-# a perceptually ordered scale (viridis' anchors): dark blue, blue, green, yellow
-CMAP = np.array([(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37)], float)
-
-
-def colour_map(u):
-    """RGB (uint8) of ``u`` in [0, 1] on :data:`CMAP`."""
-    u = np.clip(np.nan_to_num(u, nan=0.0), 0.0, 1.0) * (len(CMAP) - 1)
-    i = np.minimum(u.astype(int), len(CMAP) - 2)
-    f = (u - i)[..., None]
-    return (CMAP[i] * (1 - f) + CMAP[i + 1] * f).astype(np.uint8)
-
-
 class SpectrumViews:
     def __init__(self, node):
         self.node = node
@@ -88,23 +76,8 @@ class SpectrumViews:
         span = max(float(ts[-1]), 1e-3)
         fig = Figure(rr, self.node.entity(f"spectrogram/{sensor}"), (0.0, span), (0.0, fs2),
                      f"time (s) since {t_ns[0] / 1e9:.1f} s", "frequency (Hz)")
-        fig.axes(note=f"PSD of x+y+z, dB re 1 {UNITS[sensor]}")
-        img = colour_map((db[::-1] - lo) / DB_RANGE)        # fs/2 at the top row
-        h, w = img.shape[:2]
-        rr.log(f"{fig.path}/image", rr.Transform3D(translation=[0.0, 0.0, 0.0],
-                                                   scale=[W / w, H / h, 1.0]))
-        rr.log(f"{fig.path}/image", rr.Image(img, draw_order=-30.0))
-        # the colour bar right of the frame, labelled in dB
-        bar = colour_map(np.linspace(1, 0, 64))[:, None, :].repeat(4, axis=1)
-        x0, bw = W + 40.0, 40.0
-        rr.log(f"{fig.path}/colour_bar", rr.Transform3D(translation=[x0, 0.0, 0.0],
-                                                        scale=[bw / 4, H / 64, 1.0]))
-        rr.log(f"{fig.path}/colour_bar", rr.Image(bar))
-        ticks = np.arange(lo, top + 1e-9, 20.0)
-        rr.log(f"{fig.path}/colour_bar_labels", rr.Points2D(
-            [(x0 + bw + 70.0, H * (top - v) / DB_RANGE) for v in ticks] + [(x0 + bw + 40.0, H + 70.0)],
-            labels=[f"{v:.0f} dB" for v in ticks] + ["colour: PSD (dB)"], colors=[TEXT],
-            radii=rr.Radius.ui_points(0.01), show_labels=True))
+        fig.axes()
+        fig.image("image", db[::-1], lo, top, f"x+y+z, dB re {UNITS[sensor]}")   # fs/2 on top
 
     def report(self, r):
         node, rr = self.node, self.node.rr
