@@ -185,13 +185,15 @@ def _node_tab(rrb, name, views, status):
     series = [v for v in views if isinstance(v, rrb.TimeSeriesView)]
     rows = []
     if spatial:
-        rows.append(rrb.Horizontal(*spatial) if len(spatial) > 1 else spatial[0])
+        rows.append(spatial[0] if len(spatial) == 1 else rrb.Horizontal(*spatial) if len(spatial) == 2
+                    else rrb.Grid(*spatial, grid_columns=2))
     if series:
         rows.append(rrb.Horizontal(*series) if len(series) <= 2 or (spatial and len(series) <= 3)
                     else rrb.Grid(*series, grid_columns=3 if len(series) > 4 else 2))
     if not rows:
         return rrb.Horizontal(status, name=name)
-    main = rows[0] if len(rows) == 1 else rrb.Vertical(*rows, row_shares=[1, 1])
+    main = rows[0] if len(rows) == 1 else rrb.Vertical(
+        *rows, row_shares=[2, 1] if len(spatial) > 2 and len(series) <= 3 else [1, 1])
     return rrb.Horizontal(main, status, column_shares=[3, 1], name=name)
 
 

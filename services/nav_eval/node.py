@@ -33,6 +33,8 @@ class NavEval:
         kind = msg.fields.kind if name != "nav" else None
         if name != "nav":
             self.views.track(value, kind if kind in ("truth", "reference") else name)
+        else:
+            self.views.track(value.solution, "estimate")
         self.views.draw(self.stage.process(value, name, kind))
 
     def on_end(self):

@@ -15,7 +15,8 @@ example: |
     service: nav_eval
     inputs: {nav: ins/nav, truth: sim/truth}
 rerun_views:
-  - {kind: map, origin: map, name: "truth (green) and autopilot's (orange) track", role: map}
+  - {kind: figure, origin: track, name: "track north/east of the start (m)"}
+  - {kind: map, origin: map, name: "map: truth green, autopilot's orange", role: map}
   - {kind: timeseries, origin: error_bounds, name: "horizontal and vertical error with their 3σ (m)", role: error, input: truth}
   - {kind: timeseries, origin: error, name: "position error N/E/D with ±3σ (m)", input: truth}
   - {kind: timeseries, origin: horizontal, name: "horizontal and 3D error (m)", input: truth}

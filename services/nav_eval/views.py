@@ -1,13 +1,19 @@
 """What the evaluation draws in Rerun: against a truth, the position errors with their 3-sigma
 bounds, velocity and attitude errors; against a reference (the autopilot's estimate), the same
-as *differences*, under their own names; and the truth's and the reference's tracks on the map."""
+as *differences*, under their own names; the truth's and the reference's tracks on the map,
+and with the estimate in metres north/east of the truth's (else the reference's) start
+(``track``: a figure that needs no map tiles)."""
 
 import numpy as np
+
+from imuflow.ins.earth import A as EARTH_A
+from imuflow.runtime.figure import Figure, nice_range
 
 NAMES = ["north", "east", "down", "+3σ N", "+3σ E", "+3σ D", "-3σ N", "-3σ E", "-3σ D"]
 BOUNDS = ["horizontal", "3σ horizontal", "|down|", "3σ down"]   # 3σ horizontal: 3 sqrt(σN² + σE²)
 NED_COLORS = [(235, 70, 70), (70, 200, 90), (70, 130, 245)]   # north red, east green, down blue
-TRACK_COLORS = {"truth": [40, 200, 40], "reference": [200, 120, 40]}
+TRACK_COLORS = {"truth": [40, 200, 40], "reference": [200, 120, 40], "estimate": [40, 140, 255]}
+TRACK_NAMES = {"truth": "truth", "reference": "autopilot's estimate", "estimate": "fused"}
 
 # entity names of each kind of comparison: errors against a truth, differences from a reference
 ENTITIES = {
@@ -53,7 +59,8 @@ class NavEvalViews:
         if node.rr is not None and ev.kind not in self.styled:
             self.styled.add(ev.kind)
             self.style(names)
-        node.plot(names["horizontal"], t, np.column_stack([err.horizontal, err.d3]), names=["horizontal", "3D"])
+        node.plot(names["horizontal"], t, np.column_stack([err.horizontal, err.d3]), names=["horizontal", "3D"],
+                  colors=[NED_COLORS[0], (200, 110, 230)])
         # the overview's plot: magnitudes against their 3-sigma bounds, all >= 0 (a
         # symmetric +-range of tens of metres gets a single y label in Rerun's plots)
         node.plot(names["bounds"], t, np.column_stack([
@@ -70,7 +77,32 @@ class NavEvalViews:
         rr = self.node.rr
         if rr is None:
             return
-        for kind, parts in self.tracks.items():
+        tracks = {k: np.concatenate(p) for k, p in self.tracks.items()}
+        for kind, ll in tracks.items():
+            if kind == "estimate":
+                continue        # the fusion draws its own on its map
             rr.log(self.node.entity(f"map/{kind}"), rr.GeoLineStrings(
-                lat_lon=[np.concatenate(parts)], colors=TRACK_COLORS.get(kind, [150, 150, 150]),
+                lat_lon=[ll], colors=TRACK_COLORS.get(kind, [150, 150, 150]),
                 radii=rr.Radius.ui_points(4.0)), static=True)
+        self.local(tracks)
+
+    def local(self, tracks):
+        """The tracks in metres north/east of the truth's (else the reference's) first point
+        (a local tangent plane on a sphere of radius a: for reading, not measuring)."""
+        ref = next((tracks[k] for k in ("truth", "reference") if k in tracks and len(tracks[k])), None)
+        if ref is None:
+            return
+        lat0, lon0 = ref[0]
+        ne = {k: (np.radians(ll[:, 0] - lat0) * EARTH_A,
+                  np.radians(ll[:, 1] - lon0) * EARTH_A * np.cos(np.radians(lat0)))
+              for k, ll in tracks.items() if len(ll) >= 2}
+        n_all = np.concatenate([n for n, _ in ne.values()])
+        e_all = np.concatenate([e for _, e in ne.values()])
+        fig = Figure(self.node.rr, self.node.entity("track"), nice_range(e_all.min(), e_all.max(), pad=0.05),
+                     nice_range(n_all.min(), n_all.max(), pad=0.05), "east (m)", "north (m)")
+        kinds = [k for k in ("truth", "reference", "estimate") if k in ne]
+        fig.axes(legend=[(TRACK_NAMES[k], tuple(TRACK_COLORS[k])) for k in kinds], static=True)
+        for order, k in enumerate(kinds):
+            n, e = ne[k]
+            fig.lines(k, [(e, n)], [tuple(TRACK_COLORS[k])], width=2.5 if k == "truth" else 1.3,
+                      draw_order=order, static=True)

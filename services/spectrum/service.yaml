@@ -25,8 +25,8 @@ example: |
     inputs: {imu: sim/imu}
     params: {nperseg: 256, report_s: 2}
 rerun_views:
-  - {kind: figure, origin: spectrogram/gyro, name: "gyro spectrogram: frequency (Hz) against time (s), PSD in dB", role: spectrum}
-  - {kind: figure, origin: spectrogram/accel, name: "accel spectrogram: frequency (Hz) against time (s), PSD in dB"}
-  - {kind: figure, origin: psd/gyro, name: "gyro Welch PSD ((rad/s)²/Hz) against frequency (Hz)"}
-  - {kind: figure, origin: psd/accel, name: "accel Welch PSD ((m/s²)²/Hz) against frequency (Hz)"}
+  - {kind: figure, origin: spectrogram/gyro, name: "gyro spectrogram, x+y+z PSD in dB re (rad/s)²/Hz", role: spectrum}
+  - {kind: figure, origin: spectrogram/accel, name: "accel spectrogram, x+y+z PSD in dB re (m/s²)²/Hz"}
+  - {kind: figure, origin: psd/gyro, name: "gyro Welch PSD per axis"}
+  - {kind: figure, origin: psd/accel, name: "accel Welch PSD per axis"}
   - {kind: timeseries, origin: band_edge, name: "motion band edge per axis (Hz)"}

@@ -77,7 +77,7 @@ class SpectrumViews:
         fig = Figure(rr, self.node.entity(f"spectrogram/{sensor}"), (0.0, span), (0.0, fs2),
                      f"time (s) since {t_ns[0] / 1e9:.1f} s", "frequency (Hz)")
         fig.axes()
-        fig.image("image", db[::-1], lo, top, f"x+y+z, dB re {UNITS[sensor]}")   # fs/2 on top
+        fig.image("image", db[::-1], lo, top, "dB")   # fs/2 on top; the unit in the view's name
 
     def report(self, r):
         node, rr = self.node, self.node.rr
