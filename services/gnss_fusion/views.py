@@ -6,7 +6,7 @@ drawn above the fixes). (Why it is not aligned goes to the node's status documen
 
 import numpy as np
 
-from imuflow.ins.earth import A as WGS84_A
+from imuflow.ins.earth import lla_to_ned
 from imuflow.msg.flags import NavFlag
 from imuflow.runtime.figure import Figure, nice_range
 
@@ -72,8 +72,8 @@ class FusionViews:
         rr.reset_time()
 
     def local(self, track, fixes):
-        """North/east in metres of the first fix (or the first row), a local tangent plane
-        (spherical Earth of radius a: the view is for reading, not for measuring)."""
+        """North/east in metres of the first fix (or the first row), on the ellipsoid
+        (``lla_to_ned`` at zero height: the plot is of the horizontal track)."""
         ref = fixes[0] if fixes is not None and len(fixes) else None
         ok = np.all(np.isfinite(track), axis=1)
         if ref is None:
@@ -82,9 +82,9 @@ class FusionViews:
             ref = track[ok][0]
 
         def ne(ll):
-            lat0 = np.radians(ref[0])
-            return (np.radians(ll[:, 0] - ref[0]) * WGS84_A,
-                    np.radians(ll[:, 1] - ref[1]) * WGS84_A * np.cos(lat0))
+            lat, lon = np.radians(ll[:, 0]), np.radians(ll[:, 1])
+            p = lla_to_ned(lat, lon, np.zeros_like(lat), *np.radians(ref), 0.0)
+            return p[:, 0], p[:, 1]
 
         n_t, e_t = ne(track[ok])
         n_f, e_f = ne(fixes) if fixes is not None else (np.zeros(0), np.zeros(0))

@@ -6,7 +6,7 @@ and with the estimate in metres north/east of the truth's (else the reference's)
 
 import numpy as np
 
-from imuflow.ins.earth import A as EARTH_A
+from imuflow.ins.earth import lla_to_ned
 from imuflow.runtime.figure import Figure, nice_range
 
 NAMES = ["north", "east", "down", "+3σ N", "+3σ E", "+3σ D", "-3σ N", "-3σ E", "-3σ D"]
@@ -88,14 +88,19 @@ class NavEvalViews:
 
     def local(self, tracks):
         """The tracks in metres north/east of the truth's (else the reference's) first point
-        (a local tangent plane on a sphere of radius a: for reading, not measuring)."""
+        (``lla_to_ned`` at zero height: the plot is of the horizontal tracks)."""
         ref = next((tracks[k] for k in ("truth", "reference") if k in tracks and len(tracks[k])), None)
         if ref is None:
             return
-        lat0, lon0 = ref[0]
-        ne = {k: (np.radians(ll[:, 0] - lat0) * EARTH_A,
-                  np.radians(ll[:, 1] - lon0) * EARTH_A * np.cos(np.radians(lat0)))
-              for k, ll in tracks.items() if len(ll) >= 2}
+        lat0, lon0 = np.radians(ref[0])
+        ne = {}
+        for k, ll in tracks.items():
+            if len(ll) >= 2:
+                lat, lon = np.radians(ll[:, 0]), np.radians(ll[:, 1])
+                p = lla_to_ned(lat, lon, np.zeros_like(lat), lat0, lon0, 0.0)
+                ne[k] = (p[:, 0], p[:, 1])
+        if not ne:
+            return
         n_all = np.concatenate([n for n, _ in ne.values()])
         e_all = np.concatenate([e for _, e in ne.values()])
         fig = Figure(self.node.rr, self.node.entity("track"), nice_range(e_all.min(), e_all.max(), pad=0.05),
