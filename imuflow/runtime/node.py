@@ -282,6 +282,8 @@ class Node:
         info = dict(self.info)
         if "alignment" in info:
             aligned = int(self.counters.get("aligned", 0)) > 0
+            if not aligned:
+                lines[0] += ", NOT ALIGNED"
             at = f" at {info.pop('aligned_at_s')} s" if "aligned_at_s" in info else ""
             head = f"ALIGNED{at}" if aligned else "NOT ALIGNED"
             lines.append(f"**Alignment: {head}**: {info.pop('alignment')}")
