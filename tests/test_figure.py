@@ -85,3 +85,23 @@ def test_a_figure_logs_titled_axes_legend_lines_and_a_colour_bar(tmp_path):
             "/f/image", "/f/colour_bar", "/f/colour_bar_labels"} <= entities, entities
     for label in ("cluster time τ (s)", "σ (rad/s)", "0.01", "100", "1e-4", "x", "model", "dB"):
         assert label in texts, (label, texts)
+
+
+def test_a_track_is_drawn_at_one_scale_unless_that_squeezes_it_flat():
+    import rerun as rr
+
+    east, north = np.array([-150.0, 100.0]), np.array([-200.0, 250.0])
+    xr, yr, stretch = F.track_ranges(east, north)
+    assert stretch == 1.0
+    assert (xr[1] - xr[0]) / F.W == pytest.approx((yr[1] - yr[0]) / F.H)     # metres per unit alike
+    assert xr[0] <= east.min() and xr[1] >= east.max() and yr[0] <= north.min() and yr[1] >= north.max()
+    fig = F.Figure(rr, "/t", xr, yr, "east (m)", "north (m)", rec=Log())
+    p = fig.xy(east, north)
+    # a 45-degree leg is drawn at 45 degrees (y down on the canvas)
+    leg = fig.xy([0.0, 50.0], [0.0, 50.0])
+    assert leg[1, 0] - leg[0, 0] == pytest.approx(leg[0, 1] - leg[1, 1])
+    assert p.shape == (2, 2)
+    # 90 km north with a 40 m excursion east: each axis its own range, the stretch stated
+    xr, yr, stretch = F.track_ranges(np.array([0.0, 40.0]), np.array([0.0, 9e4]))
+    assert stretch > 20 and "east magnified" in F.scale_note(stretch)
+    assert xr[1] - xr[0] < 100 and yr[1] - yr[0] >= 9e4

@@ -72,6 +72,30 @@ def nice_range(lo: float, hi: float, n: int = 6, pad: float = 0.0) -> tuple[floa
     return float(math.floor(lo / step + 1e-9) * step), float(math.ceil(hi / step - 1e-9) * step)
 
 
+def track_ranges(east, north, max_stretch: float = 20.0):
+    """Axis ranges of a north/east track plot, m: at one scale for both axes (a track's shape
+    as it is) unless that would squeeze one axis by more than ``max_stretch`` (a straight
+    flight of 90 km with a 40 m excursion); then each axis its own range. Returns
+    ``(x_range, y_range, stretch)``, stretch 1 at one scale, else how many times the east
+    axis is magnified against the north one (below 1: north magnified)."""
+    x0, x1 = nice_range(float(np.min(east)), float(np.max(east)), pad=0.05)
+    y0, y1 = nice_range(float(np.min(north)), float(np.max(north)), pad=0.05)
+    sx, sy = (x1 - x0) / W, (y1 - y0) / H          # metres per canvas unit
+    if max(sx, sy) / min(sx, sy) > max_stretch:
+        return (x0, x1), (y0, y1), sy / sx
+    s = max(sx, sy)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    return (cx - s * W / 2, cx + s * W / 2), (cy - s * H / 2, cy + s * H / 2), 1.0
+
+
+def scale_note(stretch: float) -> str:
+    """What :func:`track_ranges`' stretch means, for a figure's note."""
+    if stretch == 1.0:
+        return "north and east at one scale"
+    return (f"not to scale: east magnified {stretch:.0f}x" if stretch > 1
+            else f"not to scale: north magnified {1 / stretch:.0f}x")
+
+
 def decade_range(values) -> tuple[float, float]:
     """The decades enclosing the positive finite ``values``."""
     v = np.asarray(values, dtype=np.float64)

@@ -136,7 +136,8 @@ def blueprint(pipe):
         name = titles.get(role, role).format(w=WINDOW_S)
         if role in ("signal", "accel") and cls is rrb.TimeSeriesView:
             overrides, legend = {}, []
-            first = 0 if not pipe.nodes[members[0][0]].inputs else 1   # grey for the raw source only
+            # grey for the raw source under the stages' colours; a lone signal in colour
+            first = 0 if not pipe.nodes[members[0][0]].inputs and len(members) > 1 else 1
             for k, (nid, origin, _) in enumerate(members, start=first):
                 color, cname = STAGE_COLORS[k % len(STAGE_COLORS)]
                 overrides[origin] = rr.SeriesLines(

@@ -8,7 +8,7 @@ import numpy as np
 
 from imuflow.ins.earth import lla_to_ned
 from imuflow.msg.flags import NavFlag
-from imuflow.runtime.figure import Figure, nice_range
+from imuflow.runtime.figure import Figure, scale_note, track_ranges
 
 FUSED = (40, 140, 255)
 GNSS = (255, 150, 0)
@@ -91,14 +91,13 @@ class FusionViews:
         n_all, e_all = np.concatenate([n_t, n_f]), np.concatenate([e_t, e_f])
         if not len(n_all):
             return
-        fig = Figure(self.node.rr, self.node.entity("track"),
-                     nice_range(e_all.min(), e_all.max(), pad=0.05),
-                     nice_range(n_all.min(), n_all.max(), pad=0.05), "east (m)", "north (m)")
-        fig.axes(legend=[("GNSS fix", GNSS), ("fused", FUSED)])
+        xr, yr, stretch = track_ranges(e_all, n_all)
+        fig = Figure(self.node.rr, self.node.entity("track"), xr, yr, "east (m)", "north (m)")
+        fig.axes(legend=[("GNSS fix", GNSS), ("fused", FUSED)], note=scale_note(stretch))
         if len(n_f):
-            fig.points("gnss", e_f, n_f, GNSS, radius=1.5, draw_order=1)
-        if len(n_t) >= 2:
-            fig.lines("fused", [(e_t, n_t)], [FUSED], width=1.5, draw_order=2)
+            fig.points("gnss", e_f, n_f, GNSS, radius=2.2, draw_order=1)
+        if len(n_t) >= 2:     # above the fixes and narrower than them: both stay visible
+            fig.lines("fused", [(e_t, n_t)], [FUSED], width=1.0, draw_order=2)
 
     def finish(self):
         if self.track and self.node.rr is not None:

@@ -7,7 +7,7 @@ and with the estimate in metres north/east of the truth's (else the reference's)
 import numpy as np
 
 from imuflow.ins.earth import lla_to_ned
-from imuflow.runtime.figure import Figure, nice_range
+from imuflow.runtime.figure import Figure, scale_note, track_ranges
 
 NAMES = ["north", "east", "down", "+3σ N", "+3σ E", "+3σ D", "-3σ N", "-3σ E", "-3σ D"]
 BOUNDS = ["horizontal", "3σ horizontal", "|down|", "3σ down"]   # 3σ horizontal: 3 sqrt(σN² + σE²)
@@ -103,10 +103,11 @@ class NavEvalViews:
             return
         n_all = np.concatenate([n for n, _ in ne.values()])
         e_all = np.concatenate([e for _, e in ne.values()])
-        fig = Figure(self.node.rr, self.node.entity("track"), nice_range(e_all.min(), e_all.max(), pad=0.05),
-                     nice_range(n_all.min(), n_all.max(), pad=0.05), "east (m)", "north (m)")
+        xr, yr, stretch = track_ranges(e_all, n_all)
+        fig = Figure(self.node.rr, self.node.entity("track"), xr, yr, "east (m)", "north (m)")
         kinds = [k for k in ("truth", "reference", "estimate") if k in ne]
-        fig.axes(legend=[(TRACK_NAMES[k], tuple(TRACK_COLORS[k])) for k in kinds], static=True)
+        fig.axes(legend=[(TRACK_NAMES[k], tuple(TRACK_COLORS[k])) for k in kinds], static=True,
+                 note=scale_note(stretch))
         for order, k in enumerate(kinds):
             n, e = ne[k]
             fig.lines(k, [(e, n)], [tuple(TRACK_COLORS[k])], width=2.5 if k == "truth" else 1.3,
