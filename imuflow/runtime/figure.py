@@ -153,7 +153,8 @@ class Figure:
     # -- drawing ----------------------------------------------------------------------------
     def axes(self, legend: list[tuple[str, tuple]] | None = None, static: bool = False,
              note: str | None = None) -> None:
-        """Frame, grid, tick labels, axis titles and legend (``[(text, colour)]``)."""
+        """Frame, grid, tick labels, axis titles and legend (``[(text, colour)]``); ``note``
+        follows the x axis's title."""
         rr = self.rr
         xt = self._ticks(self.x0, self.x1, self.x_log)
         yt = self._ticks(self.y0, self.y1, self.y_log)
@@ -167,10 +168,8 @@ class Figure:
             radii=rr.Radius.ui_points(0.8), draw_order=-10.0), static=static)
         pts = [(u * W, H + 24.0) for u, _ in xt] + [(-60.0, (1 - v) * H) for v, _ in yt] + \
               [(W / 2, H + 70.0), (W * 0.3, -45.0)]
-        text = [s for _, s in xt] + [s for _, s in yt] + [self.x_title, self.y_title]
-        if note:
-            pts.append((W * 0.75, -45.0))
-            text.append(note)
+        x_title = f"{self.x_title}; {note}" if note else self.x_title   # under the frame: room
+        text = [s for _, s in xt] + [s for _, s in yt] + [x_title, self.y_title]
         self.log(f"{self.path}/axes/labels", rr.Points2D(
             pts, labels=text, colors=[TEXT], radii=rr.Radius.ui_points(0.01), show_labels=True,
             draw_order=-5.0), static=static)
