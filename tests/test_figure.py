@@ -105,3 +105,6 @@ def test_a_track_is_drawn_at_one_scale_unless_that_squeezes_it_flat():
     xr, yr, stretch = F.track_ranges(np.array([0.0, 40.0]), np.array([0.0, 9e4]))
     assert stretch > 20 and "east magnified" in F.scale_note(stretch)
     assert xr[1] - xr[0] < 100 and yr[1] - yr[0] >= 9e4
+    # a straight leg of 1 km wobbling by a centimetre: east spans the 20 m floor, not 1 cm
+    xr, yr, stretch = F.track_ranges(np.array([0.0, 0.01]), np.array([0.0, 1000.0]))
+    assert xr[1] - xr[0] >= 20.0 and stretch < 200

@@ -72,14 +72,22 @@ def nice_range(lo: float, hi: float, n: int = 6, pad: float = 0.0) -> tuple[floa
     return float(math.floor(lo / step + 1e-9) * step), float(math.ceil(hi / step - 1e-9) * step)
 
 
-def track_ranges(east, north, max_stretch: float = 20.0):
+def _at_least(lo: float, hi: float, span: float) -> tuple[float, float]:
+    c, h = (lo + hi) / 2, max(hi - lo, span) / 2
+    return c - h, c + h
+
+
+def track_ranges(east, north, max_stretch: float = 20.0, min_span_m: float = 20.0):
     """Axis ranges of a north/east track plot, m: at one scale for both axes (a track's shape
     as it is) unless that would squeeze one axis by more than ``max_stretch`` (a straight
-    flight of 90 km with a 40 m excursion); then each axis its own range. Returns
+    flight of 90 km with a 40 m excursion); then each axis its own range, at least
+    ``min_span_m`` wide. Returns
     ``(x_range, y_range, stretch)``, stretch 1 at one scale, else how many times the east
     axis is magnified against the north one (below 1: north magnified)."""
-    x0, x1 = nice_range(float(np.min(east)), float(np.max(east)), pad=0.05)
-    y0, y1 = nice_range(float(np.min(north)), float(np.max(north)), pad=0.05)
+    # an axis spans at least min_span_m (GNSS noise): centimetres of a straight leg magnified
+    # a hundred thousand times would be noise drawn as a path
+    x0, x1 = nice_range(*_at_least(float(np.min(east)), float(np.max(east)), min_span_m), pad=0.05)
+    y0, y1 = nice_range(*_at_least(float(np.min(north)), float(np.max(north)), min_span_m), pad=0.05)
     sx, sy = (x1 - x0) / W, (y1 - y0) / H          # metres per canvas unit
     if max(sx, sy) / min(sx, sy) > max_stretch:
         return (x0, x1), (y0, y1), sy / sx
