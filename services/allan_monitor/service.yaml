@@ -24,6 +24,9 @@ example: |
     inputs: {imu: sim/imu}
     params: {prior: recordings/paper-static/allan_model.json}
 rerun_views:
-  - {kind: spatial2d, origin: adev, name: "Allan deviation (log-log; gyro rad/s, accel m/s²)", role: allan}
-  - {kind: timeseries, origin: params/gyro, name: "gyro N (rad/sqrt(s)) and B (rad/s)"}
-  - {kind: timeseries, origin: params/accel, name: "accel N (m/s/sqrt(s)) and B (m/s²)"}
+  - {kind: figure, origin: adev/gyro, name: "gyro Allan deviation (log-log)", role: allan}
+  - {kind: figure, origin: adev/accel, name: "accel Allan deviation (log-log)", role: allan}
+  - {kind: timeseries, origin: params/gyro/N, name: "gyro N, angle random walk (rad/√s)"}
+  - {kind: timeseries, origin: params/gyro/B, name: "gyro B, bias instability (rad/s)"}
+  - {kind: timeseries, origin: params/accel/N, name: "accel N, velocity random walk (m/s/√s)"}
+  - {kind: timeseries, origin: params/accel/B, name: "accel B, bias instability (m/s²)"}
