@@ -1,5 +1,6 @@
 # The two commands (README): `make demo` runs the default pipeline, `make test` runs the tests.
-# Both set everything up first: a virtual environment in .venv with the pinned packages.
+# Both set everything up first: a virtual environment in .venv with the pinned packages (and,
+# with apt-get, Mesa's software Vulkan for the headless Rerun screenshots).
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -11,6 +12,9 @@ $(STAMP): pyproject.toml requirements.lock
 	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "imuflow needs Python 3.11, found " + sys.version.split()[0]'
 	@$(PYTHON) -m venv --help >/dev/null 2>&1 && $(PYTHON) -c 'import ensurepip' 2>/dev/null || \
 	  { echo "python3-venv is missing; installing it with apt-get"; apt-get update -qq && apt-get install -y -qq python3-venv; }
+	@dpkg -s mesa-vulkan-drivers >/dev/null 2>&1 || ! command -v apt-get >/dev/null || \
+	  { echo "Mesa's software Vulkan is missing (the headless Rerun screenshots need it); installing it with apt-get"; \
+	    apt-get update -qq && apt-get install -y -qq mesa-vulkan-drivers; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --disable-pip-version-check -c requirements.lock -e '.[test]'
 	@touch $(STAMP)
