@@ -25,7 +25,11 @@ def main(args):
 
     for n in pipe.nodes.values():
         wiring = ", ".join(f"{i} <- {s}/{o}" for i, (s, o) in n.inputs.items()) or "source"
-        print(f"  {n.id:<10} {n.manifest.name:<16} {wiring}")
+        host = f" [{pipe.host_of(n.id)}]" if pipe.hosts else ""
+        print(f"  {n.id:<10} {n.manifest.name:<16} {wiring}{host}")
+        for i, (s, o) in n.inputs.items():
+            if pipe.hosts and pipe.host_of(s) != pipe.host_of(n.id) or n.qos.get(i):
+                print(f"      {i}: {pipe.edge_qos(n.id, i).text()}")
         if is_plugin_folder(n.manifest) and not args.plugin_code:
             if n.id in pipe.unchecked:
                 print(f"      its folder's own parameter check not run (plugin code, "
@@ -35,4 +39,12 @@ def main(args):
         if describe is not None:
             for line in describe(n.params):
                 print(f"      {line}")
+    from imuflow.runtime import deploy
+
+    for h in pipe.hosts.values():
+        ends = ", ".join([*(f"listen {e}" for e in h.listen), *(f"connect {e}" for e in h.connect)])
+        print(f"  host {h.name}: {', '.join(h.nodes)}" + (f"; {ends}" if ends else "") +
+              ("; tls" if h.tls else "") + ("; auth" if h.auth else ""))
+        for w in deploy.warnings(pipe, h.name):
+            print(f"      warning: {w}")
     return 0

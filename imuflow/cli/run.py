@@ -25,13 +25,13 @@ def parse_set(values):
     return out
 
 
-def load_pipeline(path, overrides=None, only=None, plugin_code=False):
+def load_pipeline(path, overrides=None, only=None, plugin_code=False, host=None):
     """The checked pipeline, or a UserError listing its problems; ``plugin_code``: also run the
     parameter checks of service folders outside ``services/`` (their code)."""
     from imuflow.runtime.graph import PipelineError, load
 
     try:
-        return load(path, overrides, only, plugin_code)
+        return load(path, overrides, only, plugin_code, host)
     except PipelineError as e:
         raise UserError(f"{len(e.errors)} problem(s) in the pipeline:\n" + str(e)) from None
 
@@ -56,6 +56,9 @@ def register(sub):
     p.add_argument("pipeline", nargs="?", default="pipeline.yaml", help="pipeline file")
     p.add_argument("--only", help="run only these nodes (comma separated); the others are "
                                   "expected on the shared Zenoh network")
+    p.add_argument("--host", help="run this host's part of a pipeline with hosts: (its nodes, "
+                                  "its router listening and connecting where the file says; "
+                                  "docs/DEPLOY.md)")
     p.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE",
                    help="override a node parameter (repeatable)")
     p.add_argument("--out", help="run folder (default from the pipeline's rerun.save, "
@@ -78,7 +81,8 @@ def main(args):
     if args.timeout is not None and not (args.timeout > 0 and args.timeout < float("inf")):
         raise UserError(f"--timeout takes a number of seconds above 0, got {args.timeout:g}")
     only = [s for s in args.only.split(",") if s] if args.only else None
-    pipe = load_pipeline(args.pipeline, parse_set(args.set), only, plugin_code=True)
+    pipe = load_pipeline(args.pipeline, parse_set(args.set), only, plugin_code=True,
+                         host=args.host)
     from imuflow.runtime.runner import Runner
 
     if args.viewer and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):

@@ -26,6 +26,10 @@ TOP_LEVEL_KEYS = {
     "defaults": "{restart: never|on-failure|always, max_restarts: N, backoff_s: S, "
                 "watchdog_s: S}",
     "timeout_s": "wall-clock seconds after which the whole run is stopped and counts as failed",
+    "qos": "{local: {QoS}, remote: {QoS}}: the default QoS of local edges and of edges that "
+           "cross hosts (runtime/deploy.py)",
+    "hosts": "{host: {nodes: [ids], listen: [endpoints], connect: [endpoints], tls: {...}, "
+             "auth: {...}}}: the parts of a split pipeline (imuflow run --host HOST)",
     "nodes": "the list of nodes",
 }
 NODE_KEYS = {
@@ -38,6 +42,7 @@ NODE_KEYS = {
     "backoff_s": "seconds before the first restart (doubles each time)",
     "watchdog_s": "seconds of silence (no status) or of input taken by nobody after which the "
                   "node is reported hung and restarted by its policy (0: no watchdog)",
+    "qos": "{input: {reliability, congestion, priority, express}}: the QoS of an input's edge",
     "description": "free text",
 }
 RESTART_POLICIES = ("never", "on-failure", "always")
@@ -94,6 +99,7 @@ class NodeSpec:
     line: int | None = None
     watchdog_s: float = WATCHDOG_S
     input_schemas: dict = field(default_factory=dict)  # schemas of dynamic inputs
+    qos: dict = field(default_factory=dict)            # input -> QoS fields given (deploy.Qos)
 
     @property
     def is_source(self) -> bool:
@@ -113,6 +119,25 @@ class Pipeline:
     unchecked: list[str] = field(default_factory=list)  # nodes whose folder's own check
     #                                                     was not run (plugin code not loaded)
     timeout_s: float | None = None  # the whole run's wall-clock limit
+    hosts: dict = field(default_factory=dict)       # host -> deploy.HostSpec
+    host: str | None = None                         # ``--host``: the part run here
+    graph: dict = field(default_factory=dict)       # every node of the file (``nodes``: this part)
+    qos_defaults: dict = field(default_factory=dict)  # "local"/"remote" -> deploy.Qos
+
+    def host_of(self, node: str) -> str | None:
+        """The host a node runs on (None without ``hosts``)."""
+        return next((h.name for h in self.hosts.values() if node in h.nodes), None)
+
+    def edge_qos(self, node: str, input: str, deployed: bool = True):
+        """The :class:`~imuflow.runtime.deploy.Qos` of ``node``'s input ``input``; an edge
+        between two hosts is of the remote kind when ``deployed`` (False: the whole graph runs
+        on one machine)."""
+        from imuflow.runtime import deploy
+
+        src = (self.graph or self.nodes)[node].inputs[input][0]
+        kind = "remote" if deployed and self.host_of(src) != self.host_of(node) else "local"
+        base = self.qos_defaults.get(kind) or deploy.DEFAULT_QOS[kind]
+        return deploy.merged(base, (self.graph or self.nodes)[node].qos.get(input, {}))
 
     def key(self, node: str, output: str) -> str:
         """The Zenoh key of a node's output."""
@@ -188,7 +213,7 @@ class _Loader:
 
 
 def load(path: str | Path, overrides: dict | None = None, only: list[str] | None = None,
-         plugin_code: bool = False) -> Pipeline:
+         plugin_code: bool = False, host: str | None = None) -> Pipeline:
     """Load and check a pipeline file; raise :class:`PipelineError` listing every problem.
 
     Parameters
@@ -201,6 +226,7 @@ def load(path: str | Path, overrides: dict | None = None, only: list[str] | None
         ``check:`` function's parameter check); False (``imuflow check``, ``graph``) checks
         their manifests only and lists those nodes in :attr:`Pipeline.unchecked`: a pipeline
         file can name any folder, and reading it must not run that folder's code.
+    host : run only this host's part of a pipeline with ``hosts:`` (``--host``)
     """
     path = Path(path)
     file = str(path)
@@ -228,7 +254,7 @@ def load(path: str | Path, overrides: dict | None = None, only: list[str] | None
         mark = getattr(e, "problem_mark", None)
         raise PipelineError([GraphError(file, mark.line + 1 if mark else None, None, None,
                                         f"not valid YAML: {getattr(e, 'problem', e)}")]) from None
-    return check(raw, loader, file, path.parent, overrides or {}, only, plugin_code)
+    return check(raw, loader, file, path.parent, overrides or {}, only, plugin_code, host)
 
 
 def text_line(data: bytes, offset: int) -> int:
@@ -249,7 +275,7 @@ class _Errors:
 
 
 def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
-          only: list[str] | None, plugin_code: bool = False) -> Pipeline:
+          only: list[str] | None, plugin_code: bool = False, host: str | None = None) -> Pipeline:
     """Check a parsed pipeline file against the service manifests.
 
     Every problem is collected (top-level fields, each node, the wiring, cycles) and raised
@@ -262,7 +288,7 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
     loader : the :class:`_Loader` that built ``raw`` (for line numbers)
     file : the file name in the messages
     base_dir : folder that relative service paths are resolved against
-    overrides, only, plugin_code : as :func:`load`
+    overrides, only, plugin_code, host : as :func:`load`
     """
     err = _Errors(file, loader)
     unchecked: list[str] = []
@@ -292,11 +318,26 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
     cycle = _find_cycle(nodes)
     if cycle:
         err("the graph has a cycle: " + " -> ".join(cycle), "nodes", fld="inputs")
+    from imuflow.runtime import deploy
+
+    hosts = deploy.check_hosts(raw.get("hosts"), list(nodes), base_dir, err)
+    qos_defaults = _check_qos_defaults(raw.get("qos"), err)
+    if host is not None and host not in hosts:
+        err(f"--host names no host of the pipeline; hosts: {', '.join(hosts) or 'none (no hosts:)'}",
+            "hosts", fld="--host")
+    if host is not None and only:
+        err("give --host or --only, not both", fld="--only")
     if err.errors:
         raise PipelineError(err.errors)
     pipe = Pipeline(name, Path(file), nodes, raw.get("zenoh") or {}, raw.get("rerun") or {},
                     raw.get("record"), raw.get("description", ""), unchecked=unchecked,
-                    timeout_s=raw.get("timeout_s"))
+                    timeout_s=raw.get("timeout_s"), hosts=hosts, host=host, graph=dict(nodes),
+                    qos_defaults=qos_defaults)
+    _check_edge_qos(pipe, err)
+    if err.errors:
+        raise PipelineError(err.errors)
+    if host is not None:
+        only = hosts[host].nodes
     if only:
         pipe.nodes = _only(nodes, only, file)
         pipe.only = list(only)
@@ -387,7 +428,8 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
             "watchdog_s", node=nid, fld="watchdog_s")
         watchdog_s = WATCHDOG_S
     spec = NodeSpec(nid, service, manifest, params, inputs, restart, int(max_restarts),
-                    float(backoff_s), err.loader.line(*p), watchdog_s=float(watchdog_s))
+                    float(backoff_s), err.loader.line(*p), watchdog_s=float(watchdog_s),
+                    qos=_check_node_qos(nraw.get("qos"), inputs, p, nid, err))
     for iname, port in manifest.inputs.items():
         if port.required and iname not in inputs:
             err(f"required input {iname!r} ({port.schema}) is not wired", *p, node=nid,
@@ -398,6 +440,69 @@ def _check_node(nraw, p: tuple, nodes: dict[str, NodeSpec], defaults: dict, base
     else:
         _run_service_check(manifest, params, p, nid, err)
     return spec
+
+
+def _check_node_qos(value, inputs: dict, p: tuple, nid: str, err: _Errors) -> dict:
+    """A node's ``qos: {input: {...}}``: each key a wired input, each value a QoS mapping."""
+    from imuflow.runtime import deploy
+
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        err(f"must be a mapping ({NODE_KEYS['qos']})", *p, "qos", node=nid, fld="qos")
+        return {}
+    out = {}
+    for iname, q in value.items():
+        if iname not in inputs:
+            err(f"names no wired input; inputs: {', '.join(inputs) or 'none'}", *p, "qos", iname,
+                node=nid, fld=f"qos.{iname}")
+            continue
+        fields, problems = deploy.check_qos(q, f"qos.{iname}")
+        for sub, message in problems:
+            err(message, *p, "qos", iname, *sub, node=nid,
+                fld=".".join(("qos", iname, *map(str, sub))))
+        out[iname] = fields
+    return out
+
+
+def _check_qos_defaults(value, err: _Errors) -> dict:
+    """The top-level ``qos: {local: {...}, remote: {...}}`` over deploy.DEFAULT_QOS."""
+    from imuflow.runtime import deploy
+
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        err(f"must be a mapping ({TOP_LEVEL_KEYS['qos']})", "qos", fld="qos")
+        return {}
+    out = {}
+    for kind, q in value.items():
+        if kind not in deploy.DEFAULT_QOS:
+            err("unknown edge kind; accepted: local, remote", "qos", kind, fld=f"qos.{kind}")
+            continue
+        fields, problems = deploy.check_qos(q, f"qos.{kind}")
+        for sub, message in problems:
+            err(message, "qos", kind, *sub, fld=".".join(("qos", kind, *map(str, sub))))
+        out[kind] = deploy.merged(deploy.DEFAULT_QOS[kind], fields)
+    return out
+
+
+def _check_edge_qos(pipe: Pipeline, err: _Errors) -> None:
+    """One publisher carries an output to all its subscribers on one host: the edges of an
+    output to one host must share one QoS."""
+    seen: dict[tuple, tuple] = {}
+    for n in pipe.graph.values():
+        for iname, (src, out) in n.inputs.items():
+            if src not in pipe.graph:
+                continue
+            key = (src, out, pipe.host_of(n.id))
+            q = pipe.edge_qos(n.id, iname)
+            if key in seen and seen[key][1] != q:
+                other, oq = seen[key]
+                where = f" on host {key[2]}" if key[2] else ""
+                err(f"{src}/{out} reaches {other} ({oq.text()}) and {n.id}.{iname} ({q.text()})"
+                    f"{where} with different QoS; one publisher carries an output to a host: "
+                    f"give them the same qos", "nodes", node=n.id, fld=f"qos.{iname}")
+            seen.setdefault(key, (f"{n.id}.{iname}", q))
 
 
 def _mapping(nraw: dict, key: str, p: tuple, nid: str, err: _Errors) -> dict:

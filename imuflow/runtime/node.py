@@ -6,8 +6,10 @@ A :class:`Node` owns the process's Zenoh session and gives the service
   end-of-stream (or the node is asked to stop), counting sequence gaps, sensor-time gaps,
   decode errors and publisher restarts on the way;
 - typed outputs: :meth:`Node.send` encodes with the schema's codec, numbers the messages and
-  puts them reliably with congestion control BLOCK, after waiting for the subscribers that the
-  graph says exist (a message put before a route exists is lost);
+  puts them with the edge's QoS (default: reliable, congestion control BLOCK), after waiting for
+  the subscribers that the graph says exist (a message put before a route exists is lost); an
+  output consumed on another host is also put on that host's link key with the link's QoS
+  (:mod:`imuflow.runtime.deploy`; default: DROP, so a slow link never stalls this host);
 - validated ``params``, a ``log`` (the process's log file), a Rerun handle (``rr``) already
   attached to the run's recording, and ``plot`` for batch logging with ``rr.send_columns``;
 - what a stage reports (:mod:`imuflow.stages.base`): ``count``, ``info``, ``warn`` and
@@ -61,7 +63,8 @@ class NodeConfig:
     service: str
     params: dict
     inputs: dict            # input -> {"key": ..., "schema": ...}
-    outputs: dict           # output -> {"key": ..., "schema": ..., "consumers": int}
+    outputs: dict           # output -> {"key": ..., "schema": ..., "consumers": int,
+    #                         "qos": {...}, "links": [{"host", "key", "qos", "wait_s"}]}
     run_id: str = "run"
     run_dir: str = "."
     zenoh_mode: str = "client"
@@ -74,6 +77,7 @@ class NodeConfig:
     service_name: str = ""
     secrets: list = field(default_factory=list)   # params never shown (manifest ``secret``)
     eos_key: str = ""        # the run's end-of-stream key (imuflow.runtime.eos); never shown
+    zenoh_extra: dict = field(default_factory=dict)  # more Zenoh config (path -> value): auth
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -132,15 +136,21 @@ class Node:
         listen = config.zenoh_listen
         if listen is None and config.zenoh_mode == "peer":
             listen = ["tcp/127.0.0.1:0"]  # peers reach each other directly, not via the router
-        self.session = transport.open_session(config.zenoh_mode, config.zenoh_connect, listen)
+        self.session = transport.open_session(config.zenoh_mode, config.zenoh_connect, listen,
+                                              config.zenoh_extra)
         import zenoh
+
+        from imuflow.runtime.deploy import qos_from
 
         self._zenoh = zenoh
         self._publishers = {}
+        self._links: dict[str, list] = {}    # output -> [(link spec, publisher)]
         for out, spec in config.outputs.items():
             self._publishers[out] = self.session.declare_publisher(
-                spec["key"], congestion_control=zenoh.CongestionControl.BLOCK,
-                reliability=zenoh.Reliability.RELIABLE, express=True)
+                spec["key"], **qos_from(spec.get("qos")).zenoh_args())
+            self._links[out] = [(link, self.session.declare_publisher(
+                link["key"], **qos_from(link["qos"]).zenoh_args()))
+                for link in spec.get("links", ())]
             self._seq[out] = 0
             self._samples_out[out] = 0
         self._inputs: dict[str, _InputState] = {}
@@ -416,16 +426,21 @@ class Node:
         if output in self._matched:
             return
         self._matched.add(output)
-        if not self.config.outputs[output].get("consumers"):
-            return
-        pub = self._publishers[output]
-        deadline = time.monotonic() + MATCH_TIMEOUT_S
-        self.waiting_for = f"a subscriber of output {output!r}"
+        if self.config.outputs[output].get("consumers"):
+            self._wait_for(self._publishers[output], f"a subscriber of output {output!r}",
+                           time.monotonic() + MATCH_TIMEOUT_S)
+        for link, pub in self._links[output]:
+            # another host may be unreachable: wait for it only until link_wait_s after the
+            # node's start, then send (its subscribers get what arrives once it is there)
+            self._wait_for(pub, f"host {link['host']!r}'s subscriber of output {output!r}",
+                           self._started / 1e9 + float(link.get("wait_s", 0.0)))
+
+    def _wait_for(self, pub, what: str, deadline: float) -> None:
+        self.waiting_for = what
         try:
             while not pub.matching_status.matching:
                 if time.monotonic() > deadline:
-                    self.warn(f"output {output!r}: no subscriber after {MATCH_TIMEOUT_S:.0f} s; "
-                              "sending anyway")
+                    self.warn(f"no {what} yet; sending anyway")
                     return
                 time.sleep(0.002)
         finally:
@@ -471,6 +486,8 @@ class Node:
         # a put blocks while a consumer is slow (BLOCK congestion control): backpressure
         self.waiting_for = f"consumers of output {output!r} (backpressure)"
         self._publishers[output].put(payload)
+        for _, pub in self._links[output]:
+            pub.put(payload)      # the link's QoS: with DROP a full link loses it, counted there
         self.waiting_for = ""
         self._seq[output] += 1
         self._samples_out[output] += samples
@@ -505,6 +522,10 @@ class Node:
                 payload = codec(spec["schema"]).encode_eos(
                     self.header(out), reason, self._seq[out], self._samples_out[out], tag=tag)
                 self._publishers[out].put(payload)
+                for link, _ in self._links[out]:
+                    # blocking: a link that drops data must not lose the end of the stream
+                    self.session.put(link["key"], payload,
+                                     congestion_control=self._zenoh.CongestionControl.BLOCK)
             except Exception as e:
                 self.log.error("end-of-stream on %r not sent: %s", out, e)
         self.state = "finished" if reason in ("finished", "stopped") else "failed"

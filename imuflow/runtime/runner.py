@@ -25,12 +25,12 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from datetime import datetime
 from pathlib import Path
 
 from imuflow.errors import EXIT_USER_ERROR
-from imuflow.runtime import transport
+from imuflow.runtime import deploy, transport
 from imuflow.runtime.graph import NodeSpec, Pipeline
 from imuflow.manifest import redact, resolve
 from imuflow.runtime.eos import eos_tag, new_run_key
@@ -147,6 +147,7 @@ class Runner:
         self._lock = threading.Lock()
         self._tails: dict[str, int] = {}
         self.router_endpoint = None
+        self.node_extra: dict = {}          # Zenoh config the nodes add (the host's auth)
         self.alive: set[str] = set()
         self._eos_sent: set = set()
         self.session = None
@@ -164,7 +165,20 @@ class Runner:
     # -- set-up ---------------------------------------------------------------------------
     def _zenoh(self):
         z = self.pipe.zenoh or {}
-        if z.get("router", True):
+        host = self.pipe.hosts.get(self.pipe.host) if self.pipe.host else None
+        self.node_extra = deploy.security_config(host, router=False) if host else {}
+        self.node_extra = {k: v for k, v in self.node_extra.items() if "/auth/" in k}
+        if host is not None:
+            # the nodes join on loopback; the host's own endpoints are for the other hosts
+            listen = [*(z.get("listen") or [f"tcp/127.0.0.1:{transport.free_tcp_port()}"]),
+                      *host.listen]
+            connect = [*(z.get("connect") or []), *host.connect]
+            for w in deploy.warnings(self.pipe, host.name):
+                self._say("runner", "warning: " + w)
+            self.session = transport.open_session("router", connect, listen,
+                                                  deploy.router_config(self.pipe, host.name))
+            self.node_connect = listen[:1]
+        elif z.get("router", True):
             listen = z.get("listen") or [f"tcp/127.0.0.1:{transport.free_tcp_port()}"]
             self.session = transport.open_session("router", z.get("connect"), listen)
             local = [e for e in listen if "0.0.0.0" not in e] or \
@@ -260,10 +274,14 @@ class Runner:
             # only a publisher this runner starts shares its end-of-stream key
             verify = publisher is not None and not publisher.manifest.is_command and \
                 not spec.manifest.is_command
-            inputs[name] = {"key": pipe.key(src, out), "schema": schema, "verify_eos": verify}
+            here = pipe.host is None or pipe.host_of(src) in (pipe.host, None)
+            key = pipe.key(src, out) if here else \
+                deploy.link_key(pipe.name, pipe.host, src, out)   # from another host
+            inputs[name] = {"key": key, "schema": schema, "verify_eos": verify}
         outputs = {out: {"key": pipe.key(spec.id, out), "schema": port.schema,
                          "consumers": len(pipe.consumers(spec.id, out)),
-                         "consumer_nodes": sorted({n for n, _ in pipe.consumers(spec.id, out)})}
+                         "consumer_nodes": sorted({n for n, _ in pipe.consumers(spec.id, out)}),
+                         **self._qos(spec.id, out)}
                    for out, port in spec.manifest.outputs.items()}
         if self.rerun_mode == "save":
             rerun = {"mode": "save", "path": str(self.run_dir / "rerun" / f"{spec.id}.{incarnation}.rrd")}
@@ -280,7 +298,29 @@ class Runner:
                           outputs=outputs, run_id=self.run_id, run_dir=str(self.run_dir),
                           zenoh_mode=self.node_mode, zenoh_connect=self.node_connect,
                           rerun=rerun, incarnation=incarnation, source=spec.is_source,
-                          entry=entry, secrets=spec.manifest.secrets, eos_key=self.eos_key)
+                          entry=entry, secrets=spec.manifest.secrets, eos_key=self.eos_key,
+                          zenoh_extra=self.node_extra)
+
+    def _qos(self, nid: str, out: str) -> dict:
+        """An output's publisher QoS (of its edges on this host) and its links to the other
+        hosts that consume it, each with that host's QoS (runtime/deploy.py)."""
+        pipe = self.pipe
+        deployed = pipe.host is not None
+        local = [(n, i) for n, i in pipe.consumers(nid, out)]
+        qos = pipe.edge_qos(*local[0], deployed=deployed) if local else \
+            (pipe.qos_defaults.get("local") or deploy.DEFAULT_QOS["local"])
+        links = []
+        if deployed:
+            remote: dict[str, tuple] = {}
+            for n in pipe.graph.values():
+                for i, src in n.inputs.items():
+                    h = pipe.host_of(n.id)
+                    if src == (nid, out) and h != pipe.host and h not in remote:
+                        remote[h] = (n.id, i)
+            links = [{"host": h, "key": deploy.link_key(pipe.name, h, nid, out),
+                      "qos": asdict(pipe.edge_qos(*edge)), "wait_s": pipe.hosts[h].link_wait_s}
+                     for h, edge in sorted(remote.items())]
+        return {"qos": asdict(qos), "links": links}
 
     def _spawn(self, np_: NodeProc) -> None:
         np_.config = self._config(np_.spec, np_.incarnation)
@@ -415,7 +455,9 @@ class Runner:
         h = Header(schema_version=SCHEMA_VERSION, node=p.spec.id, incarnation=p.incarnation,
                    seq=RUNNER_EOS_SEQ, publish_time_ns=time.time_ns())
         tag = eos_tag(self.eos_key, spec["key"], p.incarnation)
-        self.session.put(spec["key"], codec(spec["schema"]).encode_eos(h, reason, 0, 0, tag=tag))
+        payload = codec(spec["schema"]).encode_eos(h, reason, 0, 0, tag=tag)
+        for key in [spec["key"], *(link["key"] for link in spec.get("links", ()))]:
+            self.session.put(key, payload)
 
     def _gave_up(self, p: NodeProc, code) -> None:
         self.failed.append(p.spec.id)

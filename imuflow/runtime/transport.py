@@ -53,13 +53,15 @@ def free_tcp_port(host: str = "127.0.0.1") -> int:
 
 
 def make_config(mode: str = "client", connect: list[str] | None = None,
-                listen: list[str] | None = None):
+                listen: list[str] | None = None, extra: dict | None = None):
     """A Zenoh config with multicast scouting off and explicit endpoints.
 
     Parameters
     ----------
     mode : "router", "peer" or "client"
     connect, listen : endpoint lists such as ``["tcp/127.0.0.1:7447"]``
+    extra : more entries, config path -> value (TLS, authentication, access control:
+        :mod:`imuflow.runtime.deploy`)
     """
     import zenoh
 
@@ -74,11 +76,13 @@ def make_config(mode: str = "client", connect: list[str] | None = None,
         c.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if listen is not None:
         c.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    for path, value in (extra or {}).items():
+        c.insert_json5(path, json.dumps(value))
     return c
 
 
 def open_session(mode: str = "client", connect: list[str] | None = None,
-                 listen: list[str] | None = None):
+                 listen: list[str] | None = None, extra: dict | None = None):
     import zenoh
 
-    return zenoh.open(make_config(mode, connect, listen))
+    return zenoh.open(make_config(mode, connect, listen, extra))
