@@ -362,7 +362,7 @@ def warnings(pipe, host: str) -> list[str]:
     if plain:
         out.append(f"host {host}: plain-text remote link(s) {', '.join(plain)} (insecure: true): "
                    "anyone on the network can read and inject data")
-    if (me.listen or me.connect) and not me.auth and not me.tls:
+    if any(map(is_remote_endpoint, me.listen + me.connect)) and not me.auth and not me.tls:
         out.append(f"host {host}: no tls and no auth: no access control on its router")
     return out
 

@@ -126,7 +126,7 @@ class Pipeline:
 
     def host_of(self, node: str) -> str | None:
         """The host a node runs on (None without ``hosts``)."""
-        return next((h.name for h in self.hosts.values() if node in h.nodes), None)
+        return next((h.name for h in self.hosts.values() if node in h.nodes), self.host)
 
     def edge_qos(self, node: str, input: str, deployed: bool = True):
         """The :class:`~imuflow.runtime.deploy.Qos` of ``node``'s input ``input``; an edge
@@ -134,10 +134,11 @@ class Pipeline:
         on one machine)."""
         from imuflow.runtime import deploy
 
-        src = (self.graph or self.nodes)[node].inputs[input][0]
+        spec = self.nodes.get(node) or self.graph[node]
+        src = spec.inputs[input][0]
         kind = "remote" if deployed and self.host_of(src) != self.host_of(node) else "local"
         base = self.qos_defaults.get(kind) or deploy.DEFAULT_QOS[kind]
-        return deploy.merged(base, (self.graph or self.nodes)[node].qos.get(input, {}))
+        return deploy.merged(base, spec.qos.get(input, {}))
 
     def key(self, node: str, output: str) -> str:
         """The Zenoh key of a node's output."""
