@@ -172,3 +172,110 @@ def test_vehicle_and_ground_in_two_namespaces_every_sample_arrives(tmp_path, pip
     assert set(split) == set(single) and len(single["sensor_time_ns"]) == 600
     for k in set(single) - {"arrival_time_ns"}:     # the wall clock of the samples' arrival
         np.testing.assert_array_equal(split[k], single[k], err_msg=k)
+
+
+# -- security --------------------------------------------------------------------------------
+def probe(lab: Lab, host: str, tmp_path, name: str, **spec):
+    """tests/zenoh_probe.py on ``host``: a Popen, with its ready and stop files in ``spec``."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    spec = {"ready": str(tmp_path / f"{name}.ready"), "stop": str(tmp_path / "stop"), **spec}
+    script = Path(__file__).with_name("zenoh_probe.py")
+    return subprocess.Popen([*lab.prefix(host), sys.executable, str(script), json.dumps(spec)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True), spec
+
+
+def probe_result(proc, timeout=120) -> dict:
+    import json
+
+    out, _ = proc.communicate(timeout=timeout)
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def test_tls_auth_and_acl_keep_out_a_host_without_credentials(tmp_path):
+    import subprocess
+
+    from conftest import wait_for
+    from imuflow.runtime import certs
+
+    with Lab(["vehicle", "ground", "intruder"],
+             [("vehicle", "ground"), ("vehicle", "intruder")]) as lab:
+        v_addr, v_addr2 = lab.addr("vehicle", "ground"), lab.addr("vehicle", "intruder")
+        c = tmp_path / "certs"
+        certs.make(c, {"vehicle": [v_addr, v_addr2], "ground": []})
+
+        def sec(h):
+            return {"tls": {"ca": str(c / "ca.pem"), "cert": str(c / f"{h}.pem"),
+                            "key": str(c / f"{h}.key")},
+                    "auth": {"user": h, "password_file": str(c / f"{h}.password"),
+                             "dictionary_file": str(c / "users.txt")}}
+
+        hosts = split_hosts(lab, {"vehicle": sec("vehicle"), "ground": sec("ground")})
+        hosts["vehicle"]["listen"] = [f"tls/0.0.0.0:{PORT}"]
+        doc = pipeline(hosts)
+        vehicle = in_netns(lab, "vehicle", tmp_path, doc)
+        ground = in_netns(lab, "ground", tmp_path, doc)
+        ground_creds = deploy.security_config(load(write(tmp_path, doc)).hosts["ground"],
+                                              router=False)
+        ca_only = {"transport/link/tls/root_ca_certificate": str(c / "ca.pem")}
+        forged = ["imuflow/fleet/synth/imu", "imuflow/fleet/@link/ground/synth/imu"]
+        everything = ["imuflow/**", "imuflow/fleet/@link/ground/synth/imu", "imuflow/@lv/**",
+                      "imuflow/@status/**"]
+        procs = []
+        try:
+            with vehicle:
+                wait_for(lambda: (tmp_path / "vehicle" / "run" / "router.json").exists(),
+                         what="the vehicle's router")
+                # a plain-text client at the TLS endpoint, and a TLS client without a
+                # certificate (mutual TLS): both refused
+                plain, _ = probe(lab, "intruder", tmp_path, "plain",
+                                 connect=[f"tcp/{v_addr2}:{PORT}"])
+                nocert, _ = probe(lab, "intruder", tmp_path, "nocert",
+                                  connect=[f"tls/{v_addr2}:{PORT}"], extra=ca_only)
+                # a peer without credentials that keeps trying: subscribes, and publishes
+                intruder, ispec = probe(lab, "intruder", tmp_path, "peer", mode="peer",
+                                        connect=[f"tls/{v_addr2}:{PORT}"], extra=ca_only,
+                                        subscribe=everything, publish=forged)
+                # the ground's own credentials: it may read its link, not inject into the
+                # vehicle's IMU keys
+                insider, gspec = probe(lab, "ground", tmp_path, "insider",
+                                       connect=[f"tls/{v_addr}:{PORT}"], extra=ground_creds,
+                                       subscribe=["imuflow/fleet/synth/imu",
+                                                  "imuflow/fleet/@link/ground/synth/imu"],
+                                       publish=forged)
+                procs = [plain, nocert, intruder, insider]
+                for s in (ispec, gspec):
+                    wait_for(lambda s=s: __import__("os").path.exists(s["ready"]),
+                             what=f"probe {s['ready']}")
+                with ground:
+                    v_code, v_out = vehicle.wait()
+                    g_code, g_out = ground.wait()
+            (tmp_path / "stop").write_text("stop")
+            results = {n: probe_result(p) for n, p in
+                       zip(("plain", "nocert", "intruder", "insider"), procs)}
+        finally:
+            (tmp_path / "stop").write_text("stop")
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                p.wait(10)
+    assert v_code == 0, v_out
+    assert g_code == 0, g_out
+    assert not results["plain"]["opened"], results["plain"]
+    assert not results["nocert"]["opened"], results["nocert"]
+    intr = results["intruder"]
+    assert intr["puts"] > 0 and intr["received"] == {}, intr          # tried both, got nothing
+    ins = results["insider"]
+    assert ins["received"].get("imuflow/fleet/@link/ground/synth/imu", 0) > 0, ins  # allowed
+    assert "imuflow/fleet/synth/imu" not in ins["received"], ins      # not its key to read
+    v, g = vehicle.summary(), ground.summary()
+    sent = v["nodes"]["synth"]["counters"]["messages_out"]
+    rec = next(n for n in v["nodes"] if n.startswith("record"))
+    # nothing forged arrived: the vehicle's recorder and the ground count only what synth sent
+    assert v["nodes"][rec]["counters"]["messages_in"] == sent == 30, v["nodes"][rec]
+    hop = g["nodes"]["hop1"]["counters"]
+    assert hop["messages_in"] == 30 and hop["samples_in"] == 600, hop
+    assert hop.get("decode_errors", 0) == 0 and hop.get("gaps", 0) == 0, hop

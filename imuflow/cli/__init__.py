@@ -15,7 +15,8 @@ import sys
 from imuflow.errors import UserInputError
 
 VERBS = ["run", "check", "graph", "services", "status", "topic", "simulate", "replay", "record",
-         "info", "allan", "spectrum", "filter", "denoise", "export", "mavlink_emulate", "experiment"]
+         "info", "allan", "spectrum", "filter", "denoise", "export", "mavlink_emulate", "experiment",
+         "certs"]
 
 
 class UserError(Exception):

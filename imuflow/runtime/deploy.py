@@ -285,8 +285,8 @@ def _edges(pipe) -> list[tuple[str, str, str, str]]:
 def acl(pipe, host: str) -> dict:
     """The ``access_control`` section of ``host``'s router, generated from the graph.
 
-    Per peer host P (a subject by certificate common name and/or user name, as the host's
-    security allows), with the flows seen from this router: P may declare subscribers on the
+    Per peer host P (a subject by its certificate's common name; without TLS, any remote
+    link), with the flows seen from this router: P may declare subscribers on the
     link keys of edges from here to P and receive their data; P may put data only on the link
     keys of edges from P to here, and its router may subscribe to those here; both see each
     other's liveliness and status and may query status and params. Local processes (``lo``)
@@ -302,7 +302,9 @@ def acl(pipe, host: str) -> dict:
                   "messages": ["put", "delete", "declare_subscriber", "query", "reply",
                                "declare_queryable", "liveliness_token",
                                "declare_liveliness_subscriber", "liveliness_query"],
-                  "key_exprs": ["**", f"imuflow/{name}/@link/**"]})
+                  # a chunk that starts with @ is verbatim: ** does not match it
+                  "key_exprs": ["**", "imuflow/@lv/**", "imuflow/@status/**", "imuflow/@ctl/**",
+                                "imuflow/*/@link/**"]})
     policies.append({"id": "local", "rules": ["local-all"], "subjects": ["local"]})
     edges = _edges(pipe)
     for peer in pipe.hosts:
@@ -312,12 +314,13 @@ def acl(pipe, host: str) -> dict:
         in_keys = [link_key(name, c, n, o) for p, c, n, o in edges if p == peer and c == host]
         if not out_keys and not in_keys:
             continue
+        # mutual TLS tells both ends the other's certificate name; a user name is known only
+        # to the end that accepted the link (user/password authenticates the side that opens
+        # it), so without TLS every remote link counts as the peer host
         subject = {"id": f"host-{peer}"}
         if me.tls:
             subject["cert_common_names"] = [peer]
-        if me.auth:
-            subject["usernames"] = [peer]
-        if len(subject) == 1:        # no way to tell the peer from anyone: by link, if insecure
+        else:
             subject["link_protocols"] = ["tcp", "udp", "quic", "tls"]
         subjects.append(subject)
         ids = []

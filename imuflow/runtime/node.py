@@ -427,12 +427,12 @@ class Node:
             return
         self._matched.add(output)
         if self.config.outputs[output].get("consumers"):
-            self._wait_for(self._publishers[output], f"a subscriber of output {output!r}",
+            self._wait_for(self._publishers[output], f"subscriber of output {output!r}",
                            time.monotonic() + MATCH_TIMEOUT_S)
         for link, pub in self._links[output]:
             # another host may be unreachable: wait for it only until link_wait_s after the
             # node's start, then send (its subscribers get what arrives once it is there)
-            self._wait_for(pub, f"host {link['host']!r}'s subscriber of output {output!r}",
+            self._wait_for(pub, f"subscriber of output {output!r} on host {link['host']!r}",
                            self._started / 1e9 + float(link.get("wait_s", 0.0)))
 
     def _wait_for(self, pub, what: str, deadline: float) -> None:

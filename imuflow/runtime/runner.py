@@ -166,8 +166,10 @@ class Runner:
     def _zenoh(self):
         z = self.pipe.zenoh or {}
         host = self.pipe.hosts.get(self.pipe.host) if self.pipe.host else None
-        self.node_extra = deploy.security_config(host, router=False) if host else {}
-        self.node_extra = {k: v for k, v in self.node_extra.items() if "/auth/" in k}
+        # the nodes present the host's user and password to its router, and, being peers
+        # that link to each other, check each other's against the same dictionary
+        self.node_extra = {k: v for k, v in deploy.security_config(host, router=True).items()
+                           if "/auth/" in k} if host else {}
         if host is not None:
             # the nodes join on loopback; the host's own endpoints are for the other hosts
             listen = [*(z.get("listen") or [f"tcp/127.0.0.1:{transport.free_tcp_port()}"]),
