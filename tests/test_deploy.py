@@ -239,12 +239,14 @@ def test_tls_auth_and_acl_keep_out_a_host_without_credentials(tmp_path):
                 intruder, ispec = probe(lab, "intruder", tmp_path, "peer", mode="peer",
                                         connect=[f"tls/{v_addr2}:{PORT}"], extra=ca_only,
                                         subscribe=everything, publish=forged)
-                # the ground's own credentials: it may read its link, not inject into the
-                # vehicle's IMU keys
+                # the ground's own credentials: it may read the vehicle's status (and its
+                # link, as the ground's nodes do), not the vehicle's own keys, and it cannot
+                # inject into the vehicle's IMU keys (its link's subscriber would start the
+                # vehicle's source before the ground's nodes are there: not subscribed here)
                 insider, gspec = probe(lab, "ground", tmp_path, "insider",
                                        connect=[f"tls/{v_addr}:{PORT}"], extra=ground_creds,
                                        subscribe=["imuflow/fleet/synth/imu",
-                                                  "imuflow/fleet/@link/ground/synth/imu"],
+                                                  "imuflow/@status/fleet/*"],
                                        publish=forged)
                 procs = [plain, nocert, intruder, insider]
                 for s in (ispec, gspec):
@@ -269,7 +271,7 @@ def test_tls_auth_and_acl_keep_out_a_host_without_credentials(tmp_path):
     intr = results["intruder"]
     assert intr["puts"] > 0 and intr["received"] == {}, intr          # tried both, got nothing
     ins = results["insider"]
-    assert ins["received"].get("imuflow/fleet/@link/ground/synth/imu", 0) > 0, ins  # allowed
+    assert any(k.startswith("imuflow/@status/fleet/") for k in ins["received"]), ins  # allowed
     assert "imuflow/fleet/synth/imu" not in ins["received"], ins      # not its key to read
     v, g = vehicle.summary(), ground.summary()
     sent = v["nodes"]["synth"]["counters"]["messages_out"]

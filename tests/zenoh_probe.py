@@ -27,7 +27,11 @@ def main(spec_json: str) -> None:
         key = str(sample.key_expr)
         got[key] = got.get(key, 0) + 1
 
-    subs = [session.declare_subscriber(k, on_sample) for k in spec.get("subscribe", [])]
+    import zenoh
+
+    # only what comes from elsewhere: a session also gets its own puts
+    subs = [session.declare_subscriber(k, on_sample, allowed_origin=zenoh.Locality.REMOTE)
+            for k in spec.get("subscribe", [])]
     Path(spec["ready"]).write_text("ready")
     stop = Path(spec["stop"])
     deadline = time.monotonic() + spec.get("timeout_s", 120)
