@@ -281,3 +281,68 @@ def test_tls_auth_and_acl_keep_out_a_host_without_credentials(tmp_path):
     hop = g["nodes"]["hop1"]["counters"]
     assert hop["messages_in"] == 30 and hop["samples_in"] == 600, hop
     assert hop.get("decode_errors", 0) == 0 and hop.get("gaps", 0) == 0, hop
+
+
+def test_certs_make_a_ca_and_host_certificates_that_openssl_verifies(tmp_path):
+    import shutil
+    import stat
+    import subprocess
+    import sys
+
+    from cryptography import x509
+    from cryptography.x509.oid import NameOID
+
+    folder = tmp_path / "certs"
+    r = subprocess.run([sys.executable, "-m", "imuflow", "certs", str(folder),
+                        "--host", "vehicle=10.1.2.3,vehicle.local", "--host", "ground"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    ca = x509.load_pem_x509_certificate((folder / "ca.pem").read_bytes())
+    v = x509.load_pem_x509_certificate((folder / "vehicle.pem").read_bytes())
+    v.verify_directly_issued_by(ca)
+    assert v.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value == "vehicle"
+    san = v.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    assert [str(a) for a in san.get_values_for_type(x509.IPAddress)] == ["10.1.2.3"]
+    assert san.get_values_for_type(x509.DNSName) == ["vehicle", "vehicle.local"]
+    if shutil.which("openssl"):
+        for h in ("vehicle", "ground"):
+            o = subprocess.run(["openssl", "verify", "-CAfile", str(folder / "ca.pem"),
+                                str(folder / f"{h}.pem")], capture_output=True, text=True)
+            assert o.returncode == 0 and o.stdout.strip().endswith("OK"), o
+    for name in ("ca.key", "vehicle.key", "vehicle.password", "users.txt"):
+        assert stat.S_IMODE((folder / name).stat().st_mode) == 0o600, name
+    users = dict(line.split(":", 1) for line in (folder / "users.txt").read_text().splitlines())
+    assert users["vehicle"] == (folder / "vehicle.password").read_text().strip()
+    # a new vehicle later: the same authority signs it, the dictionary keeps the others
+    r = subprocess.run([sys.executable, "-m", "imuflow", "certs", str(folder), "--host", "uav2"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    x509.load_pem_x509_certificate((folder / "uav2.pem").read_bytes()).verify_directly_issued_by(ca)
+    assert x509.load_pem_x509_certificate((folder / "ca.pem").read_bytes()) == ca
+    assert set(dict(line.split(":", 1) for line in
+                    (folder / "users.txt").read_text().splitlines())) == {"vehicle", "ground", "uav2"}
+    bad = subprocess.run([sys.executable, "-m", "imuflow", "certs", str(folder), "--host", "9x"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "a host name starts with a letter" in bad.stderr, bad.stderr
+    assert "Traceback" not in bad.stderr
+
+
+def test_acl_allows_a_peer_only_the_link_keys_of_its_edges(tmp_path):
+    doc = pipeline({"vehicle": {"nodes": ["synth"]}, "ground": {"nodes": ["hop1", "sink"]}})
+    pipe = load(write(tmp_path, doc))
+    pipe.hosts["vehicle"].tls = {"ca": "x", "cert": "y", "key": "z"}
+    acl = deploy.acl(pipe, "vehicle")
+    assert acl["default_permission"] == "deny"
+    rules = {r["id"]: r for r in acl["rules"]}
+    link = "imuflow/fleet/@link/ground/synth/imu"
+    assert rules["ground-sub-in"] == {"id": "ground-sub-in", "permission": "allow",
+                                      "flows": ["ingress"], "messages": ["declare_subscriber"],
+                                      "key_exprs": [link]}
+    assert rules["ground-data-out"]["flows"] == ["egress"] and \
+        rules["ground-data-out"]["key_exprs"] == [link]
+    # the ground may put nothing into the vehicle: it has no edge to it
+    assert not any(r["id"].startswith("ground") and "put" in r["messages"] and
+                   "ingress" in r["flows"] and not r["key_exprs"][0].startswith("imuflow/@status")
+                   for r in acl["rules"])
+    subject = next(s for s in acl["subjects"] if s["id"] == "host-ground")
+    assert subject == {"id": "host-ground", "cert_common_names": ["ground"]}
