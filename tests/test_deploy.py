@@ -346,3 +346,16 @@ def test_acl_allows_a_peer_only_the_link_keys_of_its_edges(tmp_path):
                    for r in acl["rules"])
     subject = next(s for s in acl["subjects"] if s["id"] == "host-ground")
     assert subject == {"id": "host-ground", "cert_common_names": ["ground"]}
+
+
+
+def test_a_hosts_zenoh_settings_are_checked_by_zenoh(tmp_path):
+    doc = pipeline({"vehicle": {"nodes": ["synth", "hop1", "sink"],
+                                "zenoh_config": {"transport/link/tcp/so_sndbuf": 4096,
+                                                 "transport/link/tcp/so_nobuf": 1}}})
+    got = problems(tmp_path, doc)
+    assert len(got) == 1 and got[0].startswith(
+        "hosts.vehicle.zenoh_config.transport/link/tcp/so_nobuf: Zenoh does not take"), got
+    doc["hosts"]["vehicle"]["zenoh_config"].pop("transport/link/tcp/so_nobuf")
+    pipe = load(write(tmp_path, doc))
+    assert deploy.router_config(pipe, "vehicle") == {"transport/link/tcp/so_sndbuf": 4096}

@@ -58,7 +58,9 @@ HOST_KEYS = {"nodes": "the node ids that run on this host",
              "auth": "{user: NAME, password_file: PATH, dictionary_file: PATH}: user/password",
              "insecure": "true: allow plain-text (tcp/udp) remote links (warned about)",
              "link_wait_s": "seconds a publisher waits at start for this host's subscribers "
-                            "before it sends anyway (default 10)"}
+                            "before it sends anyway (default 10)",
+             "zenoh_config": "{path: value}: more Zenoh settings of this host's router, e.g. "
+                             "transport/link/tcp/so_sndbuf for a narrow radio link"}
 TLS_KEYS = ("ca", "cert", "key")
 AUTH_KEYS = ("user", "password_file", "dictionary_file")
 LINK_WAIT_S = 10.0
@@ -101,6 +103,7 @@ class HostSpec:
     auth: dict | None = None         # user, password_file, dictionary_file: absolute paths
     insecure: bool = False
     link_wait_s: float = LINK_WAIT_S
+    zenoh_config: dict = field(default_factory=dict)
 
 
 def link_key(pipeline: str, host: str, node: str, output: str) -> str:
@@ -198,6 +201,8 @@ def check_hosts(raw, node_ids: list[str], base_dir: Path, err) -> dict[str, Host
             err(f"got {wait!r}; seconds >= 0", *p, "link_wait_s", fld=f"hosts.{name}.link_wait_s")
         else:
             spec.link_wait_s = float(wait)
+        spec.zenoh_config = _zenoh_config(h.get("zenoh_config"), err, *p, "zenoh_config",
+                                          fld=f"hosts.{name}.zenoh_config")
         spec.tls = _files(h.get("tls"), TLS_KEYS, TLS_KEYS, base_dir, err, *p, "tls",
                           fld=f"hosts.{name}.tls")
         spec.auth = _files(h.get("auth"), AUTH_KEYS, ("user", "password_file"), base_dir, err,
@@ -217,6 +222,25 @@ def check_hosts(raw, node_ids: list[str], base_dir: Path, err) -> dict[str, Host
         err(f"node(s) {', '.join(missing)} on no host: list each node under one host's nodes",
             "hosts", fld="hosts")
     return hosts
+
+
+def _zenoh_config(value, err, *p, fld) -> dict:
+    """Extra Zenoh settings, each tried on a Zenoh config (its own check of path and value)."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        err("must be a mapping {zenoh config path: value}", *p, fld=fld)
+        return {}
+    import zenoh
+
+    out = {}
+    for k, v in value.items():
+        try:
+            zenoh.Config().insert_json5(str(k), json.dumps(v))
+            out[str(k)] = v
+        except Exception as e:
+            err(f"Zenoh does not take {k}: {json.dumps(v)} ({e})", *p, k, fld=f"{fld}.{k}")
+    return out
 
 
 def _files(value, keys, required, base_dir: Path, err, *p, fld, plain=()):
@@ -352,7 +376,8 @@ def acl(pipe, host: str) -> dict:
 def router_config(pipe, host: str) -> dict:
     """Everything ``host``'s router adds to the plain loopback one: config path -> value."""
     me = pipe.hosts[host]
-    out = security_config(me, router=True)
+    out = dict(me.zenoh_config)
+    out.update(security_config(me, router=True))
     if me.tls or me.auth:
         out["access_control"] = acl(pipe, host)
     return out

@@ -568,6 +568,10 @@ class Node:
         reply about a consumer may arrive after that consumer's deletion and bring it back.
         """
         consumers = {c for spec in self.config.outputs.values() for c in spec.get("consumer_nodes", ())}
+        # and those on other hosts that are there now (what a link still carries is lost if
+        # this process ends; an unreachable host has no token, and is not waited for)
+        consumers |= {c for spec in self.config.outputs.values() for link in spec.get("links", ())
+                      for c in link.get("consumer_nodes", ())}
         consumers.discard(self.id)
         if not consumers:
             return

@@ -313,15 +313,16 @@ class Runner:
             (pipe.qos_defaults.get("local") or deploy.DEFAULT_QOS["local"])
         links = []
         if deployed:
-            remote: dict[str, tuple] = {}
+            remote: dict[str, list] = {}
             for n in pipe.graph.values():
                 for i, src in n.inputs.items():
                     h = pipe.host_of(n.id)
-                    if src == (nid, out) and h != pipe.host and h not in remote:
-                        remote[h] = (n.id, i)
+                    if src == (nid, out) and h != pipe.host:
+                        remote.setdefault(h, []).append((n.id, i))
             links = [{"host": h, "key": deploy.link_key(pipe.name, h, nid, out),
-                      "qos": asdict(pipe.edge_qos(*edge)), "wait_s": pipe.hosts[h].link_wait_s}
-                     for h, edge in sorted(remote.items())]
+                      "qos": asdict(pipe.edge_qos(*edges[0])), "wait_s": pipe.hosts[h].link_wait_s,
+                      "consumer_nodes": sorted({n for n, _ in edges})}
+                     for h, edges in sorted(remote.items())]
         return {"qos": asdict(qos), "links": links}
 
     def _spawn(self, np_: NodeProc) -> None:
