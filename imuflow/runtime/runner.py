@@ -195,6 +195,10 @@ class Runner:
                 raise ValueError("zenoh.router is false: give zenoh.connect endpoints to join")
             self.session = transport.open_session("client", self.node_connect)
         self.node_mode = z.get("mode", os.environ.get("IMUFLOW_NODE_MODE", "peer"))
+        if host is not None and host.auth and "mode" not in z:
+            # peers with user/password sometimes failed to link to each other (a node then
+            # got nothing, seen with the recorder): clients all go through the router
+            self.node_mode = "client"
         self._write_run_file("router.json", json.dumps({"endpoint": self.node_connect[0]}))
         self._status_sub = self.session.declare_subscriber(
             transport.status_key(self.pipe.name, "*"), self._on_status)
