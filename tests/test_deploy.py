@@ -358,4 +358,5 @@ def test_a_hosts_zenoh_settings_are_checked_by_zenoh(tmp_path):
         "hosts.vehicle.zenoh_config.transport/link/tcp/so_nobuf: Zenoh does not take"), got
     doc["hosts"]["vehicle"]["zenoh_config"].pop("transport/link/tcp/so_nobuf")
     pipe = load(write(tmp_path, doc))
-    assert deploy.router_config(pipe, "vehicle") == {"transport/link/tcp/so_sndbuf": 4096}
+    assert deploy.router_config(pipe, "vehicle") == {"transport/link/tcp/so_sndbuf": 4096,
+                                                     deploy.DROP_WAIT_KEY: 50_000}

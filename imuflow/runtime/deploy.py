@@ -64,6 +64,11 @@ HOST_KEYS = {"nodes": "the node ids that run on this host",
 TLS_KEYS = ("ca", "cert", "key")
 AUTH_KEYS = ("user", "password_file", "dictionary_file")
 LINK_WAIT_S = 10.0
+DROP_WAIT_S = 0.05
+"""How long a queue stays full before Zenoh drops a DROP message, on a host's router and nodes
+(Zenoh's default, 1 ms, dropped on healthy links of a busy 2-core machine, at the hops inside
+a host: congestion control applies at every hop a message takes)."""
+DROP_WAIT_KEY = "transport/link/tx/queue/congestion_control/drop/wait_before_drop"
 
 
 @dataclass(frozen=True)
@@ -277,7 +282,7 @@ def security_config(host: HostSpec, router: bool) -> dict:
     """Zenoh config entries (path -> value) for TLS and user/password of ``host``'s sessions.
     The router gets the password dictionary (it checks who connects); every session of the
     host presents the host's own user and password."""
-    out: dict = {}
+    out: dict = {DROP_WAIT_KEY: int(DROP_WAIT_S * 1e6)}
     if host.tls:
         t = "transport/link/tls/"
         out[t + "root_ca_certificate"] = host.tls["ca"]

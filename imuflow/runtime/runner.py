@@ -169,7 +169,7 @@ class Runner:
         # the nodes present the host's user and password to its router, and, being peers
         # that link to each other, check each other's against the same dictionary
         self.node_extra = {k: v for k, v in deploy.security_config(host, router=True).items()
-                           if "/auth/" in k} if host else {}
+                           if "/auth/" in k or k == deploy.DROP_WAIT_KEY} if host else {}
         if host is not None:
             # the nodes join on loopback; the host's own endpoints are for the other hosts
             listen = [*(z.get("listen") or [f"tcp/127.0.0.1:{transport.free_tcp_port()}"]),
