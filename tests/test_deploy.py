@@ -3,6 +3,8 @@ station in two Linux network namespaces joined by a veth pair."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import yaml
@@ -360,3 +362,53 @@ def test_a_hosts_zenoh_settings_are_checked_by_zenoh(tmp_path):
     pipe = load(write(tmp_path, doc))
     assert deploy.router_config(pipe, "vehicle") == {"transport/link/tcp/so_sndbuf": 4096,
                                                      deploy.DROP_WAIT_KEY: 50_000}
+
+
+def test_the_ground_killed_and_restarted_mid_run_the_vehicle_goes_on(tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    from conftest import wait_for
+
+    with Lab(["vehicle", "ground"], [("vehicle", "ground")]) as lab:
+        doc = pipeline(split_hosts(lab), duration_s=20.0)
+        first = in_netns(lab, "ground", tmp_path / "first", doc)
+        vehicle = in_netns(lab, "vehicle", tmp_path, doc)
+        second = in_netns(lab, "ground", tmp_path / "second", doc)
+        mcap = tmp_path / "first" / "ground" / "run" / "topics.mcap"
+        with vehicle:
+            with first:
+                # the ground records what it gets (a chunk a second): it is receiving
+                wait_for(lambda: mcap.exists() and mcap.stat().st_size > 4000,
+                         what="the first ground's recording")
+                pids = subprocess.run(["ip", "netns", "pids", lab.ns["ground"]],
+                                      capture_output=True, text=True).stdout.split()
+                for pid in pids:                      # the whole ground station, at once
+                    try:
+                        os.kill(int(pid), signal.SIGKILL)
+                    except ProcessLookupError:
+                        pass
+                first.proc.wait(30)
+            t_kill = time.monotonic()
+            with second:
+                g_code, g_out = second.wait()
+            v_code, v_out = vehicle.wait()
+    assert v_code == 0, v_out
+    assert g_code == 0, g_out
+    v, g = vehicle.summary(), second.summary()
+    synth = v["nodes"]["synth"]
+    assert synth["restarts"] == 0 and synth["counters"]["messages_out"] == 200, synth
+    rec = next(n for n in v["nodes"] if n.startswith("record"))
+    assert v["nodes"][rec]["counters"]["messages_in"] == 200   # the vehicle never stopped
+    hop = g["nodes"]["hop1"]["counters"]
+    # the restarted ground reports what it missed; with what it got, that is every message
+    assert hop["missed_before_join"] > 0, hop
+    assert hop["missed_before_join"] + hop["messages_in"] + hop.get("gap_messages", 0) == 200, hop
+    # the first ground's file holds its complete chunks (it was killed): a lower bound of
+    # what it got; messages are 0.1 s apart
+    got_first = len(imu_arrays(mcap, "imuflow/fleet/hop1/imu").get("sensor_time_ns", ())) // 20
+    print(f"restarted ground: the first recorded {got_first} messages, the second's first was "
+          f"message {hop['missed_before_join']} of 200: at most "
+          f"{(hop['missed_before_join'] - got_first) * 0.1:.1f} s without a ground (its start "
+          f"included); {time.monotonic() - t_kill:.1f} s from the kill to its end")

@@ -359,6 +359,11 @@ class Node:
             return None
         if msg.is_eos and h.seq >= RUNNER_EOS_SEQ:
             prev = None  # an end-of-stream the runner sent on a dead or finished node's behalf
+        elif prev is None and h.seq > 0:
+            # joined a stream under way (a ground station started or restarted mid-run)
+            self.count("missed_before_join", h.seq)
+            self.warn(f"input {name!r}: joined {h.node!r}'s stream at message {h.seq}; "
+                      f"{h.seq} message(s) sent before were not received")
         if prev is not None:
             inc, seq = prev
             if h.incarnation != inc:
