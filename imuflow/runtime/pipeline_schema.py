@@ -17,7 +17,7 @@ import importlib.metadata
 import json
 
 from imuflow import manifest as mf
-from imuflow.runtime import graph
+from imuflow.runtime import deploy, graph
 
 _JSON_TYPES = {"float": "number", "int": "integer", "str": "string", "bool": "boolean",
                "list": "array", "dict": "object"}
@@ -88,6 +88,12 @@ def pipeline_schema() -> dict:
     builtins = {name: mf.builtin_manifest(name) for name in mf.builtin_services()}
     plugins = sorted(ep.name for ep in importlib.metadata.entry_points(group=mf.ENTRY_POINT_GROUP))
     seconds = {"type": "number", "minimum": 0}
+    qos = {"type": "object", "additionalProperties": False, "properties": {
+        "reliability": {"enum": list(deploy.RELIABILITY)},
+        "congestion": {"enum": list(deploy.CONGESTION)},
+        "priority": {"enum": list(deploy.PRIORITIES)},
+        "express": {"type": "boolean"}}}
+    assert set(qos["properties"]) == set(deploy.QOS_KEYS), "QOS_KEYS and the schema disagree"
     policy = {"enum": list(graph.RESTART_POLICIES), "description": graph.NODE_KEYS["restart"]}
     node_props = {
         "id": {"type": "string", "pattern": ID_PATTERN, "description": graph.NODE_KEYS["id"]},
@@ -102,6 +108,8 @@ def pipeline_schema() -> dict:
                          "description": graph.NODE_KEYS["max_restarts"]},
         "backoff_s": dict(seconds, description=graph.NODE_KEYS["backoff_s"]),
         "watchdog_s": dict(seconds, description=graph.NODE_KEYS["watchdog_s"]),
+        "qos": {"type": "object", "description": graph.NODE_KEYS["qos"],
+                "additionalProperties": qos},
         "description": {"type": "string"},
     }
     assert set(node_props) == set(graph.NODE_KEYS), "NODE_KEYS and the schema disagree"
@@ -111,6 +119,19 @@ def pipeline_schema() -> dict:
                        "then": {"$ref": f"#/definitions/service_{name}"}}
                       for name in sorted(builtins)]}
     strings = {"type": "array", "items": {"type": "string"}}
+    host = {
+        "nodes": dict(strings, description=deploy.HOST_KEYS["nodes"]),
+        "listen": dict(strings, description=deploy.HOST_KEYS["listen"]),
+        "connect": dict(strings, description=deploy.HOST_KEYS["connect"]),
+        "tls": {"type": "object", "additionalProperties": False, "description": deploy.HOST_KEYS["tls"],
+                "properties": {k: {"type": "string"} for k in deploy.TLS_KEYS}},
+        "auth": {"type": "object", "additionalProperties": False, "description": deploy.HOST_KEYS["auth"],
+                 "properties": {k: {"type": "string"} for k in deploy.AUTH_KEYS}},
+        "insecure": {"type": "boolean", "description": deploy.HOST_KEYS["insecure"]},
+        "link_wait_s": dict(seconds, description=deploy.HOST_KEYS["link_wait_s"]),
+        "zenoh_config": {"type": "object", "description": deploy.HOST_KEYS["zenoh_config"]},
+    }
+    assert set(host) == set(deploy.HOST_KEYS), "HOST_KEYS and the schema disagree"
     top = {
         "name": {"type": "string", "pattern": ID_PATTERN, "description": graph.TOP_LEVEL_KEYS["name"]},
         "description": {"type": "string"},
@@ -130,6 +151,11 @@ def pipeline_schema() -> dict:
             "backoff_s": node_props["backoff_s"], "watchdog_s": node_props["watchdog_s"]}},
         "timeout_s": {"type": "number", "exclusiveMinimum": 0,
                       "description": graph.TOP_LEVEL_KEYS["timeout_s"]},
+        "qos": {"type": "object", "additionalProperties": False, "description": graph.TOP_LEVEL_KEYS["qos"],
+                "properties": {"local": qos, "remote": qos}},
+        "hosts": {"type": "object", "description": graph.TOP_LEVEL_KEYS["hosts"],
+                  "additionalProperties": {"type": "object", "additionalProperties": False,
+                                           "properties": host}},
         "nodes": {"type": "array", "minItems": 1, "items": {"$ref": "#/definitions/node"},
                   "description": graph.TOP_LEVEL_KEYS["nodes"]},
     }
