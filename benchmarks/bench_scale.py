@@ -10,8 +10,11 @@ last sample to its arrival at the sink), with an ``allan_monitor`` on each raw I
 per IMU, no recorder (the point is the stages; the recorder has its own benchmark). The IMU
 stages log one batch in 600 to Rerun.
 
-``--speed 0`` runs as fast as the machine takes it (1 h of sensor time, how long it takes);
-``--speed 1`` paces every simulator in real time (10 min: ``--duration-s 600 --speed 1``).
+``--speed 0`` runs as fast as the machine takes it (1 h of sensor time, how long it takes:
+``--batch 1000``, the full-graph benchmark's batches; at batches of 100 the 40 processes'
+per-message work alone keeps 2 cores busy for tens of minutes); ``--speed 1`` paces every
+simulator in real time (10 min: ``--duration-s 600 --speed 1``; batches of 100, 0.1 s, so the
+latency is that of a telemetry-like stream).
 Reported: wall time, samples in and out of every node with gaps, drops and decode errors
 summed over the chains, RSS per kind of node at 10 % and 90 % of its life (the growth
 between), CPU seconds per kind of node and in all (user + system, from /proc/PID/stat,
