@@ -494,13 +494,39 @@ class Node:
             return
         self._matched.add(output)
         if self.config.outputs[output].get("consumers"):
-            self._wait_for(self._publishers[output], f"subscriber of output {output!r}",
-                           time.monotonic() + MATCH_TIMEOUT_S)
+            deadline = time.monotonic() + MATCH_TIMEOUT_S
+            self._wait_for(self._publishers[output], f"subscriber of output {output!r}", deadline)
+            # "matching" means one subscriber: the recorder's may be there before a consumer
+            # node's (a part of a split run gets its input from another host as soon as it
+            # subscribes, before its own consumers are up); every consumer's token says its
+            # subscriber is declared
+            self._wait_consumers_live(output, deadline)
         for link, pub in self._links[output]:
             # another host may be unreachable: wait for it only until link_wait_s after the
             # node's start, then send (its subscribers get what arrives once it is there)
             self._wait_for(pub, f"subscriber of output {output!r} on host {link['host']!r}",
                            self._started / 1e9 + float(link.get("wait_s", 0.0)))
+
+    def _wait_consumers_live(self, output: str, deadline: float) -> None:
+        want = set(self.config.outputs[output].get("consumer_nodes", ())) - {self.id}
+        if not want:
+            return
+        prefix = transport.liveliness_key(self.pipeline, "")
+        self.waiting_for = f"consumers of output {output!r}"
+        try:
+            while True:
+                alive = {str(r.ok.key_expr)[len(prefix):]
+                         for r in self.session.liveliness().get(prefix + "*", timeout=1.0)
+                         if r.ok is not None}
+                if want <= alive:
+                    return
+                if time.monotonic() > deadline:
+                    self.warn(f"consumer(s) {', '.join(sorted(want - alive))} of output "
+                              f"{output!r} not there yet; sending anyway")
+                    return
+                time.sleep(0.01)
+        finally:
+            self.waiting_for = ""
 
     def _wait_for(self, pub, what: str, deadline: float) -> None:
         self.waiting_for = what
