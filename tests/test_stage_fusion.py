@@ -66,6 +66,19 @@ def chunks(imu, gnss, seconds):
     return out
 
 
+def streamed(imu, gnss, seconds):
+    """The stage run on :func:`chunks`, each span's fixes advancing the GNSS watermark."""
+    streams = Streams({"imu", "gnss"})
+    run = harness.StageRun(Fusion.from_params(streams=streams))
+    for name, batch in chunks(imu, gnss, seconds):
+        if name == "gnss" and len(batch["t_ns"]):
+            streams.advance("gnss", batch["t_ns"][-1])
+        run.feed(name, batch)
+    streams.end("gnss")
+    run.finish()
+    return run
+
+
 def test_rows_equal_the_filter_driven_directly_whatever_the_batches(flight):
     imu, gnss = flight
     ref = direct(imu, gnss, {})
@@ -74,15 +87,7 @@ def test_rows_equal_the_filter_driven_directly_whatever_the_batches(flight):
     assert np.array_equal(t, ref.t_ns)
     np.testing.assert_array_equal(lat, ref.lat_rad)
     # streamed with a watermark (the fixes of each span sent with it): the same rows
-    streams = Streams({"imu", "gnss"})
-    stage = Fusion.from_params(streams=streams)
-    run = harness.StageRun(stage)
-    for name, batch in chunks(imu, gnss, 0.7):
-        if name == "gnss" and len(batch["t_ns"]):
-            streams.advance("gnss", batch["t_ns"][-1])
-        run.feed(name, batch)
-    streams.end("gnss")
-    run.finish()
+    run = streamed(imu, gnss, 0.7)
     t2, lat2, _ = rows(run)
     assert np.array_equal(t2, t)
     np.testing.assert_allclose(lat2, lat, rtol=0, atol=1e-12)   # 1e-12 rad = 6 um
@@ -390,15 +395,8 @@ def test_a_long_flight_keeps_the_fix_table_and_the_innovation_records_bounded():
                    "gnss": {"base": "paper", "outages_s": [[500.0, 530.0]]}}).run()
     i = d["imu"]
     imu, gnss = ImuSamples(i["t_ns"], i["gyro"], i["accel"], rate_hz=100.0), d["gnss"]
-    streams = Streams({"imu", "gnss"})
-    stage = Fusion.from_params(streams=streams)
-    run = harness.StageRun(stage)
-    for name, batch in chunks(imu, gnss, 5.0):
-        if name == "gnss" and len(batch["t_ns"]):
-            streams.advance("gnss", batch["t_ns"][-1])
-        run.feed(name, batch)
-    streams.end("gnss")
-    run.finish()
+    run = streamed(imu, gnss, 5.0)
+    stage = run.stage
     t, _, flags = rows(run)
     assert len(gnss["t_ns"]) > 550 and len(stage._fixes) < 100, len(stage._fixes)
     assert stage.ekf.innovations.maxlen == 10_000

@@ -511,13 +511,10 @@ class Node:
         want = set(self.config.outputs[output].get("consumer_nodes", ())) - {self.id}
         if not want:
             return
-        prefix = transport.liveliness_key(self.pipeline, "")
         self.waiting_for = f"consumers of output {output!r}"
         try:
             while True:
-                alive = {str(r.ok.key_expr)[len(prefix):]
-                         for r in self.session.liveliness().get(prefix + "*", timeout=1.0)
-                         if r.ok is not None}
+                alive = self._alive_nodes(timeout_s=1.0)
                 if want <= alive:
                     return
                 if time.monotonic() > deadline:
@@ -527,6 +524,13 @@ class Node:
                 time.sleep(0.01)
         finally:
             self.waiting_for = ""
+
+    def _alive_nodes(self, timeout_s: float) -> set[str]:
+        """The ids of the pipeline's nodes whose liveliness token is there now (a query)."""
+        prefix = transport.liveliness_key(self.pipeline, "")
+        return {str(r.ok.key_expr)[len(prefix):]
+                for r in self.session.liveliness().get(prefix + "*", timeout=timeout_s)
+                if r.ok is not None}
 
     def _wait_for(self, pub, what: str, deadline: float) -> None:
         self.waiting_for = what
@@ -680,11 +684,7 @@ class Node:
                 changed.set()
 
         def running() -> set[str]:
-            alive = set()
-            for reply in self.session.liveliness().get(prefix + "*", timeout=LINGER_POLL_S * 4):
-                if reply.ok is not None:
-                    alive.add(str(reply.ok.key_expr)[len(prefix):])
-            return alive & consumers
+            return self._alive_nodes(timeout_s=LINGER_POLL_S * 4) & consumers
 
         sub = self.session.liveliness().declare_subscriber(prefix + "*", on_token)
         deadline = time.monotonic() + timeout_s
