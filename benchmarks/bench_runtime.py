@@ -2,7 +2,8 @@
 
 Runs real `imuflow run` processes on generated pipelines (source_synth -> 3 passthrough ->
 sink) and reads each run's summary.json; then, in the same run, a raw Zenoh chain of the same
-shape (benchmarks/raw_zenoh_chain.py: Python processes forwarding the same bytes, no imuflow)
+shape and transport (benchmarks/raw_zenoh_chain.py: Python processes on the same private Unix
+sockets forwarding the same bytes, no imuflow)
 and prints imuflow's figures as ratios to it. Not a test: figures depend on the machine's load.
 
     .venv/bin/python benchmarks/bench_runtime.py [--quick]

@@ -1,7 +1,8 @@
 """The limit imuflow's runtime is measured against: a raw Zenoh chain of the same shape.
 
 A source, three forwarding hops and a sink, each its own Python process and Zenoh peer on a
-router on loopback (as an imuflow run: multicast scouting off, reliable, congestion control
+router, linked as an imuflow run links its nodes (Unix sockets in a private directory, or
+with ``--transport tcp`` loopback TCP; multicast scouting off, reliable, congestion control
 BLOCK, express), forwarding the very bytes of an ImuBatch of ``batch`` samples with no imuflow
 code in the path: each hop puts what it receives from inside its subscriber callback. The
 source prefixes each payload with its send time (8 bytes, ns) for the latency.
@@ -17,10 +18,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import socket
 import struct
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
@@ -66,7 +69,7 @@ def _payload(batch: int) -> bytes:
 def role_hop(args):
     import zenoh
 
-    s = zenoh.open(_config("peer", [args.router], ["tcp/127.0.0.1:0"]))
+    s = zenoh.open(_config("peer", [args.router], [_listen(args.router, f"hop{args.index}")]))
     pub = _publisher(s, f"{PREFIX}/{args.index + 1}")
     done = threading.Event()
 
@@ -87,7 +90,7 @@ def role_hop(args):
 def role_sink(args):
     import zenoh
 
-    s = zenoh.open(_config("peer", [args.router], ["tcp/127.0.0.1:0"]))
+    s = zenoh.open(_config("peer", [args.router], [_listen(args.router, "sink")]))
     recv = []
     done = threading.Event()
 
@@ -115,15 +118,27 @@ def role_sink(args):
     s.close()
 
 
-def run_chain(batch: int, messages: int, rate_hz: float) -> dict:
-    """Run the whole chain; ``rate_hz`` 0: as fast as it takes them. Returns the sink's
-    figures with ``sent`` and ``lost``."""
+def _listen(router_ep: str, role: str) -> str:
+    """A peer's own endpoint, of the router's kind: a socket beside the router's, or a free
+    loopback port."""
+    if router_ep.startswith("unixsock-stream/"):
+        return f"{router_ep.rsplit('/', 1)[0]}/{role}.sock"
+    return "tcp/127.0.0.1:0"
+
+
+def run_chain(batch: int, messages: int, rate_hz: float, transport: str = "unix") -> dict:
+    """Run the whole chain; ``rate_hz`` 0: as fast as it takes them; ``transport`` "unix"
+    (imuflow's default on one machine) or "tcp". Returns the sink's figures with ``sent``
+    and ``lost``."""
     import zenoh
 
-    with socket.socket() as so:
-        so.bind(("127.0.0.1", 0))
-        port = so.getsockname()[1]
-    router_ep = f"tcp/127.0.0.1:{port}"
+    if transport == "unix":
+        router_ep = f"unixsock-stream/{tempfile.mkdtemp(prefix='rawbench-')}/router.sock"
+    else:
+        with socket.socket() as so:
+            so.bind(("127.0.0.1", 0))
+            port = so.getsockname()[1]
+        router_ep = f"tcp/127.0.0.1:{port}"
     router = zenoh.open(_config("router", None, [router_ep]))
     base = [sys.executable, __file__, "--router", router_ep, "--batch", str(batch)]
     procs = [subprocess.Popen(base + ["--role", "sink"], stdout=subprocess.PIPE, text=True)]
@@ -137,7 +152,7 @@ def run_chain(batch: int, messages: int, rate_hz: float) -> dict:
         seen = {str(r.ok.key_expr).rsplit("/", 1)[1]
                 for r in router.liveliness().get(f"{PREFIX}/@lv/*", timeout=1.0) if r.ok}
         time.sleep(0.05)
-    s = zenoh.open(_config("peer", [router_ep], ["tcp/127.0.0.1:0"]))
+    s = zenoh.open(_config("peer", [router_ep], [_listen(router_ep, "source")]))
     pub = _publisher(s, f"{PREFIX}/1")
     while not pub.matching_status.matching:
         time.sleep(0.01)
@@ -157,6 +172,8 @@ def run_chain(batch: int, messages: int, rate_hz: float) -> dict:
         p.wait(60)
     s.close()
     router.close()
+    if transport == "unix":
+        shutil.rmtree(router_ep.removeprefix("unixsock-stream/").rsplit("/", 1)[0], ignore_errors=True)
     out["sent"] = messages
     out["lost"] = messages - out["messages"]
     return out
@@ -171,6 +188,8 @@ def main():
     ap.add_argument("--messages", type=int, default=10000)
     ap.add_argument("--rate", type=float, default=0.0, help="messages/s of samples (0: flat out)")
     ap.add_argument("--seconds", type=float, default=0.0, help="with --rate: run this long")
+    ap.add_argument("--transport", choices=("unix", "tcp"), default="unix",
+                    help="how the processes link (imuflow's default on one machine: unix)")
     args = ap.parse_args()
     if args.role == "hop":
         return role_hop(args)
@@ -178,7 +197,7 @@ def main():
         return role_sink(args)
     msg_rate = args.rate / args.batch if args.rate else 0.0
     n = int(args.seconds * msg_rate) if args.seconds and msg_rate else args.messages
-    print(json.dumps(run_chain(args.batch, n, msg_rate)))
+    print(json.dumps(run_chain(args.batch, n, msg_rate, args.transport)))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """The runner's watchdog and the run timeout: verdicts from statuses (a fake clock), then real
 `imuflow run` processes with a node stopped by SIGSTOP, a node stuck in its own code, and a
-run that outlives its timeout; and what a run listens on (loopback only by default)."""
+run that outlives its timeout. What a run listens on: tests/test_local_access.py."""
 
 import os
 import signal
@@ -206,61 +206,3 @@ def test_a_run_past_its_timeout_stops_cleanly_and_fails(pipeline_run):
     assert "timeout of 12 s is reached" in out and "FAILED: timeout" in out
     assert s["nodes"]["sink"]["counters"]["samples_in"] == \
         s["nodes"]["synth"]["counters"]["samples_out"] > 0
-
-
-def _sockets_of(pids):
-    """Inodes of the sockets the processes ``pids`` hold."""
-    inodes = set()
-    for pid in pids:
-        try:
-            for fd in os.listdir(f"/proc/{pid}/fd"):
-                try:
-                    target = os.readlink(f"/proc/{pid}/fd/{fd}")
-                except OSError:
-                    continue
-                if target.startswith("socket:["):
-                    inodes.add(target[8:-1])
-        except OSError:
-            continue
-    return inodes
-
-
-def _bound_addresses(inodes):
-    """(protocol, local address hex, state) of the TCP listeners and UDP sockets among
-    ``inodes``, from /proc/net."""
-    found = []
-    for proto in ("tcp", "tcp6", "udp", "udp6"):
-        try:
-            lines = open(f"/proc/net/{proto}").read().splitlines()[1:]
-        except OSError:
-            continue
-        for line in lines:
-            f = line.split()
-            local, state, inode = f[1], f[3], f[9]
-            if inode in inodes and (proto.startswith("udp") or state == "0A"):
-                found.append((proto, local, state))
-    return found
-
-
-LOOPBACK = ("0100007F", "00000000000000000000000001000000")  # 127.0.0.1, ::1 (as /proc shows)
-
-
-@pytest.mark.skipif(not os.path.exists("/proc/net/tcp"), reason="needs Linux /proc/net")
-def test_a_default_run_listens_on_loopback_only(pipeline_run):
-    run = pipeline_run(chain(duration_s=0.0, rate=200, batch=10, realtime=True, hops=1))
-    with run:
-        run.wait_status("sink", lambda st: st.counters["samples_in"] >= 100, what="data at the sink")
-        pids = [run.proc.pid] + [n["pid"] for n in run.nodes().values() if n["pid"]]
-        children = []
-        for pid in list(pids):
-            try:
-                children += [int(c) for c in open(f"/proc/{pid}/task/{pid}/children").read().split()]
-            except OSError:
-                pass
-        bound = _bound_addresses(_sockets_of(set(pids + children)))
-        run.proc.send_signal(signal.SIGINT)
-        code, out = run.wait()
-    assert code == 0, out
-    assert any(p.startswith("tcp") for p, _, _ in bound), bound  # the router, the peers
-    outside = [(p, a) for p, a, _ in bound if a.split(":")[0] not in LOOPBACK]
-    assert not outside, f"listening beyond loopback: {outside}"

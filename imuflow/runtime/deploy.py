@@ -32,7 +32,7 @@ Security
     (``transport/auth/usrpwd``); and the router enforces access control generated from the graph
     (:func:`acl`): a peer host may subscribe to the link keys of the edges to it, publish only
     on the link keys of its own edges, see liveliness and status, and query the status of the
-    nodes; everything else is denied. Processes on the machine itself (interface ``lo``) are
+    nodes; everything else is denied. Processes on the machine itself (the private Unix socket, or ``lo``) are
     allowed everything. A remote endpoint that is not ``tls/`` is refused unless the host says
     ``insecure: true`` (and then warned about). ``imuflow certs`` makes the certificates and
     passwords.
@@ -318,15 +318,18 @@ def acl(pipe, host: str) -> dict:
     link), with the flows seen from this router: P may declare subscribers on the
     link keys of edges from here to P and receive their data; P may put data only on the link
     keys of edges from P to here, and its router may subscribe to those here; both see each
-    other's liveliness and status and may query status and params. Local processes (``lo``)
-    may do anything. Everything else is denied (``default_permission: deny``).
+    other's liveliness and status and may query status and params. Local processes (the run's private Unix socket, or
+    ``lo``) may do anything. Everything else is denied (``default_permission: deny``).
     """
     from imuflow.runtime import transport
 
     me = pipe.hosts[host]
     name = pipe.name
     rules, subjects, policies = [], [], []
-    subjects.append({"id": "local", "interfaces": ["lo"]})
+    # the host's own nodes: on the run's private Unix socket (or loopback where zenoh.listen
+    # puts them there); two subjects, since the attributes of one subject must all match
+    subjects += [{"id": "local", "interfaces": ["lo"]},
+                 {"id": "local-unix", "link_protocols": ["unixsock-stream"]}]
     rules.append({"id": "local-all", "permission": "allow", "flows": ["ingress", "egress"],
                   "messages": ["put", "delete", "declare_subscriber", "query", "reply",
                                "declare_queryable", "liveliness_token",
@@ -334,7 +337,7 @@ def acl(pipe, host: str) -> dict:
                   # a chunk that starts with @ is verbatim: ** does not match it
                   "key_exprs": ["**", "imuflow/@lv/**", "imuflow/@status/**", "imuflow/@ctl/**",
                                 "imuflow/*/@link/**"]})
-    policies.append({"id": "local", "rules": ["local-all"], "subjects": ["local"]})
+    policies.append({"id": "local", "rules": ["local-all"], "subjects": ["local", "local-unix"]})
     edges = _edges(pipe)
     for peer in pipe.hosts:
         if peer == host:

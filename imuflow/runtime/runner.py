@@ -147,6 +147,8 @@ class Runner:
         self._lock = threading.Lock()
         self._tails: dict[str, int] = {}
         self.router_endpoint = None
+        self.socket_dir: Path | None = None   # the run's private Unix sockets (transport.py)
+        self._sockets = 0
         self.node_extra: dict = {}          # Zenoh config the nodes add (the host's auth)
         self.alive: set[str] = set()
         self._eos_sent: set = set()
@@ -170,10 +172,13 @@ class Runner:
         # that link to each other, check each other's against the same dictionary
         self.node_extra = {k: v for k, v in deploy.security_config(host, router=True).items()
                            if "/auth/" in k or k == deploy.DROP_WAIT_KEY} if host else {}
+        # the run's private Unix sockets: the router's (unless zenoh.listen names endpoints)
+        # and each peer node's, in a directory only this user can enter
+        self.socket_dir = transport.private_socket_dir()
+        private = [transport.unix_endpoint(self.socket_dir / "router.sock")]
         if host is not None:
-            # the nodes join on loopback; the host's own endpoints are for the other hosts
-            listen = [*(z.get("listen") or [f"tcp/127.0.0.1:{transport.free_tcp_port()}"]),
-                      *host.listen]
+            # the nodes join on the private socket; the host's own endpoints are for the others
+            listen = [*(z.get("listen") or private), *host.listen]
             connect = [*(z.get("connect") or []), *host.connect]
             for w in deploy.warnings(self.pipe, host.name):
                 self._say("runner", "warning: " + w)
@@ -181,7 +186,7 @@ class Runner:
                                                   deploy.router_config(self.pipe, host.name))
             self.node_connect = listen[:1]
         elif z.get("router", True):
-            listen = z.get("listen") or [f"tcp/127.0.0.1:{transport.free_tcp_port()}"]
+            listen = z.get("listen") or private
             self.session = transport.open_session("router", z.get("connect"), listen)
             local = [e for e in listen if "0.0.0.0" not in e] or \
                 [e.replace("0.0.0.0", "127.0.0.1") for e in listen]
@@ -303,9 +308,17 @@ class Runner:
                           service_name=spec.manifest.name, params=spec.params, inputs=inputs,
                           outputs=outputs, run_id=self.run_id, run_dir=str(self.run_dir),
                           zenoh_mode=self.node_mode, zenoh_connect=self.node_connect,
-                          rerun=rerun, incarnation=incarnation, source=spec.is_source,
+                          zenoh_listen=self._node_listen(), rerun=rerun, incarnation=incarnation, source=spec.is_source,
                           entry=entry, secrets=spec.manifest.secrets, eos_key=self.eos_key,
                           zenoh_extra=self.node_extra)
+
+    def _node_listen(self) -> list | None:
+        """Where a peer node listens for the other peers: a socket of its own in the run's
+        private directory (a new one per incarnation)."""
+        if self.node_mode != "peer" or self.socket_dir is None:
+            return None
+        self._sockets += 1
+        return [transport.unix_endpoint(self.socket_dir / f"{self._sockets}.sock")]
 
     def _qos(self, nid: str, out: str) -> dict:
         """An output's publisher QoS (of its edges on this host) and its links to the other
@@ -554,6 +567,8 @@ class Runner:
             self._finish_files()
             if self.session is not None:
                 self.session.close()
+            if self.socket_dir is not None:
+                shutil.rmtree(self.socket_dir, ignore_errors=True)
             if viewer is not None:
                 self._say("runner", "the viewer stays open; close it when done")
         return 1 if self.failed else 0

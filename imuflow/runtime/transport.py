@@ -7,15 +7,21 @@ Keys (every one built here; ARCHITECTURE.md):
 - control:    ``imuflow/@ctl/<pipeline>/<node>/status`` and ``.../params`` (queryables)
 - status:     ``imuflow/@status/<pipeline>/<node>`` (published each second and at exit)
 
-Zenoh is configured explicitly: multicast scouting off, the runner's router listening on a
-loopback port, nodes connecting to it. Pointing ``connect`` at a remote router (or running a
-node with ``--only`` on another host) is how one graph spans machines.
+Zenoh is configured explicitly: multicast scouting off, the runner's router and its nodes
+listening on Unix sockets in a directory only the run's user can enter
+(:func:`private_socket_dir`), so no other user of the machine can read, inject or end a
+stream: the directory's permissions are the run's credential. Pointing ``connect`` at a remote
+router (or running a node with ``--only`` on another host) is how one graph spans machines.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import socket
+import stat
+import tempfile
+from pathlib import Path
 
 BLOCK_WAIT_BEFORE_CLOSE_S = 600.0
 """How long a BLOCK publisher waits on a full link before Zenoh closes it. Zenoh's default
@@ -50,6 +56,58 @@ def free_tcp_port(host: str = "127.0.0.1") -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
         return s.getsockname()[1]
+
+
+def private_socket_dir() -> Path:
+    """A new directory for one run's Unix sockets that only this user can enter (mode 0700).
+
+    It is made in ``$XDG_RUNTIME_DIR`` when that is this user's, else in
+    ``/tmp/imuflow-<uid>`` (made 0700 if absent; refused if another user owns it or others may
+    enter it, since whoever controls it could stand in for the run's router). The path is kept
+    short: a Unix socket's path is limited to 107 bytes.
+    """
+    uid = os.getuid()
+    runtime = os.environ.get("XDG_RUNTIME_DIR")
+    if runtime and os.path.isdir(runtime) and os.stat(runtime).st_uid == uid:
+        base = Path(runtime) / "imuflow"
+    else:
+        base = Path(tempfile.gettempdir()) / f"imuflow-{uid}"
+    try:
+        base.mkdir(mode=0o700, exist_ok=True)
+    except OSError as e:
+        raise RuntimeError(f"cannot make the run's socket directory {base}: {e}") from None
+    st = os.lstat(base)
+    if not stat.S_ISDIR(st.st_mode) or st.st_uid != uid or st.st_mode & 0o077:
+        raise RuntimeError(
+            f"{base} is not a directory that only this user (uid {uid}) can enter "
+            f"(owner uid {st.st_uid}, mode {stat.filemode(st.st_mode)}): remove it, or set "
+            "XDG_RUNTIME_DIR to a private directory")
+    _remove_stale(base)
+    return Path(tempfile.mkdtemp(prefix="run-", dir=base))
+
+
+def _remove_stale(base: Path, min_age_s: float = 60.0) -> None:
+    """Remove the socket directories of runs that are gone (a runner killed with SIGKILL has
+    no chance to): older than ``min_age_s`` and nobody accepting on their router socket."""
+    import shutil
+    import time
+
+    for d in base.glob("run-*"):
+        try:
+            if time.time() - d.stat().st_mtime < min_age_s:
+                continue
+            with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+                s.settimeout(1.0)
+                s.connect(str(d / "router.sock"))
+        except (ConnectionRefusedError, FileNotFoundError):
+            shutil.rmtree(d, ignore_errors=True)
+        except OSError:
+            continue
+
+
+def unix_endpoint(path: Path | str) -> str:
+    """The Zenoh endpoint of a Unix stream socket at ``path``."""
+    return f"unixsock-stream/{path}"
 
 
 def make_config(mode: str = "client", connect: list[str] | None = None,
