@@ -16,7 +16,7 @@ from imuflow.errors import UserInputError
 
 VERBS = ["run", "check", "graph", "services", "status", "topic", "simulate", "replay", "record",
          "info", "allan", "spectrum", "filter", "denoise", "export", "mavlink_emulate", "experiment",
-         "schema", "certs"]
+         "schema", "certs", "fleet"]
 
 
 class UserError(Exception):

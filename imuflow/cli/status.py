@@ -1,10 +1,11 @@
-"""``imuflow status`` / ``imuflow list``: the running nodes, from liveliness and their status."""
+"""``imuflow status``: the running nodes, from liveliness and their status (``imuflow list``,
+the vehicles of a fleet and their links: ``cli/fleet.py``)."""
 
 from imuflow.cli import UserError
 
 
 def register(sub):
-    for verb in ("status", "list"):
+    for verb in ("status",):
         p = sub.add_parser(verb, help="show running nodes (liveliness) with their counters",
                            description="Joins the Zenoh network of a running pipeline and asks "
                                        "every live node for its status.")
@@ -13,7 +14,7 @@ def register(sub):
                             "(default: read from the newest run folder)")
         p.add_argument("--pipeline", default="*", help="pipeline name (default: all)")
         p.add_argument("--timeout", type=float, default=3.0, help="seconds to wait for answers")
-        p.set_defaults(func=main, brief=(verb == "list"))
+        p.set_defaults(func=main, brief=False)
 
 
 def newest_endpoint() -> tuple[str | None, str]:

@@ -30,6 +30,9 @@ TOP_LEVEL_KEYS = {
            "cross hosts (runtime/deploy.py)",
     "hosts": "{host: {nodes: [ids], listen: [endpoints], connect: [endpoints], tls: {...}, "
              "auth: {...}}}: the parts of a split pipeline (imuflow run --host HOST)",
+    "fleet": "{vehicles: [names] or {name: {params: {node: {...}}}}, nodes: [ids]}: the nodes "
+             "run once per vehicle, keys imuflow/<name>/<vehicle>/<node>/<output> "
+             "(runtime/fleet.py)",
     "nodes": "the list of nodes",
 }
 NODE_KEYS = {
@@ -123,6 +126,7 @@ class Pipeline:
     host: str | None = None                         # ``--host``: the part run here
     graph: dict = field(default_factory=dict)       # every node of the file (``nodes``: this part)
     qos_defaults: dict = field(default_factory=dict)  # "local"/"remote" -> deploy.Qos
+    fleet: object = None                            # fleet.FleetSpec (``fleet:``) or None
 
     def host_of(self, node: str) -> str | None:
         """The host a node runs on (None without ``hosts``)."""
@@ -142,9 +146,10 @@ class Pipeline:
 
     def key(self, node: str, output: str) -> str:
         """The Zenoh key of a node's output."""
+        from imuflow.runtime.fleet import node_path
         from imuflow.runtime.transport import data_key
 
-        return data_key(self.name, node, output)
+        return data_key(self.name, node_path(node), output)
 
     def consumers(self, node: str, output: str) -> list[tuple[str, str]]:
         """(node id, input) pairs wired to ``node/output``."""
@@ -296,6 +301,9 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
     if not isinstance(raw, dict):
         raise PipelineError([GraphError(file, 1, None, None, "a pipeline file is a mapping with "
                                         "'name' and 'nodes'")])
+    from imuflow.runtime import fleet as fl
+
+    overrides, vehicle_overrides = fl.split_overrides(raw.get("fleet"), overrides)
     name = _check_top_level(raw, file, err)
     defaults = raw.get("defaults") or {}
     if not isinstance(defaults, dict):
@@ -321,7 +329,42 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
         err("the graph has a cycle: " + " -> ".join(cycle), "nodes", fld="inputs")
     from imuflow.runtime import deploy
 
-    hosts = deploy.check_hosts(raw.get("hosts"), list(nodes), base_dir, err)
+    fleet = fl.check_fleet(raw.get("fleet"), nodes, err)
+    raw_hosts = raw.get("hosts")
+    if fleet is not None:
+        for v, vp in vehicle_overrides.items():
+            for n, params in vp.items():
+                if n not in fleet.per_vehicle:
+                    err(f"--set {v}.{n}: names no per-vehicle node {n!r}; per-vehicle nodes: "
+                        f"{', '.join(fleet.per_vehicle)}", node=f"{v}.{n}", fld="--set")
+                    continue
+                fleet.params.setdefault(v, {}).setdefault(n, {}).update(params)
+
+        def instance_params(spec, given, vehicle):
+            i = next(j for j, n in enumerate(nodes_raw) if isinstance(n, dict) and
+                     n.get("id") == spec.id)
+            p = ("fleet", "vehicles", vehicle, "params", spec.id)
+            base = dict(nodes_raw[i].get("params") or {}) if \
+                isinstance(nodes_raw[i].get("params"), dict) else {}
+            base.update(overrides.get(spec.id, {}))
+            base.update(given)
+            params = _check_params(spec.manifest, base, p, f"{vehicle}.{spec.id}", err, base_dir,
+                                   set(overrides.get(spec.id, {})))
+            if spec.id not in unchecked:
+                _run_service_check(spec.manifest, params, p, f"{vehicle}.{spec.id}", err)
+            return params
+
+        nodes = fl.expand(fleet, nodes, instance_params)
+        unchecked[:] = [u for t in unchecked for u in
+                        (fleet.instances(t) if t in fleet.per_vehicle else [t])]
+        raw_hosts = fl.expand_hosts(raw_hosts, fleet, list(nodes), err)
+    elif isinstance(raw_hosts, dict):
+        for h, spec in raw_hosts.items():
+            if isinstance(spec, dict) and "vehicle" in spec:
+                err("vehicle: names a vehicle of the fleet: the pipeline has no fleet: section",
+                    "hosts", h, "vehicle", fld=f"hosts.{h}.vehicle")
+                raw_hosts = {**raw_hosts, h: {k: v for k, v in spec.items() if k != "vehicle"}}
+    hosts = deploy.check_hosts(raw_hosts, list(nodes), base_dir, err)
     qos_defaults = _check_qos_defaults(raw.get("qos"), err)
     if host is not None and host not in hosts:
         err(f"--host names no host of the pipeline; hosts: {', '.join(hosts) or 'none (no hosts:)'}",
@@ -333,7 +376,7 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
     pipe = Pipeline(name, Path(file), nodes, raw.get("zenoh") or {}, raw.get("rerun") or {},
                     raw.get("record"), raw.get("description", ""), unchecked=unchecked,
                     timeout_s=raw.get("timeout_s"), hosts=hosts, host=host, graph=dict(nodes),
-                    qos_defaults=qos_defaults)
+                    qos_defaults=qos_defaults, fleet=fleet)
     _check_edge_qos(pipe, err)
     if err.errors:
         raise PipelineError(err.errors)

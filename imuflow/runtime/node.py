@@ -78,6 +78,7 @@ class NodeConfig:
     secrets: list = field(default_factory=list)   # params never shown (manifest ``secret``)
     eos_key: str = ""        # the run's end-of-stream key (imuflow.runtime.eos); never shown
     zenoh_extra: dict = field(default_factory=dict)  # more Zenoh config (path -> value): auth
+    host: str = ""           # the host of a split pipeline this node runs on (``hosts:``)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -116,6 +117,12 @@ class Node:
             "time_gaps", "time_backwards", "drops", "decode_errors", "publisher_restarts")}
         self.counters["restarts"] = config.incarnation
         self.info: dict[str, str] = {}
+        if config.host:
+            self.info["host"] = config.host
+        # inputs that come from another host (imuflow list shows them as the vehicle's links)
+        links = [f"{n}<-{s['from']}" for n, s in config.inputs.items() if s.get("link")]
+        if links:
+            self.info["link_inputs"] = ", ".join(links)
         self._sent_t_ns: int | None = None
         self._status_text: str | None = None
         self.warnings: list[str] = []
@@ -196,8 +203,11 @@ class Node:
         self.rr = rr
 
     def entity(self, path: str) -> str:
-        """The Rerun entity path of this node: ``/<node_id>/<path>``."""
-        return f"/{self.id}/{path}".rstrip("/")
+        """The Rerun entity path of this node: ``/<node_id>/<path>``; a fleet's node
+        ``uav1.lpf`` logs under ``/uav1/lpf/<path>`` (runtime/fleet.py)."""
+        from imuflow.runtime.fleet import node_path
+
+        return f"/{node_path(self.id)}/{path}".rstrip("/")
 
     def plot(self, path: str, t_ns: np.ndarray, values: np.ndarray, names: list[str] | None = None,
              colors: list | None = None):
@@ -465,6 +475,7 @@ class Node:
             st.replayed_until_ns, st.replayed = None, 0  # a batch across the point passes whole
         self.count("messages_in")
         self.count("samples_in", n)
+        self.count("bytes_in", len(payload))
         if n and "sensor_time_ns" in msg.arrays:
             self._check_time(st, msg)
         return msg
@@ -592,6 +603,7 @@ class Node:
         self._samples_out[output] += samples
         self.count("messages_out")
         self.count("samples_out", samples)
+        self.count("bytes_out", len(payload))
 
     def forward(self, output: str, msg: Message, arrays: dict | None = None, **fields) -> None:
         """Send ``msg``'s non-array fields on ``output`` with new ``arrays`` (default: its own)."""

@@ -17,7 +17,7 @@ import importlib.metadata
 import json
 
 from imuflow import manifest as mf
-from imuflow.runtime import deploy, graph
+from imuflow.runtime import deploy, fleet, graph
 
 _JSON_TYPES = {"float": "number", "int": "integer", "str": "string", "bool": "boolean",
                "list": "array", "dict": "object"}
@@ -130,8 +130,25 @@ def pipeline_schema() -> dict:
         "insecure": {"type": "boolean", "description": deploy.HOST_KEYS["insecure"]},
         "link_wait_s": dict(seconds, description=deploy.HOST_KEYS["link_wait_s"]),
         "zenoh_config": {"type": "object", "description": deploy.HOST_KEYS["zenoh_config"]},
+        "vehicle": {"type": "string", "pattern": ID_PATTERN,
+                    "description": fleet.HOST_KEYS["vehicle"]},
     }
-    assert set(host) == set(deploy.HOST_KEYS), "HOST_KEYS and the schema disagree"
+    assert set(host) == set(deploy.HOST_KEYS) | set(fleet.HOST_KEYS), \
+        "HOST_KEYS and the schema disagree"
+    name = {"type": "string", "pattern": ID_PATTERN}
+    vehicle = {"type": "object", "additionalProperties": False, "properties": {
+        "params": {"type": "object", "description": fleet.VEHICLE_KEYS["params"],
+                   "additionalProperties": {"type": "object"}}}}
+    assert set(vehicle["properties"]) == set(fleet.VEHICLE_KEYS), "VEHICLE_KEYS and the schema disagree"
+    fleet_schema = {"type": "object", "additionalProperties": False,
+                    "description": graph.TOP_LEVEL_KEYS["fleet"], "properties": {
+                        "vehicles": {"description": fleet.FLEET_KEYS["vehicles"], "anyOf": [
+                            {"type": "array", "items": name, "minItems": 1},
+                            {"type": "object", "minProperties": 1,
+                             "propertyNames": name,
+                             "additionalProperties": {"anyOf": [vehicle, {"type": "null"}]}}]},
+                        "nodes": dict(strings, description=fleet.FLEET_KEYS["nodes"])}}
+    assert set(fleet_schema["properties"]) == set(fleet.FLEET_KEYS), "FLEET_KEYS and the schema disagree"
     top = {
         "name": {"type": "string", "pattern": ID_PATTERN, "description": graph.TOP_LEVEL_KEYS["name"]},
         "description": {"type": "string"},
@@ -156,6 +173,7 @@ def pipeline_schema() -> dict:
         "hosts": {"type": "object", "description": graph.TOP_LEVEL_KEYS["hosts"],
                   "additionalProperties": {"type": "object", "additionalProperties": False,
                                            "properties": host}},
+        "fleet": fleet_schema,
         "nodes": {"type": "array", "minItems": 1, "items": {"$ref": "#/definitions/node"},
                   "description": graph.TOP_LEVEL_KEYS["nodes"]},
     }

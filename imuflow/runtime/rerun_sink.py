@@ -103,15 +103,18 @@ def blueprint(pipe):
 
     roles: dict[str, list] = {}
     tabs = []
+    from imuflow.runtime.fleet import node_path
+
     for nid in pipe.order():
         n = pipe.nodes[nid]
+        root = node_path(n.id)     # a fleet's uav1.lpf logs under /uav1/lpf
         views = []
         for v in n.manifest.rerun_views or []:
             if v.get("input") and v["input"] not in n.inputs:
                 continue        # a view of what an unwired input would have brought
             kind = v.get("kind", "timeseries")
             cls = kinds.get(kind, rrb.TimeSeriesView)
-            origin = f"/{n.id}/{v.get('origin', '')}".rstrip("/")
+            origin = f"/{root}/{v.get('origin', '')}".rstrip("/")
             window = v.get("window_s", WINDOW_S if v.get("role") in ("signal", "accel") else 0)
             extra = series_kw(window) if cls is rrb.TimeSeriesView else {}
             name = v.get("name", f"{n.id} {v.get('origin', '')}")
@@ -122,8 +125,8 @@ def blueprint(pipe):
             if v.get("role"):
                 roles.setdefault(v["role"], [kind, cls, []])[2].append((n.id, origin, name))
         status = rrb.Vertical(
-            rrb.TextDocumentView(origin=f"/{n.id}/status", name=f"{n.id} status"),
-            rrb.TextLogView(origin=f"/{n.id}/log", name=f"{n.id} log", **_log_columns(rrb)),
+            rrb.TextDocumentView(origin=f"/{root}/status", name=f"{n.id} status"),
+            rrb.TextLogView(origin=f"/{root}/log", name=f"{n.id} log", **_log_columns(rrb)),
             row_shares=[3, 2])
         tabs.append(_node_tab(rrb, n.id, views, status))
 
@@ -156,7 +159,7 @@ def blueprint(pipe):
         elif role == "status":
             cells = [cls(origin=o, name=nm) for _, o, nm in members]
             cells.append(rrb.TextLogView(
-                origin="/", contents=[f"+ /{nid}/log" for nid in pipe.order()],
+                origin="/", contents=[f"+ /{node_path(nid)}/log" for nid in pipe.order()],
                 name="status log (every node)", **_log_columns(rrb)))
             overview.append((role, rrb.Vertical(*cells, row_shares=[3] * len(members) + [2])))
         elif kind in SEPARATE:
@@ -167,7 +170,7 @@ def blueprint(pipe):
         if "status" not in roles:
             # every node's log entity (an entity filter takes ** only at its end)
             overview.append(("status", rrb.TextLogView(
-                origin="/", contents=[f"+ /{nid}/log" for nid in pipe.order()],
+                origin="/", contents=[f"+ /{node_path(nid)}/log" for nid in pipe.order()],
                 name="status log (every node)", **_log_columns(rrb))))
         for spare in OPTIONAL:     # six cells stay readable on a laptop screen
             if len(overview) > MAX_CELLS:

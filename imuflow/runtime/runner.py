@@ -283,7 +283,8 @@ class Runner:
             here = pipe.host is None or pipe.host_of(src) in (pipe.host, None)
             key = pipe.key(src, out) if here else \
                 deploy.link_key(pipe.name, pipe.host, src, out)   # from another host
-            inputs[name] = {"key": key, "schema": schema, "verify_eos": verify}
+            inputs[name] = {"key": key, "schema": schema, "verify_eos": verify,
+                            "from": f"{src}/{out}", "link": not here}
         outputs = {out: {"key": pipe.key(spec.id, out), "schema": port.schema,
                          "consumers": len(pipe.consumers(spec.id, out)),
                          "consumer_nodes": sorted({n for n, _ in pipe.consumers(spec.id, out)}),
@@ -305,7 +306,8 @@ class Runner:
                           zenoh_mode=self.node_mode, zenoh_connect=self.node_connect,
                           rerun=rerun, incarnation=incarnation, source=spec.is_source,
                           entry=entry, secrets=spec.manifest.secrets, eos_key=self.eos_key,
-                          zenoh_extra=self.node_extra)
+                          zenoh_extra=self.node_extra,
+                          host=(pipe.host_of(spec.id) or "") if pipe.hosts else "")
 
     def _qos(self, nid: str, out: str) -> dict:
         """An output's publisher QoS (of its edges on this host) and its links to the other
