@@ -21,6 +21,11 @@ def register(sub):
 def main(args):
     pipe = load_pipeline(args.pipeline, parse_set(args.set), plugin_code=args.plugin_code)
     print(f"{args.pipeline}: ok — pipeline {pipe.name!r}, {len(pipe.nodes)} nodes")
+    if pipe.fleet is not None:
+        f = pipe.fleet
+        print(f"  fleet {pipe.name}: {len(f.vehicles)} vehicle(s) {', '.join(f.vehicles)}; "
+              f"per vehicle: {', '.join(f.per_vehicle)} (ids VEHICLE.NODE, keys "
+              f"imuflow/{pipe.name}/VEHICLE/NODE/OUTPUT)")
     from imuflow.manifest import is_plugin_folder, stage_class
 
     for n in pipe.nodes.values():

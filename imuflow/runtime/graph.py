@@ -348,10 +348,22 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
                 isinstance(nodes_raw[i].get("params"), dict) else {}
             base.update(overrides.get(spec.id, {}))
             base.update(given)
-            params = _check_params(spec.manifest, base, p, f"{vehicle}.{spec.id}", err, base_dir,
+
+            def vehicle_err(message, *path, node=None, fld=None):
+                # at the vehicle's line (fleet.vehicles.V.params.NODE.PARAM); a problem of the
+                # node's own params is reported once, with the node
+                if any(e.node == spec.id and e.field == fld and e.message == message
+                       for e in err.errors):
+                    return
+                pname = path[-1] if len(path) >= 2 and path[-2] == "params" else None
+                err(message, *p, *((pname,) if pname in given else ()), node=node, fld=fld)
+
+            vehicle_err.loader = err.loader
+            iid = f"{vehicle}.{spec.id}"
+            params = _check_params(spec.manifest, base, (), iid, vehicle_err, base_dir,
                                    set(overrides.get(spec.id, {})))
             if spec.id not in unchecked:
-                _run_service_check(spec.manifest, params, p, f"{vehicle}.{spec.id}", err)
+                _run_service_check(spec.manifest, params, (), iid, vehicle_err)
             return params
 
         nodes = fl.expand(fleet, nodes, instance_params)
