@@ -235,10 +235,11 @@ def test_four_vehicles_at_200_hz_into_one_ground_station_lose_nothing(tmp_path):
     duration = 20.0
     with Lab([*VEHICLES, "ground"], [(v, "ground") for v in VEHICLES]) as lab:
         doc = survey(VEHICLES, fleet_hosts(lab), duration_s=duration, realtime=True)
-        runs = {}
+        runs, singles = {}, []
         for h in [*VEHICLES, "ground"]:
             runs[h] = PipelineRun(tmp_path / h, doc, "--host", h, "--no-rerun", "--quiet")
             runs[h].args = [*lab.prefix(h), *runs[h].args]
+        t0 = time.monotonic()
         for r in runs.values():
             r.__enter__()
         try:
@@ -250,17 +251,33 @@ def test_four_vehicles_at_200_hz_into_one_ground_station_lose_nothing(tmp_path):
             def listed():
                 r = imuflow("list", "--connect", endpoint, prefix=lab.prefix("ground"))
                 links = [ln for ln in r.stdout.splitlines() if ln.startswith("    link uav")]
-                return r.stdout if len(links) == 4 and " 0.0 msg/s" not in "".join(links) \
-                    else None
+                return r.stdout if len(links) == 4 and " 0.0 msg/s" not in "".join(links) and \
+                    all(f"    on host {v}:" in r.stdout for v in VEHICLES) else None
 
             listing = wait_for(listed, timeout=120, what="imuflow list: four vehicles sending",
                                poll=1.0)
+            print(listing)
+            t_list = time.monotonic() - t0
+            # the reference: each vehicle's pipeline alone on one machine (no fleet, today's
+            # keys), started while the fleet streams (their start-up is the slow part)
+            singles = [PipelineRun(tmp_path / f"solo-{v}", solo(10 + i, duration), "--no-rerun",
+                                   "--quiet") for i, v in enumerate(VEHICLES)]
+            for s in singles:
+                s.__enter__()
             results = {h: r.wait() for h, r in runs.items()}
+            t_fleet = time.monotonic() - t0
+            codes = [s.wait() for s in singles]
         finally:
-            for r in runs.values():
-                r.__exit__(None, None, None)
+            for r in [*runs.values(), *singles]:
+                if r.proc is not None:
+                    r.__exit__(None, None, None)
+    t_end = time.monotonic() - t0
     for h, (code, out) in results.items():
         assert code == 0, (h, out)
+    assert all(c == 0 for c, _ in codes), codes
+    print(f"listed at {t_list:.1f} s, fleet ended at {t_fleet:.1f} s, single runs at "
+          f"{t_end:.1f} s; ready after (s): " +
+          ", ".join(f"{h} {r.summary()['ready_s']:.1f}" for h, r in runs.items()))
     assert "fleet survey: 4 vehicle(s): uav1, uav2, uav3, uav4" in listing, listing
     for v in VEHICLES:
         assert f"    link {v} -> ground: {v}.imu/imu -> lpf.imu: " in listing, listing
@@ -276,17 +293,7 @@ def test_four_vehicles_at_200_hz_into_one_ground_station_lose_nothing(tmp_path):
         for k in ("gaps", "gap_messages", "out_of_order", "missed_before_join", "decode_errors"):
             assert got.get(k, 0) == 0, (v, k, got)
         assert got["bytes_in"] == sent["bytes_out"], (v, got, sent)
-    # each vehicle's result on the ground equals its pipeline run alone on one machine
-    singles = [PipelineRun(tmp_path / f"solo-{v}", solo(10 + i, duration), "--no-rerun", "--quiet")
-               for i, v in enumerate(VEHICLES)]
-    try:
-        for s in singles:
-            s.__enter__()
-        codes = [s.wait() for s in singles]
-    finally:
-        for s in singles:
-            s.__exit__(None, None, None)
-    assert all(c == 0 for c, _ in codes), codes
+    # each vehicle's result on the ground equals its pipeline run alone
     firsts = []
     for v, s in zip(VEHICLES, singles):
         alone = imu_arrays(s.summary()["mcap"], "imuflow/solo/lpf/imu")

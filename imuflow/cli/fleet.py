@@ -163,11 +163,33 @@ def main(args):
         if not live:
             raise UserError("no pipeline running: no live node answered"
                             + (f" in pipeline {args.pipeline!r}" if args.pipeline != "*" else ""))
+        # the statuses every node publishes each second too: an answer lost to a busy link
+        # or machine is filled in from them
+        from imuflow.runtime import transport
+        from imuflow.v1 import status_pb2
+
+        published: dict = {}
+
+        def on_status(sample):
+            try:
+                st = status_pb2.NodeStatus.FromString(sample.payload.to_bytes())
+                published[(st.pipeline, st.node)] = st
+            except Exception:
+                pass
+
+        sub = session.declare_subscriber(transport.status_key(args.pipeline, "*"), on_status)
         first = {}
         if args.interval > 0:
             first = _statuses(session, live, args.timeout)
             time.sleep(args.interval)
         last = _statuses(session, live, args.timeout)
+        missing = [pn for pn in live if pn not in last]
+        deadline = time.monotonic() + (1.5 if missing else 0)    # a status period and more
+        while missing and time.monotonic() < deadline:
+            time.sleep(0.05)
+            missing = [pn for pn in missing if pn not in published]
+        last = {**{pn: published[pn] for pn in live if pn in published}, **last}
+        sub.undeclare()
         for line in report(live, first, last):
             print(line)
     finally:
