@@ -200,8 +200,16 @@ class Runner:
             # got nothing, seen with the recorder): clients all go through the router
             self.node_mode = "client"
         self._write_run_file("router.json", json.dumps({"endpoint": self.node_connect[0]}))
-        self._status_sub = self.session.declare_subscriber(
-            transport.status_key(self.pipe.name, "*"), self._on_status)
+        if host is None:
+            self._status_subs = [self.session.declare_subscriber(
+                transport.status_key(self.pipe.name, "*"), self._on_status)]
+        else:
+            # a part of a split pipeline subscribes to its own nodes' statuses only: all of
+            # them would cross the links (a fleet's ground sent every vehicle the statuses of
+            # every other vehicle's nodes)
+            self._status_subs = [self.session.declare_subscriber(
+                transport.status_key(self.pipe.name, nid), self._on_status)
+                for nid in self.pipe.nodes]
         import zenoh
 
         prefix = transport.liveliness_key(self.pipe.name, "")
