@@ -248,14 +248,23 @@ def test_four_vehicles_at_200_hz_into_one_ground_station_lose_nothing(tmp_path):
             wait_for(lambda: router.exists() and router.stat().st_size > 0, what="ground router")
             endpoint = json.loads(router.read_text())["endpoint"]
 
+            last = {"out": ""}
+
             def listed():
                 r = imuflow("list", "--connect", endpoint, prefix=lab.prefix("ground"))
+                last["out"] = r.stdout + r.stderr
                 links = [ln for ln in r.stdout.splitlines() if ln.startswith("    link uav")]
-                return r.stdout if len(links) == 4 and " 0.0 msg/s" not in "".join(links) and \
-                    all(f"    on host {v}:" in r.stdout for v in VEHICLES) else None
+                if len(links) == 4 and " 0.0 msg/s" not in "".join(links) and \
+                        all(f"    on host {v}:" in r.stdout for v in VEHICLES):
+                    return r.stdout
+                # the vehicles send for 20 s: on a very busy machine a listing takes seconds;
+                # try while the ground runs (it ends when every vehicle has)
+                assert runs["ground"].proc.poll() is None, \
+                    f"the ground ended before imuflow list saw four vehicles sending:\n{last['out']}"
+                return None
 
-            listing = wait_for(listed, timeout=120, what="imuflow list: four vehicles sending",
-                               poll=1.0)
+            listing = wait_for(listed, timeout=600, what="imuflow list: four vehicles sending",
+                               poll=0.5)
             print(listing)
             t_list = time.monotonic() - t0
             # the reference: each vehicle's pipeline alone on one machine (no fleet, today's

@@ -151,8 +151,9 @@ def check_fleet(raw, nodes: dict, err) -> FleetSpec | None:
     per = raw.get("nodes")
     if per is None:
         per = list(nodes)
-    elif not isinstance(per, list) or not all(isinstance(n, str) for n in per):
-        err("a list of node ids", "fleet", "nodes", fld="fleet.nodes")
+    elif not isinstance(per, list) or not per or not all(isinstance(n, str) for n in per):
+        err("a non-empty list of the node ids that run once per vehicle", "fleet", "nodes",
+            fld="fleet.nodes")
         per = []
     else:
         for n in per:

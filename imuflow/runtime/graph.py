@@ -358,7 +358,6 @@ def check(raw, loader: _Loader, file: str, base_dir: Path, overrides: dict,
                 pname = path[-1] if len(path) >= 2 and path[-2] == "params" else None
                 err(message, *p, *((pname,) if pname in given else ()), node=node, fld=fld)
 
-            vehicle_err.loader = err.loader
             iid = f"{vehicle}.{spec.id}"
             params = _check_params(spec.manifest, base, (), iid, vehicle_err, base_dir,
                                    set(overrides.get(spec.id, {})))
