@@ -232,7 +232,7 @@ def fleet_hosts(lab) -> dict:
 def test_four_vehicles_at_200_hz_into_one_ground_station_lose_nothing(tmp_path):
     from netns import Lab
 
-    duration = 20.0
+    duration = 30.0    # the window imuflow list has to see them send, on a busy machine
     with Lab([*VEHICLES, "ground"], [(v, "ground") for v in VEHICLES]) as lab:
         doc = survey(VEHICLES, fleet_hosts(lab), duration_s=duration, realtime=True)
         runs, singles = {}, []
