@@ -205,8 +205,16 @@ class Runner:
             # got nothing, seen with the recorder): clients all go through the router
             self.node_mode = "client"
         self._write_run_file("router.json", json.dumps({"endpoint": self.node_connect[0]}))
-        self._status_sub = self.session.declare_subscriber(
-            transport.status_key(self.pipe.name, "*"), self._on_status)
+        if host is None:
+            self._status_subs = [self.session.declare_subscriber(
+                transport.status_key(self.pipe.name, "*"), self._on_status)]
+        else:
+            # a part of a split pipeline subscribes to its own nodes' statuses only: all of
+            # them would cross the links (a fleet's ground sent every vehicle the statuses of
+            # every other vehicle's nodes)
+            self._status_subs = [self.session.declare_subscriber(
+                transport.status_key(self.pipe.name, nid), self._on_status)
+                for nid in self.pipe.nodes]
         import zenoh
 
         prefix = transport.liveliness_key(self.pipe.name, "")
@@ -288,7 +296,8 @@ class Runner:
             here = pipe.host is None or pipe.host_of(src) in (pipe.host, None)
             key = pipe.key(src, out) if here else \
                 deploy.link_key(pipe.name, pipe.host, src, out)   # from another host
-            inputs[name] = {"key": key, "schema": schema, "verify_eos": verify}
+            inputs[name] = {"key": key, "schema": schema, "verify_eos": verify,
+                            "from": f"{src}/{out}", "link": not here}
         outputs = {out: {"key": pipe.key(spec.id, out), "schema": port.schema,
                          "consumers": len(pipe.consumers(spec.id, out)),
                          "consumer_nodes": sorted({n for n, _ in pipe.consumers(spec.id, out)}),
@@ -310,7 +319,8 @@ class Runner:
                           zenoh_mode=self.node_mode, zenoh_connect=self.node_connect,
                           zenoh_listen=self._node_listen(), rerun=rerun, incarnation=incarnation, source=spec.is_source,
                           entry=entry, secrets=spec.manifest.secrets, eos_key=self.eos_key,
-                          zenoh_extra=self.node_extra)
+                          zenoh_extra=self.node_extra,
+                          host=(pipe.host_of(spec.id) or "") if pipe.hosts else "")
 
     def _node_listen(self) -> list | None:
         """Where a peer node listens for the other peers: a socket of its own in the run's
