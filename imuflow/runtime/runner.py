@@ -317,7 +317,8 @@ class Runner:
                           service_name=spec.manifest.name, params=spec.params, inputs=inputs,
                           outputs=outputs, run_id=self.run_id, run_dir=str(self.run_dir),
                           zenoh_mode=self.node_mode, zenoh_connect=self.node_connect,
-                          zenoh_listen=self._node_listen(), rerun=rerun, incarnation=incarnation, source=spec.is_source,
+                          zenoh_listen=self._node_listen(), rerun=rerun,
+                          incarnation=incarnation, source=spec.is_source,
                           entry=entry, secrets=spec.manifest.secrets, eos_key=self.eos_key,
                           zenoh_extra=self.node_extra,
                           host=(pipe.host_of(spec.id) or "") if pipe.hosts else "")
