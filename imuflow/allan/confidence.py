@@ -42,6 +42,7 @@ __all__ = [
     "alpha_from_model",
     "sigma_err_ieee",
     "ALPHA_OF_TERM",
+    "unified_interval",
 ]
 
 ONE_SIGMA = math.erf(1.0 / math.sqrt(2.0))
@@ -382,3 +383,66 @@ def sigma_err_ieee(n_samples, m):
     r = float(n_samples) / np.asarray(m, dtype=np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(r > 1, 1.0 / np.sqrt(2.0 * (r - 1.0)), np.inf)
+
+
+@lru_cache(maxsize=8)
+def _unified_belt(confidence):
+    """The Feldman-Cousins belt of a unit Gaussian with mean mu >= 0: (mu, x1, x2) on a grid,
+    [x1(mu), x2(mu)] the acceptance interval of likelihood-ratio ordering."""
+    from scipy.special import ndtr
+    mus = np.concatenate([np.linspace(0.0, 6.0, 1201), np.linspace(6.01, 40.0, 200)])
+    mu = mus[1:]
+
+    def lower(b):
+        # the other end of the interval with the likelihood ratio of b (> mu):
+        # R(x) = exp(-(x-mu)^2/2) for x >= 0, exp(x mu - mu^2/2) below 0
+        return np.where(b <= 2.0 * mu, 2.0 * mu - b, (mu * mu - (b - mu) ** 2) / (2.0 * mu))
+
+    # bisection on the upper end b in (mu, mu + 10), for every mu at once: the probability
+    # inside [lower(b), b] rises with b
+    lo_b, hi_b = mu.copy(), mu + 10.0
+    for _ in range(60):
+        mid = 0.5 * (lo_b + hi_b)
+        inside = ndtr(mid - mu) - ndtr(lower(mid) - mu)
+        up = inside < confidence
+        lo_b = np.where(up, mid, lo_b)
+        hi_b = np.where(up, hi_b, mid)
+    b = 0.5 * (lo_b + hi_b)
+    # mu = 0: the interval is [-inf, b], one-sided
+    x1 = np.concatenate([[-np.inf], lower(b)])
+    x2 = np.concatenate([[stats.norm.ppf(confidence)], b])
+    return mus, x1, x2
+
+
+def unified_interval(x, confidence=ONE_SIGMA):
+    """Feldman-Cousins unified interval for the mean mu >= 0 of a unit Gaussian observed at x.
+
+    G. J. Feldman and R. D. Cousins, "Unified approach to the classical statistical analysis
+    of small signals", Phys. Rev. D 57, 3873 (1998), section IV.B: the acceptance interval
+    of each mu is ordered by the likelihood ratio P(x | mu) / P(x | max(0, x)); the interval
+    is every mu whose acceptance interval holds x. It covers at the nominal level for every
+    mu >= 0 and passes by itself from an upper limit (small or negative x) to a two-sided
+    interval, so that reporting a term as "not detected" with [0, hi] does not under-cover
+    where the decision is made on the same data (the "flip-flopping" of section II).
+
+    Parameters
+    ----------
+    x : float
+        The estimate divided by its standard error (may be negative).
+    confidence : float
+
+    Returns
+    -------
+    lo, hi : float
+        In units of the standard error.
+    """
+    mus, x1, x2 = _unified_belt(float(confidence))
+    x = float(x)
+    if x > 30.0:
+        z = stats.norm.ppf((1.0 + confidence) / 2.0)
+        return x - z, x + z
+    ok = np.isfinite(x1)
+    # x1 and x2 rise with mu: hi is where x1(mu) = x, lo where x2(mu) = x
+    hi = float(np.interp(x, x1[ok], mus[ok])) if x >= x1[ok][0] else float(mus[ok][0])
+    lo = 0.0 if x <= x2[0] else float(np.interp(x, x2, mus))
+    return lo, hi

@@ -58,7 +58,9 @@ import numpy as np
 from scipy import optimize, stats
 
 from imuflow.allan.confidence import (ONE_SIGMA, alpha_from_model, chi2_interval, edf_for,
-                                      edf_greenhall, noise_alpha_from_slope)
+                                      edf_greenhall, noise_alpha_from_slope,
+                                      unified_interval)
+from imuflow.allan.covariance import avar_covariance
 from imuflow.allan.guards import check_model_band, check_taus, finding
 from imuflow.allan.model import FACTORS, POWERS, TERMS
 from imuflow.allan.result import AXES, TERM_UNITS, AllanResult, AxisResult, NoiseTerm, sensor_of
@@ -350,7 +352,7 @@ def _sandwich(A, sd, Sigma, cols):
 
 def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sensor="gyro",
              confidence=ONE_SIGMA, terms=TERMS, tau_range=None, edf_func=None, iterations=3,
-             correlated=True, drop=(), drop_note=""):
+             correlated=True, drop=(), drop_note="", avar_cov=None):
     """Weighted non-negative least-squares fit of the five-term model.
 
     Parameters
@@ -389,6 +391,12 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         :func:`select_terms`): reported not detected with a one-sided upper bound.
     drop_note : str
         Note of the dropped terms.
+    avar_cov : callable, optional
+        ``avar_cov(coeffs) -> (k, k)`` covariance of the Allan variance estimates at every
+        tau of ``taus`` for the model ``coeffs`` (the exact finite-record covariance of a
+        mixture, :func:`imuflow.allan.covariance.avar_covariance`). When given it sets the
+        weights (instead of Greenhall's EDF of the dominant term) and the tau-tau covariance
+        of the bounds, whatever ``correlated``.
 
     Returns
     -------
@@ -434,6 +442,11 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         model = A @ c
         if not np.any(model > 0):
             return empty("the fit found no noise (constant signal?)")
+        if avar_cov is not None:
+            var = np.diag(avar_cov(c))[idx]
+            if np.all(np.isfinite(var) & (var > 0)):
+                sd = np.sqrt(var)
+                continue
         if edf_func is not None:
             alpha = alpha_from_model(taus, c)
             full_edf = np.asarray(edf_func(alpha), dtype=np.float64)
@@ -449,27 +462,44 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
     model = A @ c
 
     k = idx.size
-    if correlated and fs_hz is not None and n_samples is not None:
+    Sigma = None
+    exact = False
+    if avar_cov is not None:
+        # the exact covariance of the estimates for the fitted mixture (the weights sd of
+        # the fit stay those it was made with: the sandwich needs them)
+        S_fit = avar_cov(c)[np.ix_(idx, idx)]
+        if np.all(np.isfinite(S_fit)) and np.all(np.diag(S_fit) > 0):
+            Sigma = S_fit
+            exact = True
+            full_edf = np.full(taus.shape, np.nan)
+            full_edf[idx] = 2.0 * model ** 2 / np.diag(Sigma)
+    if Sigma is None and correlated and fs_hz is not None and n_samples is not None:
         mm = np.round(tu * fs_hz) if m is None else np.asarray(m, dtype=np.float64)[idx]
         span = np.maximum(1.0, n_samples + 1 - order * mm)
         rho = avar_correlation(mm, fs_hz, c, span)
-    else:
-        rho = np.eye(k)
-    Sigma = rho * np.outer(sd, sd)
+        Sigma = rho * np.outer(sd, sd)
+    elif Sigma is None:
+        Sigma = np.diag(sd ** 2)
     active = np.flatnonzero((c > 0) & free)
-    # the covariance scaled by the reduced chi-square (Birge ratio; as scipy's curve_fit
-    # without absolute_sigma): widens every bound where the model misses the data by more
-    # than their errors allow, and narrows them where the asymptotic tau-tau covariance is
-    # larger than the scatter shows (long records: chi2 / dof about 0.6 in simulation);
-    # with few degrees of freedom the ratio is too noisy to narrow by
     resid = a - model
     dof = k - active.size
     birge = 1.0
     chi2 = generalised_chi2(resid, Sigma)
-    if dof > 0:
+    if exact:
+        # the covariance is known (exact for the fitted model), not estimated: the bounds
+        # take it as it is (scipy's absolute_sigma), widened by the reduced chi-square only
+        # where the model misses the data beyond their scatter (chi2 above its 95 % point)
+        if dof > 0 and chi2 > stats.chi2.ppf(0.95, dof):
+            birge = chi2 / dof
+    elif dof > 0:
+        # the asymptotic covariance scaled by the reduced chi-square (Birge ratio; as
+        # scipy's curve_fit without absolute_sigma): widens every bound where the model
+        # misses the data by more than their errors allow, and narrows them where the
+        # asymptotic tau-tau covariance is larger than the scatter shows; with few degrees
+        # of freedom the ratio is too noisy to narrow by
         birge = chi2 / dof if dof >= _BIRGE_MIN_DOF else max(1.0, chi2 / dof)
         birge = max(birge, _BIRGE_FLOOR)
-    if dof >= _BIRGE_MIN_DOF:
+    if dof >= _BIRGE_MIN_DOF and not exact:
         # a covariance scaled by an estimated chi2 / dof has Student-t, not normal, tails
         # with dof degrees of freedom: the bounds at the two-sided level take t's quantile
         qt = (1.0 + confidence) / 2.0
@@ -481,9 +511,9 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         cov[np.ix_(active, active)] = V
     lo_q = (1.0 - confidence) / 2.0
     hi_q = (1.0 + confidence) / 2.0
-    # a dropped term is one whose estimate came out small: its upper bound at the upper
-    # quantile of the two-sided level, not the one-sided one, so that it still covers
-    z1 = stats.norm.ppf(hi_q)
+    # a term not detected gets the upper end of the Feldman-Cousins unified interval of its
+    # coefficient (c >= 0) from the fit with the term free: c^ / s -> [0, hi]; it covers at
+    # ``confidence`` whatever the true value, though the same data decided "not detected"
 
     contrib = c[None, :] * tu[:, None] ** POWERS[None, :]
     dominant = np.argmax(contrib, axis=1)
@@ -522,10 +552,31 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
                                math.sqrt(c_hi / f), units[t], tmin, tmax, "nnls", True, note)
         else:
             cols = np.union1d(active, [j]).astype(int)
-            V, B = _sandwich(A_all, sd, Sigma_b, cols)
             pos = int(np.flatnonzero(cols == j)[0])
-            c_free = float((B @ a)[pos])
-            up = max(0.0, c_free) + z1 * math.sqrt(max(V[pos, pos], 0.0))
+            sd_t, Sigma_t = sd, Sigma_b
+            up = 0.0
+            for _ in range(4 if exact else 1):
+                V, B = _sandwich(A_all, sd_t, Sigma_t, cols)
+                c_free = float((B @ a)[pos])
+                s_free = math.sqrt(max(V[pos, pos], 0.0))
+                if not s_free > 0.0:
+                    up = max(0.0, c_free)
+                    break
+                new = unified_interval(c_free / s_free, confidence)[1] * s_free
+                if abs(new - up) <= 1e-3 * new:
+                    up = new
+                    break
+                up = new
+                if exact:
+                    # the scatter of the estimates where the term is at its upper limit
+                    # (Neyman: the acceptance interval of a value is made with the
+                    # distribution at that value), not where it is absent
+                    c_t = c.copy()
+                    c_t[j] = up
+                    S_t = avar_cov(c_t)[np.ix_(idx, idx)]
+                    if not (np.all(np.isfinite(S_t)) and np.all(np.diag(S_t) > 0)):
+                        break
+                    sd_t, Sigma_t = np.sqrt(np.diag(S_t)), S_t * birge
             why = drop_note if t in drop and drop_note else "not detected"
             out[t] = NoiseTerm(t, 0.0, 0.0, math.sqrt(up / f), units[t], float(tu[0]),
                                float(tu[-1]), "nnls", False,
@@ -652,11 +703,9 @@ def _widen(term, spread, confidence):
         return term
     zs = stats.norm.ppf((1.0 + confidence) / 2.0) * spread
     if not term.valid:
-        if term.value != 0.0 or not term.hi > 0:
-            return term
-        # not detected: [0, hi], hi raised to cover the candidate models that kept it
-        return NoiseTerm(term.name, 0.0, 0.0, math.hypot(term.hi, zs), term.unit,
-                         term.tau_min_s, term.tau_max_s, term.method, False, term.note)
+        # not detected: [0, hi] is the profile upper limit of the model that keeps the term
+        # (fit_nnls), i.e. of the candidate that the spread would add: nothing to widen
+        return term
     lo = term.value - math.hypot(term.value - term.lo, zs)
     hi = term.value + math.hypot(term.hi - term.value, zs)
     note = term.note
@@ -746,6 +795,29 @@ def edf_segmented(dev, alpha):
     return out
 
 
+def _exact_avar_cov(dev, mask):
+    """``coeffs -> (k, k)`` exact covariance of the Allan variance estimates at the taus of
+    ``mask`` (NaN elsewhere), for a fully overlapping ADEV of one contiguous record; None for
+    any other estimator (strided, segmented, modified, Hadamard, total), which keeps
+    Greenhall's EDF and the asymptotic tau-tau correlation."""
+    m = dev.m.astype(np.int64)
+    if dev.kind != "oadev" or not mask.any() or int(dev.meta.get("segments", 1)) != 1:
+        return None
+    full = dev.n_samples + 1 - 2 * m
+    if np.any(dev.stride[mask] != 1) or np.any(dev.n_terms[mask] != full[mask]):
+        return None
+    sel = np.flatnonzero(mask & (full >= 1))
+    if sel.size < 2:
+        return None
+    k = m.size
+
+    def cov(coeffs):
+        out = np.full((k, k), np.nan)
+        out[np.ix_(sel, sel)] = avar_covariance(m[sel], full[sel], dev.fs_hz, coeffs)
+        return out
+    return cov
+
+
 def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
                   fit_tau_range=None, terms=TERMS, warnings=None, static=None,
                   sensor_time_ns=None):
@@ -795,6 +867,7 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
         if key not in memo:
             memo[key] = edf_segmented(dev, alpha)
         return memo[key].copy()
+    avar_cov = _exact_avar_cov(dev, fit_mask)
     results = []
     for j, name in enumerate(axes):
         sensor = sensor_of(name)
@@ -814,7 +887,7 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
             np.where(use, dev.taus, np.nan), np.where(use, y, np.nan), edf0, m=dev.m,
             fs_hz=dev.fs_hz, n_samples=dev.n_samples, order=dev.order, sensor=sensor,
             confidence=confidence, terms=terms,
-            edf_func=edf_of)
+            edf_func=edf_of, avar_cov=avar_cov)
         spread = info.get("selection_spread", {})
         terms_out = {t: _widen(v, spread.get(t, 0.0), confidence)
                      for t, v in terms_out.items()}
