@@ -36,8 +36,12 @@ Two methods:
     with Sigma_ij = rho_ij s_i s_j, rho from the asymptotic spectral formula
     rho_ij ~ int |H_i|^2 |H_j|^2 S^2 df / sqrt(...) for the fitted PSD S (discrete Allan
     transfer function H); each coefficient gets a Satterthwaite EDF 2 C^2 / var(C) and a
-    chi-square interval, mapped to the parameter. A term the fit sets to zero is reported
-    as not detected, with a one-sided upper bound.
+    chi-square interval, mapped to the parameter. With the exact covariance of the
+    estimates (:mod:`imuflow.allan.covariance`, fully overlapping ADEV of one record) it
+    replaces Greenhall's EDF and the asymptotic rho in the weights and the sandwich. A term
+    the fit sets to zero is reported as not detected, with the Feldman-Cousins unified
+    interval of its coefficient (Feldman & Cousins 1998), from the fit with the term free
+    and the scatter at its upper limit: [0, hi] for an estimate near or below zero.
 
 ``select_terms``
     The terms the data support: backward elimination by Akaike's information criterion on
@@ -350,9 +354,52 @@ def _sandwich(A, sd, Sigma, cols):
     return B @ Sigma @ B.T, B
 
 
+def _unified_edges(j, cols, c, a, A, idx, avar_cov, scale, confidence, iterations=20):
+    """Feldman-Cousins interval (lo, hi) of coefficient ``j`` with the scatter of the
+    estimates taken where the coefficient is at each end (Neyman: a value's acceptance
+    interval is made with the law at that value; the covariance of Allan variances grows
+    with the terms). The fit with columns ``cols`` is redone at each trial value, with the
+    weights and covariance of the model ``c`` with c_j set to it. Returns (lo, hi,
+    converged)."""
+    pos = int(np.flatnonzero(cols == j)[0])
+
+    def at(mu):
+        c_t = c.copy()
+        c_t[j] = mu
+        S_t = avar_cov(c_t)[np.ix_(idx, idx)] * scale
+        d = np.diag(S_t)
+        if not (np.all(np.isfinite(S_t)) and np.all(d > 0)):
+            return None
+        V, B = _sandwich(A, np.sqrt(d), S_t, cols)
+        return float((B @ a)[pos]), math.sqrt(max(V[pos, pos], 0.0))
+
+    first = at(max(c[j], 0.0))
+    if first is None or not first[1] > 0:
+        v = max(c[j], 0.0)
+        return v, v, False
+    edges, ok = [], True
+    for side in (0, 1):
+        cf, sf = first
+        mu = unified_interval(cf / sf, confidence)[side] * sf
+        done = False
+        for _ in range(iterations):
+            got = at(mu)
+            if got is None or not got[1] > 0:
+                break
+            cf, sf = got
+            new = unified_interval(cf / sf, confidence)[side] * sf
+            if abs(new - mu) <= 1e-4 * max(abs(new), sf):
+                mu, done = new, True
+                break
+            mu = new
+        ok &= done
+        edges.append(max(0.0, mu))
+    return edges[0], edges[1], ok
+
+
 def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sensor="gyro",
              confidence=ONE_SIGMA, terms=TERMS, tau_range=None, edf_func=None, iterations=3,
-             correlated=True, drop=(), drop_note="", avar_cov=None):
+             correlated=True, drop=(), drop_note="", avar_cov=None, bounds=True):
     """Weighted non-negative least-squares fit of the five-term model.
 
     Parameters
@@ -396,7 +443,10 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         tau of ``taus`` for the model ``coeffs`` (the exact finite-record covariance of a
         mixture, :func:`imuflow.allan.covariance.avar_covariance`). When given it sets the
         weights (instead of Greenhall's EDF of the dominant term) and the tau-tau covariance
-        of the bounds, whatever ``correlated``.
+        of the bounds, whatever ``correlated``, and every term's bounds are the
+        Feldman-Cousins interval of its coefficient with the scatter at each end.
+    bounds : bool
+        False: the coefficients only (the terms' bounds are NaN), for the selection's trials.
 
     Returns
     -------
@@ -511,9 +561,11 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         cov[np.ix_(active, active)] = V
     lo_q = (1.0 - confidence) / 2.0
     hi_q = (1.0 + confidence) / 2.0
-    # a term not detected gets the upper end of the Feldman-Cousins unified interval of its
-    # coefficient (c >= 0) from the fit with the term free: c^ / s -> [0, hi]; it covers at
-    # ``confidence`` whatever the true value, though the same data decided "not detected"
+    info = {"coeffs": c, "edf": full_edf, "alpha": alpha, "used": use, "cov": cov,
+            "birge": birge, "tau_range": (float(tu[0]), float(tu[-1])), "chi2": chi2,
+            "Sigma": Sigma, "idx": idx, "n_free": int(active.size)}
+    if not bounds:
+        return empty("bounds not computed")[0], info
 
     contrib = c[None, :] * tu[:, None] ** POWERS[None, :]
     dominant = np.argmax(contrib, axis=1)
@@ -534,7 +586,14 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         else:
             tmin, tmax = float(tu[where[0]]), float(tu[where[-1]])
         f = FACTORS[j]
-        if c[j] > 0:
+        if c[j] > 0 and exact:
+            c_lo, c_hi, ok = _unified_edges(j, active, c, a, A_all, idx, avar_cov, birge,
+                                            confidence)
+            if not ok:
+                note = (note + "; " if note else "") + "poorly determined"
+            out[t] = NoiseTerm(t, math.sqrt(c[j] / f), math.sqrt(c_lo / f),
+                               math.sqrt(c_hi / f), units[t], tmin, tmax, "nnls", True, note)
+        elif c[j] > 0:
             var = cov[j, j]
             nu = 2.0 * c[j] ** 2 / var if var > 0 else math.inf
             if not math.isfinite(nu):
@@ -551,39 +610,28 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
             out[t] = NoiseTerm(t, math.sqrt(c[j] / f), math.sqrt(c_lo / f),
                                math.sqrt(c_hi / f), units[t], tmin, tmax, "nnls", True, note)
         else:
+            # not detected: the Feldman-Cousins interval of the coefficient from the fit
+            # with the term free; it covers at ``confidence`` whatever the true value,
+            # though the same data decided "not detected" (no flip-flopping, FC section II)
             cols = np.union1d(active, [j]).astype(int)
-            pos = int(np.flatnonzero(cols == j)[0])
-            sd_t, Sigma_t = sd, Sigma_b
-            up = 0.0
-            for _ in range(4 if exact else 1):
-                V, B = _sandwich(A_all, sd_t, Sigma_t, cols)
+            if exact:
+                low, up, _ = _unified_edges(j, cols, c, a, A_all, idx, avar_cov, birge,
+                                            confidence)
+            else:
+                V, B = _sandwich(A_all, sd, Sigma_b, cols)
+                pos = int(np.flatnonzero(cols == j)[0])
                 c_free = float((B @ a)[pos])
                 s_free = math.sqrt(max(V[pos, pos], 0.0))
-                if not s_free > 0.0:
-                    up = max(0.0, c_free)
-                    break
-                new = unified_interval(c_free / s_free, confidence)[1] * s_free
-                if abs(new - up) <= 1e-3 * new:
-                    up = new
-                    break
-                up = new
-                if exact:
-                    # the scatter of the estimates where the term is at its upper limit
-                    # (Neyman: the acceptance interval of a value is made with the
-                    # distribution at that value), not where it is absent
-                    c_t = c.copy()
-                    c_t[j] = up
-                    S_t = avar_cov(c_t)[np.ix_(idx, idx)]
-                    if not (np.all(np.isfinite(S_t)) and np.all(np.diag(S_t) > 0)):
-                        break
-                    sd_t, Sigma_t = np.sqrt(np.diag(S_t)), S_t * birge
+                if s_free > 0:
+                    low, up = (v * s_free for v in unified_interval(c_free / s_free,
+                                                                    confidence))
+                else:
+                    low, up = 0.0, max(0.0, c_free)
             why = drop_note if t in drop and drop_note else "not detected"
-            out[t] = NoiseTerm(t, 0.0, 0.0, math.sqrt(up / f), units[t], float(tu[0]),
-                               float(tu[-1]), "nnls", False,
-                               f"{why}; hi is a one-sided upper bound")
-    info = {"coeffs": c, "edf": full_edf, "alpha": alpha, "used": use, "cov": cov,
-            "birge": birge, "tau_range": (float(tu[0]), float(tu[-1])), "chi2": chi2,
-            "Sigma": Sigma, "idx": idx, "n_free": int(active.size)}
+            out[t] = NoiseTerm(t, 0.0, math.sqrt(min(low, up) / f), math.sqrt(up / f), units[t],
+                               float(tu[0]), float(tu[-1]), "nnls", False,
+                               f"{why}; [lo, hi] is the Feldman-Cousins interval (hi an "
+                               "upper limit)")
     return out, info
 
 
@@ -640,7 +688,7 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     Sigma = info["Sigma"]
     a = np.asarray(dev, dtype=np.float64)[idx] ** 2
     A = np.asarray(taus, dtype=np.float64)[idx][:, None] ** POWERS[None, :]
-    quick = dict(kw, correlated=False)
+    quick = dict(kw, correlated=False, bounds=False)
 
     def score(coeffs):
         k = int(np.count_nonzero(coeffs > 0))
@@ -685,10 +733,14 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     w /= w.sum()
     spread = {}
     for t in terms:
-        # a dropped term too (its value 0): its upper bound then covers the models that
-        # kept it
+        # over the candidates that keep t: whether t itself is there is in its own
+        # (Feldman-Cousins) interval; the spread adds how the other terms' selection moves it
+        keep = np.array([v[t] > 0 for _, _, v in seen])
+        if not chosen_v[t] > 0 or not keep.any():
+            spread[t] = 0.0
+            continue
         d2 = np.array([(v[t] - chosen_v[t]) ** 2 for _, _, v in seen])
-        spread[t] = float(math.sqrt(np.sum(w * d2)))
+        spread[t] = float(math.sqrt(np.sum(w[keep] * d2[keep]) / np.sum(w[keep])))
     info["selection"] = {"criterion": "AIC", "selected": list(present),
                          "dropped": {t: float(g) for t, g in gains.items()},
                          "aic": float(best), "alternatives": alts}
