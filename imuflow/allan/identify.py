@@ -702,6 +702,7 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     best = score(c)
     seen = [(tuple(present), best, values(c))]
     gains = {}
+    rise = {}
     while len(present) > 1:
         trials = []
         for t in present:
@@ -712,6 +713,8 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
             trials.append((sc, t))
         sc, t = min(trials)
         if sc >= best:
+            # the terms kept: how much chi2 rises without each (a likelihood-ratio statistic)
+            rise = {x: float(s_x - best + penalty) for s_x, x in trials}
             break
         gains[t] = best - sc
         best = sc
@@ -743,7 +746,8 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
         spread[t] = float(math.sqrt(np.sum(w[keep] * d2[keep]) / np.sum(w[keep])))
     info["selection"] = {"criterion": "AIC", "selected": list(present),
                          "dropped": {t: float(g) for t, g in gains.items()},
-                         "aic": float(best), "alternatives": alts}
+                         "aic": float(best), "alternatives": alts,
+                         "chi2_rise_without": rise}
     info["selection_spread"] = spread
     return out, info
 
@@ -961,7 +965,11 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
         ax_warn.extend(f["message"] for f in misfit)
         r = terms_out["R"]
         named = any(f.get("code") == "drift_ramp" and f.get("axis") == name for f in findings)
-        if r.valid and r.value > 0 and not named:
+        # AIC keeps a term that lowers chi2 by 2 (a chance of about 8 % for an absent term
+        # with a positive coefficient); a named drift is a claim about the record: the ramp
+        # must also pass the likelihood-ratio test at 95 % (chi2 rise 3.84 without it)
+        rise_r = info.get("selection", {}).get("chi2_rise_without", {}).get("R", math.inf)
+        if r.valid and r.value > 0 and not named and rise_r >= stats.chi2.ppf(0.95, 1):
             # a rate ramp in a static record is a drift (temperature, warm-up), not noise
             per_h, unit = (r.value * 3600.0 * 3600.0 / DEG, "deg/h") if sensor == "gyro" \
                 else (r.value * 3600.0, "m/s^2")
