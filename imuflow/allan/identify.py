@@ -38,16 +38,20 @@ Two methods:
     transfer function H); each coefficient gets a Satterthwaite EDF 2 C^2 / var(C) and a
     chi-square interval, mapped to the parameter. With the exact covariance of the
     estimates (:mod:`imuflow.allan.covariance`, fully overlapping ADEV of one record) it
-    replaces Greenhall's EDF and the asymptotic rho in the weights and the sandwich. A term
-    the fit sets to zero is reported as not detected, with the Feldman-Cousins unified
-    interval of its coefficient (Feldman & Cousins 1998), from the fit with the term free
-    and the scatter at its upper limit: [0, hi] for an estimate near or below zero.
+    replaces Greenhall's EDF and the asymptotic rho in the weights and the sandwich, is
+    taken as known (widened by chi2 / dof only where chi2 exceeds its 95 % point), and
+    every term's bounds are the Feldman-Cousins unified interval of its coefficient
+    (Feldman & Cousins 1998), the fit redone with the scatter at each end of the interval.
+    A term the fit sets to zero is reported as not detected with that interval from the
+    fit with the term free: [0, hi] for an estimate near or below zero (without the exact
+    covariance: the same interval with the scatter of the fit).
 
 ``select_terms``
     The terms the data support: backward elimination by Akaike's information criterion on
     the generalised chi2 (a term stays when it lowers chi2 by more than 2); the bounds
     include the Akaike-weighted spread of each value over the candidate models (Burnham &
-    Anderson 2002, eq. 4.9). :func:`finish_result` then checks the model against the 95 %
+    Anderson 2002, eq. 4.9) over the candidates that keep the term (its own presence is in
+    its Feldman-Cousins interval). :func:`finish_result` then checks the model against the 95 %
     band of the measured curve (:func:`imuflow.allan.guards.check_model_band`), names each
     region that does not fit and why, and puts the slope read-offs beside the fit with their
     agreement (:func:`agreement`).
@@ -669,13 +673,14 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     Returns
     -------
     terms_out : dict[str, NoiseTerm]
-        The fit on the selected terms; a term dropped is not detected, with a one-sided
-        upper bound, and its note says by how much AIC rose when it was kept.
+        The fit on the selected terms; a term dropped is not detected, with its
+        Feldman-Cousins interval ([0, upper limit] where its estimate is near zero).
     info : dict
         :func:`fit_nnls`'s, plus "selection": {"criterion", "selected", "dropped":
         {term: AIC rise when kept}, "aic": of the selection, "alternatives": [(terms,
-        delta AIC, values)] within 2 of the best} and "selection_spread": {term: the
-        Akaike-weighted rms of value - value of each candidate model}.
+        delta AIC, values)] within 2 of the best, "chi2_rise_without": {kept term: chi2
+        rise without it}} and "selection_spread": {term: the Akaike-weighted rms of value -
+        value over the candidate models that keep the term (0 for a term dropped)}.
     """
     full, info = fit_nnls(taus, dev, edf, terms=terms, **kw)
     c = info["coeffs"]

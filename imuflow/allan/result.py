@@ -136,7 +136,8 @@ class AxisResult:
     selection : dict
         Which terms the data support (:func:`imuflow.allan.identify.select_terms`):
         "criterion", "selected", "dropped" {term: AIC rise when kept}, "aic",
-        "alternatives" [(terms, delta AIC, values)].
+        "alternatives" [(terms, delta AIC, values)], "chi2_rise_without" {kept term: rise
+        of chi2 without it}.
     band : dict
         Whether the model lies inside the 95 % band of the measured deviation
         (:func:`imuflow.allan.guards.check_model_band`): "confidence", "inside_fraction",
