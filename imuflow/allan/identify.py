@@ -36,14 +36,22 @@ Two methods:
     with Sigma_ij = rho_ij s_i s_j, rho from the asymptotic spectral formula
     rho_ij ~ int |H_i|^2 |H_j|^2 S^2 df / sqrt(...) for the fitted PSD S (discrete Allan
     transfer function H); each coefficient gets a Satterthwaite EDF 2 C^2 / var(C) and a
-    chi-square interval, mapped to the parameter. A term the fit sets to zero is reported
-    as not detected, with a one-sided upper bound.
+    chi-square interval, mapped to the parameter. With the exact covariance of the
+    estimates (:mod:`imuflow.allan.covariance`, fully overlapping ADEV of one record) it
+    replaces Greenhall's EDF and the asymptotic rho in the weights and the sandwich, is
+    taken as known (widened by chi2 / dof only where chi2 exceeds its 95 % point), and
+    every term's bounds are the Feldman-Cousins unified interval of its coefficient
+    (Feldman & Cousins 1998), the fit redone with the scatter at each end of the interval.
+    A term the fit sets to zero is reported as not detected with that interval from the
+    fit with the term free: [0, hi] for an estimate near or below zero (without the exact
+    covariance: the same interval with the scatter of the fit).
 
 ``select_terms``
     The terms the data support: backward elimination by Akaike's information criterion on
     the generalised chi2 (a term stays when it lowers chi2 by more than 2); the bounds
     include the Akaike-weighted spread of each value over the candidate models (Burnham &
-    Anderson 2002, eq. 4.9). :func:`finish_result` then checks the model against the 95 %
+    Anderson 2002, eq. 4.9) over the candidates that keep the term (its own presence is in
+    its Feldman-Cousins interval). :func:`finish_result` then checks the model against the 95 %
     band of the measured curve (:func:`imuflow.allan.guards.check_model_band`), names each
     region that does not fit and why, and puts the slope read-offs beside the fit with their
     agreement (:func:`agreement`).
@@ -58,7 +66,9 @@ import numpy as np
 from scipy import optimize, stats
 
 from imuflow.allan.confidence import (ONE_SIGMA, alpha_from_model, chi2_interval, edf_for,
-                                      edf_greenhall, noise_alpha_from_slope)
+                                      edf_greenhall, noise_alpha_from_slope,
+                                      unified_interval)
+from imuflow.allan.covariance import avar_covariance
 from imuflow.allan.guards import check_model_band, check_taus, finding
 from imuflow.allan.model import FACTORS, POWERS, TERMS
 from imuflow.allan.result import AXES, TERM_UNITS, AllanResult, AxisResult, NoiseTerm, sensor_of
@@ -348,9 +358,52 @@ def _sandwich(A, sd, Sigma, cols):
     return B @ Sigma @ B.T, B
 
 
+def _unified_edges(j, cols, c, a, A, idx, avar_cov, scale, confidence, iterations=20):
+    """Feldman-Cousins interval (lo, hi) of coefficient ``j`` with the scatter of the
+    estimates taken where the coefficient is at each end (Neyman: a value's acceptance
+    interval is made with the law at that value; the covariance of Allan variances grows
+    with the terms). The fit with columns ``cols`` is redone at each trial value, with the
+    weights and covariance of the model ``c`` with c_j set to it. Returns (lo, hi,
+    converged)."""
+    pos = int(np.flatnonzero(cols == j)[0])
+
+    def at(mu):
+        c_t = c.copy()
+        c_t[j] = mu
+        S_t = avar_cov(c_t)[np.ix_(idx, idx)] * scale
+        d = np.diag(S_t)
+        if not (np.all(np.isfinite(S_t)) and np.all(d > 0)):
+            return None
+        V, B = _sandwich(A, np.sqrt(d), S_t, cols)
+        return float((B @ a)[pos]), math.sqrt(max(V[pos, pos], 0.0))
+
+    first = at(max(c[j], 0.0))
+    if first is None or not first[1] > 0:
+        v = max(c[j], 0.0)
+        return v, v, False
+    edges, ok = [], True
+    for side in (0, 1):
+        cf, sf = first
+        mu = unified_interval(cf / sf, confidence)[side] * sf
+        done = False
+        for _ in range(iterations):
+            got = at(mu)
+            if got is None or not got[1] > 0:
+                break
+            cf, sf = got
+            new = unified_interval(cf / sf, confidence)[side] * sf
+            if abs(new - mu) <= 1e-4 * max(abs(new), sf):
+                mu, done = new, True
+                break
+            mu = new
+        ok &= done
+        edges.append(max(0.0, mu))
+    return edges[0], edges[1], ok
+
+
 def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sensor="gyro",
              confidence=ONE_SIGMA, terms=TERMS, tau_range=None, edf_func=None, iterations=3,
-             correlated=True, drop=(), drop_note=""):
+             correlated=True, drop=(), drop_note="", avar_cov=None, bounds=True):
     """Weighted non-negative least-squares fit of the five-term model.
 
     Parameters
@@ -389,6 +442,15 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         :func:`select_terms`): reported not detected with a one-sided upper bound.
     drop_note : str
         Note of the dropped terms.
+    avar_cov : callable, optional
+        ``avar_cov(coeffs) -> (k, k)`` covariance of the Allan variance estimates at every
+        tau of ``taus`` for the model ``coeffs`` (the exact finite-record covariance of a
+        mixture, :func:`imuflow.allan.covariance.avar_covariance`). When given it sets the
+        weights (instead of Greenhall's EDF of the dominant term) and the tau-tau covariance
+        of the bounds, whatever ``correlated``, and every term's bounds are the
+        Feldman-Cousins interval of its coefficient with the scatter at each end.
+    bounds : bool
+        False: the coefficients only (the terms' bounds are NaN), for the selection's trials.
 
     Returns
     -------
@@ -434,6 +496,11 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         model = A @ c
         if not np.any(model > 0):
             return empty("the fit found no noise (constant signal?)")
+        if avar_cov is not None:
+            var = np.diag(avar_cov(c))[idx]
+            if np.all(np.isfinite(var) & (var > 0)):
+                sd = np.sqrt(var)
+                continue
         if edf_func is not None:
             alpha = alpha_from_model(taus, c)
             full_edf = np.asarray(edf_func(alpha), dtype=np.float64)
@@ -449,27 +516,44 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
     model = A @ c
 
     k = idx.size
-    if correlated and fs_hz is not None and n_samples is not None:
+    Sigma = None
+    exact = False
+    if avar_cov is not None:
+        # the exact covariance of the estimates for the fitted mixture (the weights sd of
+        # the fit stay those it was made with: the sandwich needs them)
+        S_fit = avar_cov(c)[np.ix_(idx, idx)]
+        if np.all(np.isfinite(S_fit)) and np.all(np.diag(S_fit) > 0):
+            Sigma = S_fit
+            exact = True
+            full_edf = np.full(taus.shape, np.nan)
+            full_edf[idx] = 2.0 * model ** 2 / np.diag(Sigma)
+    if Sigma is None and correlated and fs_hz is not None and n_samples is not None:
         mm = np.round(tu * fs_hz) if m is None else np.asarray(m, dtype=np.float64)[idx]
         span = np.maximum(1.0, n_samples + 1 - order * mm)
         rho = avar_correlation(mm, fs_hz, c, span)
-    else:
-        rho = np.eye(k)
-    Sigma = rho * np.outer(sd, sd)
+        Sigma = rho * np.outer(sd, sd)
+    elif Sigma is None:
+        Sigma = np.diag(sd ** 2)
     active = np.flatnonzero((c > 0) & free)
-    # the covariance scaled by the reduced chi-square (Birge ratio; as scipy's curve_fit
-    # without absolute_sigma): widens every bound where the model misses the data by more
-    # than their errors allow, and narrows them where the asymptotic tau-tau covariance is
-    # larger than the scatter shows (long records: chi2 / dof about 0.6 in simulation);
-    # with few degrees of freedom the ratio is too noisy to narrow by
     resid = a - model
     dof = k - active.size
     birge = 1.0
     chi2 = generalised_chi2(resid, Sigma)
-    if dof > 0:
+    if exact:
+        # the covariance is known (exact for the fitted model), not estimated: the bounds
+        # take it as it is (scipy's absolute_sigma), widened by the reduced chi-square only
+        # where the model misses the data beyond their scatter (chi2 above its 95 % point)
+        if dof > 0 and chi2 > stats.chi2.ppf(0.95, dof):
+            birge = chi2 / dof
+    elif dof > 0:
+        # the asymptotic covariance scaled by the reduced chi-square (Birge ratio; as
+        # scipy's curve_fit without absolute_sigma): widens every bound where the model
+        # misses the data by more than their errors allow, and narrows them where the
+        # asymptotic tau-tau covariance is larger than the scatter shows; with few degrees
+        # of freedom the ratio is too noisy to narrow by
         birge = chi2 / dof if dof >= _BIRGE_MIN_DOF else max(1.0, chi2 / dof)
         birge = max(birge, _BIRGE_FLOOR)
-    if dof >= _BIRGE_MIN_DOF:
+    if dof >= _BIRGE_MIN_DOF and not exact:
         # a covariance scaled by an estimated chi2 / dof has Student-t, not normal, tails
         # with dof degrees of freedom: the bounds at the two-sided level take t's quantile
         qt = (1.0 + confidence) / 2.0
@@ -481,9 +565,11 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         cov[np.ix_(active, active)] = V
     lo_q = (1.0 - confidence) / 2.0
     hi_q = (1.0 + confidence) / 2.0
-    # a dropped term is one whose estimate came out small: its upper bound at the upper
-    # quantile of the two-sided level, not the one-sided one, so that it still covers
-    z1 = stats.norm.ppf(hi_q)
+    info = {"coeffs": c, "edf": full_edf, "alpha": alpha, "used": use, "cov": cov,
+            "birge": birge, "tau_range": (float(tu[0]), float(tu[-1])), "chi2": chi2,
+            "Sigma": Sigma, "idx": idx, "n_free": int(active.size)}
+    if not bounds:
+        return empty("bounds not computed")[0], info
 
     contrib = c[None, :] * tu[:, None] ** POWERS[None, :]
     dominant = np.argmax(contrib, axis=1)
@@ -504,7 +590,14 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         else:
             tmin, tmax = float(tu[where[0]]), float(tu[where[-1]])
         f = FACTORS[j]
-        if c[j] > 0:
+        if c[j] > 0 and exact:
+            c_lo, c_hi, ok = _unified_edges(j, active, c, a, A_all, idx, avar_cov, birge,
+                                            confidence)
+            if not ok:
+                note = (note + "; " if note else "") + "poorly determined"
+            out[t] = NoiseTerm(t, math.sqrt(c[j] / f), math.sqrt(c_lo / f),
+                               math.sqrt(c_hi / f), units[t], tmin, tmax, "nnls", True, note)
+        elif c[j] > 0:
             var = cov[j, j]
             nu = 2.0 * c[j] ** 2 / var if var > 0 else math.inf
             if not math.isfinite(nu):
@@ -521,18 +614,28 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
             out[t] = NoiseTerm(t, math.sqrt(c[j] / f), math.sqrt(c_lo / f),
                                math.sqrt(c_hi / f), units[t], tmin, tmax, "nnls", True, note)
         else:
+            # not detected: the Feldman-Cousins interval of the coefficient from the fit
+            # with the term free; it covers at ``confidence`` whatever the true value,
+            # though the same data decided "not detected" (no flip-flopping, FC section II)
             cols = np.union1d(active, [j]).astype(int)
-            V, B = _sandwich(A_all, sd, Sigma_b, cols)
-            pos = int(np.flatnonzero(cols == j)[0])
-            c_free = float((B @ a)[pos])
-            up = max(0.0, c_free) + z1 * math.sqrt(max(V[pos, pos], 0.0))
+            if exact:
+                low, up, _ = _unified_edges(j, cols, c, a, A_all, idx, avar_cov, birge,
+                                            confidence)
+            else:
+                V, B = _sandwich(A_all, sd, Sigma_b, cols)
+                pos = int(np.flatnonzero(cols == j)[0])
+                c_free = float((B @ a)[pos])
+                s_free = math.sqrt(max(V[pos, pos], 0.0))
+                if s_free > 0:
+                    low, up = (v * s_free for v in unified_interval(c_free / s_free,
+                                                                    confidence))
+                else:
+                    low, up = 0.0, max(0.0, c_free)
             why = drop_note if t in drop and drop_note else "not detected"
-            out[t] = NoiseTerm(t, 0.0, 0.0, math.sqrt(up / f), units[t], float(tu[0]),
-                               float(tu[-1]), "nnls", False,
-                               f"{why}; hi is a one-sided upper bound")
-    info = {"coeffs": c, "edf": full_edf, "alpha": alpha, "used": use, "cov": cov,
-            "birge": birge, "tau_range": (float(tu[0]), float(tu[-1])), "chi2": chi2,
-            "Sigma": Sigma, "idx": idx, "n_free": int(active.size)}
+            out[t] = NoiseTerm(t, 0.0, math.sqrt(min(low, up) / f), math.sqrt(up / f), units[t],
+                               float(tu[0]), float(tu[-1]), "nnls", False,
+                               f"{why}; [lo, hi] is the Feldman-Cousins interval (hi an "
+                               "upper limit)")
     return out, info
 
 
@@ -570,13 +673,14 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     Returns
     -------
     terms_out : dict[str, NoiseTerm]
-        The fit on the selected terms; a term dropped is not detected, with a one-sided
-        upper bound, and its note says by how much AIC rose when it was kept.
+        The fit on the selected terms; a term dropped is not detected, with its
+        Feldman-Cousins interval ([0, upper limit] where its estimate is near zero).
     info : dict
         :func:`fit_nnls`'s, plus "selection": {"criterion", "selected", "dropped":
         {term: AIC rise when kept}, "aic": of the selection, "alternatives": [(terms,
-        delta AIC, values)] within 2 of the best} and "selection_spread": {term: the
-        Akaike-weighted rms of value - value of each candidate model}.
+        delta AIC, values)] within 2 of the best, "chi2_rise_without": {kept term: chi2
+        rise without it}} and "selection_spread": {term: the Akaike-weighted rms of value -
+        value over the candidate models that keep the term (0 for a term dropped)}.
     """
     full, info = fit_nnls(taus, dev, edf, terms=terms, **kw)
     c = info["coeffs"]
@@ -589,7 +693,7 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     Sigma = info["Sigma"]
     a = np.asarray(dev, dtype=np.float64)[idx] ** 2
     A = np.asarray(taus, dtype=np.float64)[idx][:, None] ** POWERS[None, :]
-    quick = dict(kw, correlated=False)
+    quick = dict(kw, correlated=False, bounds=False)
 
     def score(coeffs):
         k = int(np.count_nonzero(coeffs > 0))
@@ -603,6 +707,7 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     best = score(c)
     seen = [(tuple(present), best, values(c))]
     gains = {}
+    rise = {}
     while len(present) > 1:
         trials = []
         for t in present:
@@ -613,6 +718,8 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
             trials.append((sc, t))
         sc, t = min(trials)
         if sc >= best:
+            # the terms kept: how much chi2 rises without each (a likelihood-ratio statistic)
+            rise = {x: float(s_x - best + penalty) for s_x, x in trials}
             break
         gains[t] = best - sc
         best = sc
@@ -634,13 +741,18 @@ def select_terms(taus, dev, edf, *, terms=TERMS, penalty=AIC_PENALTY, **kw):
     w /= w.sum()
     spread = {}
     for t in terms:
-        # a dropped term too (its value 0): its upper bound then covers the models that
-        # kept it
+        # over the candidates that keep t: whether t itself is there is in its own
+        # (Feldman-Cousins) interval; the spread adds how the other terms' selection moves it
+        keep = np.array([v[t] > 0 for _, _, v in seen])
+        if not chosen_v[t] > 0 or not keep.any():
+            spread[t] = 0.0
+            continue
         d2 = np.array([(v[t] - chosen_v[t]) ** 2 for _, _, v in seen])
-        spread[t] = float(math.sqrt(np.sum(w * d2)))
+        spread[t] = float(math.sqrt(np.sum(w[keep] * d2[keep]) / np.sum(w[keep])))
     info["selection"] = {"criterion": "AIC", "selected": list(present),
                          "dropped": {t: float(g) for t, g in gains.items()},
-                         "aic": float(best), "alternatives": alts}
+                         "aic": float(best), "alternatives": alts,
+                         "chi2_rise_without": rise}
     info["selection_spread"] = spread
     return out, info
 
@@ -652,11 +764,9 @@ def _widen(term, spread, confidence):
         return term
     zs = stats.norm.ppf((1.0 + confidence) / 2.0) * spread
     if not term.valid:
-        if term.value != 0.0 or not term.hi > 0:
-            return term
-        # not detected: [0, hi], hi raised to cover the candidate models that kept it
-        return NoiseTerm(term.name, 0.0, 0.0, math.hypot(term.hi, zs), term.unit,
-                         term.tau_min_s, term.tau_max_s, term.method, False, term.note)
+        # not detected: [0, hi] is the profile upper limit of the model that keeps the term
+        # (fit_nnls), i.e. of the candidate that the spread would add: nothing to widen
+        return term
     lo = term.value - math.hypot(term.value - term.lo, zs)
     hi = term.value + math.hypot(term.hi - term.value, zs)
     note = term.note
@@ -746,6 +856,29 @@ def edf_segmented(dev, alpha):
     return out
 
 
+def _exact_avar_cov(dev, mask):
+    """``coeffs -> (k, k)`` exact covariance of the Allan variance estimates at the taus of
+    ``mask`` (NaN elsewhere), for a fully overlapping ADEV of one contiguous record; None for
+    any other estimator (strided, segmented, modified, Hadamard, total), which keeps
+    Greenhall's EDF and the asymptotic tau-tau correlation."""
+    m = dev.m.astype(np.int64)
+    if dev.kind != "oadev" or not mask.any() or int(dev.meta.get("segments", 1)) != 1:
+        return None
+    full = dev.n_samples + 1 - 2 * m
+    if np.any(dev.stride[mask] != 1) or np.any(dev.n_terms[mask] != full[mask]):
+        return None
+    sel = np.flatnonzero(mask & (full >= 1))
+    if sel.size < 2:
+        return None
+    k = m.size
+
+    def cov(coeffs):
+        out = np.full((k, k), np.nan)
+        out[np.ix_(sel, sel)] = avar_covariance(m[sel], full[sel], dev.fs_hz, coeffs)
+        return out
+    return cov
+
+
 def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
                   fit_tau_range=None, terms=TERMS, warnings=None, static=None,
                   sensor_time_ns=None):
@@ -795,6 +928,7 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
         if key not in memo:
             memo[key] = edf_segmented(dev, alpha)
         return memo[key].copy()
+    avar_cov = _exact_avar_cov(dev, fit_mask)
     results = []
     for j, name in enumerate(axes):
         sensor = sensor_of(name)
@@ -814,7 +948,7 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
             np.where(use, dev.taus, np.nan), np.where(use, y, np.nan), edf0, m=dev.m,
             fs_hz=dev.fs_hz, n_samples=dev.n_samples, order=dev.order, sensor=sensor,
             confidence=confidence, terms=terms,
-            edf_func=edf_of)
+            edf_func=edf_of, avar_cov=avar_cov)
         spread = info.get("selection_spread", {})
         terms_out = {t: _widen(v, spread.get(t, 0.0), confidence)
                      for t, v in terms_out.items()}
@@ -836,7 +970,11 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
         ax_warn.extend(f["message"] for f in misfit)
         r = terms_out["R"]
         named = any(f.get("code") == "drift_ramp" and f.get("axis") == name for f in findings)
-        if r.valid and r.value > 0 and not named:
+        # AIC keeps a term that lowers chi2 by 2 (a chance of about 8 % for an absent term
+        # with a positive coefficient); a named drift is a claim about the record: the ramp
+        # must also pass the likelihood-ratio test at 95 % (chi2 rise 3.84 without it)
+        rise_r = info.get("selection", {}).get("chi2_rise_without", {}).get("R", math.inf)
+        if r.valid and r.value > 0 and not named and rise_r >= stats.chi2.ppf(0.95, 1):
             # a rate ramp in a static record is a drift (temperature, warm-up), not noise
             per_h, unit = (r.value * 3600.0 * 3600.0 / DEG, "deg/h") if sensor == "gyro" \
                 else (r.value * 3600.0, "m/s^2")
