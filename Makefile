@@ -24,8 +24,11 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/imuflow run pipeline.yaml
 
+# two pytest workers (pytest-xdist), a test file to a worker: most tests wait on processes
+# they start, so two files at a time keep both cores busy; TEST_WORKERS=0 runs them in one
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
 
 schemas: $(STAMP)
 	$(BIN)/python -m grpc_tools.protoc -I schemas --python_out=. --pyi_out=. schemas/imuflow/v1/*.proto

@@ -163,7 +163,7 @@ def test_replay_of_a_file_with_only_its_source_node_replays_at_once(tmp_path):
 
 def imuflow(*args, cwd):
     return subprocess.run([sys.executable, "-m", "imuflow", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=600)
 
 
 def test_user_mistakes_with_files_exit_2_with_one_message(tmp_path):

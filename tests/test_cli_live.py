@@ -9,7 +9,7 @@ from test_runtime import chain
 
 def cli(*args):
     return subprocess.run([sys.executable, "-m", "imuflow", *args], capture_output=True, text=True,
-                          timeout=120)
+                          timeout=600)
 
 
 def test_status_list_and_topic_tools_see_the_running_nodes(pipeline_run):

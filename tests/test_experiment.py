@@ -188,7 +188,7 @@ def test_in_process_runner_equals_the_pipeline_of_services(tmp_path, two_seeds):
     out = tmp_path / "run"
     p = subprocess.run([sys.executable, "-m", "imuflow", "run", str(ROOT / "pipelines" / "paper-ab.yaml"),
                         "--out", str(out), "--no-rerun", "--quiet"], cwd=ROOT, capture_output=True,
-                       text=True, timeout=120)
+                       text=True, timeout=600)
     assert p.returncode == 0, p.stdout + p.stderr
     runs = two_seeds["results"][0]["runs"]
     for report, v in (("nav_eval_direct.json", "paper/A"), ("nav_eval_pre.json", "paper/B")):
