@@ -59,11 +59,15 @@ HOST_KEYS = {"nodes": "the node ids that run on this host",
              "insecure": "true: allow plain-text (tcp/udp) remote links (warned about)",
              "link_wait_s": "seconds a publisher waits at start for this host's subscribers "
                             "before it sends anyway (default 10)",
+             "link_timeout_s": "seconds this host's nodes wait for a publisher on another host "
+                               "that has gone (its liveliness lost) before they end that input "
+                               "without its end-of-stream (default 30)",
              "zenoh_config": "{path: value}: more Zenoh settings of this host's router, e.g. "
                              "transport/link/tcp/so_sndbuf for a narrow radio link"}
 TLS_KEYS = ("ca", "cert", "key")
 AUTH_KEYS = ("user", "password_file", "dictionary_file")
 LINK_WAIT_S = 10.0
+LINK_TIMEOUT_S = 30.0
 DROP_WAIT_S = 0.05
 """How long a queue stays full before Zenoh drops a DROP message, on a host's router and nodes
 (Zenoh's default, 1 ms, dropped on healthy links of a busy 2-core machine, at the hops inside
@@ -108,6 +112,7 @@ class HostSpec:
     auth: dict | None = None         # user, password_file, dictionary_file: absolute paths
     insecure: bool = False
     link_wait_s: float = LINK_WAIT_S
+    link_timeout_s: float = LINK_TIMEOUT_S
     zenoh_config: dict = field(default_factory=dict)
 
 
@@ -206,6 +211,13 @@ def check_hosts(raw, node_ids: list[str], base_dir: Path, err) -> dict[str, Host
             err(f"got {wait!r}; seconds >= 0", *p, "link_wait_s", fld=f"hosts.{name}.link_wait_s")
         else:
             spec.link_wait_s = float(wait)
+        timeout = h.get("link_timeout_s", LINK_TIMEOUT_S)
+        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or \
+                not 0 < timeout < 1e6:
+            err(f"got {timeout!r}; seconds > 0", *p, "link_timeout_s",
+                fld=f"hosts.{name}.link_timeout_s")
+        else:
+            spec.link_timeout_s = float(timeout)
         spec.zenoh_config = _zenoh_config(h.get("zenoh_config"), err, *p, "zenoh_config",
                                           fld=f"hosts.{name}.zenoh_config")
         spec.tls = _files(h.get("tls"), TLS_KEYS, TLS_KEYS, base_dir, err, *p, "tls",

@@ -78,6 +78,7 @@ class NodeConfig:
     secrets: list = field(default_factory=list)   # params never shown (manifest ``secret``)
     eos_key: str = ""        # the run's end-of-stream key (imuflow.runtime.eos); never shown
     zenoh_extra: dict = field(default_factory=dict)  # more Zenoh config (path -> value): auth
+    deployed: bool = False   # one part of a pipeline split by hosts (--host)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -100,6 +101,30 @@ class _InputState:
     replayed: int = 0             # samples of that past dropped so far
     subscriber: object = None
     verify_eos: bool = False      # the publisher signs its end-of-stream (same runner)
+
+
+@dataclass
+class _RemoteLink:
+    """What an input fed from another host knows of its publisher (``inputs[name]["remote"]``):
+    whether its liveliness token is there, when that changed, when data last came, and how
+    many messages it says it has sent (its status' ``sent_<output>``)."""
+
+    input: str
+    host: str
+    node: str
+    output: str
+    timeout_s: float
+    seen: bool = False            # the token was there once
+    up: bool = False
+    t_change: float = 0.0         # time.monotonic() of the last change of ``up``
+    t_data: float | None = None   # time.monotonic() of the last message
+    silent: bool = False          # no data for timeout_s while the token is there
+    sent: int | None = None       # messages the publisher has sent on the output (its status)
+    events: list = field(default_factory=list)   # "lost" / "back", for the main thread
+    subs: list = field(default_factory=list)
+
+
+LINK_CHECK_S = 0.2   # how often the main thread looks at its remote inputs' links
 
 
 class Node:
@@ -127,6 +152,7 @@ class Node:
         self._seq: dict[str, int] = {}
         self._samples_out: dict[str, int] = {}
         self._matched: set[str] = set()
+        self._link_eos: list[tuple[str, bytes]] = []   # (link key, end-of-stream) sent
         self._closed = False
         self._named: set[str] = set()          # Rerun entities whose series names are logged
         self._proc_s: list[float] = []         # recent per-batch processing times, s
@@ -162,9 +188,19 @@ class Node:
             st.subscriber = self.session.declare_subscriber(
                 spec["key"], self._make_callback(name))
             self._inputs[name] = st
+        self._remote: dict[str, _RemoteLink] = {}
+        self._link_lock = threading.Lock()
+        self._next_link_check = 0.0
+        for name, spec in config.inputs.items():
+            if spec.get("remote"):
+                self._watch_remote(name, spec["remote"])
+        # a status reaches the other hosts too: blocking there, on a narrow radio link, held
+        # up the host's router and with it every node's status to the runner (whose watchdog
+        # then killed them all); a status dropped there is replaced a second later
         self._status_pub = self.session.declare_publisher(
             transport.status_key(self.pipeline, self.id),
-            congestion_control=zenoh.CongestionControl.BLOCK)
+            congestion_control=zenoh.CongestionControl.DROP if config.deployed
+            else zenoh.CongestionControl.BLOCK)
         self._queryables = [
             self.session.declare_queryable(transport.control_key(self.pipeline, self.id, "status"),
                                            self._answer_status),
@@ -345,6 +381,9 @@ class Node:
         for k, v in list(self.counters.items()):
             st.counters[k] = int(v)
         st.counters["inputs_pending"] = self._queue.qsize()
+        for out, links in self._links.items():
+            if links:   # what a consumer on another host compares with what it got
+                st.counters[f"sent_{out}"] = self._seq[out]
         for k, v in list(self.info.items()):
             st.info[k] = str(v)
         if self.waiting_for:
@@ -388,10 +427,14 @@ class Node:
         Messages that cannot be decoded are counted (``decode_errors``) and skipped.
         """
         while not self.stopping and not all(s.ended for s in self._inputs.values()):
+            if self._remote and time.monotonic() >= self._next_link_check:
+                self._check_links()
             try:
-                name, payload = self._queue.get(timeout=poll_s)
+                name, payload = self._queue.get(timeout=min(poll_s, LINK_CHECK_S))
             except queue.Empty:
                 continue
+            if self._inputs[name].ended:
+                continue      # ended by its link's timeout: what comes late is not counted
             msg = self.receive(name, payload)
             if msg is not None:
                 yield name, msg
@@ -410,6 +453,20 @@ class Node:
         if h.schema_version > SCHEMA_VERSION:
             self.count("newer_schema")
         prev = st.last_seq.get(h.node)
+        link = self._remote.get(name)
+        if link is not None:
+            link.t_data = time.monotonic()
+            if link.silent:
+                link.silent = False
+                self.note(f"input {name!r}: data from {link.node!r} on host {link.host!r} again")
+            if prev is not None and prev[0] == h.incarnation and h.seq < prev[1] and \
+                    h.seq < RUNNER_EOS_SEQ and link.seen:
+                # the other host's part was started again: a new stream, not a reordering
+                self.count("publisher_restarts")
+                self.warn(f"input {name!r}: {h.node!r} on host {link.host!r} started its stream "
+                          f"again (message {h.seq} after {prev[1]})")
+                prev = None
+                st.last_seq.pop(h.node, None)
         if msg.is_eos and st.verify_eos and \
                 not eos_is_genuine(self.config.eos_key, st.key, h.incarnation, h.eos.tag):
             self.count("forged_eos")
@@ -487,6 +544,104 @@ class Node:
                 self.warn(f"input {st.name!r}: sensor-time gap of {dt[0] / 1e6:.1f} ms "
                           f"(~{lost} samples at {rate:g} Hz) before t={int(t[0]) / 1e9:.3f} s")
         st.last_t_ns = int(t[-1])
+
+    # -- inputs from another host ---------------------------------------------------------
+    def _watch_remote(self, name: str, spec: dict) -> None:
+        """Follow the liveliness token and the status of ``name``'s publisher on another host:
+        a lost link shows as the token going away (Zenoh's lease), a vehicle that ended with
+        its end-of-stream lost on the link as a token that never comes back."""
+        import zenoh
+
+        link = _RemoteLink(name, spec["host"], spec["node"], spec["output"],
+                           float(spec.get("timeout_s", 30.0)))
+        link.t_change = time.monotonic()
+        self._remote[name] = link
+
+        def on_token(sample):
+            now = time.monotonic()
+            with self._link_lock:
+                if sample.kind == zenoh.SampleKind.PUT and not link.up:
+                    if link.seen:
+                        link.events.append(("back", now - link.t_change))
+                    link.seen, link.up, link.t_change = True, True, now
+                elif sample.kind == zenoh.SampleKind.DELETE and link.up:
+                    link.up, link.t_change = False, now
+                    link.events.append(("lost", 0.0))
+
+        def on_status(sample):
+            from imuflow.v1 import status_pb2
+
+            try:
+                st = status_pb2.NodeStatus.FromString(sample.payload.to_bytes())
+            except Exception:
+                return
+            n = st.counters.get(f"sent_{link.output}")
+            if n is not None:
+                with self._link_lock:
+                    link.sent = max(link.sent or 0, int(n))
+
+        link.subs = [self.session.liveliness().declare_subscriber(spec["token"], on_token,
+                                                                  history=True),
+                     self.session.declare_subscriber(spec["status"], on_status)]
+
+    def _check_links(self) -> None:
+        """In the main thread: report links lost and back, data silent, and end an input whose
+        publisher has been gone for its ``timeout_s`` (its end-of-stream was lost with the
+        link, or it will not come back): a split run's ground part never waits forever."""
+        now = time.monotonic()
+        self._next_link_check = now + LINK_CHECK_S
+        for name, link in self._remote.items():
+            st = self._inputs[name]
+            with self._link_lock:
+                events, link.events = link.events, []
+                up, t_change, sent = link.up, link.t_change, link.sent
+            where = f"input {name!r}: {link.node!r} on host {link.host!r}"
+            for what, gone_s in events:
+                if st.ended:
+                    break
+                if what == "lost":
+                    self.count("link_losses")
+                    self.warn(f"{where} is gone (the link is lost or that host stopped); "
+                              f"waiting up to {link.timeout_s:g} s for it")
+                else:
+                    self.count("link_recoveries")
+                    self.warn(f"{where} is back after {gone_s:.1f} s; what was sent meanwhile "
+                              "is counted as missing")
+            if st.ended:
+                self.info[f"link_{name}"] = "ended"
+                continue
+            if not link.seen:
+                self.info[f"link_{name}"] = "waiting for the other host"
+            elif up:
+                if link.t_data is not None and now - link.t_data > link.timeout_s and \
+                        not link.silent:
+                    link.silent = True
+                    self.count("link_stalls")
+                    self.warn(f"{where}: no data for {now - link.t_data:.0f} s while it is "
+                              "there (a stalled link?)")
+                self.info[f"link_{name}"] = "silent" if link.silent else "up"
+            elif now - t_change > link.timeout_s:
+                self._end_lost_input(st, link, sent, now - t_change)
+            else:
+                self.info[f"link_{name}"] = f"lost {now - t_change:.0f} s ago"
+
+    def _end_lost_input(self, st: _InputState, link: _RemoteLink, sent: int | None,
+                        gone_s: float) -> None:
+        prev = st.last_seq.get(link.node)
+        got_to = prev[1] + 1 if prev is not None else 0   # messages up to the last received
+        tail = sent - got_to if sent is not None and sent > got_to else 0
+        self.count("link_timeouts")
+        if tail:
+            self.count("lost_at_end", tail)
+        said = (f"it said it had sent {sent} message(s): {tail} after the last one received "
+                "are lost" if sent is not None else "how many it sent last is unknown")
+        self.warn(f"input {st.name!r}: {link.node!r} on host {link.host!r} gone for "
+                  f"{gone_s:.0f} s (link_timeout_s {link.timeout_s:g}); the input ends without "
+                  f"its end-of-stream, lost with the link. Received {self.counters['messages_in']} "
+                  f"message(s) up to message {got_to}; {said}")
+        st.ended = True
+        st.watermark_ns = 2 ** 63 - 1
+        self.info[f"link_{st.name}"] = "ended: publisher gone"
 
     # -- outputs --------------------------------------------------------------------------
     def _wait_matched(self, output: str) -> None:
@@ -622,9 +777,11 @@ class Node:
                     self.header(out), reason, self._seq[out], self._samples_out[out], tag=tag)
                 self._publishers[out].put(payload)
                 for link, _ in self._links[out]:
-                    # blocking: a link that drops data must not lose the end of the stream
-                    self.session.put(link["key"], payload,
-                                     congestion_control=self._zenoh.CongestionControl.BLOCK)
+                    # not blocking: on a full radio link a blocked put held up the host's
+                    # router and this node's status; dropped, it is sent again while this
+                    # node lingers for the other host's consumers (_linger)
+                    self._link_eos.append((link["key"], payload))
+                    self._put_link_eos(link["key"], payload)
             except Exception as e:
                 self.log.error("end-of-stream on %r not sent: %s", out, e)
         self.state = "finished" if reason in ("finished", "stopped") else "failed"
@@ -642,6 +799,13 @@ class Node:
         except Exception:
             pass
 
+
+    def _put_link_eos(self, key: str, payload: bytes) -> None:
+        try:
+            self.session.put(key, payload, congestion_control=self._zenoh.CongestionControl.DROP,
+                             priority=self._zenoh.Priority.DATA_HIGH)
+        except Exception as e:
+            self.log.debug("end-of-stream on %s not sent: %s", key, e)
 
     def _close_session(self) -> None:
         """After a failure: close the session, so that the final status put just before
@@ -699,6 +863,8 @@ class Node:
                                      ", ".join(sorted(left)), timeout_s)
                     return
                 changed.wait(LINGER_POLL_S)
+                for key, payload in self._link_eos:   # in case the link dropped it
+                    self._put_link_eos(key, payload)
         finally:
             sub.undeclare()
 

@@ -129,6 +129,7 @@ def pipeline_schema() -> dict:
                  "properties": {k: {"type": "string"} for k in deploy.AUTH_KEYS}},
         "insecure": {"type": "boolean", "description": deploy.HOST_KEYS["insecure"]},
         "link_wait_s": dict(seconds, description=deploy.HOST_KEYS["link_wait_s"]),
+        "link_timeout_s": dict(seconds, description=deploy.HOST_KEYS["link_timeout_s"]),
         "zenoh_config": {"type": "object", "description": deploy.HOST_KEYS["zenoh_config"]},
     }
     assert set(host) == set(deploy.HOST_KEYS), "HOST_KEYS and the schema disagree"

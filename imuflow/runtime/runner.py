@@ -284,6 +284,13 @@ class Runner:
             key = pipe.key(src, out) if here else \
                 deploy.link_key(pipe.name, pipe.host, src, out)   # from another host
             inputs[name] = {"key": key, "schema": schema, "verify_eos": verify}
+            if not here:
+                # the ground watches its vehicle: the publisher's liveliness and status
+                inputs[name]["remote"] = {
+                    "host": pipe.host_of(src), "node": src, "output": out,
+                    "token": transport.liveliness_key(pipe.name, src),
+                    "status": transport.status_key(pipe.name, src),
+                    "timeout_s": pipe.hosts[pipe.host].link_timeout_s}
         outputs = {out: {"key": pipe.key(spec.id, out), "schema": port.schema,
                          "consumers": len(pipe.consumers(spec.id, out)),
                          "consumer_nodes": sorted({n for n, _ in pipe.consumers(spec.id, out)}),
@@ -305,7 +312,7 @@ class Runner:
                           zenoh_mode=self.node_mode, zenoh_connect=self.node_connect,
                           rerun=rerun, incarnation=incarnation, source=spec.is_source,
                           entry=entry, secrets=spec.manifest.secrets, eos_key=self.eos_key,
-                          zenoh_extra=self.node_extra)
+                          zenoh_extra=self.node_extra, deployed=pipe.host is not None)
 
     def _qos(self, nid: str, out: str) -> dict:
         """An output's publisher QoS (of its edges on this host) and its links to the other
