@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from netns import Lab
@@ -31,7 +32,8 @@ seconds in the kernel's."""
 
 def radio_pipeline(vehicle_addr: str, duration_s: float = 10.0, link_timeout_s: float = 30.0,
                    zenoh_config: dict | None = None, lease_ms: int | None = None,
-                   ground_input: str = "synth/imu", extra_vehicle: list | None = None) -> dict:
+                   ground_input: str = "synth/imu", extra_vehicle: list | None = None,
+                   latency_dir: Path | None = None) -> dict:
     """synth (200 Hz, 20 a batch, real time) -> hop1 -> sink on the vehicle; ``ground_input``
     -> hop2 -> gsink on the ground. The vehicle's sink measures the vehicle's own latency, the
     ground's across the link (one machine: one clock)."""
@@ -52,10 +54,14 @@ def radio_pipeline(vehicle_addr: str, duration_s: float = 10.0, link_timeout_s: 
                    "params": {"rate_hz": 200, "batch": 20, "duration_s": duration_s,
                               "realtime": True, "seed": 7}},
                   {"id": "hop1", "service": "passthrough", "inputs": {"imu": "synth/imu"}},
-                  {"id": "sink", "service": "sink", "inputs": {"imu": "hop1/imu"}},
+                  {"id": "sink", "service": "sink", "inputs": {"imu": "hop1/imu"},
+                   **({"params": {"latency_file": str(latency_dir / "vehicle.npy")}}
+                      if latency_dir else {})},
                   *extra_vehicle,
                   {"id": "hop2", "service": "passthrough", "inputs": {"imu": ground_input}},
-                  {"id": "gsink", "service": "sink", "inputs": {"imu": "hop2/imu"}}]}
+                  {"id": "gsink", "service": "sink", "inputs": {"imu": "hop2/imu"},
+                   **({"params": {"latency_file": str(latency_dir / "ground.npy")}}
+                      if latency_dir else {})}]}
 
 
 class Part:
@@ -173,23 +179,26 @@ def shape(lab: Lab, host: str, peer: str, rate_bit: int) -> None:
 def radio_run(tmp: Path, link: str = "healthy", duration_s: float = 10.0, timeout_s: float = 100,
               during=None, **pipeline_kw) -> dict:
     """Run vehicle and ground over ``link``: "healthy" (a veth), "57k6" (the veth shaped to
-    57.6 kbit/s from the vehicle), "lossy" (the relay: 10 % loss each way, 200 ms delay). The
+    57.6 kbit/s from the vehicle), "lossy" (the relay: 10 % loss each way, 200 ms delay),
+    "relay" (the relay as ``relay={loss, delay_s, rate_bps}`` says: a link to cut). The
     ground starts first; ``during(lab, relay, vehicle, ground)`` runs while both do.
     Returns {vehicle, ground: summary or None, codes, outputs, relay, cpu_s, wall_s}."""
     hosts = ["vehicle", "ground"]
-    with Lab(hosts, [] if link == "lossy" else [("vehicle", "ground")]) as lab:
+    relayed = link in ("lossy", "relay")
+    relay_spec = {"loss": 0.10, "delay_s": 0.2} if link == "lossy" else {}
+    relay_spec.update(pipeline_kw.pop("relay", None) or {})
+    with Lab(hosts, [] if relayed else [("vehicle", "ground")]) as lab:
         relay = None
-        if link == "lossy":
-            relay = Relay(lab, "vehicle", "ground", tmp / "relay", loss=0.10, delay_s=0.2,
-                          **pipeline_kw.pop("relay", {}))
+        if relayed:
+            relay = Relay(lab, "vehicle", "ground", tmp / "relay", **relay_spec)
             v_addr = relay.addr["vehicle"]
         else:
-            pipeline_kw.pop("relay", None)
             v_addr = lab.addr("vehicle", "ground")
             if link == "57k6":
                 shape(lab, "vehicle", "ground", 57_600)
         zc = pipeline_kw.pop("zenoh_config", RADIO_ZENOH if link != "healthy" else None)
-        doc = radio_pipeline(v_addr, duration_s, zenoh_config=zc, **pipeline_kw)
+        tmp.mkdir(parents=True, exist_ok=True)
+        doc = radio_pipeline(v_addr, duration_s, zenoh_config=zc, latency_dir=tmp, **pipeline_kw)
         cpu = CpuMeter(lab)
         t0 = time.monotonic()
         ground = Part(lab, "ground", tmp / "ground", doc)
@@ -205,7 +214,10 @@ def radio_run(tmp: Path, link: str = "healthy", duration_s: float = 10.0, timeou
             codes = {"vehicle": vehicle.wait(max(1.0, t_end - time.monotonic())),
                      "ground": ground.wait(max(1.0, t_end - time.monotonic()))}
             wall = time.monotonic() - t0
-            out = {"codes": codes, "wall_s": wall, "cpu_s": cpu.seconds(),
+            out = {"codes": codes, "wall_s": wall, "cpu_s": cpu.seconds(), "doc": doc,
+                   "latency_ms": {h: (np.load(tmp / f"{h}.npy") / 1e6 if
+                                      (tmp / f"{h}.npy").exists() else None)
+                                  for h in ("vehicle", "ground")},
                    "outputs": {"vehicle": vehicle.output(), "ground": ground.output()},
                    "relay": relay.stats() if relay else None}
             for name, part in (("vehicle", vehicle), ("ground", ground)):

@@ -125,6 +125,52 @@ class _RemoteLink:
 
 
 LINK_CHECK_S = 0.2   # how often the main thread looks at its remote inputs' links
+LINK_QUEUE = 64      # messages a node holds for a link to another host before dropping the oldest
+
+
+class _LinkSender:
+    """The puts of one output onto its link to another host, in a thread of their own: a put
+    on a full link waits (Zenoh's wait_before_drop) before it drops, and that wait must not
+    delay this host's own pipeline. The node's queue keeps the newest :data:`LINK_QUEUE`
+    messages: when the link falls that far behind, the oldest is dropped (counted here, and on
+    the other host by the sequence numbers)."""
+
+    def __init__(self, node: "Node", link: dict, pub):
+        import collections
+
+        self.node, self.link, self.pub = node, link, pub
+        self.q: collections.deque = collections.deque()
+        self.cv = threading.Condition()
+        self.busy = False
+        threading.Thread(target=self._run, daemon=True,
+                         name=f"link-{link['host']}-{link['key']}").start()
+
+    def put(self, payload: bytes, eos: bool = False) -> None:
+        with self.cv:
+            if len(self.q) >= LINK_QUEUE:
+                self.q.popleft()
+                self.node.count("link_queue_drops")
+            self.q.append((payload, eos))
+            self.cv.notify()
+
+    def idle(self) -> bool:
+        with self.cv:
+            return not self.q and not self.busy
+
+    def _run(self) -> None:
+        while True:
+            with self.cv:
+                while not self.q:
+                    self.busy = False
+                    self.cv.wait()
+                payload, _ = self.q.popleft()
+                self.busy = True
+            try:
+                # the end-of-stream too: the same publisher keeps it behind the data (a higher
+                # priority overtook the last batch)
+                self.pub.put(payload)
+            except Exception as e:     # the session closing
+                self.node.log.debug("link put on %s failed: %s", self.link["key"], e)
 
 
 class Node:
@@ -176,8 +222,8 @@ class Node:
         for out, spec in config.outputs.items():
             self._publishers[out] = self.session.declare_publisher(
                 spec["key"], **qos_from(spec.get("qos")).zenoh_args())
-            self._links[out] = [(link, self.session.declare_publisher(
-                link["key"], **qos_from(link["qos"]).zenoh_args()))
+            self._links[out] = [(link, _LinkSender(self, link, self.session.declare_publisher(
+                link["key"], **qos_from(link["qos"]).zenoh_args())))
                 for link in spec.get("links", ())]
             self._seq[out] = 0
             self._samples_out[out] = 0
@@ -506,6 +552,8 @@ class Node:
         if msg.is_eos:
             st.ended = True
             st.watermark_ns = 2 ** 63 - 1
+            if link is not None:
+                self.info[f"link_{name}"] = "ended"
             self.log.info("input %r: end of stream from %r (%s)", name, h.node, h.eos.reason)
             return None
         n = len(msg)
@@ -656,7 +704,8 @@ class Node:
             # subscribes, before its own consumers are up); every consumer's token says its
             # subscriber is declared
             self._wait_consumers_live(output, deadline)
-        for link, pub in self._links[output]:
+        for link, sender in self._links[output]:
+            pub = sender.pub
             # another host may be unreachable: wait for it only until link_wait_s after the
             # node's start, then send (its subscribers get what arrives once it is there)
             self._wait_for(pub, f"subscriber of output {output!r} on host {link['host']!r}",
@@ -740,8 +789,8 @@ class Node:
         # a put blocks while a consumer is slow (BLOCK congestion control): backpressure
         self.waiting_for = f"consumers of output {output!r} (backpressure)"
         self._publishers[output].put(payload)
-        for _, pub in self._links[output]:
-            pub.put(payload)      # the link's QoS: with DROP a full link loses it, counted there
+        for _, sender in self._links[output]:
+            sender.put(payload)   # the link's QoS: with DROP a full link loses it, counted there
         self.waiting_for = ""
         self._seq[output] += 1
         self._samples_out[output] += samples
@@ -776,12 +825,12 @@ class Node:
                 payload = codec(spec["schema"]).encode_eos(
                     self.header(out), reason, self._seq[out], self._samples_out[out], tag=tag)
                 self._publishers[out].put(payload)
-                for link, _ in self._links[out]:
+                for _, sender in self._links[out]:
                     # not blocking: on a full radio link a blocked put held up the host's
                     # router and this node's status; dropped, it is sent again while this
                     # node lingers for the other host's consumers (_linger)
-                    self._link_eos.append((link["key"], payload))
-                    self._put_link_eos(link["key"], payload)
+                    self._link_eos.append((sender, payload))
+                    sender.put(payload, eos=True)
             except Exception as e:
                 self.log.error("end-of-stream on %r not sent: %s", out, e)
         self.state = "finished" if reason in ("finished", "stopped") else "failed"
@@ -799,13 +848,6 @@ class Node:
         except Exception:
             pass
 
-
-    def _put_link_eos(self, key: str, payload: bytes) -> None:
-        try:
-            self.session.put(key, payload, congestion_control=self._zenoh.CongestionControl.DROP,
-                             priority=self._zenoh.Priority.DATA_HIGH)
-        except Exception as e:
-            self.log.debug("end-of-stream on %s not sent: %s", key, e)
 
     def _close_session(self) -> None:
         """After a failure: close the session, so that the final status put just before
@@ -863,8 +905,9 @@ class Node:
                                      ", ".join(sorted(left)), timeout_s)
                     return
                 changed.wait(LINGER_POLL_S)
-                for key, payload in self._link_eos:   # in case the link dropped it
-                    self._put_link_eos(key, payload)
+                for sender, payload in self._link_eos:   # in case the link dropped it
+                    if sender.idle():
+                        sender.put(payload, eos=True)
         finally:
             sub.undeclare()
 
