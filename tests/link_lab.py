@@ -167,6 +167,12 @@ class CpuMeter:
         return {h: round(sum(p.values()), 2) for h, p in self.last.items()}
 
 
+def veth_tx_bytes(lab: Lab, host: str, peer: str) -> int:
+    """Bytes ``host`` has sent on its veth to ``peer`` (IP packets, headers included)."""
+    r = lab.run(host, "ip", "-s", "-j", "link", "show", "dev", lab.dev[(host, peer)], timeout=30)
+    return int(json.loads(r.stdout)[0]["stats64"]["tx"]["bytes"])
+
+
 def shape(lab: Lab, host: str, peer: str, rate_bit: int) -> None:
     """``tc tbf`` on ``host``'s side of its veth to ``peer``: what ``host`` sends is limited to
     ``rate_bit`` bit/s (a 1600-byte bucket, 100 ms of queue: a telemetry radio's modem)."""
@@ -214,7 +220,15 @@ def radio_run(tmp: Path, link: str = "healthy", duration_s: float = 10.0, timeou
             codes = {"vehicle": vehicle.wait(max(1.0, t_end - time.monotonic())),
                      "ground": ground.wait(max(1.0, t_end - time.monotonic()))}
             wall = time.monotonic() - t0
+            if relay is not None:
+                st = relay.stats()
+                sent_bytes = {"vehicle->ground": st["a->b"]["bytes"],
+                              "ground->vehicle": st["b->a"]["bytes"]}
+            else:
+                sent_bytes = {f"{a}->{b}": veth_tx_bytes(lab, a, b)
+                              for a, b in (("vehicle", "ground"), ("ground", "vehicle"))}
             out = {"codes": codes, "wall_s": wall, "cpu_s": cpu.seconds(), "doc": doc,
+                   "link_bytes": sent_bytes,
                    "latency_ms": {h: (np.load(tmp / f"{h}.npy") / 1e6 if
                                       (tmp / f"{h}.npy").exists() else None)
                                   for h in ("vehicle", "ground")},

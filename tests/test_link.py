@@ -212,7 +212,7 @@ def test_the_vehicle_ends_while_the_link_is_down_the_ground_ends_after_link_time
     assert end, g["warnings"]
     # the vehicle's last status across the link said how many it had sent: every one of
     # those is received or counted; what it sent after (the link down) no ground can know
-    assert "it said it had sent" in end[0], end[0]
+    assert "its last status across the link" in end[0], end[0]
     assert accounted(hop) <= SENT and hop["messages_in"] > 0, hop
     print(f"ground ended {took:.1f} s after the cut: {end[0]}")
     assert r["ground"]["nodes"]["gsink"]["state"] == "finished"

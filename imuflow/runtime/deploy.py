@@ -8,9 +8,10 @@ Quality of service
     edge's kind (:data:`DEFAULT_QOS`): a *local* edge blocks (backpressure, nothing lost), an
     edge that *crosses hosts* drops when the link's queue is full, so that a slow radio link
     never stalls the vehicle's own pipeline; the receiving node counts every lost message from
-    the sequence numbers (``gaps``, ``gap_messages`` in its status). Zenoh drops the message
-    being put when the queue stays full for ``wait_before_drop`` (1 ms): the newest, not the
-    oldest. A pipeline's ``qos: {local: {...}, remote: {...}}`` changes the defaults; a node's
+    the sequence numbers (``gaps``, ``gap_messages`` in its status). A node puts on a link from
+    a thread of its own behind a queue of ``LINK_QUEUE`` messages that drops the oldest
+    (``link_queue_drops``); Zenoh drops the message being put when its queue stays full for
+    ``wait_before_drop`` (:data:`DROP_WAIT_S`): the newest, not the oldest. A pipeline's ``qos: {local: {...}, remote: {...}}`` changes the defaults; a node's
     ``qos: {input: {...}}`` sets one edge.
 
     One publisher carries one output to every subscriber, so the edges of an output to one host
@@ -23,6 +24,14 @@ Hosts
     splits a pipeline into parts, one per host; ``imuflow run pipeline.yaml --host vehicle``
     starts one part, whose router listens and connects where its entry says (see
     :func:`router_config`). Without ``--host`` the whole graph runs on one machine.
+
+Links that fail
+    An input fed from another host follows its publisher's liveliness and status (the node
+    runtime, ``_RemoteLink``): a lost link (Zenoh's lease) is warned about and counted
+    (``link_losses``, ``link_recoveries``), and ``link_timeout_s`` (of the consuming host)
+    after the publisher went the input ends without its end-of-stream (``link_timeouts``,
+    ``lost_at_end`` from the publisher's last ``sent_<output>``), so a ground whose vehicle is
+    gone never waits forever. docs/DEPLOY.md section 6 says what is lost where.
 
 Security
     A host with ``tls: {ca, cert, key}`` uses Zenoh's TLS transport with mutual certificates

@@ -681,8 +681,15 @@ class Node:
         self.count("link_timeouts")
         if tail:
             self.count("lost_at_end", tail)
-        said = (f"it said it had sent {sent} message(s): {tail} after the last one received "
-                "are lost" if sent is not None else "how many it sent last is unknown")
+        if sent is None:
+            said = "how many it sent is unknown (no status of it came across)"
+        elif tail:
+            said = (f"its last status across the link said it had sent {sent} message(s): "
+                    f"{tail} after the last one received are lost (counted as lost_at_end), "
+                    "and what it sent after that status is unknown")
+        else:
+            said = (f"its last status across the link (sent {sent}) is older than the last "
+                    "message received: what it sent after that message is unknown")
         self.warn(f"input {st.name!r}: {link.node!r} on host {link.host!r} gone for "
                   f"{gone_s:.0f} s (link_timeout_s {link.timeout_s:g}); the input ends without "
                   f"its end-of-stream, lost with the link. Received {self.counters['messages_in']} "
