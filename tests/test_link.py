@@ -216,3 +216,59 @@ def test_the_vehicle_ends_while_the_link_is_down_the_ground_ends_after_link_time
     assert accounted(hop) <= SENT and hop["messages_in"] > 0, hop
     print(f"ground ended {took:.1f} s after the cut: {end[0]}")
     assert r["ground"]["nodes"]["gsink"]["state"] == "finished"
+
+
+def test_the_radio_example_its_decimated_telemetry_fits_57k6_with_tls(tmp_path):
+    """pipelines/radio-57k6.yaml as shipped (TLS, passwords, access control, the narrow-link
+    settings), its endpoints and certificates made for the namespaces and its simulation cut
+    to 10 s, over the veth shaped to 57.6 kbit/s: the decimated telemetry fits the radio, so
+    the ground gets every message, in order, and nothing is counted missing."""
+    from pathlib import Path
+
+    import yaml
+
+    from imuflow.runtime import certs
+    from link_lab import Part, shape, veth_tx_bytes
+
+    doc = yaml.safe_load((Path(__file__).parents[1] / "pipelines" / "radio-57k6.yaml").read_text())
+    with Lab(["vehicle", "ground"], [("vehicle", "ground")]) as lab:
+        shape(lab, "vehicle", "ground", 57_600)
+        v_addr = lab.addr("vehicle", "ground")
+        c = tmp_path / "certs"
+        certs.make(c, {"vehicle": [v_addr], "ground": []})
+        for h, spec in doc["hosts"].items():
+            spec["tls"] = {"ca": str(c / "ca.pem"), "cert": str(c / f"{h}.pem"),
+                           "key": str(c / f"{h}.key")}
+            spec["auth"] = {"user": h, "password_file": str(c / f"{h}.password"),
+                            "dictionary_file": str(c / "users.txt")}
+        doc["hosts"]["vehicle"]["listen"] = [f"tls/{v_addr}:7447"]
+        doc["hosts"]["vehicle"]["link_wait_s"] = 60
+        doc["hosts"]["ground"]["connect"] = [f"tls/{v_addr}:7447"]
+        sim = next(n for n in doc["nodes"] if n["id"] == "sim")
+        sim["params"]["duration_s"] = 10.0
+        doc["record"] = {"path": "topics.mcap", "topics": ["**"]}
+        ground = Part(lab, "ground", tmp_path / "ground", doc)
+        vehicle = Part(lab, "vehicle", tmp_path / "vehicle", doc)
+        try:
+            codes = {"vehicle": vehicle.wait(110), "ground": ground.wait(60)}
+            link_bytes = veth_tx_bytes(lab, "vehicle", "ground")
+            outs = {"vehicle": vehicle.output(), "ground": ground.output()}
+        finally:
+            vehicle.close()
+            ground.close()
+    assert codes["vehicle"] == 0, outs["vehicle"][-3000:]
+    assert codes["ground"] == 0, outs["ground"][-3000:]
+    v, g = vehicle.summary(), ground.summary()
+    sent = v["nodes"]["tel"]["counters"]
+    lpf = v["nodes"]["lpf"]["counters"]["samples_out"]
+    assert lpf > 1900 and abs(sent["samples_out"] - lpf / 20) <= 1, (lpf, sent)   # 200 -> 10 Hz
+    for n in ("allan", "gsink"):
+        got = g["nodes"][n]["counters"]
+        assert got["messages_in"] == sent["messages_out"], (n, got, sent)
+        assert got["samples_in"] == sent["samples_out"], (n, got, sent)
+        assert got.get("gap_messages", 0) == got.get("out_of_order", 0) == 0, got
+    # what crossed, everything included (TLS, statuses, liveliness): well within the radio
+    wall = v["wall_s"]
+    print(f"radio example: {sent['messages_out']} telemetry messages, {sent['samples_out']} "
+          f"samples; {link_bytes / wall:,.0f} B/s vehicle -> ground over the run's {wall:.0f} s")
+    assert link_bytes / wall < 57_600 / 8 / 2, link_bytes
