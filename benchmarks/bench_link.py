@@ -3,7 +3,8 @@ namespaces, the link healthy, shaped to 57.6 kbit/s (tc tbf), or lossy (10 % los
 200 ms delay: tests/link_relay.py), and the 57.6 kbit/s link carrying decimated telemetry.
 
 Per case: the bytes per second of each stream (its payloads, from the vehicle's recording)
-and on the link (IP packets, both directions), the CPU seconds each host's processes used
+and the bytes on the link (IP packets, both directions, the whole run: start, TCP, Zenoh,
+statuses and liveliness included; also per second of the 10 s stream), the CPU seconds each host's processes used
 (per network namespace: runner, router, fork server, nodes), the vehicle's own batch latency
 and the latency across the link (one machine, one clock), and what the ground received and
 counted as missing.
@@ -14,6 +15,7 @@ Run (root, network namespaces): ``python benchmarks/bench_link.py [case ...]`` w
 
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -56,7 +58,7 @@ def case(name: str, tmp: Path) -> dict:
     lat_v, lat_g = r["latency_ms"]["vehicle"], r["latency_ms"]["ground"]
     return {"case": name, "codes": r["codes"], "stream": topic.split("/", 2)[2],
             "stream_Bps": b / DURATION_S, "msg_bytes": b / max(n, 1), "sent": n,
-            "link_Bps": {k: v_ / r["wall_s"] for k, v_ in r["link_bytes"].items()},
+            "link_Bps": {k: v_ / DURATION_S for k, v_ in r["link_bytes"].items()},
             "link_bytes": r["link_bytes"], "wall_s": r["wall_s"], "cpu_s": r["cpu_s"],
             "vehicle_ms": np.percentile(lat_v, [50, 99]), "ground_ms": np.percentile(lat_g, [50, 99]),
             "received": hop["messages_in"],
@@ -74,15 +76,16 @@ def main(argv: list[str]) -> None:
             rows.append(row)
             print(row, flush=True)
     print()
-    print("| case | stream | stream B/s (msg B) | link B/s veh->gnd / gnd->veh (total bytes) | CPU s "
+    print(f"load average at the end: {os.getloadavg()[0]:.1f} (2 cores)")
+    print("| case | stream | stream B/s (msg B) | link bytes veh->gnd / gnd->veh, per stream s | CPU s "
           "vehicle / ground (wall s) | vehicle latency p50 / p99 ms | across the link p50 / p99 ms "
           "| ground received + counted = sent |")
     print("|---|---|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         lb = r["link_bytes"]
         print(f"| {r['case']} | {r['stream']} | {r['stream_Bps']:,.0f} ({r['msg_bytes']:.0f}) | "
-              f"{r['link_Bps']['vehicle->ground']:,.0f} / {r['link_Bps']['ground->vehicle']:,.0f} "
-              f"({lb['vehicle->ground']:,} / {lb['ground->vehicle']:,}) | "
+              f"{lb['vehicle->ground']:,} / {lb['ground->vehicle']:,}, "
+              f"{r['link_Bps']['vehicle->ground']:,.0f} / {r['link_Bps']['ground->vehicle']:,.0f} | "
               f"{r['cpu_s']['vehicle']:.1f} / {r['cpu_s']['ground']:.1f} ({r['wall_s']:.0f}) | "
               f"{r['vehicle_ms'][0]:.1f} / {r['vehicle_ms'][1]:.1f} | "
               f"{r['ground_ms'][0]:,.0f} / {r['ground_ms'][1]:,.0f} | "
