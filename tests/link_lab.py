@@ -14,6 +14,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -167,6 +168,18 @@ class CpuMeter:
         return {h: round(sum(p.values()), 2) for h, p in self.last.items()}
 
 
+_MAKING = threading.Lock()
+
+
+class _Lab(Lab):
+    """A Lab whose making is one at a time in this process (its probe namespace is named
+    after the process)."""
+
+    def __enter__(self):
+        with _MAKING:
+            return super().__enter__()
+
+
 def veth_tx_bytes(lab: Lab, host: str, peer: str) -> int:
     """Bytes ``host`` has sent on its veth to ``peer`` (IP packets, headers included)."""
     r = lab.run(host, "ip", "-s", "-j", "link", "show", "dev", lab.dev[(host, peer)], timeout=30)
@@ -183,17 +196,21 @@ def shape(lab: Lab, host: str, peer: str, rate_bit: int) -> None:
 
 
 def radio_run(tmp: Path, link: str = "healthy", duration_s: float = 10.0, timeout_s: float = 100,
-              during=None, **pipeline_kw) -> dict:
+              during=None, tag: str | None = None, **pipeline_kw) -> dict:
     """Run vehicle and ground over ``link``: "healthy" (a veth), "57k6" (the veth shaped to
     57.6 kbit/s from the vehicle), "lossy" (the relay: 10 % loss each way, 200 ms delay),
     "relay" (the relay as ``relay={loss, delay_s, rate_bps}`` says: a link to cut). The
-    ground starts first; ``during(lab, relay, vehicle, ground)`` runs while both do.
+    ground starts first; ``during(lab, relay, vehicle, ground)`` runs while both do; ``tag``
+    names the namespaces apart from another run of this process.
     Returns {vehicle, ground: summary or None, codes, outputs, relay, cpu_s, wall_s}."""
     hosts = ["vehicle", "ground"]
     relayed = link in ("lossy", "relay")
     relay_spec = {"loss": 0.10, "delay_s": 0.2} if link == "lossy" else {}
     relay_spec.update(pipeline_kw.pop("relay", None) or {})
-    with Lab(hosts, [] if relayed else [("vehicle", "ground")]) as lab:
+    lab = _Lab(hosts, [] if relayed else [("vehicle", "ground")])
+    if tag:   # two runs side by side in one process: their own namespace names
+        lab.ns = {h: f"{ns}{tag}"[:30] for h, ns in lab.ns.items()}
+    with lab:
         relay = None
         if relayed:
             relay = Relay(lab, "vehicle", "ground", tmp / "relay", **relay_spec)
@@ -245,3 +262,14 @@ def radio_run(tmp: Path, link: str = "healthy", duration_s: float = 10.0, timeou
             ground.close()
             if relay is not None:
                 relay.close()
+
+
+def side_by_side(tmp: Path, link: str, **kw) -> tuple[dict, dict]:
+    """``link`` and a healthy link, run at the same time (the same load on a shared machine):
+    (the run over ``link``, the healthy run)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(2) as pool:
+        a = pool.submit(radio_run, tmp / link, link, tag="a", **kw)
+        b = pool.submit(radio_run, tmp / "healthy", "healthy", tag="b", **kw)
+        return a.result(), b.result()

@@ -9,8 +9,9 @@ hangs (each run has a wall-clock bound).
 Latency on this machine: two cores shared by several workers (load 5-11 while these ran), so
 one healthy run's p99 of the vehicle's batch latency ranged from 25 ms to 385 ms between runs
 of the same pipeline. The issue's "p99 within 1 ms of the unshaped run" cannot be told from that
-noise; the tests compare the median (p50) with the healthy run's in the same test, within
-LATENCY_TOL_MS, and print both p99s. benchmarks/bench_link.py has the figures.
+noise; the tests run the healthy link at the same time as the narrow or lossy one (the same
+load on both), compare the medians (p50) within LATENCY_TOL_MS, and print both p99s.
+benchmarks/bench_link.py has the figures.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import time
 import numpy as np
 import pytest
 
-from link_lab import Relay, radio_run
+from link_lab import Relay, radio_run, side_by_side
 from netns import Lab
 
 SENT = 100          # radio_pipeline: 200 Hz, 20 a batch, 10 s: 100 messages of 20 samples
@@ -57,14 +58,10 @@ def latency(r: dict, host: str) -> np.ndarray:
     return r["latency_ms"][host]
 
 
-@pytest.fixture(scope="module")
-def healthy(tmp_path_factory):
-    """The same pipeline over a healthy veth: the reference of the vehicle's latency."""
-    r = radio_run(tmp_path_factory.mktemp("healthy"), "healthy")
-    vehicle_whole(r)
-    assert r["codes"]["ground"] == 0, r["outputs"]["ground"][-3000:]
-    assert counters(r["ground"], "hop2")["messages_in"] == SENT
-    return r
+def healthy_whole(ref: dict) -> None:
+    vehicle_whole(ref)
+    assert ref["codes"]["ground"] == 0, ref["outputs"]["ground"][-3000:]
+    assert counters(ref["ground"], "hop2")["messages_in"] == SENT
 
 
 def compare_latency(r: dict, ref: dict, what: str) -> None:
@@ -122,11 +119,13 @@ for i in range({n}):
         (delays.min(), np.percentile(delays, 99))
 
 
-def test_a_57k6_radio_the_vehicle_goes_on_and_the_ground_counts_every_drop(tmp_path, healthy):
-    """110 kbit/s of IMU batches into a 57.6 kbit/s link: about half cannot cross."""
+def test_a_57k6_radio_the_vehicle_goes_on_and_the_ground_counts_every_drop(tmp_path):
+    """110 kbit/s of IMU batches into a 57.6 kbit/s link: about half cannot cross. A healthy
+    link runs at the same time, for the vehicle's latency under the same load."""
     t0 = time.monotonic()
-    r = radio_run(tmp_path, "57k6", timeout_s=100)
+    r, healthy = side_by_side(tmp_path, "57k6", timeout_s=100)
     assert time.monotonic() - t0 < 120
+    healthy_whole(healthy)
     vehicle_whole(r)
     assert r["codes"]["ground"] == 0, r["outputs"]["ground"][-3000:]
     hop = counters(r["ground"], "hop2")
@@ -135,12 +134,14 @@ def test_a_57k6_radio_the_vehicle_goes_on_and_the_ground_counts_every_drop(tmp_p
     compare_latency(r, healthy, "57.6 kbit/s")
 
 
-def test_a_lossy_radio_the_vehicle_goes_on_and_the_ground_counts_every_drop(tmp_path, healthy):
+def test_a_lossy_radio_the_vehicle_goes_on_and_the_ground_counts_every_drop(tmp_path):
     """10 % of the packets lost each way, 200 ms each way: TCP retransmits, the link's
-    throughput falls below the stream's, Zenoh drops at the vehicle, the ground counts."""
+    throughput falls below the stream's, Zenoh drops at the vehicle, the ground counts. A
+    healthy link runs at the same time."""
     t0 = time.monotonic()
-    r = radio_run(tmp_path, "lossy", timeout_s=100)
+    r, healthy = side_by_side(tmp_path, "lossy", timeout_s=100)
     assert time.monotonic() - t0 < 120
+    healthy_whole(healthy)
     vehicle_whole(r)
     assert r["codes"]["ground"] == 0, r["outputs"]["ground"][-3000:]
     hop = counters(r["ground"], "hop2")
