@@ -7,7 +7,7 @@
 # - tel: decimation to 10 Hz through the optimal FIR (passband 2 Hz), 2-3 samples a message:
 #   about 1 kB/s of IMU batches, a sixth of the radio, against 28 kB/s for the raw stream;
 # - ground: the Allan monitor of the telemetry and a sink that reports its latency.
-# The vehicle's router uses the narrow-link settings (a 4 kB kernel send buffer, 4 kB
+# The vehicle's router uses the narrow-link settings (a 4 kB kernel send buffer, 1200-byte
 # batches): what the radio cannot carry then waits in Zenoh's queue, where the link's DROP
 # edges drop it (counted on the ground), not for seconds in the kernel.
 # Certificates first: `imuflow certs certs/ --host vehicle=192.168.10.1 --host ground`.
@@ -25,7 +25,7 @@ hosts:
     link_wait_s: 10
     zenoh_config:
       transport/link/tcp/so_sndbuf: 4096
-      transport/link/tx/batch_size: 4096
+      transport/link/tx/batch_size: 1200
   ground:
     nodes: [allan, gsink]
     connect: ["tls/192.168.10.1:7447"]
@@ -35,7 +35,7 @@ hosts:
     link_timeout_s: 30        # a radio out longer than this ends the ground's part
     zenoh_config:
       transport/link/tcp/so_sndbuf: 4096
-      transport/link/tx/batch_size: 4096
+      transport/link/tx/batch_size: 1200
 nodes:
   - id: sim
     service: source_sim
