@@ -25,7 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from link_lab import radio_run  # noqa: E402
+from link_lab import TELEMETRY_ZENOH, radio_run  # noqa: E402
 
 from imuflow.io.mcap_io import iter_messages  # noqa: E402
 
@@ -35,7 +35,8 @@ TEL = {"id": "tel", "service": "decimate", "inputs": {"imu": "synth/imu"},
 CASES = {"healthy": ("healthy", {}),
          "57k6": ("57k6", {}),
          "lossy": ("lossy", {}),
-         "57k6-decimated": ("57k6", {"extra_vehicle": [TEL], "ground_input": "tel/imu"})}
+         "57k6-decimated": ("57k6", {"extra_vehicle": [TEL], "ground_input": "tel/imu",
+                                     "zenoh_config": TELEMETRY_ZENOH})}
 
 
 def stream_bytes(mcap: str, topic: str) -> tuple[int, int]:

@@ -25,12 +25,16 @@ from netns import Lab
 
 PORT = 7447
 RELAY = Path(__file__).with_name("link_relay.py")
-RADIO_ZENOH = {"transport/link/tcp/so_sndbuf": 4096, "transport/link/tx/batch_size": 1200}
-"""The narrow-link settings of docs/DEPLOY.md: a small kernel send buffer and small batches, so
-that what the link cannot carry waits in Zenoh's queue (where DROP edges drop it) and not for
-seconds in the kernel's; a batch in one packet (4 kB batches, three packets at once, overflowed
-the radio's small queue and TCP's recovery made the decimated telemetry 4.6 s late, p50,
-against 0.57 s with 1400-byte batches)."""
+RADIO_ZENOH = {"transport/link/tcp/so_sndbuf": 4096, "transport/link/tx/batch_size": 4096}
+"""The narrow-link settings of docs/DEPLOY.md for a raw IMU stream (1.35 kB messages): a small
+kernel send buffer and small batches, so that what the link cannot carry waits in Zenoh's
+queue (where DROP edges drop it) and not for seconds in the kernel's. Batches smaller than the
+messages (1200 bytes: each message in two fragments) stalled the vehicle's own pipeline
+(batch latency p50 1.1 s against 38 ms on a healthy link at the same time)."""
+TELEMETRY_ZENOH = {"transport/link/tcp/so_sndbuf": 4096, "transport/link/tx/batch_size": 1200}
+"""For decimated telemetry (125-byte messages), as pipelines/radio-57k6.yaml: a batch in one
+packet. 4 kB batches (three packets at once) overflowed the radio's small queue and TCP's
+recovery made the telemetry 4.6 s late (p50) against 0.57 s with 1400-byte batches."""
 
 
 def radio_pipeline(vehicle_addr: str, duration_s: float = 10.0, link_timeout_s: float = 30.0,

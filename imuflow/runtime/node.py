@@ -198,7 +198,7 @@ class Node:
         self._seq: dict[str, int] = {}
         self._samples_out: dict[str, int] = {}
         self._matched: set[str] = set()
-        self._link_eos: list[tuple[str, bytes]] = []   # (link key, end-of-stream) sent
+        self._link_eos: list = []   # (_LinkSender, end-of-stream) sent on each link
         self._closed = False
         self._named: set[str] = set()          # Rerun entities whose series names are logged
         self._proc_s: list[float] = []         # recent per-batch processing times, s
