@@ -17,13 +17,11 @@ benchmarks/bench_link.py has the figures.
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 import time
 
 import numpy as np
-import pytest
 
 from link_lab import Relay, radio_run, side_by_side
 from netns import Lab
