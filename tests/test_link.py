@@ -129,6 +129,8 @@ def test_a_57k6_radio_the_vehicle_goes_on_and_the_ground_counts_every_drop(tmp_p
     hop = counters(r["ground"], "hop2")
     assert hop["messages_in"] < SENT and hop["gap_messages"] > 0, hop
     assert accounted(hop) == SENT, hop
+    assert f"hop2: across the link: received {hop['messages_in']} message(s), counted " \
+        f"{hop['gap_messages']} missing" in r["outputs"]["ground"], r["outputs"]["ground"][-2000:]
     compare_latency(r, healthy, "57.6 kbit/s")
 
 
@@ -214,6 +216,9 @@ def test_the_vehicle_ends_while_the_link_is_down_the_ground_ends_after_link_time
     assert "its last status across the link" in end[0], end[0]
     assert accounted(hop) <= SENT and hop["messages_in"] > 0, hop
     print(f"ground ended {took:.1f} s after the cut: {end[0]}")
+    # and the run's summary says it in the end
+    assert "hop2: across the link: received" in r["outputs"]["ground"] and \
+        "ended by link_timeout_s" in r["outputs"]["ground"], r["outputs"]["ground"][-2000:]
     assert r["ground"]["nodes"]["gsink"]["state"] == "finished"
 
 

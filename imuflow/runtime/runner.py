@@ -758,6 +758,22 @@ def _tail(path: Path, n: int) -> list[str]:
         return ["(no log)"]
 
 
+def link_note(c: dict) -> str:
+    """What a node fed from another host got across the link, and what it counted missing."""
+    missing = {k: c.get(k, 0) for k in ("gap_messages", "missed_before_join", "lost_at_end")}
+    text = (f"across the link: received {c.get('messages_in', 0)} message(s), counted "
+            f"{sum(missing.values())} missing")
+    if any(missing.values()):
+        text += " (" + ", ".join(f"{k} {v}" for k, v in missing.items() if v) + ")"
+    if c.get("link_losses"):
+        text += (f"; link lost {c['link_losses']} time(s), back {c.get('link_recoveries', 0)} "
+                 "time(s)")
+    if c.get("link_timeouts"):
+        text += ("; ended by link_timeout_s without the other host's end-of-stream (what it "
+                 "sent after its last status that came across is unknown)")
+    return text
+
+
 def format_summary(runner: Runner, summary: dict) -> str:
     cols = ("messages_in", "messages_out", "samples_in", "samples_out", "gaps", "gap_samples",
             "drops", "decode_errors")
@@ -772,6 +788,8 @@ def format_summary(runner: Runner, summary: dict) -> str:
         for k, v in sorted(s["info"].items()):
             if k.startswith("summary"):
                 notes.append(f"  {nid}: {v}")
+        if any(k.startswith("link_") for k in s["info"]):
+            notes.append(f"  {nid}: {link_note(c)}")
         for event in s.get("watchdog", []):
             notes.append(f"  {nid}: watchdog at {event['t_s']:.1f} s: {event['reason']}; "
                          f"{event['action']}")
