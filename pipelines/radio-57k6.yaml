@@ -5,7 +5,7 @@
 # - sim: the paper's IMU at 200 Hz, 50 samples a message (real time);
 # - lpf: the paper's prefilter on board (10 Hz passband), recorded on the vehicle;
 # - tel: decimation to 10 Hz through the optimal FIR (passband 2 Hz), 2-3 samples a message:
-#   about 1 kB/s of IMU batches, a sixth of the radio, against 28 kB/s for the raw stream;
+#   about 1.2 kB/s of IMU batches, a sixth of the radio, against 13.5 kB/s for the raw stream;
 # - ground: the Allan monitor of the telemetry and a sink that reports its latency.
 # The vehicle's router uses the narrow-link settings (a 4 kB kernel send buffer, 1200-byte
 # batches): what the radio cannot carry then waits in Zenoh's queue, where the link's DROP
