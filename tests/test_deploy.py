@@ -412,3 +412,18 @@ def test_the_ground_killed_and_restarted_mid_run_the_vehicle_goes_on(tmp_path):
           f"message {hop['missed_before_join']} of 200: at most "
           f"{(hop['missed_before_join'] - got_first) * 0.1:.1f} s without a ground (its start "
           f"included); {time.monotonic() - t_kill:.1f} s from the kill to its end")
+
+
+def test_link_timeout_s_is_checked_and_reaches_the_ground_nodes(tmp_path):
+    hosts = {"vehicle": {"nodes": ["synth"]},
+             "ground": {"nodes": ["hop1", "sink"], "link_timeout_s": 0}}
+    got = problems(tmp_path, pipeline(hosts))
+    assert got == ["hosts.ground.link_timeout_s: got 0; seconds > 0"], got
+    hosts["ground"]["link_timeout_s"] = "soon"
+    assert problems(tmp_path, pipeline(hosts)) == \
+        ["hosts.ground.link_timeout_s: got 'soon'; seconds > 0"]
+    hosts["ground"]["link_timeout_s"] = 7.5
+    pipe = load(write(tmp_path, pipeline(hosts)), host="ground")
+    assert pipe.hosts["ground"].link_timeout_s == 7.5
+    assert load(write(tmp_path, pipeline(hosts))).hosts["vehicle"].link_timeout_s == \
+        deploy.LINK_TIMEOUT_S
