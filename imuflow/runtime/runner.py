@@ -327,7 +327,16 @@ class Runner:
                           zenoh_listen=self._node_listen(), rerun=rerun,
                           incarnation=incarnation, source=spec.is_source,
                           entry=entry, secrets=spec.manifest.secrets, eos_key=self.eos_key,
-                          zenoh_extra=self.node_extra, deployed=pipe.host is not None)
+                          zenoh_extra=self.node_extra, deployed=pipe.host is not None,
+                          host=(pipe.host_of(spec.id) or "") if pipe.hosts else "")
+
+    def _node_listen(self) -> list | None:
+        """Where a peer node listens for the other peers: a socket of its own in the run's
+        private directory (a new one per incarnation)."""
+        if self.node_mode != "peer" or self.socket_dir is None:
+            return None
+        self._sockets += 1
+        return [transport.unix_endpoint(self.socket_dir / f"{self._sockets}.sock")]
 
     def _qos(self, nid: str, out: str) -> dict:
         """An output's publisher QoS (of its edges on this host) and its links to the other
