@@ -8,9 +8,10 @@ Quality of service
     edge's kind (:data:`DEFAULT_QOS`): a *local* edge blocks (backpressure, nothing lost), an
     edge that *crosses hosts* drops when the link's queue is full, so that a slow radio link
     never stalls the vehicle's own pipeline; the receiving node counts every lost message from
-    the sequence numbers (``gaps``, ``gap_messages`` in its status). Zenoh drops the message
-    being put when the queue stays full for ``wait_before_drop`` (1 ms): the newest, not the
-    oldest. A pipeline's ``qos: {local: {...}, remote: {...}}`` changes the defaults; a node's
+    the sequence numbers (``gaps``, ``gap_messages`` in its status). A node puts on a link from
+    a thread of its own behind a queue of ``LINK_QUEUE`` messages that drops the oldest
+    (``link_queue_drops``); Zenoh drops the message being put when its queue stays full for
+    ``wait_before_drop`` (:data:`DROP_WAIT_S`): the newest, not the oldest. A pipeline's ``qos: {local: {...}, remote: {...}}`` changes the defaults; a node's
     ``qos: {input: {...}}`` sets one edge.
 
     One publisher carries one output to every subscriber, so the edges of an output to one host
@@ -23,6 +24,14 @@ Hosts
     splits a pipeline into parts, one per host; ``imuflow run pipeline.yaml --host vehicle``
     starts one part, whose router listens and connects where its entry says (see
     :func:`router_config`). Without ``--host`` the whole graph runs on one machine.
+
+Links that fail
+    An input fed from another host follows its publisher's liveliness and status (the node
+    runtime, ``_RemoteLink``): a lost link (Zenoh's lease) is warned about and counted
+    (``link_losses``, ``link_recoveries``), and ``link_timeout_s`` (of the consuming host)
+    after the publisher went the input ends without its end-of-stream (``link_timeouts``,
+    ``lost_at_end`` from the publisher's last ``sent_<output>``), so a ground whose vehicle is
+    gone never waits forever. docs/DEPLOY.md section 6 says what is lost where.
 
 Security
     A host with ``tls: {ca, cert, key}`` uses Zenoh's TLS transport with mutual certificates
@@ -59,11 +68,15 @@ HOST_KEYS = {"nodes": "the node ids that run on this host",
              "insecure": "true: allow plain-text (tcp/udp) remote links (warned about)",
              "link_wait_s": "seconds a publisher waits at start for this host's subscribers "
                             "before it sends anyway (default 10)",
+             "link_timeout_s": "seconds this host's nodes wait for a publisher on another host "
+                               "that has gone (its liveliness lost) before they end that input "
+                               "without its end-of-stream (default 30)",
              "zenoh_config": "{path: value}: more Zenoh settings of this host's router, e.g. "
                              "transport/link/tcp/so_sndbuf for a narrow radio link"}
 TLS_KEYS = ("ca", "cert", "key")
 AUTH_KEYS = ("user", "password_file", "dictionary_file")
 LINK_WAIT_S = 10.0
+LINK_TIMEOUT_S = 30.0
 DROP_WAIT_S = 0.05
 """How long a queue stays full before Zenoh drops a DROP message, on a host's router and nodes
 (Zenoh's default, 1 ms, dropped on healthy links of a busy 2-core machine, at the hops inside
@@ -108,6 +121,7 @@ class HostSpec:
     auth: dict | None = None         # user, password_file, dictionary_file: absolute paths
     insecure: bool = False
     link_wait_s: float = LINK_WAIT_S
+    link_timeout_s: float = LINK_TIMEOUT_S
     zenoh_config: dict = field(default_factory=dict)
 
 
@@ -206,6 +220,13 @@ def check_hosts(raw, node_ids: list[str], base_dir: Path, err) -> dict[str, Host
             err(f"got {wait!r}; seconds >= 0", *p, "link_wait_s", fld=f"hosts.{name}.link_wait_s")
         else:
             spec.link_wait_s = float(wait)
+        timeout = h.get("link_timeout_s", LINK_TIMEOUT_S)
+        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or \
+                not 0 < timeout < 1e6:
+            err(f"got {timeout!r}; seconds > 0", *p, "link_timeout_s",
+                fld=f"hosts.{name}.link_timeout_s")
+        else:
+            spec.link_timeout_s = float(timeout)
         spec.zenoh_config = _zenoh_config(h.get("zenoh_config"), err, *p, "zenoh_config",
                                           fld=f"hosts.{name}.zenoh_config")
         spec.tls = _files(h.get("tls"), TLS_KEYS, TLS_KEYS, base_dir, err, *p, "tls",

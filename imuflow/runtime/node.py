@@ -78,6 +78,7 @@ class NodeConfig:
     secrets: list = field(default_factory=list)   # params never shown (manifest ``secret``)
     eos_key: str = ""        # the run's end-of-stream key (imuflow.runtime.eos); never shown
     zenoh_extra: dict = field(default_factory=dict)  # more Zenoh config (path -> value): auth
+    deployed: bool = False   # one part of a pipeline split by hosts (--host)
     host: str = ""           # the host of a split pipeline this node runs on (``hosts:``)
 
     def to_json(self) -> str:
@@ -101,6 +102,76 @@ class _InputState:
     replayed: int = 0             # samples of that past dropped so far
     subscriber: object = None
     verify_eos: bool = False      # the publisher signs its end-of-stream (same runner)
+
+
+@dataclass
+class _RemoteLink:
+    """What an input fed from another host knows of its publisher (``inputs[name]["remote"]``):
+    whether its liveliness token is there, when that changed, when data last came, and how
+    many messages it says it has sent (its status' ``sent_<output>``)."""
+
+    input: str
+    host: str
+    node: str
+    output: str
+    timeout_s: float
+    seen: bool = False            # the token was there once
+    up: bool = False
+    t_change: float = 0.0         # time.monotonic() of the last change of ``up``
+    t_data: float | None = None   # time.monotonic() of the last message
+    silent: bool = False          # no data for timeout_s while the token is there
+    sent: int | None = None       # messages the publisher has sent on the output (its status)
+    events: list = field(default_factory=list)   # "lost" / "back", for the main thread
+    subs: list = field(default_factory=list)
+
+
+LINK_CHECK_S = 0.2   # how often the main thread looks at its remote inputs' links
+LINK_QUEUE = 64      # messages a node holds for a link to another host before dropping the oldest
+
+
+class _LinkSender:
+    """The puts of one output onto its link to another host, in a thread of their own: a put
+    on a full link waits (Zenoh's wait_before_drop) before it drops, and that wait must not
+    delay this host's own pipeline. The node's queue keeps the newest :data:`LINK_QUEUE`
+    messages: when the link falls that far behind, the oldest is dropped (counted here, and on
+    the other host by the sequence numbers)."""
+
+    def __init__(self, node: "Node", link: dict, pub):
+        import collections
+
+        self.node, self.link, self.pub = node, link, pub
+        self.q: collections.deque = collections.deque()
+        self.cv = threading.Condition()
+        self.busy = False
+        threading.Thread(target=self._run, daemon=True,
+                         name=f"link-{link['host']}-{link['key']}").start()
+
+    def put(self, payload: bytes, eos: bool = False) -> None:
+        with self.cv:
+            if len(self.q) >= LINK_QUEUE:
+                self.q.popleft()
+                self.node.count("link_queue_drops")
+            self.q.append((payload, eos))
+            self.cv.notify()
+
+    def idle(self) -> bool:
+        with self.cv:
+            return not self.q and not self.busy
+
+    def _run(self) -> None:
+        while True:
+            with self.cv:
+                while not self.q:
+                    self.busy = False
+                    self.cv.wait()
+                payload, _ = self.q.popleft()
+                self.busy = True
+            try:
+                # the end-of-stream too: the same publisher keeps it behind the data (a higher
+                # priority overtook the last batch)
+                self.pub.put(payload)
+            except Exception as e:     # the session closing
+                self.node.log.debug("link put on %s failed: %s", self.link["key"], e)
 
 
 class Node:
@@ -134,6 +205,7 @@ class Node:
         self._seq: dict[str, int] = {}
         self._samples_out: dict[str, int] = {}
         self._matched: set[str] = set()
+        self._link_eos: list = []   # (_LinkSender, end-of-stream) sent on each link
         self._closed = False
         self._named: set[str] = set()          # Rerun entities whose series names are logged
         self._proc_s: list[float] = []         # recent per-batch processing times, s
@@ -157,8 +229,8 @@ class Node:
         for out, spec in config.outputs.items():
             self._publishers[out] = self.session.declare_publisher(
                 spec["key"], **qos_from(spec.get("qos")).zenoh_args())
-            self._links[out] = [(link, self.session.declare_publisher(
-                link["key"], **qos_from(link["qos"]).zenoh_args()))
+            self._links[out] = [(link, _LinkSender(self, link, self.session.declare_publisher(
+                link["key"], **qos_from(link["qos"]).zenoh_args())))
                 for link in spec.get("links", ())]
             self._seq[out] = 0
             self._samples_out[out] = 0
@@ -169,9 +241,19 @@ class Node:
             st.subscriber = self.session.declare_subscriber(
                 spec["key"], self._make_callback(name))
             self._inputs[name] = st
+        self._remote: dict[str, _RemoteLink] = {}
+        self._link_lock = threading.Lock()
+        self._next_link_check = 0.0
+        for name, spec in config.inputs.items():
+            if spec.get("remote"):
+                self._watch_remote(name, spec["remote"])
+        # a status reaches the other hosts too: blocking there, on a narrow radio link, held
+        # up the host's router and with it every node's status to the runner (whose watchdog
+        # then killed them all); a status dropped there is replaced a second later
         self._status_pub = self.session.declare_publisher(
             transport.status_key(self.pipeline, self.id),
-            congestion_control=zenoh.CongestionControl.BLOCK)
+            congestion_control=zenoh.CongestionControl.DROP if config.deployed
+            else zenoh.CongestionControl.BLOCK)
         self._queryables = [
             self.session.declare_queryable(transport.control_key(self.pipeline, self.id, "status"),
                                            self._answer_status),
@@ -355,6 +437,9 @@ class Node:
         for k, v in list(self.counters.items()):
             st.counters[k] = int(v)
         st.counters["inputs_pending"] = self._queue.qsize()
+        for out, links in self._links.items():
+            if links:   # what a consumer on another host compares with what it got
+                st.counters[f"sent_{out}"] = self._seq[out]
         for k, v in list(self.info.items()):
             st.info[k] = str(v)
         if self.waiting_for:
@@ -398,10 +483,14 @@ class Node:
         Messages that cannot be decoded are counted (``decode_errors``) and skipped.
         """
         while not self.stopping and not all(s.ended for s in self._inputs.values()):
+            if self._remote and time.monotonic() >= self._next_link_check:
+                self._check_links()
             try:
-                name, payload = self._queue.get(timeout=poll_s)
+                name, payload = self._queue.get(timeout=min(poll_s, LINK_CHECK_S))
             except queue.Empty:
                 continue
+            if self._inputs[name].ended:
+                continue      # ended by its link's timeout: what comes late is not counted
             msg = self.receive(name, payload)
             if msg is not None:
                 yield name, msg
@@ -420,6 +509,20 @@ class Node:
         if h.schema_version > SCHEMA_VERSION:
             self.count("newer_schema")
         prev = st.last_seq.get(h.node)
+        link = self._remote.get(name)
+        if link is not None:
+            link.t_data = time.monotonic()
+            if link.silent:
+                link.silent = False
+                self.note(f"input {name!r}: data from {link.node!r} on host {link.host!r} again")
+            if prev is not None and prev[0] == h.incarnation and h.seq < prev[1] and \
+                    h.seq < RUNNER_EOS_SEQ and link.seen:
+                # the other host's part was started again: a new stream, not a reordering
+                self.count("publisher_restarts")
+                self.warn(f"input {name!r}: {h.node!r} on host {link.host!r} started its stream "
+                          f"again (message {h.seq} after {prev[1]})")
+                prev = None
+                st.last_seq.pop(h.node, None)
         if msg.is_eos and st.verify_eos and \
                 not eos_is_genuine(self.config.eos_key, st.key, h.incarnation, h.eos.tag):
             self.count("forged_eos")
@@ -459,6 +562,8 @@ class Node:
         if msg.is_eos:
             st.ended = True
             st.watermark_ns = 2 ** 63 - 1
+            if link is not None:
+                self.info[f"link_{name}"] = "ended"
             self.log.info("input %r: end of stream from %r (%s)", name, h.node, h.eos.reason)
             return None
         n = len(msg)
@@ -499,6 +604,111 @@ class Node:
                           f"(~{lost} samples at {rate:g} Hz) before t={int(t[0]) / 1e9:.3f} s")
         st.last_t_ns = int(t[-1])
 
+    # -- inputs from another host ---------------------------------------------------------
+    def _watch_remote(self, name: str, spec: dict) -> None:
+        """Follow the liveliness token and the status of ``name``'s publisher on another host:
+        a lost link shows as the token going away (Zenoh's lease), a vehicle that ended with
+        its end-of-stream lost on the link as a token that never comes back."""
+        import zenoh
+
+        link = _RemoteLink(name, spec["host"], spec["node"], spec["output"],
+                           float(spec.get("timeout_s", 30.0)))
+        link.t_change = time.monotonic()
+        self._remote[name] = link
+
+        def on_token(sample):
+            now = time.monotonic()
+            with self._link_lock:
+                if sample.kind == zenoh.SampleKind.PUT and not link.up:
+                    if link.seen:
+                        link.events.append(("back", now - link.t_change))
+                    link.seen, link.up, link.t_change = True, True, now
+                elif sample.kind == zenoh.SampleKind.DELETE and link.up:
+                    link.up, link.t_change = False, now
+                    link.events.append(("lost", 0.0))
+
+        def on_status(sample):
+            from imuflow.v1 import status_pb2
+
+            try:
+                st = status_pb2.NodeStatus.FromString(sample.payload.to_bytes())
+            except Exception:
+                return
+            n = st.counters.get(f"sent_{link.output}")
+            if n is not None:
+                with self._link_lock:
+                    link.sent = max(link.sent or 0, int(n))
+
+        link.subs = [self.session.liveliness().declare_subscriber(spec["token"], on_token,
+                                                                  history=True),
+                     self.session.declare_subscriber(spec["status"], on_status)]
+
+    def _check_links(self) -> None:
+        """In the main thread: report links lost and back, data silent, and end an input whose
+        publisher has been gone for its ``timeout_s`` (its end-of-stream was lost with the
+        link, or it will not come back): a split run's ground part never waits forever."""
+        now = time.monotonic()
+        self._next_link_check = now + LINK_CHECK_S
+        for name, link in self._remote.items():
+            st = self._inputs[name]
+            with self._link_lock:
+                events, link.events = link.events, []
+                up, t_change, sent = link.up, link.t_change, link.sent
+            where = f"input {name!r}: {link.node!r} on host {link.host!r}"
+            for what, gone_s in events:
+                if st.ended:
+                    break
+                if what == "lost":
+                    self.count("link_losses")
+                    self.warn(f"{where} is gone (the link is lost or that host stopped); "
+                              f"waiting up to {link.timeout_s:g} s for it")
+                else:
+                    self.count("link_recoveries")
+                    self.warn(f"{where} is back after {gone_s:.1f} s; what was sent meanwhile "
+                              "is counted as missing")
+            if st.ended:
+                self.info[f"link_{name}"] = "ended"
+                continue
+            if not link.seen:
+                self.info[f"link_{name}"] = "waiting for the other host"
+            elif up:
+                if link.t_data is not None and now - link.t_data > link.timeout_s and \
+                        not link.silent:
+                    link.silent = True
+                    self.count("link_stalls")
+                    self.warn(f"{where}: no data for {now - link.t_data:.0f} s while it is "
+                              "there (a stalled link?)")
+                self.info[f"link_{name}"] = "silent" if link.silent else "up"
+            elif now - t_change > link.timeout_s:
+                self._end_lost_input(st, link, sent, now - t_change)
+            else:
+                self.info[f"link_{name}"] = f"lost {now - t_change:.0f} s ago"
+
+    def _end_lost_input(self, st: _InputState, link: _RemoteLink, sent: int | None,
+                        gone_s: float) -> None:
+        prev = st.last_seq.get(link.node)
+        got_to = prev[1] + 1 if prev is not None else 0   # messages up to the last received
+        tail = sent - got_to if sent is not None and sent > got_to else 0
+        self.count("link_timeouts")
+        if tail:
+            self.count("lost_at_end", tail)
+        if sent is None:
+            said = "how many it sent is unknown (no status of it came across)"
+        elif tail:
+            said = (f"its last status across the link said it had sent {sent} message(s): "
+                    f"{tail} after the last one received are lost (counted as lost_at_end), "
+                    "and what it sent after that status is unknown")
+        else:
+            said = (f"its last status across the link (sent {sent}) is older than the last "
+                    "message received: what it sent after that message is unknown")
+        self.warn(f"input {st.name!r}: {link.node!r} on host {link.host!r} gone for "
+                  f"{gone_s:.0f} s (link_timeout_s {link.timeout_s:g}); the input ends without "
+                  f"its end-of-stream, lost with the link. Received {self.counters['messages_in']} "
+                  f"message(s) up to message {got_to}; {said}")
+        st.ended = True
+        st.watermark_ns = 2 ** 63 - 1
+        self.info[f"link_{st.name}"] = "ended: publisher gone"
+
     # -- outputs --------------------------------------------------------------------------
     def _wait_matched(self, output: str) -> None:
         if output in self._matched:
@@ -512,7 +722,8 @@ class Node:
             # subscribes, before its own consumers are up); every consumer's token says its
             # subscriber is declared
             self._wait_consumers_live(output, deadline)
-        for link, pub in self._links[output]:
+        for link, sender in self._links[output]:
+            pub = sender.pub
             # another host may be unreachable: wait for it only until link_wait_s after the
             # node's start, then send (its subscribers get what arrives once it is there)
             self._wait_for(pub, f"subscriber of output {output!r} on host {link['host']!r}",
@@ -596,8 +807,8 @@ class Node:
         # a put blocks while a consumer is slow (BLOCK congestion control): backpressure
         self.waiting_for = f"consumers of output {output!r} (backpressure)"
         self._publishers[output].put(payload)
-        for _, pub in self._links[output]:
-            pub.put(payload)      # the link's QoS: with DROP a full link loses it, counted there
+        for _, sender in self._links[output]:
+            sender.put(payload)   # the link's QoS: with DROP a full link loses it, counted there
         self.waiting_for = ""
         self._seq[output] += 1
         self._samples_out[output] += samples
@@ -633,10 +844,12 @@ class Node:
                 payload = codec(spec["schema"]).encode_eos(
                     self.header(out), reason, self._seq[out], self._samples_out[out], tag=tag)
                 self._publishers[out].put(payload)
-                for link, _ in self._links[out]:
-                    # blocking: a link that drops data must not lose the end of the stream
-                    self.session.put(link["key"], payload,
-                                     congestion_control=self._zenoh.CongestionControl.BLOCK)
+                for _, sender in self._links[out]:
+                    # not blocking: on a full radio link a blocked put held up the host's
+                    # router and this node's status; dropped, it is sent again while this
+                    # node lingers for the other host's consumers (_linger)
+                    self._link_eos.append((sender, payload))
+                    sender.put(payload, eos=True)
             except Exception as e:
                 self.log.error("end-of-stream on %r not sent: %s", out, e)
         self.state = "finished" if reason in ("finished", "stopped") else "failed"
@@ -711,6 +924,9 @@ class Node:
                                      ", ".join(sorted(left)), timeout_s)
                     return
                 changed.wait(LINGER_POLL_S)
+                for sender, payload in self._link_eos:   # in case the link dropped it
+                    if sender.idle():
+                        sender.put(payload, eos=True)
         finally:
             sub.undeclare()
 

@@ -298,6 +298,13 @@ class Runner:
                 deploy.link_key(pipe.name, pipe.host, src, out)   # from another host
             inputs[name] = {"key": key, "schema": schema, "verify_eos": verify,
                             "from": f"{src}/{out}", "link": not here}
+            if not here:
+                # the ground watches its vehicle: the publisher's liveliness and status
+                inputs[name]["remote"] = {
+                    "host": pipe.host_of(src), "node": src, "output": out,
+                    "token": transport.liveliness_key(pipe.name, src),
+                    "status": transport.status_key(pipe.name, src),
+                    "timeout_s": pipe.hosts[pipe.host].link_timeout_s}
         outputs = {out: {"key": pipe.key(spec.id, out), "schema": port.schema,
                          "consumers": len(pipe.consumers(spec.id, out)),
                          "consumer_nodes": sorted({n for n, _ in pipe.consumers(spec.id, out)}),
@@ -320,7 +327,7 @@ class Runner:
                           zenoh_listen=self._node_listen(), rerun=rerun,
                           incarnation=incarnation, source=spec.is_source,
                           entry=entry, secrets=spec.manifest.secrets, eos_key=self.eos_key,
-                          zenoh_extra=self.node_extra,
+                          zenoh_extra=self.node_extra, deployed=pipe.host is not None,
                           host=(pipe.host_of(spec.id) or "") if pipe.hosts else "")
 
     def _node_listen(self) -> list | None:
@@ -777,6 +784,22 @@ def _tail(path: Path, n: int) -> list[str]:
         return ["(no log)"]
 
 
+def link_note(c: dict) -> str:
+    """What a node fed from another host got across the link, and what it counted missing."""
+    missing = {k: c.get(k, 0) for k in ("gap_messages", "missed_before_join", "lost_at_end")}
+    text = (f"across the link: received {c.get('messages_in', 0)} message(s), counted "
+            f"{sum(missing.values())} missing")
+    if any(missing.values()):
+        text += " (" + ", ".join(f"{k} {v}" for k, v in missing.items() if v) + ")"
+    if c.get("link_losses"):
+        text += (f"; link lost {c['link_losses']} time(s), back {c.get('link_recoveries', 0)} "
+                 "time(s)")
+    if c.get("link_timeouts"):
+        text += ("; ended by link_timeout_s without the other host's end-of-stream (what it "
+                 "sent after its last status that came across is unknown)")
+    return text
+
+
 def format_summary(runner: Runner, summary: dict) -> str:
     cols = ("messages_in", "messages_out", "samples_in", "samples_out", "gaps", "gap_samples",
             "drops", "decode_errors")
@@ -791,6 +814,8 @@ def format_summary(runner: Runner, summary: dict) -> str:
         for k, v in sorted(s["info"].items()):
             if k.startswith("summary"):
                 notes.append(f"  {nid}: {v}")
+        if any(k.startswith("link_") for k in s["info"]):
+            notes.append(f"  {nid}: {link_note(c)}")
         for event in s.get("watchdog", []):
             notes.append(f"  {nid}: watchdog at {event['t_s']:.1f} s: {event['reason']}; "
                          f"{event['action']}")
