@@ -1,15 +1,19 @@
-"""The runner's watchdog and the run timeout: verdicts from statuses (a fake clock), then real
-`imuflow run` processes with a node stopped by SIGSTOP, a node stuck in its own code, and a
-run that outlives its timeout; and what a run listens on (loopback only by default)."""
+"""The runner's watchdog and the run timeout: verdicts from statuses (a fake clock, a fake
+process state and machine load), the process state read from /proc of a real stopped child,
+then real `imuflow run` processes with a node stopped by SIGSTOP, a node stuck in its own code,
+and a run that outlives its timeout; and what a run listens on (loopback only by default)."""
 
 import os
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
 
 from conftest import wait_for
-from imuflow.runtime.watchdog import STALL_RESTART_S, Watchdog
+from imuflow.runtime.watchdog import (OVERLOAD_PER_CPU, OVERLOAD_RESTART_S, SILENT_CONFIRM,
+                                      STALL_RESTART_S, Watchdog, process_state)
 from imuflow.v1 import status_pb2
 from test_runtime import chain
 
@@ -32,24 +36,85 @@ def status(node="n", incarnation=0, taken=0, pending=0, waiting_for="", final=Fa
     return st
 
 
-def test_a_silent_node_is_reported_after_the_limit_and_not_before():
-    clock = Clock()
-    dog = Watchdog(clock)
-    assert dog.verdict("n", 0, 4.0) is None          # no status yet: not judged
+class Machine:
+    """The process states and the load the watchdog sees (set by a test)."""
+
+    def __init__(self, state="S", load=0.5):
+        self.states, self.load_per_cpu = {}, load
+        self.default = state
+
+    def state(self, pid):
+        return self.states.get(pid, self.default)
+
+    def load(self):
+        return self.load_per_cpu
+
+
+def dog_on(machine, clock):
+    return Watchdog(clock, state=machine.state, load=machine.load)
+
+
+def test_a_stopped_node_is_reported_after_the_limit_and_killed_at_once():
+    clock, machine = Clock(), Machine(state="T", load=10 * OVERLOAD_PER_CPU)
+    dog = dog_on(machine, clock)
+    assert dog.verdict("n", 0, 4.0, pid=7) is None   # no status yet: not judged
     dog.observe(status(taken=5))
     clock.t += 3.9
-    assert dog.verdict("n", 0, 4.0) is None
+    assert dog.verdict("n", 0, 4.0, pid=7) is None
     clock.t += 0.2
-    finding = dog.verdict("n", 0, 4.0)
-    assert finding.kind == "silent" and "no status for 4.1 s" in finding.text
-    assert finding.restart_due()
-    assert dog.verdict("n", 1, 4.0) is None          # a new incarnation starts afresh
-    assert dog.verdict("n", 0, 0.0) is None          # watchdog_s: 0 is off
+    finding = dog.verdict("n", 0, 4.0, pid=7)
+    assert finding.kind == "silent" and "no status for 4.1 s (the process is stopped)" \
+        in finding.text
+    assert finding.restart_due()                     # stopped: confirmed, whatever the load
+    assert dog.verdict("n", 1, 4.0, pid=7) is None   # a new incarnation starts afresh
+    assert dog.verdict("n", 0, 0.0, pid=7) is None   # watchdog_s: 0 is off
+
+
+def test_a_silent_running_node_is_reported_at_the_limit_and_killed_only_when_confirmed():
+    clock, machine = Clock(), Machine(state="R", load=0.5)
+    dog = dog_on(machine, clock)
+    dog.observe(status(taken=5))
+    clock.t += 4.1
+    finding = dog.verdict("n", 0, 4.0, pid=7)        # reported within the 5 s of issue 17
+    assert finding.kind == "silent" and "hung, or starved of CPU" in finding.text
+    assert not finding.restart_due() and finding.restart_after_s == SILENT_CONFIRM * 4.0
+    clock.t = 100.0 + SILENT_CONFIRM * 4.0 - 0.1
+    assert not dog.verdict("n", 0, 4.0, pid=7).restart_due()
+    clock.t += 0.2                                   # 20 s silent with CPU to spare: hung
+    assert dog.verdict("n", 0, 4.0, pid=7).restart_due()
+    # the same silence on an overloaded machine: a status thread starved of CPU
+    machine.load_per_cpu = OVERLOAD_PER_CPU
+    finding = dog.verdict("n", 0, 4.0, pid=7)
+    assert not finding.restart_due() and "overloaded: load 2.0 per CPU" in finding.text
+    clock.t = 100.0 + OVERLOAD_RESTART_S + 0.1       # but not forever
+    assert dog.verdict("n", 0, 4.0, pid=7).restart_due()
+    # stopped while the machine is overloaded: killed as soon as reported
+    dog.observe(status(taken=6))
+    clock.t += 4.1
+    machine.states[7] = "T"
+    assert dog.verdict("n", 0, 4.0, pid=7).restart_due()
+
+
+def test_the_state_of_a_real_stopped_process_is_read_from_proc():
+    if not os.path.exists(f"/proc/{os.getpid()}/stat"):
+        pytest.skip("needs Linux /proc")
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        wait_for(lambda: process_state(child.pid) == "S", timeout=30, what="the child asleep")
+        os.kill(child.pid, signal.SIGSTOP)
+        wait_for(lambda: process_state(child.pid) == "T", timeout=30, what="the child stopped")
+        os.kill(child.pid, signal.SIGCONT)
+        wait_for(lambda: process_state(child.pid) != "T", timeout=30, what="the child resumed")
+    finally:
+        child.kill()
+        child.wait(30)
+    assert process_state(child.pid) == ""            # reaped: no such process
+    assert process_state(None) == ""
 
 
 def test_a_node_taking_no_input_while_input_waits_is_stuck():
-    clock = Clock()
-    dog = Watchdog(clock)
+    clock, machine = Clock(), Machine(load=0.5)
+    dog = dog_on(machine, clock)
     dog.observe(status(taken=10, pending=3))
     for _ in range(5):                               # statuses flow, nothing is taken
         clock.t += 1.0
@@ -60,6 +125,13 @@ def test_a_node_taking_no_input_while_input_waits_is_stuck():
     # a stage may rightly be busy for a while (a JIT compile): restarted only much later
     assert not finding.restart_due()
     clock.t += STALL_RESTART_S
+    dog.observe(status(taken=10, pending=40))
+    assert dog.verdict("n", 0, 4.0).restart_due()
+    # on an overloaded machine a slow stage is not killed before OVERLOAD_RESTART_S
+    machine.load_per_cpu = 3 * OVERLOAD_PER_CPU
+    finding = dog.verdict("n", 0, 4.0)
+    assert not finding.restart_due() and "overloaded" in finding.text
+    clock.t = 100.0 + OVERLOAD_RESTART_S + 0.1
     dog.observe(status(taken=10, pending=40))
     assert dog.verdict("n", 0, 4.0).restart_due()
 
@@ -122,7 +194,7 @@ def test_a_stopped_node_is_reported_killed_and_restarted_and_the_loss_counted(pi
     assert s["nodes"]["hop1"]["restarts"] == 1
     # what the stopped incarnation held is not silently lost: the sink counts the gap
     sink = s["nodes"]["sink"]["counters"]
-    assert sink["publisher_restarts"] >= 1 and sink["time_gaps"] >= 1, sink
+    assert sink["publisher_restarts"] >= 1 and sink["time_gaps"] >= 1, out
     assert sink["samples_in"] + sink["gap_samples"] >= 2000 - 10, sink
     assert "watchdog: no status for" in out
     # limit 4 s after the last status (1 s period) plus the restart's back-off (0.5 s) and
@@ -191,6 +263,51 @@ def test_a_node_busy_in_its_own_code_is_reported_and_left_to_finish(pipeline_run
     assert s["nodes"]["stuck"]["restarts"] == 0
     sink = s["nodes"]["sink"]["counters"]
     assert sink["samples_in"] == 1000 and sink["gaps"] == 0 and sink["time_gaps"] == 0, sink
+
+
+HANG = '''
+import re
+
+
+class Hang:
+    MANIFEST = {"name": "hang", "summary": "passes batches on; its first run hangs for good in a "
+                "C call that holds the GIL (so its status thread stops too) at the 20th",
+                "inputs": {"imu": {"schema": "ImuBatch"}}, "outputs": {"imu": {"schema": "ImuBatch"}}}
+
+    def __init__(self, node):
+        self.node = node
+        self.n = 0
+
+    def on_message(self, name, msg):
+        self.n += 1
+        if self.n == 20 and self.node.config.incarnation == 0:
+            re.match(r"(a+)+$", "a" * 60 + "b")    # catastrophic backtracking: 2**60 steps
+        self.node.forward("imu", msg)
+'''
+
+
+def test_a_node_hung_holding_the_gil_is_reported_then_killed_once_confirmed(pipeline_run, tmp_path):
+    (tmp_path / "hang_plugin.py").write_text(HANG)
+    pipe = chain(duration_s=5.0, rate=200, batch=10, realtime=True, hops=0)
+    pipe["nodes"].insert(1, {"id": "hang", "service": "hang_plugin:Hang", "watchdog_s": 1,
+                             "inputs": {"imu": "synth/imu"}})
+    pipe["nodes"][-1]["inputs"] = {"imu": "hang/imu"}
+    run = pipeline_run(pipe, env={"PYTHONPATH": f"{tmp_path}{os.pathsep}"
+                                                f"{os.environ.get('PYTHONPATH', '')}"})
+    with run:
+        # confirmed after 5 x 1 s of silence, or OVERLOAD_RESTART_S on an overloaded machine
+        code, out = run.wait(timeout=OVERLOAD_RESTART_S + 240)
+    assert code == 0, out
+    s = run.summary()
+    events = s["nodes"]["hang"]["watchdog"]
+    assert len(events) == 2 and all(e["kind"] == "silent" for e in events), (events, out)
+    assert "hung, or starved of CPU" in events[0]["reason"], events
+    assert events[0]["action"].startswith("left running; restarted if it stays so for"), events
+    assert events[1]["action"].startswith("killed"), events
+    assert events[1]["t_s"] - events[0]["t_s"] >= (SILENT_CONFIRM - 1) * 1.0 - 0.5, events
+    assert s["nodes"]["hang"]["restarts"] == 1
+    # the sink saw the restart and the end of stream (the run drained: exit 0 above)
+    assert s["nodes"]["sink"]["counters"]["publisher_restarts"] >= 1, s["nodes"]["sink"]
 
 
 def test_a_run_past_its_timeout_stops_cleanly_and_fails(pipeline_run):

@@ -35,7 +35,7 @@ from imuflow.runtime.graph import NodeSpec, Pipeline
 from imuflow.manifest import redact, resolve
 from imuflow.runtime.eos import eos_tag, new_run_key
 from imuflow.runtime.node import NodeConfig
-from imuflow.runtime.watchdog import STALL_RESTART_S, Watchdog
+from imuflow.runtime.watchdog import Watchdog
 
 PRELOAD = ["numpy", "zenoh", "rerun", "yaml", "imuflow.runtime.node", "imuflow.msg.codec",
            "scipy.signal", "pywt"]
@@ -595,7 +595,8 @@ class Runner:
     def _watch(self) -> None:
         """The watchdog's round (four times a second) and the run's timeout: a node that is
         silent or stuck (:mod:`imuflow.runtime.watchdog`) is reported once per episode and,
-        where its restart policy allows, killed so that the supervision restarts it."""
+        once the finding is confirmed (stopped, or so for long enough) and where its restart
+        policy allows, killed so that the supervision restarts it."""
         now = time.monotonic()
         if now < self._next_watch:
             return
@@ -609,7 +610,7 @@ class Runner:
         if self.t_ready is None:
             return
         for nid, p in self.procs.items():
-            finding = self.watchdog.verdict(nid, p.incarnation, p.spec.watchdog_s) \
+            finding = self.watchdog.verdict(nid, p.incarnation, p.spec.watchdog_s, p.pid) \
                 if p.state == "running" else None
             if finding is None:
                 since = self._hung.pop(nid, None)
@@ -630,7 +631,7 @@ class Runner:
                                              "restart: never" if p.spec.restart == "never"
                                              else "no restarts left") + ")"
             else:
-                action = f"left running; restarted if it stays so for {STALL_RESTART_S:.0f} s"
+                action = f"left running; restarted if it stays so for {finding.restart_after_s:.0f} s"
             p.watchdog.append({"t_s": round(now - self.t_start, 3), "incarnation": p.incarnation,
                                "kind": finding.kind, "reason": finding.text, "action": action})
             self._say(nid, f"watchdog: {finding.text}; {action}")
