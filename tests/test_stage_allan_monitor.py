@@ -100,3 +100,73 @@ def test_intervals_spread_beyond_the_bound_are_said_once_to_break_the_analysis()
     assert run.outputs["model"] == []
     (w,) = run.report.warnings
     assert "spread" in w.message and "above the 20 % bound" in w.message, w.message
+
+
+class FitClock:
+    """Wall time of a loaded machine: ``fit_s`` per snapshot of the stage's monitor, and the
+    test adds each batch's own cost."""
+
+    def __init__(self, fit_s):
+        self.t, self.fit_s = 0.0, fit_s
+
+    def __call__(self):
+        return self.t
+
+    def wrap(self, monitor):
+        snapshot = monitor.snapshot
+
+        def slow_snapshot(*a, **k):
+            self.t += self.fit_s
+            return snapshot(*a, **k)
+        monitor.snapshot = slow_snapshot
+
+
+def monitor_run(s, behind, share, fit_s=2.0, size=500, batch_s=1.0):
+    """The stage over ``s`` with a fake wall clock; returns (stage, report, models, wall s)."""
+    from imuflow.stages.allan_monitor import AllanMonitorParams
+    from imuflow.stages.base import Report, stage_params
+
+    clock, report = FitClock(fit_s), Report()
+    params = stage_params(AllanMonitorParams, "allan_monitor",
+                          {"assume_static": True, "min_static_s": 10.0, "update_interval_s": 5.0,
+                           "max_fit_share": share})
+    stage = AllanMonitor(params, report, clock=clock, behind=lambda: behind)
+    models, wrapped = [], False
+    for _, batch in batches(s, size):
+        if not wrapped and stage.monitor is not None:
+            clock.wrap(stage.monitor)                # built at the first batch (its rate)
+            wrapped = True
+        models.append(stage.process(batch))
+        clock.t += batch_s                           # 5 s of data in 1 s: 5x real time
+    final = stage.finish()
+    return stage, report, [m for m in models if m is not None], final, clock.t
+
+
+def test_a_monitor_behind_its_input_skips_fits_but_analyses_every_sample():
+    s = static(100.0)                # 10,000 samples; batches of 5 s, each after the first
+    due = 100 // 5 - 1               # with an update due (5 s after the first sample)
+    keep, rk, models_keep, final_keep, _ = monitor_run(s, behind=False, share=0.25)
+    late, rl, models_late, final_late, wall = monitor_run(s, behind=True, share=0.25)
+    # keeping up (the harness, a real-time source): every update fitted, whatever it costs
+    assert keep.fits == due and keep.monitor.skipped_updates == 0
+    assert "updates_skipped" not in rk.counters
+    assert len(models_keep) == due                   # min_static_s 10: from the first on
+    # behind: fits of 2 s may take a quarter of the wall time (each begins 8 s or more after
+    # the one before, and the first batch that far on brings one)
+    assert late.fits + late.monitor.skipped_updates == due
+    assert 0.25 * wall - 2.0 - 1.0 <= 2.0 * late.fits <= 0.25 * wall + 2.0, (late.fits, wall)
+    assert late.fits < due / 4
+    assert rl.counters["updates_skipped"] == late.monitor.skipped_updates
+    # every sample analysed either way, and the model at the end is the same, from all of them
+    assert rl.counters["samples_analysed"] == rk.counters["samples_analysed"] == len(s)
+    assert late.monitor.static_samples == keep.monitor.static_samples == len(s)
+    assert final_late["n_samples"] == final_keep["n_samples"] == len(s)
+    n = {a["axis"]: a["terms"]["N"]["value"] for a in final_late["axes"]}
+    ref = {a["axis"]: a["terms"]["N"]["value"] for a in final_keep["axes"]}
+    assert n == ref
+    assert n["gyro_x"] == pytest.approx(1e-3 / np.sqrt(RATE), rel=0.05)   # N = sigma / sqrt(fs)
+    assert 0 < len(models_late) <= late.fits
+    assert "update(s) skipped: fits kept to 25 % of the wall time" in rl.info["summary"]
+    # max_fit_share 1: never skipped, even behind
+    never, _, _, _, _ = monitor_run(static(30.0), behind=True, share=1.0)
+    assert never.fits == 5 and never.monitor.skipped_updates == 0

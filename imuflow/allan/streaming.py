@@ -419,6 +419,7 @@ class AllanMonitor:
         self._last_ns = None
         self._static_samples = 0
         self._seen = 0
+        self.skipped_updates = 0
         self.warnings = []
         self.last_result = None
 
@@ -437,7 +438,7 @@ class AllanMonitor:
         """Sensor time of the newest sample taken, ns."""
         return self._last_ns
 
-    def process(self, t_ns, gyro, accel):
+    def process(self, t_ns, gyro, accel, update=True):
         """Consume a batch; return an AllanResult when the update interval has elapsed.
 
         Parameters
@@ -446,6 +447,10 @@ class AllanMonitor:
             Sensor time, ns.
         gyro : ndarray (n, 3), rad/s
         accel : ndarray (n, 3), m/s^2
+        update : bool
+            False: the batch is consumed as always, but an update that falls due is skipped
+            (counted in :attr:`skipped_updates`; the next falls due one interval later), for a
+            caller that cannot afford a fit now (behind a source faster than real time).
 
         Returns
         -------
@@ -490,6 +495,9 @@ class AllanMonitor:
         if int(t_ns[-1]) < self._next_ns:
             return None
         self._next_ns = int(t_ns[-1]) + self.update_interval_ns
+        if not update:
+            self.skipped_updates += 1
+            return None
         return self.snapshot(sensor_time_ns=int(t_ns[-1]))
 
     def snapshot(self, sensor_time_ns=None):

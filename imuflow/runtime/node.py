@@ -344,12 +344,16 @@ class Node:
                                   publish_time_ns=time.time_ns()))
         for k, v in list(self.counters.items()):
             st.counters[k] = int(v)
-        st.counters["inputs_pending"] = self._queue.qsize()
+        st.counters["inputs_pending"] = self.inputs_pending()
         for k, v in list(self.info.items()):
             st.info[k] = str(v)
         if self.waiting_for:
             st.info["waiting_for"] = self.waiting_for
         return st
+
+    def inputs_pending(self) -> int:
+        """Messages received and waiting in the input queue (the node is behind its inputs)."""
+        return self._queue.qsize()
 
     def _publish_status(self, final: bool = False) -> None:
         try:

@@ -22,6 +22,18 @@ published (a fusion keeps its configured noise model), when
 - the spread of the intervals exceeds ``max_jitter`` (0.2: beyond it more than about 0.6 % of
   normal intervals pass the 1.5-period gap rule and the record falls apart into segments).
 
+Falling behind. A fit (deviation, five-term identification) costs about 0.4 s per snapshot on
+a quiet core, far more when many processes share the cores; behind a source faster than real
+time (a replay, a benchmark at 10x) fits every ``update_interval_s`` of sensor time would take
+more wall time than the data, and the monitor would fall behind its input. So while it is
+behind (``behind()``: in a pipeline, messages wait in the node's input queue) the fits may take
+at most ``max_fit_share`` of the wall time: after a fit of F s, an update that falls due sooner
+than F / ``max_fit_share`` s after that fit began is skipped (counted in ``updates_skipped``;
+the next falls due one interval later). Every sample is still analysed (``samples_analysed``):
+the models are fewer, never poorer, and the model at the end rests on all the data.
+In-process (the harness, the experiment) nothing is ever behind: every update is fitted, so
+the models do not depend on the machine's speed.
+
 Telemetry samples are instantaneous values of a sensor sampled much faster: their white
 noise is the sensor's folded into the telemetry band, so a model identified on them describes
 the stream the fusion receives, not the sensor's data sheet.
@@ -30,6 +42,7 @@ the stream the fusion receives, not the sensor's data sheet.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +71,7 @@ class AllanMonitorParams:
     rate_samples: int
     min_cluster_samples: int
     max_jitter: float
+    max_fit_share: float
 
 
 MAD_TO_SIGMA = 1.4826
@@ -98,8 +112,14 @@ class AllanMonitor:
     INPUTS = ("imu",)
     OUTPUTS = ("model",)
 
-    def __init__(self, params: AllanMonitorParams, report=None):
+    def __init__(self, params: AllanMonitorParams, report=None, clock=time.perf_counter,
+                 behind=None):
         self.params = params
+        self.clock = clock                   # wall time, s (the fit budget; a test's own)
+        self.behind = behind or (lambda: False)   # whether input waits (the node's queue)
+        self._fit_began: float | None = None
+        self._fit_s = 0.0
+        self.fits = 0
         self.report = report if report is not None else Report()
         self.prior = load_model_json(params.prior) if params.prior else None
         self.prior_samples = int(self.prior.get("n_samples", 0)) if self.prior else 0
@@ -132,8 +152,26 @@ class AllanMonitor:
             samples = self._start(samples)
             if samples is None:
                 return None
-        res = self.monitor.process(samples.t_ns, samples.gyro, samples.accel)
-        return None if res is None else self._take(res)
+        self.report.count("samples_analysed", len(samples))
+        skipped = self.monitor.skipped_updates
+        t0 = self.clock()
+        res = self.monitor.process(samples.t_ns, samples.gyro, samples.accel,
+                                   update=self._may_fit(t0))
+        if self.monitor.skipped_updates != skipped:
+            self.report.count("updates_skipped", self.monitor.skipped_updates - skipped)
+        if res is None:
+            return None
+        self._fit_began, self._fit_s = t0, self.clock() - t0
+        self.fits += 1
+        return self._take(res)
+
+    def _may_fit(self, now: float) -> bool:
+        """Whether a fit falling due now may run: always while the monitor keeps up, within
+        ``max_fit_share`` of the wall time while it is behind."""
+        share = self.params.max_fit_share
+        if self._fit_began is None or share >= 1.0 or not self.behind():
+            return True
+        return now - self._fit_began >= self._fit_s / share
 
     def _start(self, samples: ImuSamples | None, final: bool = False) -> ImuSamples | None:
         """The nominal rate, stated or measured (module docstring); builds the monitor when
@@ -232,6 +270,7 @@ class AllanMonitor:
         if self.monitor is None and self._probe and not self.unusable:
             samples = self._start(None, final=True)    # a stream shorter than rate_samples
             if samples is not None:
+                self.report.count("samples_analysed", len(samples))
                 self.monitor.process(samples.t_ns, samples.gyro, samples.accel)
         if self.monitor is None:
             why = f"; Allan analysis {self.report.info['analysis']}" if self.unusable else ""
@@ -240,6 +279,10 @@ class AllanMonitor:
         res = self.monitor.snapshot(self.monitor.last_time_ns)
         self.result = res
         out = self._publish(res.to_dict(), "live") if self._ready() else None
+        skipped = (f" ({self.monitor.skipped_updates} update(s) skipped: fits kept to "
+                   f"{100 * self.params.max_fit_share:.0f} % of the wall time)"
+                   if self.monitor.skipped_updates else "")
         self.report.info["summary"] = (f"{self.static_s:.0f} s of static data seen; {self.published} "
-                                       f"model(s) published; state {self.monitor.nbytes / 1e3:.0f} kB")
+                                       f"model(s) published{skipped}; state "
+                                       f"{self.monitor.nbytes / 1e3:.0f} kB")
         return out

@@ -14,6 +14,8 @@ class AllanMonitorNode:
     def __init__(self, node):
         self.node = node
         self.stage = AllanMonitor.from_params(node.params, report=node)
+        # behind while batches wait: then the fits keep to max_fit_share of the wall time
+        self.stage.behind = lambda: node.inputs_pending() > 0
         self.views = AllanViews(node)
         self.publish(self.stage.start())   # before any IMU: the fusion waits for a model
 
