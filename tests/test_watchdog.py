@@ -12,8 +12,8 @@ import time
 import pytest
 
 from conftest import wait_for
-from imuflow.runtime.watchdog import (OVERLOAD_PER_CPU, OVERLOAD_RESTART_S, SILENT_CONFIRM,
-                                      STALL_RESTART_S, Watchdog, process_state)
+from imuflow.runtime.watchdog import (OVERLOAD_PER_CPU, SILENT_CONFIRM, STALL_RESTART_S,
+                                      Watchdog, process_cpu_s, process_state)
 from imuflow.v1 import status_pb2
 from test_runtime import chain
 
@@ -37,21 +37,24 @@ def status(node="n", incarnation=0, taken=0, pending=0, waiting_for="", final=Fa
 
 
 class Machine:
-    """The process states and the load the watchdog sees (set by a test)."""
+    """The process states, CPU seconds and load the watchdog sees (set by a test)."""
 
     def __init__(self, state="S", load=0.5):
-        self.states, self.load_per_cpu = {}, load
+        self.states, self.cpu_s, self.load_per_cpu = {}, {}, load
         self.default = state
 
     def state(self, pid):
         return self.states.get(pid, self.default)
+
+    def cpu(self, pid):
+        return self.cpu_s.get(pid, 0.0)
 
     def load(self):
         return self.load_per_cpu
 
 
 def dog_on(machine, clock):
-    return Watchdog(clock, state=machine.state, load=machine.load)
+    return Watchdog(clock, state=machine.state, cpu=machine.cpu, load=machine.load)
 
 
 def test_a_stopped_node_is_reported_after_the_limit_and_killed_at_once():
@@ -70,28 +73,35 @@ def test_a_stopped_node_is_reported_after_the_limit_and_killed_at_once():
     assert dog.verdict("n", 0, 0.0, pid=7) is None   # watchdog_s: 0 is off
 
 
-def test_a_silent_running_node_is_reported_at_the_limit_and_killed_only_when_confirmed():
+def test_a_silent_running_node_is_killed_only_once_confirmed_by_wall_time_or_cpu():
     clock, machine = Clock(), Machine(state="R", load=0.5)
     dog = dog_on(machine, clock)
     dog.observe(status(taken=5))
     clock.t += 4.1
     finding = dog.verdict("n", 0, 4.0, pid=7)        # reported within the 5 s of issue 17
     assert finding.kind == "silent" and "hung, or starved of CPU" in finding.text
-    assert not finding.restart_due() and finding.restart_after_s == SILENT_CONFIRM * 4.0
+    assert not finding.restart_due() and finding.confirm_s == SILENT_CONFIRM * 4.0
     clock.t = 100.0 + SILENT_CONFIRM * 4.0 - 0.1
     assert not dog.verdict("n", 0, 4.0, pid=7).restart_due()
     clock.t += 0.2                                   # 20 s silent with CPU to spare: hung
     assert dog.verdict("n", 0, 4.0, pid=7).restart_due()
-    # the same silence on an overloaded machine: a status thread starved of CPU
+    # the same silence on an overloaded machine, the process getting little CPU: starved
     machine.load_per_cpu = OVERLOAD_PER_CPU
+    machine.cpu_s[7] = 3.0
+    clock.t += 100.0
     finding = dog.verdict("n", 0, 4.0, pid=7)
-    assert not finding.restart_due() and "overloaded: load 2.0 per CPU" in finding.text
-    clock.t = 100.0 + OVERLOAD_RESTART_S + 0.1       # but not forever
+    assert not finding.restart_due(), finding
+    assert "3.0 CPU s since reported; the machine is overloaded: load 2.0 per CPU" in finding.text
+    machine.cpu_s[7] = SILENT_CONFIRM * 4.0          # it had 20 s of CPU and said nothing: hung
     assert dog.verdict("n", 0, 4.0, pid=7).restart_due()
-    # stopped while the machine is overloaded: killed as soon as reported
+    # a status ends the episode; the next one counts its CPU afresh
     dog.observe(status(taken=6))
+    assert dog.verdict("n", 0, 4.0, pid=7) is None
     clock.t += 4.1
-    machine.states[7] = "T"
+    assert not dog.verdict("n", 0, 4.0, pid=7).restart_due()
+    machine.cpu_s[7] += SILENT_CONFIRM * 4.0 - 0.5
+    assert not dog.verdict("n", 0, 4.0, pid=7).restart_due()
+    machine.states[7] = "T"                          # stopped: killed at once, overloaded or not
     assert dog.verdict("n", 0, 4.0, pid=7).restart_due()
 
 
@@ -109,7 +119,22 @@ def test_the_state_of_a_real_stopped_process_is_read_from_proc():
         child.kill()
         child.wait(30)
     assert process_state(child.pid) == ""            # reaped: no such process
-    assert process_state(None) == ""
+    assert process_state(None) == "" and process_cpu_s(None) is None
+
+
+def test_the_cpu_time_of_a_real_busy_process_is_read_from_proc():
+    if not os.path.exists(f"/proc/{os.getpid()}/stat"):
+        pytest.skip("needs Linux /proc")
+    busy = subprocess.Popen([sys.executable, "-c", "import time\nt = time.process_time()\n"
+                             "while time.process_time() - t < 1.0: pass\nimport time; time.sleep(60)"])
+    try:
+        # independent of /proc parsing: the child's own process_time() reached 1.0 s
+        wait_for(lambda: (process_cpu_s(busy.pid) or 0.0) >= 1.0, timeout=120,
+                 what="the child's CPU second")
+        assert process_cpu_s(busy.pid) < 1.0 + 30.0     # and it did not run away
+    finally:
+        busy.kill()
+        busy.wait(30)
 
 
 def test_a_node_taking_no_input_while_input_waits_is_stuck():
@@ -127,13 +152,14 @@ def test_a_node_taking_no_input_while_input_waits_is_stuck():
     clock.t += STALL_RESTART_S
     dog.observe(status(taken=10, pending=40))
     assert dog.verdict("n", 0, 4.0).restart_due()
-    # on an overloaded machine a slow stage is not killed before OVERLOAD_RESTART_S
+    # on an overloaded machine a slow stage is killed only once it had 60 s of CPU for it
     machine.load_per_cpu = 3 * OVERLOAD_PER_CPU
-    finding = dog.verdict("n", 0, 4.0)
-    assert not finding.restart_due() and "overloaded" in finding.text
-    clock.t = 100.0 + OVERLOAD_RESTART_S + 0.1
+    clock.t += 100.0
     dog.observe(status(taken=10, pending=40))
-    assert dog.verdict("n", 0, 4.0).restart_due()
+    finding = dog.verdict("n", 0, 4.0, pid=3)
+    assert not finding.restart_due() and "overloaded" in finding.text
+    machine.cpu_s[3] = STALL_RESTART_S
+    assert dog.verdict("n", 0, 4.0, pid=3).restart_due()
 
 
 def test_progress_an_empty_queue_or_backpressure_is_not_a_stall():
@@ -295,8 +321,8 @@ def test_a_node_hung_holding_the_gil_is_reported_then_killed_once_confirmed(pipe
     run = pipeline_run(pipe, env={"PYTHONPATH": f"{tmp_path}{os.pathsep}"
                                                 f"{os.environ.get('PYTHONPATH', '')}"})
     with run:
-        # confirmed after 5 x 1 s of silence, or OVERLOAD_RESTART_S on an overloaded machine
-        code, out = run.wait(timeout=OVERLOAD_RESTART_S + 240)
+        # confirmed after 5 x 1 s of silence, or 5 s of CPU on an overloaded machine
+        code, out = run.wait(timeout=400)
     assert code == 0, out
     s = run.summary()
     events = s["nodes"]["hang"]["watchdog"]
@@ -305,6 +331,9 @@ def test_a_node_hung_holding_the_gil_is_reported_then_killed_once_confirmed(pipe
     assert events[0]["action"].startswith("left running; restarted if it stays so for"), events
     assert events[1]["action"].startswith("killed"), events
     assert events[1]["t_s"] - events[0]["t_s"] >= (SILENT_CONFIRM - 1) * 1.0 - 0.5, events
+    # killed for the CPU it burnt, or for the time on a machine that was not overloaded
+    cpu = float(events[1]["reason"].split("; ")[1].split(" CPU s")[0])
+    assert cpu >= SILENT_CONFIRM * 1.0 or "overloaded" not in events[1]["reason"], events
     assert s["nodes"]["hang"]["restarts"] == 1
     # the sink saw the restart and the end of stream (the run drained: exit 0 above)
     assert s["nodes"]["sink"]["counters"]["publisher_restarts"] >= 1, s["nodes"]["sink"]

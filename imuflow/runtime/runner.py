@@ -159,6 +159,7 @@ class Runner:
         self.timed_out = False
         self.watchdog = Watchdog()
         self._hung: dict[str, float] = {}   # node -> monotonic time the watchdog first said so
+        self._killed: dict[str, int] = {}   # node -> the incarnation the watchdog killed last
         self._next_watch = 0.0
         self.file_errors: dict[str, str] = {}   # run-folder file -> why it could not be written
 
@@ -622,6 +623,8 @@ class Runner:
                 self._hung[nid] = now
             restart = finding.restart_due() and not self.stop_requested and \
                 p.spec.restart != "never" and p.incarnation < p.spec.max_restarts
+            if restart and self._killed.get(nid) == p.incarnation:
+                continue    # killed already; a loaded machine may take a while to reap it
             if not (first or restart):
                 continue
             if restart:
@@ -631,11 +634,13 @@ class Runner:
                                              "restart: never" if p.spec.restart == "never"
                                              else "no restarts left") + ")"
             else:
-                action = f"left running; restarted if it stays so for {finding.restart_after_s:.0f} s"
+                action = (f"left running; restarted if it stays so for {finding.confirm_s:.0f} s "
+                          "(of CPU, or of wall time on a machine that is not overloaded)")
             p.watchdog.append({"t_s": round(now - self.t_start, 3), "incarnation": p.incarnation,
                                "kind": finding.kind, "reason": finding.text, "action": action})
             self._say(nid, f"watchdog: {finding.text}; {action}")
             if restart:
+                self._killed[nid] = p.incarnation
                 p.signal(signal.SIGKILL)
 
     def _stop_all(self) -> None:
