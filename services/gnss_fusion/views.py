@@ -20,11 +20,24 @@ def _thin(points):
     return points[:: len(points) // MAX_MAP_POINTS + 1] if len(points) > MAX_MAP_POINTS else points
 
 
+def _keep(chunks: list) -> list:
+    """The points of ``chunks`` as one array, halved (every second point) while it holds more
+    than 2 x MAX_MAP_POINTS: the map shows the whole flight, its older part at a lower
+    density, and what is kept stays bounded however long the flight (at 10 Hz a list of every
+    row grew by 36,000 small arrays an hour, about 5 MB)."""
+    pts = np.concatenate(chunks) if len(chunks) > 1 else chunks[0]
+    while len(pts) > 2 * MAX_MAP_POINTS:
+        pts = pts[::2]
+    return [pts]
+
+
 class FusionViews:
     def __init__(self, node):
         self.node = node
-        self.track: list = []        # (m, 2) lat/lon deg of the rows
-        self.fix_pts: list = []      # (m, 2) lat/lon deg of the fixes received
+        # (m, 2) lat/lon deg of the rows and of the fixes received, merged into one bounded
+        # array at each map (_keep)
+        self.track: list = []
+        self.fix_pts: list = []
         self.next_track = None
         self.last_row_ns = 0
 
@@ -58,12 +71,12 @@ class FusionViews:
     def map(self, t_ns):
         rr = self.node.rr
         rr.set_time("sensor_time", duration=np.timedelta64(t_ns, "ns"))
-        track = _thin(np.concatenate(self.track))
+        self.track = _keep(self.track)
+        track = _thin(self.track[0])
         fixes = None
         if self.fix_pts:
-            fixes = np.concatenate(self.fix_pts)
-            self.fix_pts = [fixes]
-            fixes = _thin(fixes)
+            self.fix_pts = _keep(self.fix_pts)
+            fixes = _thin(self.fix_pts[0])
             rr.log(self.node.entity("map/gnss"), rr.GeoPoints(
                 lat_lon=fixes, radii=rr.Radius.ui_points(1.5), colors=[GNSS + (200,)]))
         rr.log(self.node.entity("map/track"), rr.GeoLineStrings(
