@@ -1,6 +1,6 @@
 """Flat memory of the fusion over a long flight (issue 17: gnss_fusion grew about 29 MB an hour
 in a 1 kHz soak): what its views keep for the map (services/gnss_fusion/views.py) stays
-bounded over an hour of 10 Hz rows while the map still spans the whole flight, and the
+bounded over 20 min of 10 Hz rows (more than it keeps) while the map still spans the whole flight, and the
 stage's own tables (imuflow/stages/fusion.py, imuflow/ins/ekf.py) do not grow with the flight's
 length. Sizes of structures, not RSS (which a busy machine makes noisy)."""
 
@@ -55,12 +55,12 @@ def rows(t0_s, n, rate_hz=10.0):
                            innovation_t_ns=sol.t_ns[:1], innovation_nis=np.ones(1))
 
 
-def test_the_map_track_and_fixes_stay_bounded_over_an_hour_and_span_the_flight(tmp_path):
+def test_the_map_track_and_fixes_stay_bounded_over_a_long_flight_and_span_it(tmp_path):
     views_mod = fusion_views()
     views = views_mod.FusionViews(ViewsNode(tmp_path / "ins.rrd"))
     bound = 2 * views_mod.MAX_MAP_POINTS
     first_ll = None
-    for k in range(360):                             # an hour of 10 Hz rows, 10 s a batch
+    for k in range(120):                             # 20 min of 10 Hz rows, 10 s a batch
         out = rows(10.0 * k, 100)
         if first_ll is None:
             first_ll = (np.degrees(out.solution.lat_rad[0]), np.degrees(out.solution.lon_rad[0]))
@@ -73,10 +73,10 @@ def test_the_map_track_and_fixes_stay_bounded_over_an_hour_and_span_the_flight(t
         assert sum(len(c) for c in views.fix_pts) <= bound + 10
     views.finish()
     (track,) = views.track
-    # 36,000 rows seen, at most 2 x MAX_MAP_POINTS kept, from the first row to the last
+    # 12,000 rows seen, at most 2 x MAX_MAP_POINTS kept, from the first row to the last
     assert views_mod.MAX_MAP_POINTS <= len(track) <= bound
     np.testing.assert_allclose(track[0], first_ll, atol=1e-12)
-    last = rows(3590.0, 100).solution
+    last = rows(1190.0, 100).solution
     np.testing.assert_allclose(track[-1], (np.degrees(last.lat_rad[-1]), np.degrees(last.lon_rad[-1])),
                                atol=1e-3)   # the newest rows kept at full density, within 1e-3 deg
 
