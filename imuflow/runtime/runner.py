@@ -35,7 +35,7 @@ from imuflow.runtime.graph import NodeSpec, Pipeline
 from imuflow.manifest import redact, resolve
 from imuflow.runtime.eos import eos_tag, new_run_key
 from imuflow.runtime.node import NodeConfig
-from imuflow.runtime.watchdog import STALL_RESTART_S, Watchdog
+from imuflow.runtime.watchdog import Watchdog
 
 PRELOAD = ["numpy", "zenoh", "rerun", "yaml", "imuflow.runtime.node", "imuflow.msg.codec",
            "scipy.signal", "pywt"]
@@ -161,6 +161,7 @@ class Runner:
         self.timed_out = False
         self.watchdog = Watchdog()
         self._hung: dict[str, float] = {}   # node -> monotonic time the watchdog first said so
+        self._killed: dict[str, int] = {}   # node -> the incarnation the watchdog killed last
         self._next_watch = 0.0
         self.file_errors: dict[str, str] = {}   # run-folder file -> why it could not be written
 
@@ -628,7 +629,8 @@ class Runner:
     def _watch(self) -> None:
         """The watchdog's round (four times a second) and the run's timeout: a node that is
         silent or stuck (:mod:`imuflow.runtime.watchdog`) is reported once per episode and,
-        where its restart policy allows, killed so that the supervision restarts it."""
+        once the finding is confirmed (stopped, or so for long enough) and where its restart
+        policy allows, killed so that the supervision restarts it."""
         now = time.monotonic()
         if now < self._next_watch:
             return
@@ -642,7 +644,7 @@ class Runner:
         if self.t_ready is None:
             return
         for nid, p in self.procs.items():
-            finding = self.watchdog.verdict(nid, p.incarnation, p.spec.watchdog_s) \
+            finding = self.watchdog.verdict(nid, p.incarnation, p.spec.watchdog_s, p.pid) \
                 if p.state == "running" else None
             if finding is None:
                 since = self._hung.pop(nid, None)
@@ -654,6 +656,8 @@ class Runner:
                 self._hung[nid] = now
             restart = finding.restart_due() and not self.stop_requested and \
                 p.spec.restart != "never" and p.incarnation < p.spec.max_restarts
+            if restart and self._killed.get(nid) == p.incarnation:
+                continue    # killed already; a loaded machine may take a while to reap it
             if not (first or restart):
                 continue
             if restart:
@@ -663,11 +667,13 @@ class Runner:
                                              "restart: never" if p.spec.restart == "never"
                                              else "no restarts left") + ")"
             else:
-                action = f"left running; restarted if it stays so for {STALL_RESTART_S:.0f} s"
+                action = (f"left running; restarted if it stays so for {finding.confirm_s:.0f} s "
+                          "(of CPU, or of wall time on a machine that is not overloaded)")
             p.watchdog.append({"t_s": round(now - self.t_start, 3), "incarnation": p.incarnation,
                                "kind": finding.kind, "reason": finding.text, "action": action})
             self._say(nid, f"watchdog: {finding.text}; {action}")
             if restart:
+                self._killed[nid] = p.incarnation
                 p.signal(signal.SIGKILL)
 
     def _stop_all(self) -> None:
