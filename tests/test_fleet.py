@@ -12,9 +12,9 @@ import time
 
 import numpy as np
 import pytest
-import yaml
 
 from conftest import PipelineRun, rrd_rows, wait_for
+from test_deploy import problems, write
 from imuflow.io.mcap_io import iter_messages
 from imuflow.msg.codec import codec
 from imuflow.runtime import fleet
@@ -46,18 +46,6 @@ def solo(seed: int, duration_s: float) -> dict:
     doc["name"] = "solo"
     doc["nodes"][0]["params"]["seed"] = seed
     return doc
-
-
-def write(tmp_path, doc: dict):
-    path = tmp_path / "pipeline.yaml"
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return path
-
-
-def problems(tmp_path, doc: dict, **kw) -> list[str]:
-    with pytest.raises(PipelineError) as e:
-        load(write(tmp_path, doc), **kw)
-    return [f"{x.field}: {x.message}" for x in e.value.errors]
 
 
 def imu_arrays(path, topic: str) -> dict[str, np.ndarray]:
