@@ -112,6 +112,20 @@ def test_a_fix_without_accuracy_gets_the_default_and_is_counted(flight):
 
 
 
+def test_skipped_fixes_are_all_counted_and_warned_at_powers_of_two(flight):
+    """A receiver without a fix for a while (NaN positions, as the shared PX4 log's first
+    9 s): every fix counted, the warnings at the 1st, 2nd, 4th, 8th... only."""
+    imu, gnss = flight
+    n = 20
+    nan = dict(gnss, lat_deg=np.array(gnss["lat_deg"], dtype=float))
+    nan["lat_deg"][:n] = np.nan
+    run = harness.run(Fusion, [("gnss", nan), ("imu", imu)])
+    assert run.report.counters["fix_skipped_nan"] == n
+    warned = [w.message for w in run.report.warnings if "skipped nan" in w.message]
+    assert len(warned) == 5, warned      # 1, 2, 4, 8, 16 of 20
+    assert warned[-1].split("(")[1].startswith("16 so far"), warned[-1]
+
+
 def test_a_fix_with_only_its_dop_gets_uere_times_dop(flight):
     """GPS_RAW_INT with h_acc 0 but eph/epv: 1-sigma = uere_m x HDOP horizontally, x VDOP
     vertically; the same rows as the fixes stating that accuracy themselves."""

@@ -191,6 +191,7 @@ class Fusion(Checked):
         self._next_out: int | None = None
         self._held: list = []              # IMU (t, gyro, accel, wall arrival s) not yet fused
         self._newest_fix_ns: int | None = None
+        self._skips: dict[str, int] = {}     # skipped fixes by reason, for sparse warnings
         self._fixes: dict = {}             # innovation index -> (t_ns, accepted)
         self._fix_times = np.empty(0, np.int64)   # accepted fixes, ns
         self._innov_seen = 0
@@ -268,8 +269,13 @@ class Fusion(Checked):
             self._newest_fix_ns = max(self._newest_fix_ns or m.t_ns, m.t_ns)
             self.report.count(f"fix_{outcome}")
             if outcome.startswith("skipped"):
-                self.report.warn(f"GNSS fix at t={m.t_ns / 1e9:.3f} s {outcome.replace('_', ' ')}",
-                                 t_ns=m.t_ns)
+                n = self._skips[outcome] = self._skips.get(outcome, 0) + 1
+                if n & (n - 1) == 0:   # the 1st, 2nd, 4th, 8th...: a receiver without a fix
+                    # for minutes does not flood the log; every one is counted (fix_<outcome>)
+                    self.report.warn(f"GNSS fix at t={m.t_ns / 1e9:.3f} s "
+                                     f"{outcome.replace('_', ' ')} ({n} so far, counted in "
+                                     f"fix_{outcome}; warned at the 1st, 2nd, 4th, 8th...)",
+                                     t_ns=m.t_ns)
 
     def _measurements(self, fixes: dict) -> list:
         """The filter's measurements of a fix table. A receiver that does not state its
