@@ -24,9 +24,10 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/imuflow run pipeline.yaml
 
-# two pytest workers (pytest-xdist), a test file to a worker: most tests wait on processes
-# they start, so two files at a time keep both cores busy; TEST_WORKERS=0 runs them in one
-TEST_WORKERS ?= 2
+# four pytest workers (pytest-xdist), a test file to a worker, the longest files first
+# (tests/conftest.py): most tests wait on processes they pace in real time (two workers
+# kept 0.85 of the 2 cores busy on average), so four files at a time; TEST_WORKERS=0: one
+TEST_WORKERS ?= 4
 test: $(STAMP)
 	$(BIN)/python -m pytest -q $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
 

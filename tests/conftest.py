@@ -163,3 +163,23 @@ def rrd_rows(path: Path) -> dict[str, int]:
         if "sensor_time" in chunk.timeline_names:
             rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
     return rows
+
+
+# The test files that take longest (minutes: pipelines paced in real time, rendered screenshots,
+# several hosts in network namespaces), measured with --durations on this 2-core machine. They
+# are collected first, so that the workers of `make test` (pytest-xdist, a file to a worker)
+# start them first and end together, rather than one worker finishing a long file alone while
+# the others are idle (longest-processing-time-first scheduling). Order only: every test runs.
+LONGEST_FIRST = (
+    "test_screenshots.py", "test_fusion_services.py", "test_split_runs.py", "test_link.py",
+    "test_fleet.py", "test_mavlink_live_pipeline.py", "test_source_mavlink.py",
+    "test_packaging.py", "test_mcap_replay.py", "test_watchdog.py", "test_runtime.py",
+    "test_recorder_faults.py", "test_deploy.py", "test_offline_cli.py", "test_experiment.py",
+    "test_px4_pipeline.py", "test_ulog_highrate_pipeline.py", "test_stage_allan_monitor.py",
+)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    order = {id(item): k for k, item in enumerate(items)}
+    items.sort(key=lambda it: (rank.get(it.path.name, len(rank)), order[id(it)]))
