@@ -56,7 +56,7 @@ def scale_graph(imus: int, duration_s: float, rate_hz: float, speed: float, batc
              "params": {"wavelet": "db5", "level": 4, "threshold": "universal", "mode": "soft",
                         "log_every": rare}},
             {"id": f"allan{k}", "service": "allan_monitor", "inputs": {"imu": f"sim{k}/imu"},
-             "params": {"update_interval_s": 60.0}},
+             "params": {"update_interval_s": 60.0, "max_fit_share": 0.25}},
             {"id": f"sink{k}", "service": "sink", "inputs": {"imu": f"wden{k}/imu"}},
         ]
     return {"name": "scale", "rerun": {"save": "{run}/pipeline.rrd"}, "nodes": nodes}

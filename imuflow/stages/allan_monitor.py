@@ -25,9 +25,10 @@ published (a fusion keeps its configured noise model), when
 Falling behind. A fit (deviation, five-term identification) costs about 0.4 s per snapshot on
 a quiet core, far more when many processes share the cores; behind a source faster than real
 time (a replay, a benchmark at 10x) fits every ``update_interval_s`` of sensor time would take
-more wall time than the data, and the monitor would fall behind its input. So while it is
-behind (``behind()``: in a pipeline, messages wait in the node's input queue) the fits may take
-at most ``max_fit_share`` of the wall time: after a fit of F s, an update that falls due sooner
+more wall time than the data, and the monitor would fall behind its input. With
+``max_fit_share`` below 1 (the default 1 fits every update, so that a replay gives the same
+models on any machine), while it is behind (``behind()``: in a pipeline, messages wait in the
+node's input queue) the fits may take at most that share of the wall time: after a fit of F s, an update that falls due sooner
 than F / ``max_fit_share`` s after that fit began is skipped (counted in ``updates_skipped``;
 the next falls due one interval later). Every sample is still analysed (``samples_analysed``):
 the models are fewer, never poorer, and the model at the end rests on all the data.

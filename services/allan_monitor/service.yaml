@@ -18,7 +18,7 @@ params:
   rate_samples: {type: int, default: 64, min: 3, help: "a stream that states no nominal rate (live telemetry): the median interval of its first this many samples gives the rate, its spread stated in the status"}
   min_cluster_samples: {type: int, default: 8, min: 1, help: "samples the cluster at tau = 1 s (where IEEE Std 952 reads N) must hold; at a lower rate (telemetry at 4 Hz) the analysis is not meaningful: said once, no model published"}
   max_jitter: {type: float, default: 0.2, min: 0, help: "spread of the sample intervals (1.4826 MAD / median) above which the analysis is not meaningful (Allan variance assumes even sampling)"}
-  max_fit_share: {type: float, default: 0.25, min: 0.01, max: 1, help: "share of the wall time the model fits may take while batches wait in the input queue: after a fit of F s an update due sooner than F / this after it began is skipped (counted as updates_skipped), so behind a source faster than real time every sample is still analysed, with fewer models; 1: never skip"}
+  max_fit_share: {type: float, default: 1, min: 0.01, max: 1, help: "share of the wall time the model fits may take while batches wait in the input queue: after a fit of F s an update due sooner than F / this after it began is skipped (counted as updates_skipped), so behind a source faster than real time every sample is still analysed, with fewer models (e.g. 0.25 for many IMUs on a small machine); 1 (the default): never skip, so a replay gives the same models on any machine"}
 example: |
   - id: allan
     service: allan_monitor
