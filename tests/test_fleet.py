@@ -14,9 +14,7 @@ import numpy as np
 import pytest
 
 from conftest import PipelineRun, rrd_rows, wait_for
-from test_deploy import problems, write
-from imuflow.io.mcap_io import iter_messages
-from imuflow.msg.codec import codec
+from test_deploy import imu_arrays, problems, write
 from imuflow.runtime import fleet
 from imuflow.runtime.graph import PipelineError, load
 
@@ -46,18 +44,6 @@ def solo(seed: int, duration_s: float) -> dict:
     doc["name"] = "solo"
     doc["nodes"][0]["params"]["seed"] = seed
     return doc
-
-
-def imu_arrays(path, topic: str) -> dict[str, np.ndarray]:
-    """The concatenated arrays of every ImuBatch recorded on ``topic``."""
-    parts: dict[str, list] = {}
-    for t, _, _, data, *_ in iter_messages(path):
-        if t == topic:
-            msg = codec("ImuBatch").decode(data)
-            if not msg.is_eos:
-                for k, v in msg.arrays.items():
-                    parts.setdefault(k, []).append(np.asarray(v))
-    return {k: np.concatenate(v) for k, v in parts.items()}
 
 
 # -- the graph -------------------------------------------------------------------------------

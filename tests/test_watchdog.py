@@ -270,14 +270,19 @@ class Stuck:
 '''
 
 
-def test_a_node_busy_in_its_own_code_is_reported_and_left_to_finish(pipeline_run, tmp_path):
-    (tmp_path / "stuck_plugin.py").write_text(STUCK)
+def plugin_run(pipeline_run, tmp_path, name, code, cls, **node):
+    """A paced 5 s chain synth -> ``name`` (the plugin class ``cls`` of ``code``) -> sink."""
+    (tmp_path / f"{name}_plugin.py").write_text(code)
     pipe = chain(duration_s=5.0, rate=200, batch=10, realtime=True, hops=0)
-    pipe["nodes"].insert(1, {"id": "stuck", "service": "stuck_plugin:Stuck",
+    pipe["nodes"].insert(1, {"id": name, "service": f"{name}_plugin:{cls}", **node,
                              "inputs": {"imu": "synth/imu"}})
-    pipe["nodes"][-1]["inputs"] = {"imu": "stuck/imu"}
-    run = pipeline_run(pipe, env={"PYTHONPATH": f"{tmp_path}{os.pathsep}"
-                                                f"{os.environ.get('PYTHONPATH', '')}"})
+    pipe["nodes"][-1]["inputs"] = {"imu": f"{name}/imu"}
+    return pipeline_run(pipe, env={"PYTHONPATH": f"{tmp_path}{os.pathsep}"
+                                                 f"{os.environ.get('PYTHONPATH', '')}"})
+
+
+def test_a_node_busy_in_its_own_code_is_reported_and_left_to_finish(pipeline_run, tmp_path):
+    run = plugin_run(pipeline_run, tmp_path, "stuck", STUCK, "Stuck")
     with run:
         code, out = run.wait()
     assert code == 0, out
@@ -313,13 +318,7 @@ class Hang:
 
 
 def test_a_node_hung_holding_the_gil_is_reported_then_killed_once_confirmed(pipeline_run, tmp_path):
-    (tmp_path / "hang_plugin.py").write_text(HANG)
-    pipe = chain(duration_s=5.0, rate=200, batch=10, realtime=True, hops=0)
-    pipe["nodes"].insert(1, {"id": "hang", "service": "hang_plugin:Hang", "watchdog_s": 1,
-                             "inputs": {"imu": "synth/imu"}})
-    pipe["nodes"][-1]["inputs"] = {"imu": "hang/imu"}
-    run = pipeline_run(pipe, env={"PYTHONPATH": f"{tmp_path}{os.pathsep}"
-                                                f"{os.environ.get('PYTHONPATH', '')}"})
+    run = plugin_run(pipeline_run, tmp_path, "hang", HANG, "Hang", watchdog_s=1)
     with run:
         # confirmed after 5 x 1 s of silence, or 5 s of CPU on an overloaded machine
         code, out = run.wait(timeout=400)
