@@ -184,7 +184,8 @@ s.close()
 '''
 
 
-def test_command_node_speaking_zenoh_and_the_schemas(pipeline_run, tmp_path):
+def _doubler(tmp_path):
+    """A command service (COMMAND_NODE) in a folder of its own; its path, for ``service:``."""
     folder = tmp_path / "doubler"
     folder.mkdir()
     (folder / "node_main.py").write_text(COMMAND_NODE)
@@ -195,8 +196,12 @@ def test_command_node_speaking_zenoh_and_the_schemas(pipeline_run, tmp_path):
         inputs: {{imu: {{schema: ImuBatch}}}}
         outputs: {{imu: {{schema: ImuBatch}}}}
     """))
+    return str(folder)
+
+
+def test_command_node_speaking_zenoh_and_the_schemas(pipeline_run, tmp_path):
     pipe = chain(duration_s=1.0, hops=1)
-    pipe["nodes"][1]["service"] = str(folder)
+    pipe["nodes"][1]["service"] = _doubler(tmp_path)
     run = pipeline_run(pipe)
     with run:
         code, out = run.wait()
@@ -239,19 +244,43 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def test_a_killed_runner_leaves_no_process_behind(pipeline_run):
-    """Issue 17, item 8: SIGKILL of the runner (nothing of it runs) ends its fork server and
-    every node (the kernel's parent-death signal) instead of orphaning them."""
-    run = pipeline_run(chain(duration_s=0.0, rate=200, batch=10, realtime=True, hops=1))
+def _proc_line(pid: int) -> str:
+    """``pid``'s state, kernel wait channel and command line, for a failure message."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            state = f.read().rsplit(")", 1)[1].split()[0]
+        with open(f"/proc/{pid}/wchan") as f:
+            wchan = f.read()
+        with open(f"/proc/{pid}/cmdline") as f:
+            cmd = f.read().replace("\0", " ")[:160]
+    except OSError as e:
+        return f"{pid}: {e}"
+    return f"{pid} state {state} wchan {wchan}: {cmd}"
+
+
+def test_a_killed_runner_leaves_no_process_behind(pipeline_run, tmp_path):
+    """Issue 17, item 8: SIGKILL of the runner (nothing of it runs) ends its fork server, every
+    forked node (the kernel's parent-death signal) and a command service (started through the
+    lifeline), instead of orphaning them."""
+    pipe = chain(duration_s=0.0, rate=200, batch=10, realtime=True, hops=2)
+    pipe["nodes"][2]["service"] = _doubler(tmp_path)     # hop2: a command service
+    run = pipeline_run(pipe)
     with run:
         run.wait_status("sink", lambda st: st.counters["samples_in"] >= 100, what="data at the sink")
         below = _descendants(run.proc.pid)
-        nodes = {n["pid"] for n in run.nodes().values()}
-        assert nodes <= below and len(below) > len(nodes)      # the nodes and the fork server
+        nodes = {n["pid"]: nid for nid, n in run.nodes().items()}
+        assert set(nodes) <= below and len(below) > len(nodes)   # the nodes and the fork server
         run.proc.kill()
         run.proc.wait(30)
-        wait_for(lambda: not any(_alive(p) for p in below), timeout=60,
-                 what=f"the runner's processes {sorted(below)} to end")
+        deadline = time.monotonic() + 60
+        while any(_alive(p) for p in below) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        left = sorted(p for p in below if _alive(p))
+        logs = {nodes[p]: run.run_dir / "logs" / f"{nodes[p]}.log" for p in left if p in nodes}
+        assert not left, "still running 60 s after the runner's SIGKILL:\n" + "\n".join(
+            [_proc_line(p) + (f" (node {nodes[p]})" if p in nodes else "") for p in left] +
+            [f"--- {nid}.log:\n" + path.read_text()[-3000:] for nid, path in logs.items()
+             if path.exists()])
 
 
 def test_a_forged_end_of_stream_is_counted_and_ends_nothing(pipeline_run):

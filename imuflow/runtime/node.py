@@ -1048,9 +1048,10 @@ class LogStream:
 
 def child_main(config_json: str, log_path: str | None = None) -> None:
     """Entry of a node process started by the runner (forkserver child or subprocess)."""
-    from imuflow.runtime.lifeline import end_with_parent
+    from imuflow.runtime.lifeline import end_after_orphaned, end_with_parent
 
     end_with_parent()        # stops (SIGTERM: as on Ctrl-C) if its fork server or runner dies
+    end_after_orphaned()     # and is ended if that stop takes longer than ORPHAN_GRACE_S
     if log_path:
         fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         os.dup2(fd, 1)

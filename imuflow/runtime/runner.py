@@ -371,6 +371,8 @@ class Runner:
                 cmd[0] = str(folder / cmd[0])
             env = dict(os.environ, IMUFLOW_NODE_CONFIG=cfg)
             log = open(np_.log_path, "ab")
+            # through the lifeline: the command ends with the runner, as the forked nodes do
+            cmd = [sys.executable, "-P", "-m", "imuflow.runtime.lifeline", *cmd]
             np_.proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
                                         stdin=subprocess.DEVNULL, cwd=folder or None,
                                         start_new_session=True)
