@@ -9,12 +9,15 @@ statuses and liveliness included; also per second of the 10 s stream), the CPU s
 and the latency across the link (one machine, one clock), and what the ground received and
 counted as missing.
 
-Run (root, network namespaces): ``python benchmarks/bench_link.py [case ...]`` with cases
-``healthy 57k6 lossy 57k6-decimated`` (default: all four, about 2 minutes).
+Run (root, network namespaces): ``python benchmarks/bench_link.py [--duration S] [case ...]``
+with cases ``healthy 57k6 lossy 57k6-decimated`` (default: all four, 10 s of stream each, about
+2 minutes). A p99 of the vehicle's latency over 10 s is its largest of 100 batches; for a p99
+to compare between links, stream longer (``--duration 60``: 600 batches).
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import tempfile
@@ -49,35 +52,43 @@ def stream_bytes(mcap: str, topic: str) -> tuple[int, int]:
     return n, b
 
 
-def case(name: str, tmp: Path) -> dict:
+def case(name: str, tmp: Path, duration_s: float = DURATION_S) -> dict:
     link, kw = CASES[name]
-    r = radio_run(tmp / name, link, duration_s=DURATION_S, timeout_s=110, **kw)
+    r = radio_run(tmp / name, link, duration_s=duration_s, timeout_s=100 + duration_s, **kw)
     v, g = r["vehicle"], r["ground"]
     topic = f"imuflow/radio/{kw.get('ground_input', 'synth/imu')}"
     n, b = stream_bytes(v["mcap"], topic)
     hop = g["nodes"]["hop2"]["counters"]
     lat_v, lat_g = r["latency_ms"]["vehicle"], r["latency_ms"]["ground"]
     return {"case": name, "codes": r["codes"], "stream": topic.split("/", 2)[2],
-            "stream_Bps": b / DURATION_S, "msg_bytes": b / max(n, 1), "sent": n,
-            "link_Bps": {k: v_ / DURATION_S for k, v_ in r["link_bytes"].items()},
+            "stream_Bps": b / duration_s, "msg_bytes": b / max(n, 1), "sent": n,
+            "link_Bps": {k: v_ / duration_s for k, v_ in r["link_bytes"].items()},
             "link_bytes": r["link_bytes"], "wall_s": r["wall_s"], "cpu_s": r["cpu_s"],
             "vehicle_ms": np.percentile(lat_v, [50, 99]), "ground_ms": np.percentile(lat_g, [50, 99]),
             "received": hop["messages_in"],
             "counted": hop.get("gap_messages", 0) + hop.get("missed_before_join", 0) +
             hop.get("lost_at_end", 0),
-            "vehicle_lost": r["vehicle"]["nodes"]["sink"]["counters"]["messages_in"] - 100}
+            "vehicle_batches": len(lat_v),
+            "vehicle_lost": round(duration_s * 10) - r["vehicle"]["nodes"]["sink"]["counters"]["messages_in"]}
 
 
 def main(argv: list[str]) -> None:
-    names = argv or list(CASES)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("cases", nargs="*", choices=[[]] + list(CASES), metavar="case",
+                    help=f"any of {', '.join(CASES)} (default: all)")
+    ap.add_argument("--duration", type=float, default=DURATION_S,
+                    help="seconds of stream per case, 10 batches a second (default %(default)g)")
+    args = ap.parse_args(argv)
+    names = args.cases or list(CASES)
     rows = []
     with tempfile.TemporaryDirectory() as d:
         for name in names:
-            row = case(name, Path(d))
+            row = case(name, Path(d), args.duration)
             rows.append(row)
             print(row, flush=True)
     print()
-    print(f"load average at the end: {os.getloadavg()[0]:.1f} (2 cores)")
+    print(f"load average at the end: {os.getloadavg()[0]:.1f} (2 cores); "
+          f"{args.duration:g} s of stream per case")
     print("| case | stream | stream B/s (msg B) | link bytes veh->gnd / gnd->veh, per stream s | CPU s "
           "vehicle / ground (wall s) | vehicle latency p50 / p99 ms | across the link p50 / p99 ms "
           "| ground received + counted = sent |")
