@@ -93,12 +93,16 @@ def test_emulator_replaying_the_log_over_udp_to_the_live_source(pipeline_run):
                               f"127.0.0.1:{port}", "--tlog", str(TLOG), "--speed", "20"],
                              capture_output=True, text=True, timeout=300)
         assert emu.returncode == 0, emu.stderr
-        run.wait_status("mav", lambda st: st.counters.get("mav_decoded", 0) >= 20000,
-                        what="the replay decoded")
+        # the emulator has sent everything; the source may still be reading its socket (on a
+        # loaded machine a stop at 20,000 of 23,894 cut 5 IMU messages off): stop once every
+        # message of the log is decoded
+        want = direct_counts()
+        run.wait_status("mav", lambda st: st.counters.get("mav_decoded", 0) >= sum(want.values()),
+                        what="every message of the replay decoded")
         run.proc.send_signal(signal.SIGINT)
         code, out = run.wait()
     assert code == 0, out
-    check_counts(recorded(run.tmp / "run" / "topics.mcap"), direct_counts())
+    check_counts(recorded(run.tmp / "run" / "topics.mcap"), want)
 
 
 # ---------------------------------------------------------------------------- DataFlash
