@@ -166,7 +166,9 @@ def imuflow(*args, cwd):
                           capture_output=True, text=True, timeout=600)
 
 
-def test_user_mistakes_with_files_exit_2_with_one_message(tmp_path):
+def test_user_mistakes_with_files_exit_2_with_one_message(tmp_path, monkeypatch, capsys):
+    from imuflow.cli import main
+
     (tmp_path / "notes.doc").write_text("hello")
     (tmp_path / "fake.mcap").write_text("hello")
     (tmp_path / "taken").mkdir()
@@ -196,14 +198,22 @@ def test_user_mistakes_with_files_exit_2_with_one_message(tmp_path):
     ]
     if TLOG.exists():
         cases.append((["allan", str(TLOG), "--topic", "imu2"], "no stream 'imu2'; streams: imu0 (imu: RAW_IMU"))
-    for argv, expected in cases:
-        r = imuflow(*argv, cwd=tmp_path)
-        assert r.returncode == 2, (argv, r.stdout, r.stderr)
-        assert expected in r.stderr and "Traceback" not in r.stderr, (argv, r.stderr)
-        assert r.stderr.strip().count("\n") == 0, (argv, r.stderr)      # one line
+    # the first through `python -m imuflow` (the real entry point and exit code), the rest in
+    # this process through the same main() (a start of Python and the imports each, otherwise)
+    monkeypatch.chdir(tmp_path)
+    for k, (argv, expected) in enumerate(cases):
+        if k == 0:
+            r = imuflow(*argv, cwd=tmp_path)
+            code, err = r.returncode, r.stderr
+        else:
+            capsys.readouterr()
+            code, err = main(list(map(str, argv))), capsys.readouterr().err
+        assert code == 2, (argv, err)
+        assert expected in err and "Traceback" not in err, (argv, err)
+        assert err.strip().count("\n") == 0, (argv, err)      # one line
         name = next((a for a in argv[1:] if (tmp_path / a).exists() or a == "nothing.ulg"), None)
-        if name and name in r.stderr:
-            assert r.stderr.count(f"{name}:") == 1, (argv, r.stderr)    # the file named once
+        if name and name in err:
+            assert err.count(f"{name}:") == 1, (argv, err)    # the file named once
         assert not (tmp_path / "o.mcap").exists() and not (tmp_path / "o.mcap.part").exists()
         assert not (tmp_path / "o.csv").exists()
 

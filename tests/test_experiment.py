@@ -204,7 +204,7 @@ def test_cli_writes_the_report(tmp_path):
     from imuflow.cli import main
 
     out = tmp_path / "exp"
-    rc = main(["experiment", "paper", "--seeds", "2", "--variants", "paper/A,paper/B", "--out", str(out),
+    rc = main(["experiment", "paper", "--seeds", "1", "--variants", "paper/A,paper/B", "--out", str(out),
                "--quiet", "--static-hours", "0.1", "--workers", "1", "--rrd"])
     assert rc == 0
     md = (out / "EXPERIMENT.md").read_text()
@@ -217,7 +217,7 @@ def test_cli_writes_the_report(tmp_path):
         f = out / "experiment" / f"{png}.png"
         assert f.exists() and 10_000 < f.stat().st_size < 300_000, png
     res = json.loads((out / "results.json").read_text())
-    assert res["aggregate"]["paper/A"]["hor"]["n"] == 2
+    assert res["aggregate"]["paper/A"]["hor"]["n"] == 1
     assert (out / "experiment.rrd").stat().st_size > 1000
 
 
