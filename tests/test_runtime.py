@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import rrd_rows, wait_for
+from conftest import REPO, rrd_rows, wait_for
 from imuflow.io.mcap_io import ReadReport, iter_messages
 from imuflow.msg.codec import codec
 from imuflow.runtime.rerun_sink import verify
@@ -311,3 +311,30 @@ def test_a_forged_end_of_stream_is_counted_and_ends_nothing(pipeline_run):
     assert s["hop1"]["counters"]["forged_eos"] == 3, s["hop1"]["counters"]
     assert any("without this run's tag was ignored" in w for w in s["hop1"].get("warnings", [])) \
         or "without this run's tag was ignored" in (run.run_dir / "logs" / "hop1.log").read_text()
+
+
+def test_the_fork_server_preloads_what_the_pipelines_nodes_use(tmp_path, monkeypatch):
+    """The fork server imports rerun-sdk only when nodes log to Rerun, and the library module of
+    each stage in the pipeline (scipy.signal, PyWavelets with the DSP stages): not every heavy
+    module for a chain that uses none of them. Each name it lists imports."""
+    import importlib
+
+    import yaml
+
+    from imuflow.runtime.graph import load
+    from imuflow.runtime.runner import PRELOAD, preload_for
+
+    monkeypatch.delenv("IMUFLOW_PRELOAD", raising=False)
+    p = tmp_path / "chain.yaml"
+    p.write_text(yaml.safe_dump(chain()))
+    synth = ["imuflow.stages.source_synth"]     # passthrough and sink have no library stage
+    assert preload_for(load(p), rerun=False) == PRELOAD + synth
+    assert preload_for(load(p), rerun=True) == PRELOAD + ["rerun"] + synth
+    full = preload_for(load(REPO / "pipeline.yaml"), rerun=True)
+    for module in ("imuflow.stages.prefilter", "imuflow.stages.denoise", "imuflow.stages.fusion",
+                   "imuflow.stages.allan_monitor", "imuflow.stages.source_sim"):
+        assert module in full, full
+    for module in full:
+        importlib.import_module(module)
+    monkeypatch.setenv("IMUFLOW_PRELOAD", "numpy,zenoh")
+    assert preload_for(load(p), rerun=True) == ["numpy", "zenoh"]

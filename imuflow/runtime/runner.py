@@ -37,8 +37,8 @@ from imuflow.runtime.eos import eos_tag, new_run_key
 from imuflow.runtime.node import NodeConfig
 from imuflow.runtime.watchdog import Watchdog
 
-PRELOAD = ["numpy", "zenoh", "rerun", "yaml", "imuflow.runtime.node", "imuflow.msg.codec",
-           "scipy.signal", "pywt"]
+PRELOAD = ["numpy", "zenoh", "yaml", "imuflow.runtime.node", "imuflow.msg.codec"]
+"""What the fork server imports for every pipeline; :func:`preload_for` adds the rest."""
 READY_TIMEOUT_S = 120.0   # generous: a busy 2-core machine
 DRAIN_TIMEOUT_S = 30.0
 TERM_GRACE_S = 5.0
@@ -49,14 +49,35 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
-def _context():
+def preload_for(pipe: Pipeline, rerun: bool) -> list[str]:
+    """The modules the fork server imports once, before it forks this pipeline's nodes.
+
+    :data:`PRELOAD`, rerun-sdk when the nodes log to Rerun, and the library module of each
+    stage in the pipeline (its manifest's ``stage``: scipy.signal, PyWavelets, numba come with
+    the stages that use them). A node then starts with them imported, its pages shared with
+    the fork server; a module no node uses is not imported at all (rerun-sdk 1.3 CPU s,
+    scipy.signal and PyWavelets about 1.8 s: most of a small pipeline's start).
+    ``IMUFLOW_PRELOAD=mod1,mod2`` replaces the list.
+    """
+    env = os.environ.get("IMUFLOW_PRELOAD")
+    if env is not None:
+        return [m for m in env.split(",") if m]
+    mods = list(PRELOAD) + (["rerun"] if rerun else [])
+    for spec in pipe.nodes.values():
+        stage = spec.manifest.stage
+        module = stage.partition(":")[0] if isinstance(stage, str) else ""
+        if module and module not in mods:
+            mods.append(module)
+    return mods
+
+
+def _context(preload: list[str] | None = None):
+    """The forkserver context; the first call starts it with ``preload`` imported."""
     global _CTX
     if _CTX is None:
         _CTX = multiprocessing.get_context("forkserver")
-        preload = os.environ.get("IMUFLOW_PRELOAD")
-        mods = PRELOAD if preload is None else [m for m in preload.split(",") if m]
         # first: the fork server ends with the runner, whatever else it loads
-        _CTX.set_forkserver_preload(["imuflow.runtime.forkserver_init", *mods])
+        _CTX.set_forkserver_preload(["imuflow.runtime.forkserver_init", *(preload or PRELOAD)])
     return _CTX
 
 
@@ -380,7 +401,8 @@ class Runner:
         else:
             from imuflow.runtime.node import child_main
 
-            np_.proc = _context().Process(target=child_main, args=(cfg, str(np_.log_path)),
+            ctx = _context(preload_for(self.pipe, self.rerun_mode != "off"))
+            np_.proc = ctx.Process(target=child_main, args=(cfg, str(np_.log_path)),
                                           name=f"imuflow-{np_.spec.id}", daemon=False)
             np_.proc.start()
         np_.pid = np_.proc.pid
