@@ -207,13 +207,15 @@ class Watchdog:
         it was reported, or lasted ``confirm_s`` on a machine that is not overloaded."""
         cpu = self.cpu(pid)
         ep = self._episode.get(node)
-        if ep is None or ep[:2] != (incarnation, kind):
+        first = ep is None or ep[:2] != (incarnation, kind)
+        if first:
             ep = self._episode[node] = (incarnation, kind, cpu)
         used = cpu - ep[2] if cpu is not None and ep[2] is not None else 0.0
         load = self.load()
         overloaded = load >= OVERLOAD_PER_CPU
         due = used >= confirm_s or (seconds >= confirm_s and not overloaded)
-        text += f"; {used:.1f} CPU s since reported"
+        if not first:     # at the first report the count starts: "0.0 CPU s" would say nothing
+            text += f"; {used:.1f} CPU s since reported"
         if overloaded:
             text += f"; the machine is overloaded: load {load:.1f} per CPU"
         return Finding(kind, seconds, text + ")", due, confirm_s)
