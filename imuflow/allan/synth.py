@@ -4,11 +4,26 @@ Each term is generated so that its Allan variance is the IEEE 952 expression:
 
 - Q: white angle (velocity) noise of std Q per sample, differenced: 3 Q^2 / tau^2 exactly;
 - N: white rate noise of std N sqrt(fs): N^2 / tau;
-- B: flicker rate noise, one-sided PSD B^2 / (pi f), shaped in the frequency domain over
-  twice the record (so the circular wrap does not reach the data): (2 ln2 / pi) B^2;
+- B: flicker rate noise, one-sided PSD B^2 / (pi f), averaged over each sample interval
+  (:func:`sampled_flicker_psd`), shaped in the frequency domain over twice the record (so
+  the circular wrap does not reach the data): (2 ln2 / pi) B^2 at every cluster time;
 - K: random walk of the rate, increments of std K / sqrt(fs): K^2 tau / 3
   (plus K^2 / (6 fs^2 tau), the discrete-time correction);
 - R: a ramp R t: R^2 tau^2 / 2 exactly.
+
+Sampling. A sample is the mean rate over its interval, i.e. the increment of the angle
+(velocity) over 1 / fs divided by 1 / fs, as an integrating MEMS gyro outputs it (delta-angle
+outputs, or a decimation filter that averages its internal samples). IEEE Std 952-1997
+Annex C defines the Allan variance from the sampled angle theta(t_k); for an averaging
+sensor theta(t_k) is the continuous angle at t_k, so the sampled Allan variance equals the
+continuous-time IEEE 952 expression at every tau = m / fs, including m = 1 (the model of
+:mod:`imuflow.allan.model` and the flicker autocovariance of
+:mod:`imuflow.allan.covariance`, t^2 ln|t|, are both that). White rate noise of variance
+N^2 fs per sample is the same under either view; flicker is not: 1/f cut at fs / 2 (an
+ideal anti-alias filter, then sampling) adds 19 % to the Allan variance at m = 1, 9 % at
+m = 2 (the averaging attenuates near Nyquist by sinc^2 and folds in the power above it).
+The random walk K is sampled at points (cumulative sum of increments), hence its small
+discrete-time correction.
 
 The simulator of the project (``imuflow.sim``) models a whole IMU; this module only makes
 noise, and :func:`chunks` makes long records chunk by chunk in bounded memory (flicker then
@@ -18,10 +33,11 @@ by a sum of first-order Gauss-Markov processes, one per octave of correlation ti
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["noise", "chunks", "PAPER_GYRO", "PAPER_ACCEL"]
+__all__ = ["noise", "chunks", "sampled_flicker_psd", "PAPER_GYRO", "PAPER_ACCEL"]
 
 from imuflow.units import DEG
 
@@ -31,14 +47,63 @@ PAPER_ACCEL = {"Q": 0.0, "N": 0.0076, "B": 0.00354, "K": 0.0, "R": 0.0}
 """The paper's Table 4 (accelerometer), SI: N m/s/sqrt(s), B m/s^2."""
 
 
+def sampled_flicker_psd(f, fs_hz, B=1.0):
+    """One-sided PSD of flicker rate noise B^2 / (pi f) averaged over each sample interval.
+
+    A sensor whose sample k is the mean rate over [k, k + 1) / fs (the angle increment over
+    the interval divided by it) has the continuous PSD times sinc^2(pi f / fs), folded onto
+    [0, fs / 2] by the sampling:
+
+        G_d(f) = sum_k G(|f + k fs|) sinc^2(pi (f + k fs) / fs)
+               = B^2 sin^2(pi u) / (pi^3 fs) [zeta(3, u) + zeta(3, 1 - u)],   u = f / fs,
+
+    (zeta the Hurwitz zeta function). Its Allan variance at every cluster time m / fs is the
+    continuous-time one, (2 ln 2 / pi) B^2, exactly: the sampled angle is the continuous
+    angle at the sample instants.
+
+    Parameters
+    ----------
+    f : array_like
+        Frequencies, 0 < f <= fs / 2, Hz.
+    fs_hz : float
+    B : float
+        Bias instability coefficient (signal unit).
+
+    Returns
+    -------
+    ndarray
+        (signal unit)^2 / Hz.
+    """
+    from scipy.special import zeta
+    u = np.asarray(f, dtype=np.float64) / fs_hz
+    return (B * B / (math.pi ** 3 * fs_hz)) * np.sin(math.pi * u) ** 2 * \
+        (zeta(3.0, u) + zeta(3.0, 1.0 - u))
+
+
+@lru_cache(maxsize=4)
+def _flicker_shape(L, fs_hz):
+    """Amplitude per rfft bin (length L) turning unit white noise into averaged flicker, B = 1."""
+    f = np.fft.rfftfreq(L, 1.0 / fs_hz)
+    shape = np.zeros_like(f)
+    # white noise of unit variance has one-sided PSD 2 / fs; scale to G_d
+    shape[1:] = np.sqrt(sampled_flicker_psd(f[1:], fs_hz) * fs_hz / 2.0)
+    shape.setflags(write=False)
+    return shape
+
+
 def _flicker(n, fs_hz, B, n_axes, rng):
+    """Flicker rate noise as a sensor that averages over each sample interval outputs it.
+
+    The spectrum is shaped over twice the record (the circular wrap does not reach the
+    data) with :func:`sampled_flicker_psd`, not with B^2 / (pi f) cut at fs / 2: the latter
+    (an ideal low-pass at Nyquist, then sampling) has an Allan variance 1.189, 1.089, 1.029,
+    1.009, 1.003 times the model's at m = 1, 2, 4, 8, 16 (tests/test_allan_synth.py), which
+    pushed the fitted Q and N up at short tau (issue 13).
+    """
     L = 2 * n
     w = rng.standard_normal((L, n_axes))
     W = np.fft.rfft(w, axis=0)
-    f = np.fft.rfftfreq(L, 1.0 / fs_hz)
-    shape = np.zeros_like(f)
-    # white noise of unit variance has one-sided PSD 2 / fs; scale to B^2 / (pi f)
-    shape[1:] = np.sqrt((B * B / (math.pi * f[1:])) * fs_hz / 2.0)
+    shape = B * _flicker_shape(L, float(fs_hz))
     return np.fft.irfft(W * shape[:, None], n=L, axis=0)[:n]
 
 
