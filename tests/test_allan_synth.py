@@ -17,8 +17,8 @@ import pytest
 from scipy import integrate, special
 
 from imuflow.allan import deviation as D
-from imuflow.allan.model import FACTORS, model_avar
-from imuflow.allan.synth import noise, sampled_flicker_psd
+from imuflow.allan.model import FACTORS, model_avar, sampled_flicker_psd
+from imuflow.allan.synth import noise
 
 FS = 100.0
 LEVEL = 2.0 * math.log(2.0) / math.pi

@@ -70,7 +70,7 @@ from imuflow.allan.confidence import (ONE_SIGMA, alpha_from_model, chi2_interval
                                       unified_interval)
 from imuflow.allan.covariance import avar_covariance
 from imuflow.allan.guards import check_model_band, check_taus, finding
-from imuflow.allan.model import FACTORS, POWERS, TERMS
+from imuflow.allan.model import FACTORS, POWERS, TERMS, sampled_flicker_psd
 from imuflow.allan.result import AXES, TERM_UNITS, AllanResult, AxisResult, NoiseTerm, sensor_of
 from imuflow.units import DEG
 
@@ -214,7 +214,8 @@ def _psd_terms(f, fs_hz):
     # white angle of variance Q^2 per sample, differenced: avar = 3 Q^2 / tau^2
     g[0] = 2.0 * tau0 * (2.0 * np.sin(np.pi * f * tau0) / tau0) ** 2 / 3.0
     g[1] = 2.0                                          # N^2 / tau
-    g[2] = (1.0 / (np.pi * f)) / FACTORS[2]             # flicker, avar = 2 ln2 B^2 / pi
+    # flicker averaged over each sample interval: avar = 2 ln2 B^2 / pi at every m
+    g[2] = sampled_flicker_psd(f, fs_hz) / FACTORS[2]
     g[3] = (1.0 / (2.0 * np.pi ** 2 * f ** 2)) * 3.0    # K^2 tau / 3
     g[4] = 0.0                                          # ramp: deterministic
     return g

@@ -39,45 +39,13 @@ import numpy as np
 
 __all__ = ["noise", "chunks", "sampled_flicker_psd", "PAPER_GYRO", "PAPER_ACCEL"]
 
+from imuflow.allan.model import sampled_flicker_psd
 from imuflow.units import DEG
 
 PAPER_GYRO = {"Q": 0.0, "N": 0.0325 * DEG, "B": 0.024 * DEG, "K": 0.0015 * DEG, "R": 0.0}
 """The paper's Table 3 (gyro), SI: N rad/sqrt(s), B rad/s, K rad/s/sqrt(s)."""
 PAPER_ACCEL = {"Q": 0.0, "N": 0.0076, "B": 0.00354, "K": 0.0, "R": 0.0}
 """The paper's Table 4 (accelerometer), SI: N m/s/sqrt(s), B m/s^2."""
-
-
-def sampled_flicker_psd(f, fs_hz, B=1.0):
-    """One-sided PSD of flicker rate noise B^2 / (pi f) averaged over each sample interval.
-
-    A sensor whose sample k is the mean rate over [k, k + 1) / fs (the angle increment over
-    the interval divided by it) has the continuous PSD times sinc^2(pi f / fs), folded onto
-    [0, fs / 2] by the sampling:
-
-        G_d(f) = sum_k G(|f + k fs|) sinc^2(pi (f + k fs) / fs)
-               = B^2 sin^2(pi u) / (pi^3 fs) [zeta(3, u) + zeta(3, 1 - u)],   u = f / fs,
-
-    (zeta the Hurwitz zeta function). Its Allan variance at every cluster time m / fs is the
-    continuous-time one, (2 ln 2 / pi) B^2, exactly: the sampled angle is the continuous
-    angle at the sample instants.
-
-    Parameters
-    ----------
-    f : array_like
-        Frequencies, 0 < f <= fs / 2, Hz.
-    fs_hz : float
-    B : float
-        Bias instability coefficient (signal unit).
-
-    Returns
-    -------
-    ndarray
-        (signal unit)^2 / Hz.
-    """
-    from scipy.special import zeta
-    u = np.asarray(f, dtype=np.float64) / fs_hz
-    return (B * B / (math.pi ** 3 * fs_hz)) * np.sin(math.pi * u) ** 2 * \
-        (zeta(3.0, u) + zeta(3.0, 1.0 - u))
 
 
 @lru_cache(maxsize=4)
