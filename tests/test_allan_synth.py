@@ -101,3 +101,64 @@ def test_generator_records_have_the_model_allan_variance_at_short_tau():
     w = np.mean([D.oadev(noise(n, FS, p, seed=300 + s), FS).dev[0] ** 2 for s in range(8)])
     ref = model_avar([1.0 / FS], p)[0]
     assert w == pytest.approx(ref, rel=0.01)
+
+
+def test_averaged_gauss_markov_step_has_the_interval_means_covariance():
+    """The discretisation of chunks(): a Gauss-Markov process of unit variance, time constant
+    T, averaged over intervals h: Var = 2 (a - 1 + e^-a) / a^2, Cov(lag k >= 1) =
+    (1 - e^-a)^2 e^-(k-1)a / a^2, a = h / T (double integrals of e^-|t-u|/T), from slow
+    (a = 1e-9) to nearly white (a = 50) processes."""
+    from imuflow.allan.synth import _avg_gm_terms
+    T = np.array([1e9, 1e4, 30.0, 1.0, 0.05, 0.01, 2e-4])
+    h = 0.01
+    a = h / T
+    phi, sd1, c0, beta, rest = _avg_gm_terms(h, T)
+    var = c0 ** 2 + beta ** 2 * sd1 ** 2 + rest ** 2
+    cov1 = c0 * (c0 * phi + beta * sd1 ** 2)
+    # references by mpmath-free closed forms, with series where they cancel
+    ref_var = np.where(a < 1e-3, 1.0 - a / 3.0 + a * a / 12.0,
+                       2.0 * (a - 1.0 + np.exp(-a)) / a ** 2)
+    ref_cov1 = (np.expm1(-a) / a) ** 2
+    assert var == pytest.approx(ref_var, rel=1e-9)
+    assert cov1 == pytest.approx(ref_cov1, rel=1e-9)
+    assert np.all(rest > 0)
+
+
+def _gm_avar(tau, T, s):
+    """Continuous-time Allan variance of a Gauss-Markov process (variance s^2, time T):
+    s^2 T^2 / tau^2 (2 tau / T - 3 + 4 e^-tau/T - e^-2tau/T) (IEEE 952 Annex C)."""
+    a = tau / T
+    val = np.where(a < 1e-2, (2.0 / 3.0) * a ** 3 - 0.5 * a ** 4 + (7.0 / 30.0) * a ** 5,
+                   2.0 * a - 3.0 + 4.0 * np.exp(-a) - np.exp(-2.0 * a))
+    return s * s * val / (a * a)
+
+
+def test_chunks_flicker_bank_is_flat_from_m_1_to_a_ninth_of_the_record():
+    """Sum of the bank's Gauss-Markov Allan variances (closed form above, exact for
+    interval-averaged samples) plus its white part: (2 ln 2 / pi) B^2 within 0.1 % at every
+    octave from m = 1 to n / 9 of a 7 h record at 100 Hz."""
+    from imuflow.allan.synth import _flicker_bank
+    B, record = 3e-4, 7 * 3600.0
+    phi, sd1, c0, beta, rest, missing_sd, ss = _flicker_bank(FS, B, record)
+    T = -(1.0 / FS) / np.log(phi)
+    ms = 2 ** np.arange(0, int(math.log2(record * FS / 9)) + 1)
+    taus = ms / FS
+    # the processes (each exact for interval means) + white noise for the missing fast ones
+    avar = sum(_gm_avar(taus, t, s) for t, s in zip(T, ss)) + missing_sd ** 2 / (FS * taus)
+    assert np.all(np.abs(avar / (LEVEL * B * B) - 1.0) < 1e-3), avar / (LEVEL * B * B)
+
+
+def test_chunks_records_have_the_model_allan_variance_at_short_tau():
+    """Monte Carlo of chunks() (chunk boundaries inside the record): 12 records of 2^16
+    samples of B only; mean octave Allan variance at m = 1, 2, 4, 8 within 4 standard errors
+    and 1.5 % of (2 ln 2 / pi) B^2 (the point-sampled bank was 54, 22, 9, 4 % above)."""
+    from imuflow.allan.synth import chunks
+    B, n, R = 2e-3, 2 ** 16, 12
+    v = []
+    for s in range(R):
+        g = np.concatenate([c[1] for c in chunks(n, FS, {"B": B}, {}, chunk=9_973, seed=s)])
+        v.append(D.oadev(g[:, 0], FS).dev[:4] ** 2)
+    v = np.array(v) / (LEVEL * B * B)
+    mean, se = v.mean(axis=0), v.std(axis=0, ddof=1) / math.sqrt(R)
+    assert np.all(np.abs(mean - 1.0) < 4.0 * se + 1e-3), (mean, se)
+    assert np.all(np.abs(mean - 1.0) < 0.015), (mean, se)

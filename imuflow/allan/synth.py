@@ -27,7 +27,8 @@ discrete-time correction.
 
 The simulator of the project (``imuflow.sim``) models a whole IMU; this module only makes
 noise, and :func:`chunks` makes long records chunk by chunk in bounded memory (flicker then
-by a sum of first-order Gauss-Markov processes, one per octave of correlation time).
+by a sum of first-order Gauss-Markov processes, two per octave of correlation time, each
+averaged over the sample interval).
 """
 
 from __future__ import annotations
@@ -130,14 +131,62 @@ def _gm_bank(fs_hz, B, t_min, t_max, per_octave=2):
     return taus, np.full(taus.shape, math.sqrt(s2))
 
 
+def _avg_gm_terms(dt, T):
+    """Exact discretisation of Gauss-Markov processes (unit variance, correlation times T)
+    sampled as averages over each interval dt.
+
+    With x_k the state at the start of interval k and a = dt / T, phi = exp(-a):
+    x_{k+1} = phi x_k + e1_k, the interval's mean x_k (1 - phi) / a + e2_k, (e1, e2) jointly
+    Gaussian: Var e1 = 1 - phi^2, Cov(e1, e2) = (1 - phi)^2 / a,
+    Var e2 = 2 g(a) / a^2, g(a) = a - 2 (1 - phi) + (1 - phi^2) / 2 (its series below 0.1).
+    e2 = beta e1 + (independent part of std ``rest``).
+
+    Returns phi, std of e1, the mean's coefficient c0 on x_k, beta, rest (arrays like T).
+    """
+    a = dt / np.asarray(T, dtype=np.float64)
+    phi = np.exp(-a)
+    v1 = -np.expm1(-2.0 * a)
+    cov = np.expm1(-a) ** 2 / a
+    n = np.arange(3, 16)
+    coef = (-1.0) ** n * (2.0 - 2.0 ** (n - 1)) / np.array([math.factorial(int(k)) for k in n])
+    g_series = np.sum(coef[None, :] * a[:, None] ** n[None, :], axis=1)
+    g_direct = a + 2.0 * np.expm1(-a) - 0.5 * np.expm1(-2.0 * a)
+    g = np.where(a < 0.1, g_series, g_direct)
+    v2 = 2.0 * g / (a * a)
+    beta = cov / v1
+    rest = np.sqrt(np.maximum(v2 - cov * cov / v1, 0.0))
+    return phi, np.sqrt(v1), -np.expm1(-a) / a, beta, rest
+
+
+def _flicker_bank(fs_hz, B, record_s):
+    """Gauss-Markov bank for :func:`chunks`: correlation times from 1 / (32 fs) to 100 times
+    the record, two per octave, each sampled as its interval average, plus the white noise
+    the missing faster processes would give (variance per sample 2 s^2 T_min / (r - 1) fs).
+
+    Returns (phi, sd_e1, c0, beta, rest, missing_sd, s): per process (``rest`` the std of
+    the part of its interval mean independent of its state), the std per sample of the white
+    noise standing for the missing processes, and the processes' stds.
+    """
+    dt = 1.0 / fs_hz
+    tt, ss = _gm_bank(fs_hz, B, dt / 32.0, 100.0 * record_s)
+    r = tt[1] / tt[0]
+    phi, sd1, c0, beta, rest = _avg_gm_terms(dt, tt)
+    missing_sd = math.sqrt(2.0 * ss[0] ** 2 * tt[0] / (r - 1.0) * fs_hz)
+    return phi, ss * sd1, c0, beta, ss * rest, missing_sd, ss
+
+
 def chunks(n_total, fs_hz, gyro_params, accel_params, *, chunk=1_000_000, seed=0,
            t0_ns=0, gravity=(0.0, 0.0, -9.80665)):
     """Yield (t_ns, gyro, accel) chunks of a static record with the given noise terms.
 
     Memory is O(chunk). White (N), random walk (K), ramp (R) and quantization (Q) are
     exact; flicker (B) is a sum of first-order Gauss-Markov processes, two per octave of
-    correlation time from 1/(4 fs) to 100 times the record (flat ADEV to about 1 % over the
-    record; :func:`noise` shapes flicker exactly but needs the whole record in memory).
+    correlation time from 1/(32 fs) to 100 times the record, each averaged over the sample
+    interval (exact discretisation, :func:`_avg_gm_terms`), and white noise for the faster
+    processes left out: its Allan variance is (2 ln 2 / pi) B^2 within 0.1 % from m = 1 to
+    the record's length / 9 (tests/test_allan_synth.py; a point-sampled bank from 1/(4 fs)
+    was 54 % above at m = 1). :func:`noise` shapes flicker exactly but needs the whole record
+    in memory.
 
     Parameters
     ----------
@@ -161,10 +210,11 @@ def chunks(n_total, fs_hz, gyro_params, accel_params, *, chunk=1_000_000, seed=0
     for p in params:
         B = float(p.get("B", 0.0) or 0.0)
         if B:
-            tt, ss = _gm_bank(fs_hz, B, dt / 4, 100 * T)
-            phi = np.exp(-dt / tt)
-            q = ss * np.sqrt(1 - phi ** 2)
-            banks.append((phi, q, rng.standard_normal(tt.size) * ss))
+            phi, sd1, c0, beta, rest, missing_sd, ss = _flicker_bank(fs_hz, B, T)
+            # the independent parts of every process's mean and the missing processes are
+            # white and independent: one draw for their sum
+            white_sd = math.sqrt(np.sum(rest ** 2) + missing_sd ** 2)
+            banks.append((phi, sd1, c0, beta, white_sd, rng.standard_normal(phi.size) * ss))
         else:
             banks.append(None)
     rw = np.zeros(6)
@@ -193,12 +243,14 @@ def chunks(n_total, fs_hz, gyro_params, accel_params, *, chunk=1_000_000, seed=0
             if R:
                 y += R * tsec
             if banks[j] is not None:
-                phi, q, state = banks[j]
+                phi, sd1, c0, beta, white_sd, state = banks[j]
                 for i in range(phi.size):
-                    e = q[i] * rng.standard_normal(n)
-                    z, zf = lfilter([1.0], [1.0, -phi[i]], e, zi=[phi[i] * state[i]])
+                    e = sd1[i] * rng.standard_normal(n)
+                    z = lfilter([1.0], [1.0, -phi[i]], e, zi=[phi[i] * state[i]])[0]
+                    start = np.concatenate([[state[i]], z[:-1]])   # x_k, k = 0..n-1
                     state[i] = z[-1]
-                    y += z
+                    y += c0[i] * start + beta[i] * e
+                y += white_sd * rng.standard_normal(n)
             out[:, j] = y
         out[:, 3:] += np.asarray(gravity)[None, :]
         done += n
