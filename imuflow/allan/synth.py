@@ -244,13 +244,17 @@ def chunks(n_total, fs_hz, gyro_params, accel_params, *, chunk=1_000_000, seed=0
                 y += R * tsec
             if banks[j] is not None:
                 phi, sd1, c0, beta, white_sd, state = banks[j]
+                # interval means: c0 x_k + beta e1_k, with x_k the state at the start
+                # (x_0 the carried state, x_{k+1} = z_k)
+                acc = white_sd * rng.standard_normal(n)
+                acc[0] += np.dot(c0, state)
                 for i in range(phi.size):
                     e = sd1[i] * rng.standard_normal(n)
                     z = lfilter([1.0], [1.0, -phi[i]], e, zi=[phi[i] * state[i]])[0]
-                    start = np.concatenate([[state[i]], z[:-1]])   # x_k, k = 0..n-1
                     state[i] = z[-1]
-                    y += c0[i] * start + beta[i] * e
-                y += white_sd * rng.standard_normal(n)
+                    acc += beta[i] * e
+                    acc[1:] += c0[i] * z[:-1]
+                y += acc
             out[:, j] = y
         out[:, 3:] += np.asarray(gravity)[None, :]
         done += n
