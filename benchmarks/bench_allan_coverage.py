@@ -3,8 +3,9 @@ figures; not a test.
 
 For each record length (20 min and 7 h at 100 Hz) and each term set, ``--seeds`` records of
 one axis are simulated with :func:`imuflow.allan.synth.noise` (flicker by 1/f shaping of the
-spectrum over twice the record, white, random walk, white angle and ramp: each term's Allan
-variance is its IEEE 952 expression), analysed as ``imuflow allan`` does (octave OADEV,
+spectrum over twice the record, averaged over each sample as an integrating sensor outputs it,
+white, random walk, white angle and ramp: each term's Allan variance is its IEEE 952
+expression at every cluster time), analysed as ``imuflow allan`` does (octave OADEV,
 :func:`imuflow.allan.identify.finish_result`, 68.3 % bounds), and each identified term is
 checked against the value simulated: the share of seeds whose [lo, hi] holds it is the
 coverage (68.3 % nominal; the issue asks 60-76 %, i.e. within about 2 binomial sigma of
