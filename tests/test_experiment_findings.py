@@ -283,3 +283,18 @@ def test_folding_and_its_consequence():
 def test_wavelet_levels():
     assert F.wavelet_levels({3: 0.35, 4: 0.26, 5: 0.19}, 1.0).endswith("as the paper says, more levels remove more.")
     assert "do not always remove more" in F.wavelet_levels({3: 0.35, 4: 0.40, 5: 0.19}, 1.0)
+
+
+def test_the_aliased_bullet_is_written_beside_the_sensor_rate_variants():
+    """Every default variant run (the 1 kHz chains too): the report still reads the aliased
+    variants (their bullet needs only the chains that run at 100 Hz; it was dropped once the
+    decimating chains joined CHAINS)."""
+    from imuflow.experiment import report
+    from imuflow.experiment.runner import DEFAULT_VARIANTS
+    hors = {"A": 121.0, "A+allan": 118.0, "lpf": 118.4, "wden": 117.6, "B": 118.4}
+    agg = {v: {"hor": {"mean": hors.get(v.split("/")[1], 40.0)}, "nees": 6.0, "rejected": 0.0}
+           for v in DEFAULT_VARIANTS if v.startswith("white+aliased/")}
+    assert any(v.startswith("paper@1k") for v in DEFAULT_VARIANTS)
+    text = report._variant_discussion(agg, None, None, None)
+    assert "- **Vibration aliased into the band** (`white+aliased/*`" in text
+    assert "121 m (A), 118 m (raw, Allan model)" in text

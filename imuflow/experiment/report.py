@@ -268,7 +268,7 @@ def _variant_discussion(agg, noise, fp, cf):
         lines.append(F.white_variants(hor, noise.get("white") if noise else None))
     if have("white+above/A", "white+above/A+allan", "white+above/lpf"):
         lines.append(F.above_variants(hor))
-    if have(*(f"white+aliased/{c}" for c in CH.CHAINS)):
+    if have(*(f"white+aliased/{c}" for c in CH.CHAINS if R.compatible("white+aliased", c))):
         lines.append(F.aliased_variants(hor, agg, noise))
     if have("paper/A", "paper/B"):
         name, share = F.dominant_term(cf["sensor_known"])
