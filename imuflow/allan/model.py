@@ -15,8 +15,9 @@ decimation filter that averages): IEEE Std 952-1997 Annex C defines the Allan va
 the sampled angle theta(t_k), which for such a sensor is the continuous angle at t_k. For
 flicker the sampled spectrum is then :func:`sampled_flicker_psd` (1/f times sinc^2, folded
 at fs / 2), not 1/f cut at Nyquist (an ideal anti-alias filter: 19 % more Allan variance at
-m = 1, 9 % at m = 2). Only K keeps a discrete-time correction, K^2 / (6 fs^2 tau), where the
-random walk is sampled at points (:mod:`imuflow.allan.synth`, :mod:`imuflow.allan.covariance`).
+m = 1, 9 % at m = 2). The one discrete-time term the model leaves out is K^2 / (6 fs^2 tau), a
+random walk sampled at points rather than averaged (:mod:`imuflow.allan.synth`,
+:mod:`imuflow.allan.covariance` have it): white-like, 4e-8 of N^2 for the paper's gyro at 100 Hz.
 """
 
 from __future__ import annotations
