@@ -12,7 +12,9 @@ The terms are the continuous-time ones, and they hold at every cluster time tau 
 sampled record, m = 1 included, for a sensor whose sample is the mean rate over its interval
 (the angle or velocity increment over 1 / fs divided by 1 / fs: delta-angle outputs, or a
 decimation filter that averages): IEEE Std 952-1997 Annex C defines the Allan variance from
-the sampled angle theta(t_k), which for such a sensor is the continuous angle at t_k. For
+the sampled angle theta(t_k), which for such a sensor is the continuous angle at t_k (as in
+time and frequency metrology, NIST SP 1065, Riley 2008, sec. 4: a frequency sample is the
+mean over tau_0, (x_{k+1} - x_k) / tau_0 of the phase x). For
 flicker the sampled spectrum is then :func:`sampled_flicker_psd` (1/f times sinc^2, folded
 at fs / 2), not 1/f cut at Nyquist (an ideal anti-alias filter: 19 % more Allan variance at
 m = 1, 9 % at m = 2). The one discrete-time term the model leaves out is K^2 / (6 fs^2 tau), a
