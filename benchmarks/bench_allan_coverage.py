@@ -18,7 +18,7 @@ Term sets:
           (T / 9): crossovers Q/N, N/B, B/K, K/R at 0.05 s, 1 s, T/80 and T/20.
 
 Usage:  .venv/bin/python benchmarks/bench_allan_coverage.py [--quick] [--seeds 50]
-            [--sets paper,five] [--durations 1200,25200]
+            [--sets paper,five] [--durations 1200,25200] [--seed-offset 0]
         (--quick: 10 seeds and the 20 min record only)
 """
 
@@ -79,6 +79,8 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, default=50)
     p.add_argument("--sets", default="paper,five", help="term sets, comma-separated")
     p.add_argument("--durations", default="1200,25200", help="record lengths in s")
+    p.add_argument("--seed-offset", type=int, default=0,
+                   help="added to every seed (other records than the default run's)")
     args = p.parse_args(argv)
     seeds = 10 if args.quick else args.seeds
     durations = [1200.0] if args.quick else [float(v) for v in args.durations.split(",")]
@@ -90,7 +92,8 @@ def main(argv=None):
     for dur in durations:
         for k, name in enumerate(sets):
             truth = PAPER_GYRO if name == "paper" else five_terms(dur)
-            rows, dt = run(dur, name, truth, seeds, 10_000 * (k + 1) + int(dur) % 997)
+            rows, dt = run(dur, name, truth, seeds,
+                           10_000 * (k + 1) + int(dur) % 997 + args.seed_offset)
             label = f"{dur / 60:g} min" if dur < 3600 else f"{dur / 3600:g} h"
             for t, cov, med, sd, v in rows:
                 print(f"{label:>8} {name:6} {t:4} {cov:10.0f} {med:16.4f} {sd:12.4f} "
