@@ -3,8 +3,9 @@ figures; not a test.
 
 For each record length (20 min and 7 h at 100 Hz) and each term set, ``--seeds`` records of
 one axis are simulated with :func:`imuflow.allan.synth.noise` (flicker by 1/f shaping of the
-spectrum over twice the record, white, random walk, white angle and ramp: each term's Allan
-variance is its IEEE 952 expression), analysed as ``imuflow allan`` does (octave OADEV,
+spectrum over twice the record, averaged over each sample as an integrating sensor outputs it,
+white, random walk, white angle and ramp: each term's Allan variance is its IEEE 952
+expression at every cluster time), analysed as ``imuflow allan`` does (octave OADEV,
 :func:`imuflow.allan.identify.finish_result`, 68.3 % bounds), and each identified term is
 checked against the value simulated: the share of seeds whose [lo, hi] holds it is the
 coverage (68.3 % nominal; the issue asks 60-76 %, i.e. within about 2 binomial sigma of
@@ -17,7 +18,7 @@ Term sets:
           (T / 9): crossovers Q/N, N/B, B/K, K/R at 0.05 s, 1 s, T/80 and T/20.
 
 Usage:  .venv/bin/python benchmarks/bench_allan_coverage.py [--quick] [--seeds 50]
-            [--sets paper,five] [--durations 1200,25200]
+            [--sets paper,five] [--durations 1200,25200] [--seed-offset 0]
         (--quick: 10 seeds and the 20 min record only)
 """
 
@@ -78,6 +79,8 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, default=50)
     p.add_argument("--sets", default="paper,five", help="term sets, comma-separated")
     p.add_argument("--durations", default="1200,25200", help="record lengths in s")
+    p.add_argument("--seed-offset", type=int, default=0,
+                   help="added to every seed (other records than the default run's)")
     args = p.parse_args(argv)
     seeds = 10 if args.quick else args.seeds
     durations = [1200.0] if args.quick else [float(v) for v in args.durations.split(",")]
@@ -89,7 +92,8 @@ def main(argv=None):
     for dur in durations:
         for k, name in enumerate(sets):
             truth = PAPER_GYRO if name == "paper" else five_terms(dur)
-            rows, dt = run(dur, name, truth, seeds, 10_000 * (k + 1) + int(dur) % 997)
+            rows, dt = run(dur, name, truth, seeds,
+                           10_000 * (k + 1) + int(dur) % 997 + args.seed_offset)
             label = f"{dur / 60:g} min" if dur < 3600 else f"{dur / 3600:g} h"
             for t, cov, med, sd, v in rows:
                 print(f"{label:>8} {name:6} {t:4} {cov:10.0f} {med:16.4f} {sd:12.4f} "
