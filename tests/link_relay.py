@@ -136,6 +136,10 @@ def main(spec: dict) -> None:
     dev_a, dev_b = spec.get("devs", ("radio0", "radio0"))
     fa, fb = open_tun(ns_a, dev_a), open_tun(ns_b, dev_b)
     for ns, dev, me, peer in ((ns_a, dev_a, ip_a, ip_b), (ns_b, dev_b, ip_b, ip_a)):
+        # IPv4 only: with IPv6 the kernel sends its own neighbour and multicast-listener
+        # packets over the link as it comes up, and their loss was counted beside the data's
+        subprocess.run(["ip", "netns", "exec", ns, "sysctl", "-q", "-w",
+                        f"net.ipv6.conf.{dev}.disable_ipv6=1"], check=False)
         subprocess.run(["ip", "-n", ns, "addr", "add", me, "peer", peer, "dev", dev], check=True)
         subprocess.run(["ip", "-n", ns, "link", "set", dev, "mtu", str(spec.get("mtu", 1400)),
                         "up"], check=True)

@@ -427,3 +427,21 @@ def test_link_timeout_s_is_checked_and_reaches_the_ground_nodes(tmp_path):
     assert pipe.hosts["ground"].link_timeout_s == 7.5
     assert load(write(tmp_path, pipeline(hosts))).hosts["vehicle"].link_timeout_s == \
         deploy.LINK_TIMEOUT_S
+
+
+def test_a_publisher_waits_as_long_as_its_own_host_says(tmp_path):
+    """``link_wait_s`` is the publishing host's: a vehicle says how long it waits for the
+    ground's consumers (it took the consumers' host's setting, and a ground that started late
+    under load joined four vehicles' streams at their 40th to 150th message)."""
+    from imuflow.runtime.runner import Runner
+
+    doc = pipeline({"vehicle": {"nodes": ["synth"], "listen": ["tcp/127.0.0.1:7447"],
+                                "insecure": True, "link_wait_s": 77},
+                    "ground": {"nodes": ["hop1", "sink"], "connect": ["tcp/127.0.0.1:7447"],
+                               "insecure": True, "link_wait_s": 5}})
+    path = tmp_path / "p.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    runner = Runner(load(path, host="vehicle"), out_dir=str(tmp_path / "run"), rerun_mode="off")
+    (link,) = runner._qos("synth", "imu")["links"]
+    assert link["host"] == "ground" and link["wait_s"] == 77.0
+    assert link["consumer_nodes"] == ["hop1"]

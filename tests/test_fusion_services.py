@@ -68,7 +68,7 @@ def test_paper_flight_fused_below_gnss_error_outage_detected_no_divergence(pipel
                 {"id": "eval", "service": "nav_eval", "inputs": {"nav": "ins/nav", "truth": "sim/truth"}}]}
     run = pipeline_run(pipe)
     with run:
-        code, out = run.wait(timeout=300)
+        code, out = run.wait(timeout=900)   # as fast as it runs: over 300 s at load 12
     assert code == 0, out
     rep = json.loads((run.run_dir / "nav_eval.json").read_text())
     got = recorded(run.run_dir / "topics.mcap")
@@ -214,7 +214,7 @@ def test_bad_fixes_are_skipped_counted_and_a_jump_is_gated(pipeline_run, tmp_pat
                 {"id": "ins", "service": "gnss_fusion", "inputs": {"imu": "sim/imu", "gnss": "sim/gnss"}}]}
     run = pipeline_run(pipe, env=pythonpath(tmp_path))
     with run:
-        code, out = run.wait(timeout=300)
+        code, out = run.wait(timeout=900)   # as fast as it runs: over 300 s at load 12
     assert code == 0, out
     ins = run.summary()["nodes"]["ins"]
     c = ins["counters"]
@@ -264,7 +264,7 @@ def static_run(tmp_path_factory):
                  "params": {"align": "static"}}]}
     run = PipelineRun(tmp_path_factory.mktemp("static"), pipe)
     with run:
-        code, out = run.wait(timeout=300)
+        code, out = run.wait(timeout=900)   # as fast as it runs: over 300 s at load 12
     assert code == 0, out
     models = recorded(run.run_dir / "topics.mcap")["allan/model"]
     return run, models
@@ -314,7 +314,7 @@ def test_allan_monitor_publishes_its_prior_first_and_warns_when_the_arw_doubles(
                             "recent_s": 60.0, "departure_factor": 1.5, "update_interval_s": 10.0}}]}
     run = pipeline_run(pipe, env=pythonpath(tmp_path))
     with run:
-        code, out = run.wait(timeout=300)
+        code, out = run.wait(timeout=900)   # as fast as it runs: over 300 s at load 12
     assert code == 0, out
     models = recorded(run.run_dir / "topics.mcap")["allan/model"]
     first = models[0].fields

@@ -112,6 +112,7 @@ for i in range({n}):
     delays = np.array(json.loads(out))
     # binomial(1000, 0.9): mean 900, sd 9.5; 5 sd either side
     assert 852 <= len(delays) <= 948, len(delays)
+    assert stats["a->b"]["packets"] == n, stats      # the test's datagrams alone on the link
     assert stats["a->b"]["lost"] == n - len(delays)
     assert delays.min() >= 0.2 and np.percentile(delays, 99) < 0.2 + 0.1, \
         (delays.min(), np.percentile(delays, 99))

@@ -725,27 +725,35 @@ class Node:
             # node's (a part of a split run gets its input from another host as soon as it
             # subscribes, before its own consumers are up); every consumer's token says its
             # subscriber is declared
-            self._wait_consumers_live(output, deadline)
+            self._wait_live(set(self.config.outputs[output].get("consumer_nodes", ())),
+                            f"output {output!r}", deadline)
         for link, sender in self._links[output]:
             pub = sender.pub
             # another host may be unreachable: wait for it only until link_wait_s after the
             # node's start, then send (its subscribers get what arrives once it is there)
-            self._wait_for(pub, f"subscriber of output {output!r} on host {link['host']!r}",
-                           self._started / 1e9 + float(link.get("wait_s", 0.0)))
+            deadline = self._started / 1e9 + float(link.get("wait_s", 0.0))
+            where = f"output {output!r} on host {link['host']!r}"
+            self._wait_for(pub, f"subscriber of {where}", deadline)
+            # there too the first subscriber may be the other host's recorder, up before the
+            # consumers (a ground station starting under load lost its first 150 messages)
+            self._wait_live(set(link.get("consumer_nodes", ())), where, deadline)
 
-    def _wait_consumers_live(self, output: str, deadline: float) -> None:
-        want = set(self.config.outputs[output].get("consumer_nodes", ())) - {self.id}
+    def _wait_live(self, want: set[str], where: str, deadline: float) -> None:
+        """Wait until the nodes ``want`` (consumers of ``where``) have their liveliness
+        tokens, or until ``deadline`` (monotonic s): a consumer's token says its subscriber
+        is declared."""
+        want = want - {self.id}
         if not want:
             return
-        self.waiting_for = f"consumers of output {output!r}"
+        self.waiting_for = f"consumers of {where}"
         try:
             while True:
                 alive = self._alive_nodes(timeout_s=1.0)
                 if want <= alive:
                     return
                 if time.monotonic() > deadline:
-                    self.warn(f"consumer(s) {', '.join(sorted(want - alive))} of output "
-                              f"{output!r} not there yet; sending anyway")
+                    self.warn(f"consumer(s) {', '.join(sorted(want - alive))} of {where} "
+                              "not there yet; sending anyway")
                     return
                 time.sleep(0.01)
         finally:

@@ -377,7 +377,10 @@ class Runner:
                     if src == (nid, out) and h != pipe.host:
                         remote.setdefault(h, []).append((n.id, i))
             links = [{"host": h, "key": deploy.link_key(pipe.name, h, nid, out),
-                      "qos": asdict(pipe.edge_qos(*edges[0])), "wait_s": pipe.hosts[h].link_wait_s,
+                      "qos": asdict(pipe.edge_qos(*edges[0])),
+                      # the publishing host's setting, as the pipelines write it (a vehicle
+                      # says how long it waits for its ground); it took the consumers' host's
+                      "wait_s": pipe.hosts[pipe.host].link_wait_s,
                       "consumer_nodes": sorted({n for n, _ in edges})}
                      for h, edges in sorted(remote.items())]
         return {"qos": asdict(qos), "links": links}
