@@ -207,8 +207,30 @@ def _clear_minimum(dev, hi):
 # spectral correlation of Allan variance estimates
 
 
+_PSD_CACHE: dict = {}
+_PSD_CACHE_SIZE = 32
+
+
 def _psd_terms(f, fs_hz):
-    """One-sided rate PSD of each term per unit coefficient C_n, shape (5, nf)."""
+    """One-sided rate PSD of each term per unit coefficient C_n, shape (5, nf); read-only.
+
+    Cached per grid (the fits call it with a few grids many times; the averaged flicker's
+    Hurwitz zeta is ~1 ms per thousand frequencies, a live monitor's update many of them).
+    """
+    f = np.asarray(f, dtype=np.float64)
+    key = (float(fs_hz), f.size, hash(f.tobytes()))
+    hit = _PSD_CACHE.get(key)
+    if hit is not None and np.array_equal(hit[0], f):
+        return hit[1]
+    g = _psd_terms_of(f, fs_hz)
+    g.setflags(write=False)
+    if len(_PSD_CACHE) >= _PSD_CACHE_SIZE:
+        _PSD_CACHE.clear()
+    _PSD_CACHE[key] = (f.copy(), g)
+    return g
+
+
+def _psd_terms_of(f, fs_hz):
     tau0 = 1.0 / fs_hz
     g = np.empty((5, f.size))
     # white angle of variance Q^2 per sample, differenced: avar = 3 Q^2 / tau^2
