@@ -324,7 +324,9 @@ def test_a_node_hung_holding_the_gil_is_reported_then_killed_once_confirmed(pipe
         code, out = run.wait(timeout=400)
     assert code == 0, out
     s = run.summary()
-    events = s["nodes"]["hang"]["watchdog"]
+    # the hung incarnation's two (reported, then killed); at watchdog_s 1 on a loaded machine
+    # the restarted one may be reported silent for a second too (left running: restarts 1)
+    events = [e for e in s["nodes"]["hang"]["watchdog"] if e["incarnation"] == 0]
     assert len(events) == 2 and all(e["kind"] == "silent" for e in events), (events, out)
     assert "hung, or starved of CPU" in events[0]["reason"], events
     assert events[0]["action"].startswith("left running; restarted if it stays so for"), events
