@@ -36,6 +36,15 @@ def batch_bounds(n, sizes):
     return out
 
 
+def process_alive(pid: int) -> bool:
+    """True while ``pid`` runs (a zombie, ended but not yet reaped, is not running)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 def wait_for(predicate, timeout=START_TIMEOUT_S, what="condition", poll=0.02):
     deadline = time.monotonic() + timeout
     while True:

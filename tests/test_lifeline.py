@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from conftest import wait_for
+from conftest import process_alive, wait_for
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="prctl is Linux's")
 
@@ -33,14 +33,6 @@ PARENT = textwrap.dedent("""\
 """)
 
 
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
 def test_an_orphan_that_ignores_sigterm_is_ended_after_the_grace_time():
     parent = subprocess.Popen([sys.executable, "-c", PARENT, CHILD], stdout=subprocess.PIPE,
                               text=True)
@@ -52,9 +44,9 @@ def test_an_orphan_that_ignores_sigterm_is_ended_after_the_grace_time():
         t_dead = time.monotonic()
         # the parent-death SIGTERM is ignored: the child outlives its parent ...
         time.sleep(0.5)
-        assert _alive(child), "ended at once: the grace time was not given"
+        assert process_alive(child), "ended at once: the grace time was not given"
         # ... until the kernel's alarm ends it (grace 2 s after its watcher saw the parent go)
-        wait_for(lambda: not _alive(child), timeout=60, what="the orphan to be ended")
+        wait_for(lambda: not process_alive(child), timeout=60, what="the orphan to be ended")
         assert time.monotonic() - t_dead >= 1.5
     finally:
         parent.kill()

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import REPO, rrd_rows, wait_for
+from conftest import REPO, process_alive, rrd_rows, wait_for
 from imuflow.io.mcap_io import ReadReport, iter_messages
 from imuflow.msg.codec import codec
 from imuflow.runtime.rerun_sink import verify
@@ -236,14 +236,6 @@ def _descendants(pid: int) -> set[int]:
     return out
 
 
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
 def _proc_line(pid: int) -> str:
     """``pid``'s state, kernel wait channel and command line, for a failure message."""
     try:
@@ -273,9 +265,9 @@ def test_a_killed_runner_leaves_no_process_behind(pipeline_run, tmp_path):
         run.proc.kill()
         run.proc.wait(30)
         deadline = time.monotonic() + 60
-        while any(_alive(p) for p in below) and time.monotonic() < deadline:
+        while any(process_alive(p) for p in below) and time.monotonic() < deadline:
             time.sleep(0.05)
-        left = sorted(p for p in below if _alive(p))
+        left = sorted(p for p in below if process_alive(p))
         logs = {nodes[p]: run.run_dir / "logs" / f"{nodes[p]}.log" for p in left if p in nodes}
         assert not left, "still running 60 s after the runner's SIGKILL:\n" + "\n".join(
             [_proc_line(p) + (f" (node {nodes[p]})" if p in nodes else "") for p in left] +
