@@ -236,9 +236,11 @@ def test_a_stopped_node_under_restart_never_is_backpressure_and_loses_nothing(pi
         run.wait_status("sink", lambda st: st.counters["samples_in"] >= 200, what="data at the sink")
         pid = run.nodes()["hop1"]["pid"]
         os.kill(pid, signal.SIGSTOP)
-        # longer than the watchdog's limit and than Zenoh's default 5 s before a blocked
-        # link is closed (which would lose what was queued on it)
-        time.sleep(7.0)
+        # longer than the watchdog's limit, than Zenoh's default 5 s before a blocked link is
+        # closed and than its default 10 s lease (either closed the link to hop1 and lost what
+        # was queued on it; after the lease synth also saw hop1's token go, ended, and hop1
+        # waited for its end-of-stream for ever)
+        time.sleep(12.0)
         os.kill(pid, signal.SIGCONT)
         code, out = run.wait()
     assert code == 0, out

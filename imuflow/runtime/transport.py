@@ -29,6 +29,16 @@ BLOCK_WAIT_BEFORE_CLOSE_S = 600.0
 on it is gone. Here a stalled stage is backpressure; the runner's watchdog reports it (and
 restarts it by its policy), which closes the link the ordinary way."""
 
+LOCAL_LEASE_S = BLOCK_WAIT_BEFORE_CLOSE_S
+"""The lease a session announces when all its links stay on this machine (Unix sockets,
+loopback). Zenoh closes a link when nothing came over it for the other side's lease (10 s by
+default): a stage stopped or starved of CPU that long lost its links, and with them what was
+queued to it, its liveliness token (so a finished upstream stopped lingering for it and exited),
+and the end-of-stream; it came back and waited for ever. On one machine a dead process closes
+its sockets at once, so the lease detects nothing the kernel does not; a stall is the
+watchdog's to report. Links that leave the machine keep Zenoh's lease (a radio link's loss is
+detected by it)."""
+
 
 def data_key(pipeline: str, node: str, output: str) -> str:
     return f"{pipeline_prefix(pipeline)}{node}/{output}"
@@ -134,9 +144,21 @@ def make_config(mode: str = "client", connect: list[str] | None = None,
         c.insert_json5("connect/endpoints", json.dumps(list(connect)))
     if listen is not None:
         c.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    if all(is_local_endpoint(e) for e in [*(connect or ()), *(listen or ())]):
+        c.insert_json5("transport/link/tx/lease", str(int(LOCAL_LEASE_S * 1e3)))
     for path, value in (extra or {}).items():
         c.insert_json5(path, json.dumps(value))
     return c
+
+
+def is_local_endpoint(endpoint: str) -> bool:
+    """True for a Unix socket or a loopback address (``tcp/127.0.0.1:7447``, ``[::1]``,
+    ``localhost``): a link through it cannot leave this machine."""
+    proto, _, addr = endpoint.partition("/")
+    if proto.startswith("unixsock"):
+        return True
+    host = addr.split("?")[0].split("#")[0].rsplit(":", 1)[0].strip("[]")
+    return host == "localhost" or host == "::1" or host.startswith("127.")
 
 
 def open_session(mode: str = "client", connect: list[str] | None = None,
