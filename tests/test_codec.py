@@ -49,6 +49,38 @@ def test_gnss_round_trip(lat, fix):
     assert gnss_pb2.GnssFix.FromString(again) == ref
 
 
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(0, 3000), seed=st.integers(0, 2**32 - 1))
+def test_a_message_passed_on_is_the_received_one_with_the_new_header(n, seed):
+    # what a pass-through stage sends (the received bytes, header replaced) parsed by the
+    # protobuf library equals the received message parsed by it, the header aside
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.integers(1, 10**7, n)).astype(np.int64)
+    c = codec("ImuBatch")
+    received = c.encode(Header(schema_version=SCHEMA_VERSION, seq=9, node="lpf", incarnation=1),
+                        {"sensor_id": "s1", "nominal_rate_hz": 1000.0, "frame": "FRD"},
+                        imu_arrays(t, rng.normal(size=(n, 3)), rng.normal(size=(n, 3)),
+                                   arrival_time_ns=t + 5))
+    new = Header(schema_version=SCHEMA_VERSION, seq=2**40, node="wden", incarnation=3)
+    sent = c.with_header(c.decode(received), new)
+    ref_in, ref_out = imu_pb2.ImuBatch.FromString(received), imu_pb2.ImuBatch.FromString(sent)
+    assert ref_out.header == new
+    ref_in.ClearField("header")
+    ref_out.ClearField("header")
+    assert ref_out == ref_in
+
+
+def test_a_message_with_two_headers_is_not_passed_on_by_splicing():
+    # protobuf merges repeated message fields: the bytes cannot be spliced, the stage encodes
+    c = codec("ImuBatch")
+    one = c.encode(Header(seq=1, node="a"))
+    two = one + c.encode(Header(incarnation=4))
+    msg = c.decode(two)
+    assert msg.header.seq == 1 and msg.header.incarnation == 4
+    assert c.with_header(msg, Header(seq=2)) is None
+    assert c.with_header(c.decode(one), Header(seq=2)) is not None
+
+
 def test_every_schema_round_trips_an_empty_and_an_eos_message():
     for name, cls in MESSAGE_TYPES.items():
         c = codec(name)

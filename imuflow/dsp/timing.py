@@ -20,7 +20,11 @@ import math
 
 import numpy as np
 
-__all__ = ["find_breaks", "break_reason", "missing_samples", "TimedStream"]
+__all__ = ["find_breaks", "break_reason", "missing_samples", "TimedStream", "BREAK_TOLERANCE"]
+
+BREAK_TOLERANCE = 0.5
+"""The relative deviation of an interval from the nominal period that is still no break:
+below 0.5 and above 1.5 periods is one (:func:`find_breaks`)."""
 
 
 def _int_ns(t_ns: np.ndarray) -> np.ndarray:
@@ -32,7 +36,7 @@ def _int_ns(t_ns: np.ndarray) -> np.ndarray:
 
 
 def find_breaks(t_ns, fs_hz: float | None, t_prev_ns: int | None = None,
-                tolerance: float = 0.5):
+                tolerance: float = BREAK_TOLERANCE):
     """Samples at which the sample clock breaks: a gap, a change of rate, time going backwards.
 
     The interval of sample i is ``t_ns[i] - t_ns[i - 1]`` (for i = 0, ``t_ns[0] - t_prev_ns``).

@@ -72,6 +72,10 @@ def _read_varint(buf: bytes, pos: int, end: int) -> tuple[int, int]:
 
 
 def _varint(value: int) -> bytes:
+    if value < 0x80:
+        return _ONE_BYTE[value]
+    if value < 0x4000:
+        return bytes(((value & 0x7F) | 0x80, value >> 7))
     out = bytearray()
     while True:
         b = value & 0x7F
@@ -81,6 +85,20 @@ def _varint(value: int) -> bytes:
         else:
             out.append(b)
             return bytes(out)
+
+
+def _add(found: dict, num: int, arr: np.ndarray) -> None:
+    """Keep ``arr`` for field ``num``; a field seen again (split or unpacked) collects a list."""
+    prev = found.get(num)
+    if prev is None:
+        found[num] = arr
+    elif isinstance(prev, list):
+        prev.append(arr)
+    else:
+        found[num] = [prev, arr]
+
+
+_ONE_BYTE = [bytes((i,)) for i in range(0x80)]
 
 
 class Message:
@@ -98,15 +116,21 @@ class Message:
         The packed fixed-width repeated fields, read-only views of the received bytes.
     raw : bytes
         The bytes the message was decoded from.
+    header_span : (int, int) or None
+        Where in ``raw`` its one header field lies (tag to end), so that a stage passing the
+        message on can replace the header and send the rest as received
+        (:meth:`Codec.with_header`); None if it has none, or more than one.
     """
 
-    __slots__ = ("schema", "fields", "arrays", "raw")
+    __slots__ = ("schema", "fields", "arrays", "raw", "header_span")
 
-    def __init__(self, schema: str, fields, arrays: dict[str, np.ndarray], raw: bytes = b""):
+    def __init__(self, schema: str, fields, arrays: dict[str, np.ndarray], raw: bytes = b"",
+                 header_span: tuple[int, int] | None = None):
         self.schema = schema
         self.fields = fields
         self.arrays = arrays
         self.raw = raw  # the received bytes (what a recorder stores)
+        self.header_span = header_span
 
     @property
     def header(self):
@@ -169,6 +193,13 @@ class Codec:
                 self.array_fields[f.number] = (f.name, _FIXED_DTYPES[f.type])
                 self.array_by_name[f.name] = (f.number, _FIXED_DTYPES[f.type])
         self._tags = {num: _varint((num << 3) | _WIRE_LEN) for num in self.array_fields}
+        self._array_info = {num: (name, dtype, dtype.itemsize)
+                            for num, (name, dtype) in self.array_fields.items()}
+        self._empty = {num: np.empty(0, dtype=dtype) for num, (_, dtype) in self.array_fields.items()}
+        for a in self._empty.values():
+            a.flags.writeable = False
+        self._header_num = self.descriptor.fields_by_name["header"].number
+        self._header_tag = _varint((self._header_num << 3) | _WIRE_LEN)
 
     # -- encoding -------------------------------------------------------------------------
     def encode(self, header, fields: dict | None = None, arrays: dict | None = None) -> bytes:
@@ -207,48 +238,85 @@ class Codec:
         h.eos.CopyFrom(EndOfStream(messages=messages, samples=samples, reason=reason, tag=tag))
         return self.encode(h)
 
+    def with_header(self, msg: Message, header) -> bytes | None:
+        """``msg`` as received with its header replaced by ``header``: the bytes a stage that
+        passes a message on unchanged sends, without decoding and encoding its arrays again.
+        None if ``msg`` is not one of this schema's with exactly one header field."""
+        if msg.schema != self.schema or msg.header_span is None:
+            return None
+        start, stop = msg.header_span
+        h = header.SerializeToString()
+        return b"".join((self._header_tag, _varint(len(h)), h, msg.raw[:start], msg.raw[stop:]))
+
     # -- decoding -------------------------------------------------------------------------
     def decode(self, data: bytes) -> Message:
-        """Parse bytes into a :class:`Message`; raise :class:`CodecError` if they are not one."""
+        """Parse bytes into a :class:`Message`; raise :class:`CodecError` if they are not one.
+
+        The array fields become read-only numpy views of the bytes (no copy); the other
+        fields are parsed by protobuf. This loop is the per-message cost of every stage's
+        input (about 1000 messages/s per hop at 1 kHz batch 1), so the common one-byte tags
+        and lengths are read inline.
+        """
         buf = bytes(data)
         end = len(buf)
         pos = 0
         rest: list[bytes] = []
-        chunks: dict[int, list[np.ndarray]] = {}
+        found: dict[int, object] = {}          # number -> array, or list of arrays if repeated
+        array_fields = self._array_info
+        header_num = self._header_num
+        header_span = None
+        n_headers = 0
+        u8 = np.frombuffer(buf, dtype=np.uint8)   # arrays are views of its slices
         try:
             while pos < end:
                 start = pos
-                key, pos = _read_varint(buf, pos, end)
+                key = buf[pos]
+                if key < 0x80:
+                    pos += 1
+                else:
+                    key, pos = _read_varint(buf, pos, end)
                 num, wire = key >> 3, key & 7
                 if num == 0:
                     raise CodecError(f"field number 0 at byte {start}")
                 if wire == _WIRE_LEN:
-                    length, pos = _read_varint(buf, pos, end)
+                    if pos + 1 < end and buf[pos] >= 0x80 and buf[pos + 1] < 0x80:
+                        length = (buf[pos] & 0x7F) | (buf[pos + 1] << 7)   # 128 B to 16 KiB
+                        pos += 2
+                    elif pos < end and buf[pos] < 0x80:
+                        length = buf[pos]
+                        pos += 1
+                    else:
+                        length, pos = _read_varint(buf, pos, end)
                     if pos + length > end:
                         raise CodecError(
                             f"field {num} at byte {start} claims {length} bytes, {end - pos} remain")
-                    if num in self.array_fields:
-                        dtype = self.array_fields[num][1]
-                        if length % dtype.itemsize:
+                    info = array_fields.get(num)
+                    if info is not None:
+                        name, dtype, size = info
+                        if length % size:
                             raise CodecError(
-                                f"field {self.array_fields[num][0]} has {length} bytes, "
-                                f"not a multiple of {dtype.itemsize}")
-                        chunks.setdefault(num, []).append(
-                            np.frombuffer(buf, dtype=dtype, count=length // dtype.itemsize, offset=pos))
+                                f"field {name} has {length} bytes, not a multiple of {size}")
+                        arr = u8[pos:pos + length].view(dtype)
+                        if num in found:
+                            _add(found, num, arr)
+                        else:
+                            found[num] = arr
                     else:
+                        if num == header_num:
+                            n_headers += 1
+                            header_span = (start, pos + length)
                         rest.append(buf[start:pos + length])
                     pos += length
                 elif wire == _WIRE_VARINT:
                     _, pos = _read_varint(buf, pos, end)
                     rest.append(buf[start:pos])
-                elif wire in (_WIRE_FIXED64, _WIRE_FIXED32):
+                elif wire == _WIRE_FIXED64 or wire == _WIRE_FIXED32:
                     pos += 8 if wire == _WIRE_FIXED64 else 4
                     if pos > end:
                         raise CodecError(f"truncated fixed-width field {num} at byte {start}")
-                    if num in self.array_fields:  # unpacked encoding of an array field
-                        dtype = self.array_fields[num][1]
-                        chunks.setdefault(num, []).append(
-                            np.frombuffer(buf, dtype=dtype, count=1, offset=pos - dtype.itemsize))
+                    info = array_fields.get(num)
+                    if info is not None:  # unpacked encoding of an array field
+                        _add(found, num, u8[pos - info[2]:pos].view(info[1]))
                     else:
                         rest.append(buf[start:pos])
                 else:
@@ -259,18 +327,17 @@ class Codec:
         except (DecodeError, RuntimeError, ValueError) as e:
             raise CodecError(f"cannot decode {self.schema} from {end} bytes: {e}") from None
         arrays = {}
-        n = None
-        for num, (name, dtype) in self.array_fields.items():
-            parts = chunks.get(num)
-            if not parts:
-                arr = np.empty(0, dtype=dtype)
-            elif len(parts) == 1:
-                arr = parts[0]
-            else:
-                arr = np.concatenate(parts)
-            arrays[name] = arr
+        empty = self._empty
+        for num, info in array_fields.items():
+            arr = found.get(num)
+            if arr is None:
+                arr = empty[num]
+            elif arr.__class__ is list:
+                arr = np.concatenate(arr)
+            arrays[info[0]] = arr
         self.check_lengths(arrays)
-        return Message(self.schema, fields, arrays, buf)
+        return Message(self.schema, fields, arrays, buf,
+                       header_span if n_headers == 1 else None)
 
     def check_lengths(self, arrays: dict[str, np.ndarray]) -> None:
         """Raise :class:`CodecError` unless every non-empty array has the same length.

@@ -36,6 +36,7 @@ import threading
 import time
 import traceback
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -592,19 +593,21 @@ class Node:
     def _check_time(self, st: _InputState, msg: Message) -> None:
         """Between batches: a sensor-time gap (more than 1.5 nominal periods: samples lost,
         counted) or time going backwards; changes of rate are the stages' business."""
-        from imuflow.dsp.timing import find_breaks, missing_samples
+        from imuflow.dsp.timing import BREAK_TOLERANCE, missing_samples
 
         t = msg.arrays["sensor_time_ns"]
         rate = getattr(msg.fields, "nominal_rate_hz", 0.0)
         if st.last_t_ns is not None:
-            brk, dt = find_breaks(t[:1], rate or None, st.last_t_ns)
-            if brk.size and dt[0] <= 0:
+            # find_breaks' rule on the one interval between the batches (in scalars: this
+            # runs for every message of every input)
+            dt = int(t[0]) - st.last_t_ns
+            if dt <= 0:
                 self.count("time_backwards")
-            elif brk.size and dt[0] > 1e9 / rate:
-                lost = int(missing_samples(int(dt[0]), rate))
+            elif 0 < rate < float("inf") and dt > (1 + BREAK_TOLERANCE) * (1e9 / rate):
+                lost = int(missing_samples(dt, rate))
                 self.count("time_gaps")
                 self.count("gap_samples", lost)
-                self.warn(f"input {st.name!r}: sensor-time gap of {dt[0] / 1e6:.1f} ms "
+                self.warn(f"input {st.name!r}: sensor-time gap of {dt / 1e6:.1f} ms "
                           f"(~{lost} samples at {rate:g} Hz) before t={int(t[0]) / 1e9:.3f} s")
         st.last_t_ns = int(t[-1])
 
@@ -830,12 +833,18 @@ class Node:
 
     def forward(self, output: str, msg: Message, arrays: dict | None = None, **fields) -> None:
         """Send ``msg``'s non-array fields on ``output`` with new ``arrays`` (default: its own)."""
+        spec = self.config.outputs[output]
+        if arrays is None and not fields:
+            # passed on unchanged: the received bytes with this node's header
+            payload = codec(spec["schema"]).with_header(msg, self.header(output))
+            if payload is not None:
+                self.send_bytes(output, payload, len(msg.arrays.get("sensor_time_ns", ())))
+                return
         f = type(msg.fields)()
         f.CopyFrom(msg.fields)
         f.ClearField("header")
         for k, v in fields.items():
             setattr(f, k, v)
-        spec = self.config.outputs[output]
         c = codec(spec["schema"])
         arrays = msg.arrays if arrays is None else arrays
         h = self.header(output)
@@ -1067,10 +1076,30 @@ def child_main(config_json: str, log_path: str | None = None) -> None:
         os.close(fd)
         sys.stdout = LogStream(1)
         sys.stderr = LogStream(2)
-    code = run_service(NodeConfig.from_json(config_json))
+    config = NodeConfig.from_json(config_json)
+    profile_dir = os.environ.get("IMUFLOW_PROFILE_DIR")
+    if profile_dir:
+        code = _profiled(config, Path(profile_dir) / f"{config.node}.{config.incarnation}.prof")
+    else:
+        code = run_service(config)
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)
+
+
+def _profiled(config: NodeConfig, path: Path) -> int:
+    """:func:`run_service` under cProfile, the statistics written to ``path``
+    (``IMUFLOW_PROFILE_DIR``; read them with ``python -m pstats``). The clock is the main
+    thread's CPU time (the stage's own work, decoding and accounting; not Zenoh's threads, nor
+    the time it waits or is preempted: a wall clock blames whatever a busy machine interrupts)."""
+    import cProfile
+
+    prof = cProfile.Profile(time.thread_time)
+    try:
+        return prof.runcall(run_service, config)
+    finally:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        prof.dump_stats(str(path))
 
 
 if __name__ == "__main__":  # python -m imuflow.runtime.node '<config json>'
