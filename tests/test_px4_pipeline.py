@@ -94,7 +94,7 @@ def test_the_px4_sitl_log_fused_matches_the_truth_and_ekf2(pipeline_run):
     assert rms_nav < 2 * rms_fix + 0.01, (rms_nav, rms_fix)
     assert e_nav.max() < eph.min()
 
-    rep = json.loads((run.run_dir / "nav_eval_truth.json").read_text())
+    rep = json.loads((run.run_dir / "nav_eval.json").read_text())
     assert rep["vertical"].startswith("not compared")          # the SITL truth has no altitude
     assert rep["rms_horizontal_gnss_m"] == pytest.approx(rms_nav, rel=0.5, abs=0.005)
     ekf2 = json.loads((run.run_dir / "nav_eval_ekf2.json").read_text())
@@ -169,4 +169,4 @@ def test_the_real_cubeorange_log_navigates_on_its_fixes_and_says_ekf2_had_no_pos
     assert not (run.run_dir / "nav_eval_ekf2.json").exists()
     (why,) = [w for w in nodes["eval_ekf2"]["warnings"] if w.startswith("nothing to evaluate")]
     assert "the reference carried no position" in why, why
-    assert "no truth or reference received" in nodes["eval_truth"]["warnings"][-1]
+    assert "no truth or reference received" in nodes["eval"]["warnings"][-1]
