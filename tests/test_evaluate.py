@@ -27,7 +27,18 @@ def test_compare_and_summary_against_known_errors():
     assert s["rms_horizontal_gnss_m"] == pytest.approx(1.0)
     assert s["outages"][0]["ned_m"][0] == pytest.approx(10.0)
     assert s["max_3d_m"] == pytest.approx(math.hypot(10, 2))
-    assert "outage" in evaluate.format_summary(s)
+    text = evaluate.format_summary(s)
+    assert "outage" in text and "3D 10.20 m" in text
+    # a truth without heights (SIMSTATE): the text is horizontal only and says why, no "nan"
+    flat = dict(s, rms_3d_gnss_m=math.nan, max_3d_m=math.nan,
+                rms_ned_gnss_m=[*s["rms_ned_gnss_m"][:2], math.nan],
+                outages=[dict(o, ned_m=[*o["ned_m"][:2], math.nan], d3_m=math.nan)
+                         for o in s["outages"]],
+                vertical="not compared: the truth has no height")
+    text = evaluate.format_summary(flat)
+    assert "nan" not in text and "3D" not in text, text
+    assert "vertical not compared: the truth has no height" in text
+    assert "horizontal 1.00 m (N/E" in text
     assert evaluate.outages_from_fixes([0, 10**9, 5 * 10**9, 6 * 10**9]) == [(10**9, 5 * 10**9)]
 
 

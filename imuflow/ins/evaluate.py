@@ -378,18 +378,34 @@ class RunningSummary:
 
 
 def format_summary(s) -> str:
-    """Printable text of :func:`summarize`'s result."""
-    lines = [
-        f"RMS while GNSS valid: horizontal {s['rms_horizontal_gnss_m']:.2f} m, "
-        f"3D {s['rms_3d_gnss_m']:.2f} m (N/E/D "
-        + "/".join(f"{v:.2f}" for v in s["rms_ned_gnss_m"]) + " m)",
-        f"maximum: horizontal {s['max_horizontal_m']:.2f} m, 3D {s['max_3d_m']:.2f} m",
-    ]
+    """Printable text of :func:`summarize`'s result; horizontal only, with the reason, where
+    the vertical was not compared (``s["vertical"]``: a truth without heights, another datum)."""
+    def m(v):
+        return f"{v:.2f}"
+
+    if "vertical" in s:
+        lines = [
+            f"RMS while GNSS valid: horizontal {m(s['rms_horizontal_gnss_m'])} m (N/E "
+            + "/".join(m(v) for v in s["rms_ned_gnss_m"][:2]) + " m)",
+            f"maximum: horizontal {m(s['max_horizontal_m'])} m",
+            f"vertical {s['vertical']}",
+        ]
+    else:
+        lines = [
+            f"RMS while GNSS valid: horizontal {m(s['rms_horizontal_gnss_m'])} m, "
+            f"3D {m(s['rms_3d_gnss_m'])} m (N/E/D " + "/".join(m(v) for v in s["rms_ned_gnss_m"])
+            + " m)",
+            f"maximum: horizontal {m(s['max_horizontal_m'])} m, 3D {m(s['max_3d_m'])} m",
+        ]
     for o in s["outages"]:
-        lines.append(
-            f"outage {o['start_s']:.1f}-{o['end_s']:.1f} s, error at its end: N/E/D "
-            + "/".join(f"{v:.2f}" for v in o["ned_m"])
-            + f" m, horizontal {o['horizontal_m']:.2f} m, 3D {o['d3_m']:.2f} m")
+        if "vertical" in s:
+            lines.append(f"outage {o['start_s']:.1f}-{o['end_s']:.1f} s, error at its end: N/E "
+                         + "/".join(m(v) for v in o["ned_m"][:2])
+                         + f" m, horizontal {m(o['horizontal_m'])} m")
+        else:
+            lines.append(f"outage {o['start_s']:.1f}-{o['end_s']:.1f} s, error at its end: N/E/D "
+                         + "/".join(m(v) for v in o["ned_m"])
+                         + f" m, horizontal {m(o['horizontal_m'])} m, 3D {m(o['d3_m'])} m")
     if "mean_nees" in s:
         lines.append(f"mean NEES {s['mean_nees']:.2f}")
     return "\n".join(lines)
