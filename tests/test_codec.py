@@ -70,6 +70,22 @@ def test_a_message_passed_on_is_the_received_one_with_the_new_header(n, seed):
     assert ref_out == ref_in
 
 
+def test_a_message_whose_arrays_were_replaced_is_not_passed_on_by_splicing():
+    # the MCAP replay restamps arrival_time_ns (msg.arrays = dict(msg.arrays, ...)): the
+    # received bytes are stale, the forward must encode what the message holds now
+    c = codec("ImuBatch")
+    t = np.arange(5, dtype=np.int64)
+    raw = c.encode(Header(seq=1), {}, imu_arrays(t, np.zeros((5, 3)), np.zeros((5, 3)),
+                                                 arrival_time_ns=t))
+    msg = c.decode(raw)
+    assert c.with_header(msg, Header(seq=2)) is not None
+    msg.arrays = dict(msg.arrays, arrival_time_ns=t + 100)
+    assert c.with_header(msg, Header(seq=2)) is None
+    msg = c.decode(raw)
+    msg.arrays["gyro_x"] = np.ones(5)
+    assert c.with_header(msg, Header(seq=2)) is None
+
+
 def test_a_message_with_two_headers_is_not_passed_on_by_splicing():
     # protobuf merges repeated message fields: the bytes cannot be spliced, the stage encodes
     c = codec("ImuBatch")

@@ -14,6 +14,8 @@ must also accept the same field split over several records, and unpacked records
 
 from __future__ import annotations
 
+import operator
+
 import numpy as np
 from google.protobuf import descriptor_pb2
 from google.protobuf.descriptor import FieldDescriptor
@@ -120,9 +122,12 @@ class Message:
         Where in ``raw`` its one header field lies (tag to end), so that a stage passing the
         message on can replace the header and send the rest as received
         (:meth:`Codec.with_header`); None if it has none, or more than one.
+    decoded : tuple of numpy.ndarray or None
+        The arrays as decoded from ``raw`` (None if not decoded): a stage that replaces one
+        (``msg.arrays = dict(msg.arrays, ...)``) makes ``raw`` stale, and it is encoded again.
     """
 
-    __slots__ = ("schema", "fields", "arrays", "raw", "header_span")
+    __slots__ = ("schema", "fields", "arrays", "raw", "header_span", "decoded")
 
     def __init__(self, schema: str, fields, arrays: dict[str, np.ndarray], raw: bytes = b"",
                  header_span: tuple[int, int] | None = None):
@@ -131,6 +136,13 @@ class Message:
         self.arrays = arrays
         self.raw = raw  # the received bytes (what a recorder stores)
         self.header_span = header_span
+        self.decoded = tuple(arrays.values()) if header_span is not None else None
+
+    def arrays_as_received(self) -> bool:
+        """True while ``arrays`` are the very arrays decoded from ``raw`` (none replaced)."""
+        d = self.decoded
+        a = self.arrays
+        return d is not None and len(a) == len(d) and all(map(operator.is_, a.values(), d))
 
     @property
     def header(self):
@@ -241,8 +253,9 @@ class Codec:
     def with_header(self, msg: Message, header) -> bytes | None:
         """``msg`` as received with its header replaced by ``header``: the bytes a stage that
         passes a message on unchanged sends, without decoding and encoding its arrays again.
-        None if ``msg`` is not one of this schema's with exactly one header field."""
-        if msg.schema != self.schema or msg.header_span is None:
+        None if ``msg`` is not one of this schema's with exactly one header field, or if its
+        arrays are not those decoded from its bytes any more (a stage replaced one)."""
+        if msg.schema != self.schema or msg.header_span is None or not msg.arrays_as_received():
             return None
         start, stop = msg.header_span
         h = header.SerializeToString()

@@ -832,7 +832,10 @@ class Node:
         self.count("bytes_out", len(payload))
 
     def forward(self, output: str, msg: Message, arrays: dict | None = None, **fields) -> None:
-        """Send ``msg``'s non-array fields on ``output`` with new ``arrays`` (default: its own)."""
+        """Send ``msg``'s non-array fields on ``output`` with new ``arrays`` (default: its own)
+        and the ``fields`` given. A message passed on unchanged is sent as received with this
+        node's header (no encoding); so change a field by naming it here, not in ``msg.fields``
+        in place (an array replaced in ``msg.arrays`` is seen, and encoded)."""
         spec = self.config.outputs[output]
         if arrays is None and not fields:
             # passed on unchanged: the received bytes with this node's header

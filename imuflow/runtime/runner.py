@@ -479,6 +479,12 @@ class Runner:
                 policy = p.spec.restart
                 if code == 0 and not (policy == "always" and not self.stop_requested):
                     p.state = "finished"
+                    since = self._hung.pop(nid, None)
+                    if since is not None:
+                        # it came back and finished between two of the watchdog's rounds (a
+                        # stopped stage resumed drains what waited for it in a moment)
+                        self._say(nid, f"watchdog: responding again after {now - since:.1f} s, "
+                                       "and finished")
                 elif self.stop_requested or policy == "never" or code == EXIT_USER_ERROR or \
                         (policy in ("on-failure", "always") and p.incarnation >= p.spec.max_restarts):
                     p.state = "failed" if code != 0 else "finished"
