@@ -18,8 +18,11 @@ kbit/s that blocked on a 57.6 kbit/s or lossy link backs up by seconds; the loss
 delays 200 ms each way) from one slowed by the machine's load. It was 10 ms; in the full suite
 on 4 workers (CI, 25 Dec) the lossy case's vehicle p50 was 45 ms against 3.6 ms for the healthy
 link run beside it, and in single runs on a quiet machine its p99 was 40-78 ms against 8-21 ms
-(the code of the day before gave the same): a disturbance of the vehicle by a lossy link that
-is not found yet (issue 14's note), below the waiting this test is for.
+(the code of the day before gave the same). In the quiet runs that p99 is the start: the first
+batch waits 1.5-3.4 s (a publisher waits up to link_wait_s for the other host's consumers, whose
+liveliness takes seconds over the lossy link), the next four 20-25 ms, the rest as healthy.
+Whether the loaded run's median was the same start stretched by load is not shown (the latency
+file has no release times); issue 14's note. Both are below the waiting this test is for.
 """
 
 from __future__ import annotations
