@@ -188,3 +188,18 @@ def test_tags_ride_with_their_samples_without_dropping():
     _, _, tag = ts.process(t, x, t + 7)
     np.testing.assert_array_equal(tag, t + 7)
     assert len(ts.flush(tags=True)) == 3 and len(ts.flush()) == 2
+
+
+@settings(max_examples=300, deadline=None)
+@given(dt=st.integers(-10**8, 10**8), fs=st.sampled_from([50.0, 100.0, 200.0, 1000.0]))
+def test_the_scalar_interval_rule_is_find_breaks_on_one_interval(dt, fs):
+    from imuflow.dsp.timing import interval_break
+
+    idx, intervals = find_breaks(np.array([dt], dtype=np.int64), fs, t_prev_ns=0)
+    why = interval_break(dt, fs)
+    assert (why is not None) == (idx.size == 1)
+    if idx.size:
+        assert why == break_reason(int(intervals[0]), 1e9 / fs)
+    # a rate that is unknown, or not a rate: only time standing still or going back breaks
+    for bad in (None, 0.0, float("nan"), float("inf"), -5.0):
+        assert interval_break(dt, bad) == ("backwards" if dt <= 0 else None)

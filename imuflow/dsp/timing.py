@@ -20,7 +20,8 @@ import math
 
 import numpy as np
 
-__all__ = ["find_breaks", "break_reason", "missing_samples", "TimedStream", "BREAK_TOLERANCE"]
+__all__ = ["find_breaks", "interval_break", "break_reason", "missing_samples", "TimedStream",
+           "BREAK_TOLERANCE"]
 
 BREAK_TOLERANCE = 0.5
 """The relative deviation of an interval from the nominal period that is still no break:
@@ -99,6 +100,26 @@ def find_breaks(t_ns, fs_hz: float | None, t_prev_ns: int | None = None,
         off = (dt < (1 - tolerance) * expected) | (dt > (1 + tolerance) * expected)
     idx = np.nonzero(off)[0]
     return idx + first, dt[idx]
+
+
+def interval_break(interval_ns: int, fs_hz: float | None,
+                   tolerance: float = BREAK_TOLERANCE) -> str | None:
+    """:func:`find_breaks`' rule on one interval, in scalars (a node checks the interval
+    between two batches of every message it takes): None if it is no break, else its
+    :func:`break_reason`. A rate that is not a positive finite number counts as unknown
+    (only an interval <= 0 is a break), as ``fs_hz=None`` does there.
+
+    >>> [interval_break(d, 100.0) for d in (10_000_000, 30_000_000, 0, 2_000_000)]
+    [None, 'gap', 'backwards', 'rate']
+    """
+    if interval_ns <= 0:
+        return "backwards"
+    if fs_hz is None or not 0 < fs_hz < math.inf:
+        return None
+    expected = 1e9 / fs_hz
+    if (1 - tolerance) * expected <= interval_ns <= (1 + tolerance) * expected:
+        return None
+    return break_reason(interval_ns, expected)
 
 
 def break_reason(interval_ns: float, expected_ns: float) -> str:

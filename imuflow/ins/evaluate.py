@@ -380,32 +380,23 @@ class RunningSummary:
 def format_summary(s) -> str:
     """Printable text of :func:`summarize`'s result; horizontal only, with the reason, where
     the vertical was not compared (``s["vertical"]``: a truth without heights, another datum)."""
-    def m(v):
-        return f"{v:.2f}"
+    flat = "vertical" in s
 
-    if "vertical" in s:
-        lines = [
-            f"RMS while GNSS valid: horizontal {m(s['rms_horizontal_gnss_m'])} m (N/E "
-            + "/".join(m(v) for v in s["rms_ned_gnss_m"][:2]) + " m)",
-            f"maximum: horizontal {m(s['max_horizontal_m'])} m",
-            f"vertical {s['vertical']}",
-        ]
-    else:
-        lines = [
-            f"RMS while GNSS valid: horizontal {m(s['rms_horizontal_gnss_m'])} m, "
-            f"3D {m(s['rms_3d_gnss_m'])} m (N/E/D " + "/".join(m(v) for v in s["rms_ned_gnss_m"])
-            + " m)",
-            f"maximum: horizontal {m(s['max_horizontal_m'])} m, 3D {m(s['max_3d_m'])} m",
-        ]
+    def ned(v):
+        return ("N/E " + "/".join(f"{x:.2f}" for x in v[:2])) if flat else \
+            ("N/E/D " + "/".join(f"{x:.2f}" for x in v))
+
+    def d3(v):
+        return "" if flat else f", 3D {v:.2f} m"
+
+    lines = [f"RMS while GNSS valid: horizontal {s['rms_horizontal_gnss_m']:.2f} m"
+             f"{d3(s['rms_3d_gnss_m'])} ({ned(s['rms_ned_gnss_m'])} m)",
+             f"maximum: horizontal {s['max_horizontal_m']:.2f} m{d3(s['max_3d_m'])}"]
+    if flat:
+        lines.append(f"vertical {s['vertical']}")
     for o in s["outages"]:
-        if "vertical" in s:
-            lines.append(f"outage {o['start_s']:.1f}-{o['end_s']:.1f} s, error at its end: N/E "
-                         + "/".join(m(v) for v in o["ned_m"][:2])
-                         + f" m, horizontal {m(o['horizontal_m'])} m")
-        else:
-            lines.append(f"outage {o['start_s']:.1f}-{o['end_s']:.1f} s, error at its end: N/E/D "
-                         + "/".join(m(v) for v in o["ned_m"])
-                         + f" m, horizontal {m(o['horizontal_m'])} m, 3D {m(o['d3_m'])} m")
+        lines.append(f"outage {o['start_s']:.1f}-{o['end_s']:.1f} s, error at its end: "
+                     f"{ned(o['ned_m'])} m, horizontal {o['horizontal_m']:.2f} m{d3(o['d3_m'])}")
     if "mean_nees" in s:
         lines.append(f"mean NEES {s['mean_nees']:.2f}")
     return "\n".join(lines)

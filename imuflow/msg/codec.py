@@ -73,6 +73,9 @@ def _read_varint(buf: bytes, pos: int, end: int) -> tuple[int, int]:
             raise CodecError(f"varint longer than 10 bytes at byte {pos}")
 
 
+_ONE_BYTE = [bytes((i,)) for i in range(0x80)]
+
+
 def _varint(value: int) -> bytes:
     if value < 0x80:
         return _ONE_BYTE[value]
@@ -98,9 +101,6 @@ def _add(found: dict, num: int, arr: np.ndarray) -> None:
         prev.append(arr)
     else:
         found[num] = [prev, arr]
-
-
-_ONE_BYTE = [bytes((i,)) for i in range(0x80)]
 
 
 class Message:

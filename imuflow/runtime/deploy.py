@@ -154,12 +154,10 @@ def check_qos(value, where: str) -> tuple[dict, list[tuple[tuple, str]]]:
 
 
 def is_remote_endpoint(endpoint: str) -> bool:
-    """True for an endpoint that leaves the machine (not loopback, not a Unix socket)."""
-    proto, _, addr = endpoint.partition("/")
-    if proto in ("unixsock-stream", "unixpipe", "shm"):
-        return False
-    host = addr.rsplit(":", 1)[0].strip("[]")
-    return not (host.startswith("127.") or host in ("localhost", "::1"))
+    """True for an endpoint that leaves the machine (:func:`transport.is_local_endpoint`)."""
+    from imuflow.runtime.transport import is_local_endpoint
+
+    return not is_local_endpoint(endpoint)
 
 
 def check_hosts(raw, node_ids: list[str], base_dir: Path, err) -> dict[str, HostSpec]:

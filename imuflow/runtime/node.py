@@ -593,17 +593,16 @@ class Node:
     def _check_time(self, st: _InputState, msg: Message) -> None:
         """Between batches: a sensor-time gap (more than 1.5 nominal periods: samples lost,
         counted) or time going backwards; changes of rate are the stages' business."""
-        from imuflow.dsp.timing import BREAK_TOLERANCE, missing_samples
+        from imuflow.dsp.timing import interval_break, missing_samples
 
         t = msg.arrays["sensor_time_ns"]
         rate = getattr(msg.fields, "nominal_rate_hz", 0.0)
         if st.last_t_ns is not None:
-            # find_breaks' rule on the one interval between the batches (in scalars: this
-            # runs for every message of every input)
             dt = int(t[0]) - st.last_t_ns
-            if dt <= 0:
+            why = interval_break(dt, rate or None)
+            if why == "backwards":
                 self.count("time_backwards")
-            elif 0 < rate < float("inf") and dt > (1 + BREAK_TOLERANCE) * (1e9 / rate):
+            elif why == "gap":
                 lost = int(missing_samples(dt, rate))
                 self.count("time_gaps")
                 self.count("gap_samples", lost)

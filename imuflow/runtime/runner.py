@@ -479,12 +479,9 @@ class Runner:
                 policy = p.spec.restart
                 if code == 0 and not (policy == "always" and not self.stop_requested):
                     p.state = "finished"
-                    since = self._hung.pop(nid, None)
-                    if since is not None:
-                        # it came back and finished between two of the watchdog's rounds (a
-                        # stopped stage resumed drains what waited for it in a moment)
-                        self._say(nid, f"watchdog: responding again after {now - since:.1f} s, "
-                                       "and finished")
+                    # it may have come back and finished between two of the watchdog's
+                    # rounds (a stopped stage resumed drains what waited for it in a moment)
+                    self._recovered(nid, now, ", and finished")
                 elif self.stop_requested or policy == "never" or code == EXIT_USER_ERROR or \
                         (policy in ("on-failure", "always") and p.incarnation >= p.spec.max_restarts):
                     p.state = "failed" if code != 0 else "finished"
@@ -680,9 +677,9 @@ class Runner:
             finding = self.watchdog.verdict(nid, p.incarnation, p.spec.watchdog_s, p.pid) \
                 if p.state == "running" else None
             if finding is None:
-                since = self._hung.pop(nid, None)
-                if since is not None and p.state == "running":
-                    self._say(nid, f"watchdog: responding again after {now - since:.1f} s")
+                # the episode ends; only a running node is said to respond again (not one
+                # killed and restarting, nor one that ended)
+                self._recovered(nid, now, say=p.state == "running")
                 continue
             first = nid not in self._hung
             if first:
@@ -708,6 +705,12 @@ class Runner:
             if restart:
                 self._killed[nid] = p.incarnation
                 p.signal(signal.SIGKILL)
+
+    def _recovered(self, nid: str, now: float, then: str = "", say: bool = True) -> None:
+        """End ``nid``'s watchdog episode, if it has one, and say that it responds again."""
+        since = self._hung.pop(nid, None)
+        if since is not None and say:
+            self._say(nid, f"watchdog: responding again after {now - since:.1f} s{then}")
 
     def _stop_all(self) -> None:
         # sources first, then the rest in graph order, recorder last

@@ -152,10 +152,11 @@ def make_config(mode: str = "client", connect: list[str] | None = None,
 
 
 def is_local_endpoint(endpoint: str) -> bool:
-    """True for a Unix socket or a loopback address (``tcp/127.0.0.1:7447``, ``[::1]``,
-    ``localhost``): a link through it cannot leave this machine."""
+    """True for a Unix socket, pipe or shared memory, or a loopback address
+    (``tcp/127.0.0.1:7447``, ``[::1]``, ``localhost``; metadata after ``?`` or ``#`` aside):
+    a link through it cannot leave this machine."""
     proto, _, addr = endpoint.partition("/")
-    if proto.startswith("unixsock"):
+    if proto in ("unixsock-stream", "unixpipe", "shm"):
         return True
     host = addr.split("?")[0].split("#")[0].rsplit(":", 1)[0].strip("[]")
     return host == "localhost" or host == "::1" or host.startswith("127.")
