@@ -15,14 +15,14 @@ benchmarks/bench_link.py has the figures (60 s per case on a quiet machine).
 
 LATENCY_TOL_MS is what tells a vehicle that waits on its radio link (a stream of about 30
 kbit/s that blocked on a 57.6 kbit/s or lossy link backs up by seconds; the lossy link alone
-delays 200 ms each way) from one slowed by the machine's load. It was 10 ms; in the full suite
-on 4 workers (CI, 25 Dec) the lossy case's vehicle p50 was 45 ms against 3.6 ms for the healthy
-link run beside it, and in single runs on a quiet machine its p99 was 40-78 ms against 8-21 ms
-(the code of the day before gave the same). In the quiet runs that p99 is the start: the first
-batch waits 1.5-3.4 s (a publisher waits up to link_wait_s for the other host's consumers, whose
-liveliness takes seconds over the lossy link), the next four 20-25 ms, the rest as healthy.
-Whether the loaded run's median was the same start stretched by load is not shown (the latency
-file has no release times); issue 14's note. Both are below the waiting this test is for.
+delays 200 ms each way) from one slowed by the machine's load. It was 10 ms, then 100 ms after
+the lossy case's vehicle p50 was 45 ms against 3.6 ms healthy in the full suite on 4 workers
+(CI, 25 Dec): its worst batches were the first ones, held 1.5-3.4 s while the vehicle's source
+waited for the ground's consumers (up to link_wait_s), whose liveliness takes seconds over the
+lossy link. That wait is now the link's own thread's (node._LinkSender), the vehicle's
+pipeline runs from its first batch (test_the_ground_not_there_...), and with three CPU-bound
+processes beside the test the link's vehicle p50 was 2.0-3.1 ms against 2.9-4.4 ms healthy
+(p99 11.5-21.2 against 13.4-16.5 ms, three runs of both cases); hence 25 ms.
 """
 
 from __future__ import annotations
@@ -34,11 +34,11 @@ import time
 
 import numpy as np
 
-from link_lab import Relay, radio_run, side_by_side
+from link_lab import Part, Relay, radio_pipeline, radio_run, side_by_side
 from netns import Lab
 
 SENT = 100          # radio_pipeline: 200 Hz, 20 a batch, 10 s: 100 messages of 20 samples
-LATENCY_TOL_MS = 100.0   # half the lossy link's one-way delay (module docstring)
+LATENCY_TOL_MS = 25.0    # the module docstring
 
 
 def counters(summary: dict, node: str) -> dict:
@@ -164,6 +164,33 @@ def test_a_lossy_radio_the_vehicle_goes_on_and_the_ground_counts_every_drop(tmp_
           f"got {hop['messages_in']} of {SENT} messages, counted {hop.get('gap_messages', 0)}")
     assert 0.03 < lost < 0.2, relay
     compare_latency(r, healthy, "10 % loss, 200 ms")
+
+
+def test_the_ground_not_there_the_vehicle_runs_at_once_and_holds_its_data_for_it(tmp_path):
+    """No ground station at all: the vehicle's pipeline does not wait for it (its first batch
+    is as prompt as the others; it once waited the whole link_wait_s), and what it sent is held
+    for the ground until link_wait_s after the start, with a warning when it is over."""
+    wait_s = 12.0
+    with Lab(["vehicle", "ground"], [("vehicle", "ground")]) as lab:
+        doc = radio_pipeline(lab.addr("vehicle", "ground"), duration_s=3.0, latency_dir=tmp_path)
+        doc["hosts"]["vehicle"]["link_wait_s"] = wait_s
+        t0 = time.monotonic()
+        vehicle = Part(lab, "vehicle", tmp_path / "vehicle", doc)
+        try:
+            code = vehicle.wait(120)
+            took = time.monotonic() - t0
+            out = vehicle.output()
+        finally:
+            vehicle.close()
+    assert code == 0, out[-3000:]
+    lat = np.load(tmp_path / "vehicle.npy") / 1e6
+    print(f"no ground: vehicle batch latency p50/max {np.median(lat):.1f}/{lat.max():.1f} ms, "
+          f"run {took:.1f} s (link_wait_s {wait_s:g})")
+    assert len(lat) == 30
+    assert lat.max() < 3000, lat[:5]        # the old first batch: about link_wait_s
+    assert took > wait_s, took              # held for the ground until link_wait_s
+    synth = json.loads((tmp_path / "vehicle" / "run" / "summary.json").read_text())["nodes"]["synth"]
+    assert any("on host 'ground' yet; sending anyway" in w for w in synth["warnings"]), synth
 
 
 def wait_delivered(relay: Relay, nbytes: int, timeout_s: float = 60) -> None:

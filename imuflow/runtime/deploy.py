@@ -66,8 +66,9 @@ HOST_KEYS = {"nodes": "the node ids that run on this host",
              "tls": "{ca: PEM, cert: PEM, key: PEM}: mutual TLS on the links that leave the host",
              "auth": "{user: NAME, password_file: PATH, dictionary_file: PATH}: user/password",
              "insecure": "true: allow plain-text (tcp/udp) remote links (warned about)",
-             "link_wait_s": "seconds this host's publishers wait at start for their consumers "
-                            "on other hosts before they send anyway (default 10)",
+             "link_wait_s": "seconds this host holds, at start, what its nodes send to consumers "
+                            "on other hosts until they are there, before it sends anyway "
+                            "(default 10; its own pipeline does not wait)",
              "link_timeout_s": "seconds this host's nodes wait for a publisher on another host "
                                "that has gone (its liveliness lost) before they end that input "
                                "without its end-of-stream (default 30)",

@@ -128,44 +128,68 @@ class _RemoteLink:
 
 LINK_CHECK_S = 0.2   # how often the main thread looks at its remote inputs' links
 LINK_QUEUE = 64      # messages a node holds for a link to another host before dropping the oldest
+LINK_START_BYTES = 64 * 2 ** 20
+"""Bytes a node holds for a link while it waits, at start, for the other host's consumers
+(up to the host's ``link_wait_s``): what the ground gets from the first message on. Beyond
+it the oldest is dropped, as on a link that has fallen behind."""
 
 
 class _LinkSender:
     """The puts of one output onto its link to another host, in a thread of their own: a put
     on a full link waits (Zenoh's wait_before_drop) before it drops, and that wait must not
-    delay this host's own pipeline. The node's queue keeps the newest :data:`LINK_QUEUE`
-    messages: when the link falls that far behind, the oldest is dropped (counted here, and on
-    the other host by the sequence numbers)."""
+    delay this host's own pipeline. So does the wait at start for the other host's consumers
+    (up to ``link_wait_s`` after the node's start): the host's own pipeline runs meanwhile, and
+    what it sends is held (up to :data:`LINK_START_BYTES`) and sent once they are there or the
+    wait is over. After that the queue keeps the newest :data:`LINK_QUEUE` messages: when the
+    link falls that far behind, the oldest is dropped (counted here, and on the other host by
+    the sequence numbers)."""
 
-    def __init__(self, node: "Node", link: dict, pub):
+    def __init__(self, node: "Node", output: str, link: dict, pub):
         import collections
 
-        self.node, self.link, self.pub = node, link, pub
+        self.node, self.output, self.link, self.pub = node, output, link, pub
         self.q: collections.deque = collections.deque()
         self.cv = threading.Condition()
-        self.busy = False
+        self.busy = True          # until the start wait is over
+        self.started = False      # the start wait is over
+        self.held_bytes = 0
         threading.Thread(target=self._run, daemon=True,
                          name=f"link-{link['host']}-{link['key']}").start()
 
     def put(self, payload: bytes, eos: bool = False) -> None:
         with self.cv:
-            if len(self.q) >= LINK_QUEUE:
-                self.q.popleft()
+            while self.q and (len(self.q) >= LINK_QUEUE if self.started
+                              else self.held_bytes + len(payload) > LINK_START_BYTES):
+                self.held_bytes -= len(self.q.popleft()[0])
                 self.node.count("link_queue_drops")
             self.q.append((payload, eos))
-            self.cv.notify()
+            self.held_bytes += len(payload)
+            self.cv.notify_all()
 
     def idle(self) -> bool:
         with self.cv:
             return not self.q and not self.busy
 
+    def wait_started(self) -> None:
+        """Until the start wait is over (at most ``link_wait_s`` after the node's start)."""
+        with self.cv:
+            self.cv.wait_for(lambda: self.started)
+
     def _run(self) -> None:
+        try:
+            self.node._wait_link(self.output, self.link, self.pub)
+        except Exception as e:     # the session closing
+            self.node.log.debug("link wait on %s ended: %s", self.link["key"], e)
+        with self.cv:
+            self.started = True
+            self.cv.notify_all()
         while True:
             with self.cv:
                 while not self.q:
                     self.busy = False
                     self.cv.wait()
                 payload, _ = self.q.popleft()
+                self.held_bytes -= len(payload)
                 self.busy = True
             try:
                 # the end-of-stream too: the same publisher keeps it behind the data (a higher
@@ -230,7 +254,7 @@ class Node:
         for out, spec in config.outputs.items():
             self._publishers[out] = self.session.declare_publisher(
                 spec["key"], **qos_from(spec.get("qos")).zenoh_args())
-            self._links[out] = [(link, _LinkSender(self, link, self.session.declare_publisher(
+            self._links[out] = [(link, _LinkSender(self, out, link, self.session.declare_publisher(
                 link["key"], **qos_from(link["qos"]).zenoh_args())))
                 for link in spec.get("links", ())]
             self._seq[out] = 0
@@ -729,25 +753,27 @@ class Node:
             # subscriber is declared
             self._wait_live(set(self.config.outputs[output].get("consumer_nodes", ())),
                             f"output {output!r}", deadline)
-        for link, sender in self._links[output]:
-            pub = sender.pub
-            # another host may be unreachable: wait for it only until link_wait_s after the
-            # node's start, then send (its subscribers get what arrives once it is there)
-            deadline = self._started / 1e9 + float(link.get("wait_s", 0.0))
-            where = f"output {output!r} on host {link['host']!r}"
-            self._wait_for(pub, f"subscriber of {where}", deadline)
-            # there too the first subscriber may be the other host's recorder, up before the
-            # consumers (a ground station starting under load lost its first 150 messages)
-            self._wait_live(set(link.get("consumer_nodes", ())), where, deadline)
 
-    def _wait_live(self, want: set[str], where: str, deadline: float) -> None:
+    def _wait_link(self, output: str, link: dict, pub) -> None:
+        """In a link's sender thread: wait for the subscribers of ``output`` on the other host
+        and its consumers' liveliness, until ``link_wait_s`` after the node's start (another
+        host may be unreachable: its subscribers get what arrives once it is there)."""
+        deadline = self._started / 1e9 + float(link.get("wait_s", 0.0))
+        where = f"output {output!r} on host {link['host']!r}"
+        self._wait_for(pub, f"subscriber of {where}", deadline, main=False)
+        # there too the first subscriber may be the other host's recorder, up before the
+        # consumers (a ground station starting under load lost its first 150 messages)
+        self._wait_live(set(link.get("consumer_nodes", ())), where, deadline, main=False)
+
+    def _wait_live(self, want: set[str], where: str, deadline: float, main: bool = True) -> None:
         """Wait until the nodes ``want`` (consumers of ``where``) have their liveliness
         tokens, or until ``deadline`` (monotonic s): a consumer's token says its subscriber
-        is declared."""
+        is declared. ``main``: the node's main thread waits (its status says so)."""
         want = want - {self.id}
         if not want:
             return
-        self.waiting_for = f"consumers of {where}"
+        if main:
+            self.waiting_for = f"consumers of {where}"
         try:
             while True:
                 alive = self._alive_nodes(timeout_s=1.0)
@@ -759,7 +785,8 @@ class Node:
                     return
                 time.sleep(0.01)
         finally:
-            self.waiting_for = ""
+            if main:
+                self.waiting_for = ""
 
     def _alive_nodes(self, timeout_s: float) -> set[str]:
         """The ids of the pipeline's nodes whose liveliness token is there now (a query)."""
@@ -768,8 +795,10 @@ class Node:
                 for r in self.session.liveliness().get(prefix + "*", timeout=timeout_s)
                 if r.ok is not None}
 
-    def _wait_for(self, pub, what: str, deadline: float) -> None:
-        self.waiting_for = what
+    def _wait_for(self, pub, what: str, deadline: float, main: bool = True) -> None:
+        """Wait until ``pub`` has a subscriber, or until ``deadline`` (monotonic s)."""
+        if main:
+            self.waiting_for = what
         try:
             while not pub.matching_status.matching:
                 if time.monotonic() > deadline:
@@ -777,7 +806,8 @@ class Node:
                     return
                 time.sleep(0.002)
         finally:
-            self.waiting_for = ""
+            if main:
+                self.waiting_for = ""
 
     def wired(self, input_name: str) -> bool:
         """True if ``input_name`` is connected in the graph."""
@@ -875,6 +905,13 @@ class Node:
                     sender.put(payload, eos=True)
             except Exception as e:
                 self.log.error("end-of-stream on %r not sent: %s", out, e)
+        # what is held for another host until its consumers are there (link_wait_s): a run
+        # shorter than that would end before the other host has had it
+        self.waiting_for = "consumers on other hosts (link_wait_s)"
+        for out in self._links.values():
+            for _, sender in out:
+                sender.wait_started()
+        self.waiting_for = ""
         self.state = "finished" if reason in ("finished", "stopped") else "failed"
         self._publish_status(final=True)
         self._closed = True
