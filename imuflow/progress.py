@@ -1,13 +1,16 @@
 """A small progress bar for long work (replay, experiment, Allan on long files).
 
-Prints to stderr, at most a few times a second: done/total, rate and time left. Silent when
-``quiet`` or when stderr is not a terminal and ``force`` is false (then one line every 10 %).
+Prints to stderr, at most a few times a second: done/total, rate and time left (done and
+rate alone where the total is not known). Silent when ``quiet``; when stderr is not a terminal,
+one line every 10 % (every :data:`UNKNOWN_TOTAL_EVERY_S` where the total is not known).
 """
 
 from __future__ import annotations
 
 import sys
 import time
+
+UNKNOWN_TOTAL_EVERY_S = 10.0
 
 
 class Progress:
@@ -25,7 +28,10 @@ class Progress:
         if self.quiet:
             return
         now = time.monotonic()
-        frac = self.done / self.total if self.total else 0.0
+        if not self.total:
+            self._unknown_total(now)
+            return
+        frac = self.done / self.total
         if self._tty:
             if now - self._last < 0.25 and frac < 1:
                 return
@@ -36,10 +42,21 @@ class Progress:
             self._decile = decile
         self._last = now
         rate = self.done / max(now - self.t0, 1e-9)
-        left = (self.total - self.done) / rate if rate > 0 and self.total else float("nan")
+        left = (self.total - self.done) / rate if rate > 0 else float("nan")
         bar = "#" * int(30 * min(frac, 1)) + "-" * (30 - int(30 * min(frac, 1)))
-        line = (f"{self.label} [{bar}] {100 * frac:5.1f}% {self.done:,.0f}/{self.total:,.0f} "
-                f"{self.unit}, {rate:,.0f} {self.unit}/s, {left:,.0f} s left")
+        self._write(f"{self.label} [{bar}] {100 * frac:5.1f}% {self.done:,.0f}/{self.total:,.0f} "
+                    f"{self.unit}, {rate:,.0f} {self.unit}/s, {left:,.0f} s left")
+
+    def _unknown_total(self, now: float) -> None:
+        """No bar, share or time left: how much so far and how fast."""
+        if now - self._last < (0.25 if self._tty else UNKNOWN_TOTAL_EVERY_S):
+            return
+        self._last = now
+        rate = self.done / max(now - self.t0, 1e-9)
+        self._write(f"{self.label}: {self.done:,.0f} {self.unit} so far (total not known), "
+                    f"{rate:,.0f} {self.unit}/s")
+
+    def _write(self, line: str) -> None:
         sys.stderr.write(("\r" + line) if self._tty else (line + "\n"))
         sys.stderr.flush()
 

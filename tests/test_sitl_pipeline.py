@@ -70,7 +70,7 @@ def test_sitl_log_aligns_by_itself_and_follows_simstate(pipeline_run):
 
     rep = json.loads((run.run_dir / "nav_eval.json").read_text())
     assert rep["vertical"].startswith("not compared")           # SIMSTATE has no altitude
-    assert math.isnan(rep["rms_ned_gnss_m"][2])
+    assert rep["rms_ned_gnss_m"][2] is None                    # strict JSON: not compared
 
     got = recorded_topics(run.run_dir / "topics.mcap")
     delay = first_aligned_after_first_fix(got)

@@ -9,12 +9,12 @@ accelerometer m/s^2 (Q m/s, N m/s/sqrt(s), B m/s^2, K m/s^2/sqrt(s), R m/s^3).
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from imuflow.allan.model import model_adev
+from imuflow.jsontext import clean, finite
 
 __all__ = ["TERM_UNITS", "SIGNAL_UNITS", "AXES", "NoiseTerm", "AxisResult",
            "AllanResult", "sensor_of"]
@@ -37,30 +37,8 @@ def sensor_of(axis):
     return "accel" if str(axis).startswith("acc") else "gyro"
 
 
-def _f(v):
-    if v is None:
-        return None
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
-def _clean(v):
-    """A JSON-ready copy of nested dicts, lists and tuples: floats finite or None."""
-    if isinstance(v, dict):
-        return {str(k): _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    if isinstance(v, (bool, np.bool_)) or v is None:
-        return None if v is None else bool(v)
-    if isinstance(v, (int, np.integer)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        return _f(v)
-    return v
-
-
 def _list(a):
-    return [_f(v) for v in np.asarray(a, dtype=np.float64).ravel()]
+    return [finite(v) for v in np.asarray(a, dtype=np.float64).ravel()]
 
 
 @dataclass
@@ -96,9 +74,9 @@ class NoiseTerm:
     note: str = ""
 
     def to_dict(self):
-        return {"name": self.name, "value": _f(self.value), "lo": _f(self.lo),
-                "hi": _f(self.hi), "unit": self.unit, "tau_min_s": _f(self.tau_min_s),
-                "tau_max_s": _f(self.tau_max_s), "method": self.method,
+        return {"name": self.name, "value": finite(self.value), "lo": finite(self.lo),
+                "hi": finite(self.hi), "unit": self.unit, "tau_min_s": finite(self.tau_min_s),
+                "tau_max_s": finite(self.tau_max_s), "method": self.method,
                 "valid": bool(self.valid), "note": self.note}
 
     def contains(self, true_value):
@@ -196,13 +174,13 @@ class AxisResult:
             "adev_hi": _list(self.hi), "edf": _list(self.edf),
             "n_terms": [int(v) for v in np.asarray(self.n_terms).ravel()],
             "confidence": float(self.confidence),
-            "fit_tau_range_s": [_f(self.fit_tau_range[0]), _f(self.fit_tau_range[1])],
+            "fit_tau_range_s": [finite(self.fit_tau_range[0]), finite(self.fit_tau_range[1])],
             "terms": {k: v.to_dict() for k, v in self.terms.items()},
             "slope_method": {k: v.to_dict() for k, v in self.slope.items()},
             "warnings": list(self.warnings),
-            "selection": _clean(self.selection),
-            "fit_check": _clean(self.band),
-            "agreement": _clean(self.agreement),
+            "selection": clean(self.selection),
+            "fit_check": clean(self.band),
+            "agreement": clean(self.agreement),
         }
 
 

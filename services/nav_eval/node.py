@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from imuflow.ins.rows import NavRows
+from imuflow.jsontext import clean
 from imuflow.msg import nav as nav_msg
 from imuflow.stages.nav_eval import NavEval as Stage
 
@@ -42,5 +43,6 @@ class NavEval:
         if summary is None:
             return
         path = Path(self.node.config.run_dir) / self.node.params["report"]
-        path.write_text(json.dumps(summary, indent=1))
+        # strict JSON: what is not compared (NaN) is null, beside the reason given
+        path.write_text(json.dumps(clean(summary), indent=1, allow_nan=False))
         self.views.finish()
