@@ -28,6 +28,7 @@ processes beside the test the link's vehicle p50 was 2.0-3.1 ms against 2.9-4.4 
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -191,6 +192,34 @@ def test_the_ground_not_there_the_vehicle_runs_at_once_and_holds_its_data_for_it
     assert took > wait_s, took              # held for the ground until link_wait_s
     synth = json.loads((tmp_path / "vehicle" / "run" / "summary.json").read_text())["nodes"]["synth"]
     assert any("on host 'ground' yet; sending anyway" in w for w in synth["warnings"]), synth
+
+
+def test_the_ground_not_there_the_vehicle_stopped_by_its_user_does_not_wait_for_it(tmp_path):
+    """Ctrl-C while the vehicle holds its data for a ground that is not there: it stops at
+    once (its own recording has everything), not at the end of link_wait_s (60 s here)."""
+    with Lab(["vehicle", "ground"], [("vehicle", "ground")]) as lab:
+        doc = radio_pipeline(lab.addr("vehicle", "ground"), duration_s=30.0)
+        doc["hosts"]["vehicle"]["link_wait_s"] = 60
+        vehicle = Part(lab, "vehicle", tmp_path / "vehicle", doc)
+        try:
+            log = tmp_path / "vehicle" / "run" / "logs" / "sink.log"
+            t_end = time.monotonic() + 60
+            while not (log.exists() and log.stat().st_size) and time.monotonic() < t_end:
+                time.sleep(0.05)
+            assert log.exists(), vehicle.output()[-3000:]
+            t0 = time.monotonic()
+            vehicle.proc.send_signal(signal.SIGINT)
+            code = vehicle.wait(120)
+            took = time.monotonic() - t0
+            out = vehicle.output()
+        finally:
+            vehicle.close()
+    assert code == 0, out[-3000:]
+    assert took < 30, (took, out[-3000:])
+    s = json.loads((tmp_path / "vehicle" / "run" / "summary.json").read_text())
+    assert s["nodes"]["synth"]["state"] == "finished", s["nodes"]["synth"]
+    assert s["nodes"]["sink"]["counters"]["samples_in"] == \
+        s["nodes"]["synth"]["counters"]["samples_out"] > 0
 
 
 def wait_delivered(relay: Relay, nbytes: int, timeout_s: float = 60) -> None:

@@ -171,9 +171,11 @@ class _LinkSender:
             return not self.q and not self.busy
 
     def wait_started(self) -> None:
-        """Until the start wait is over (at most ``link_wait_s`` after the node's start)."""
+        """Until the start wait is over (at most ``link_wait_s`` after the node's start), or
+        the node is asked to stop."""
         with self.cv:
-            self.cv.wait_for(lambda: self.started)
+            while not self.started and not self.node.stopping:
+                self.cv.wait(0.2)
 
     def _run(self) -> None:
         try:
@@ -906,7 +908,8 @@ class Node:
             except Exception as e:
                 self.log.error("end-of-stream on %r not sent: %s", out, e)
         # what is held for another host until its consumers are there (link_wait_s): a run
-        # shorter than that would end before the other host has had it
+        # shorter than that would end before the other host has had it (not when asked to
+        # stop: the host's own recording has it)
         self.waiting_for = "consumers on other hosts (link_wait_s)"
         for out in self._links.values():
             for _, sender in out:
