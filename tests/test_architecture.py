@@ -11,7 +11,7 @@ PKG = REPO / "imuflow"
 
 # layer -> the imuflow layers it may import (besides itself); see ARCHITECTURE.md
 ALLOWED = {
-    "base": set(),                                   # units, errors, imu, progress, v1
+    "base": set(),                                   # units, errors, imu, progress, jsontext, v1
     "msg.low": {"base"},                             # msg.codec, msg.flags
     "library": {"base", "msg.low"},                  # dsp, allan, ins, sim, paper
     "msg": {"base", "msg.low", "library"},           # the adapters
@@ -30,7 +30,7 @@ def layer(module: str) -> str:
     parts = module.split(".")[1:]
     if parts[:1] == ["__main__"]:
         return "cli"
-    if not parts or parts[0] in ("units", "errors", "imu", "progress", "v1"):
+    if not parts or parts[0] in ("units", "errors", "imu", "progress", "jsontext", "v1"):
         return "base"
     if parts[0] == "msg":
         return "msg.low" if len(parts) > 1 and parts[1] in ("codec", "flags") or len(parts) == 1 else "msg"
