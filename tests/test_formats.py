@@ -141,3 +141,18 @@ def test_every_writer_the_table_names_writes_the_format(fmt, tmp_path, capsys, p
         made = out if writer.endswith("folder)") else \
             out.with_name(out.name + (".csv" if "csv" in writer else ".mcap"))
         is_format(made, fmt)
+
+
+@pytest.mark.parametrize("rel, batch", [("recordings/paper-flight/topics.mcap", 100),
+                                        ("recordings/paper-flight-ros2/imu_gnss_60s.mcap", 1)])
+def test_an_mcap_says_how_many_imu_samples_it_holds_before_it_is_read(rel, batch):
+    """The progress bars' total (Progress): imuflow batches counted as the first one's size
+    times their number (within one batch of what is read), ROS 2 Imu messages exactly."""
+    log = open_log(REPO / rel)
+    estimate = log.estimate_samples()
+    read = sum(len(s) for s in log.imu())
+    assert read > 0
+    if batch == 1:
+        assert estimate == read
+    else:
+        assert 0 <= estimate - read < batch, (estimate, read)

@@ -403,6 +403,22 @@ class McapLog(_RosTopics):
             return None
         return super().default_stream(kind)
 
+    def estimate_samples(self):
+        """Samples of the default IMU stream: its messages times the samples of its first
+        (a recording's batches are of one size, the last one aside); ROS 2 Imu: a sample a
+        message. None without an IMU stream."""
+        name = self.default_stream("imu")
+        stream = next((s for s in self.streams() if s.name == name), None)
+        if stream is None or not stream.messages:
+            return None
+        if stream.source != "ImuBatch":
+            return stream.messages
+        for _, schema, _, data, _ in self.records([name]):
+            value = _imuflow_value(schema, data)
+            if value is not None:
+                return len(value[1]) * stream.messages
+        return None
+
     def records(self, topics=None, start_ns=None, end_ns=None):
         from imuflow.io.mcap_io import ReadReport, iter_messages
 
