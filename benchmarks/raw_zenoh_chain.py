@@ -9,6 +9,7 @@ source prefixes each payload with its send time (8 bytes, ns) for the latency.
 
     .venv/bin/python benchmarks/raw_zenoh_chain.py --batch 1000 --messages 10000
     .venv/bin/python benchmarks/raw_zenoh_chain.py --batch 1 --rate 1000 --seconds 30
+    .venv/bin/python benchmarks/raw_zenoh_chain.py --batch 1000 --handoff channel
 
 Prints one JSON line: samples/s at the sink (first to last message), messages lost, and the
 latency percentiles (ms). Used by bench_runtime.py, which runs it beside the imuflow chain.
@@ -67,21 +68,37 @@ def _payload(batch: int) -> bytes:
 
 
 def role_hop(args):
+    """Forward every message: from inside the subscriber callback (``--handoff callback``,
+    the limit), or from the process's main thread, as an imuflow node does, handed over by a
+    ``queue.Queue`` filled in the callback (``queue``: imuflow's shape) or by a Zenoh
+    ``FifoChannel`` the main thread blocks on (``channel``: no Python on Zenoh's thread)."""
+    import queue
+
     import zenoh
 
     s = zenoh.open(_config("peer", [args.router], [_listen(args.router, f"hop{args.index}")]))
     pub = _publisher(s, f"{PREFIX}/{args.index + 1}")
     done = threading.Event()
+    key = f"{PREFIX}/{args.index}"
 
-    def on(sample):
-        data = sample.payload.to_bytes()
+    def forward(data):
         pub.put(data)
         if len(data) == 8:          # end marker
             done.set()
 
-    s.declare_subscriber(f"{PREFIX}/{args.index}", on)
+    if args.handoff == "callback":
+        s.declare_subscriber(key, lambda sample: forward(sample.payload.to_bytes()))
+    elif args.handoff == "queue":
+        q: queue.Queue = queue.Queue(maxsize=256)
+        s.declare_subscriber(key, lambda sample: q.put(sample.payload.to_bytes()))
+    else:
+        sub = s.declare_subscriber(key, zenoh.handlers.FifoChannel(256))
     tok = s.liveliness().declare_token(f"{PREFIX}/@lv/{args.index}")
-    done.wait(600)
+    if args.handoff == "callback":
+        done.wait(600)
+    else:
+        while not done.is_set():
+            forward(q.get() if args.handoff == "queue" else sub.recv().payload.to_bytes())
     time.sleep(0.5)
     tok.undeclare()
     s.close()
@@ -126,10 +143,11 @@ def _listen(router_ep: str, role: str) -> str:
     return "tcp/127.0.0.1:0"
 
 
-def run_chain(batch: int, messages: int, rate_hz: float, transport: str = "unix") -> dict:
+def run_chain(batch: int, messages: int, rate_hz: float, transport: str = "unix",
+              handoff: str = "callback") -> dict:
     """Run the whole chain; ``rate_hz`` 0: as fast as it takes them; ``transport`` "unix"
-    (imuflow's default on one machine) or "tcp". Returns the sink's figures with ``sent``
-    and ``lost``."""
+    (imuflow's default on one machine) or "tcp"; ``handoff``: where the hops forward (see
+    :func:`role_hop`). Returns the sink's figures with ``sent`` and ``lost``."""
     import zenoh
 
     if transport == "unix":
@@ -140,7 +158,8 @@ def run_chain(batch: int, messages: int, rate_hz: float, transport: str = "unix"
             port = so.getsockname()[1]
         router_ep = f"tcp/127.0.0.1:{port}"
     router = zenoh.open(_config("router", None, [router_ep]))
-    base = [sys.executable, __file__, "--router", router_ep, "--batch", str(batch)]
+    base = [sys.executable, __file__, "--router", router_ep, "--batch", str(batch),
+            "--handoff", handoff]
     procs = [subprocess.Popen(base + ["--role", "sink"], stdout=subprocess.PIPE, text=True)]
     procs += [subprocess.Popen(base + ["--role", "hop", "--index", str(i)]) for i in range(1, HOPS + 1)]
     want = {str(i) for i in range(1, HOPS + 1)} | {"sink"}
@@ -190,6 +209,10 @@ def main():
     ap.add_argument("--seconds", type=float, default=0.0, help="with --rate: run this long")
     ap.add_argument("--transport", choices=("unix", "tcp"), default="unix",
                     help="how the processes link (imuflow's default on one machine: unix)")
+    ap.add_argument("--handoff", choices=("callback", "queue", "channel"), default="callback",
+                    help="where each hop forwards: in the subscriber callback (the limit), or "
+                         "from its main thread through a queue.Queue (imuflow's shape) or a "
+                         "Zenoh FifoChannel")
     args = ap.parse_args()
     if args.role == "hop":
         return role_hop(args)
@@ -197,7 +220,7 @@ def main():
         return role_sink(args)
     msg_rate = args.rate / args.batch if args.rate else 0.0
     n = int(args.seconds * msg_rate) if args.seconds and msg_rate else args.messages
-    print(json.dumps(run_chain(args.batch, n, msg_rate, args.transport)))
+    print(json.dumps(run_chain(args.batch, n, msg_rate, args.transport, args.handoff)))
 
 
 if __name__ == "__main__":
