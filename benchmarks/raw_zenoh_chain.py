@@ -32,6 +32,7 @@ import numpy as np
 
 HOPS = 3
 PREFIX = "rawbench"
+POLL_S = 0.0002   # --handoff poll: the sleep when the channel is empty
 
 
 def _config(mode, connect=None, listen=None):
@@ -70,8 +71,10 @@ def _payload(batch: int) -> bytes:
 def role_hop(args):
     """Forward every message: from inside the subscriber callback (``--handoff callback``,
     the limit), or from the process's main thread, as an imuflow node does, handed over by a
-    ``queue.Queue`` filled in the callback (``queue``: imuflow's shape) or by a Zenoh
-    ``FifoChannel`` the main thread blocks on (``channel``: no Python on Zenoh's thread)."""
+    ``queue.Queue`` filled in the callback (``queue``: imuflow's shape), by a Zenoh
+    ``FifoChannel`` the main thread blocks on (``channel``: no Python on Zenoh's thread), or
+    by that channel polled with ``try_recv()`` and a 0.2 ms sleep when empty (``poll``: a
+    loop that can also wake for other work)."""
     import queue
 
     import zenoh
@@ -93,12 +96,21 @@ def role_hop(args):
         s.declare_subscriber(key, lambda sample: q.put(sample.payload.to_bytes()))
     else:
         sub = s.declare_subscriber(key, zenoh.handlers.FifoChannel(256))
+
+    def polled():
+        while True:
+            got = sub.try_recv()
+            if got is not None:
+                return got.payload.to_bytes()
+            time.sleep(POLL_S)
+
     tok = s.liveliness().declare_token(f"{PREFIX}/@lv/{args.index}")
     if args.handoff == "callback":
         done.wait(600)
     else:
         while not done.is_set():
-            forward(q.get() if args.handoff == "queue" else sub.recv().payload.to_bytes())
+            forward(q.get() if args.handoff == "queue" else polled() if args.handoff == "poll"
+                    else sub.recv().payload.to_bytes())
     time.sleep(0.5)
     tok.undeclare()
     s.close()
@@ -209,7 +221,7 @@ def main():
     ap.add_argument("--seconds", type=float, default=0.0, help="with --rate: run this long")
     ap.add_argument("--transport", choices=("unix", "tcp"), default="unix",
                     help="how the processes link (imuflow's default on one machine: unix)")
-    ap.add_argument("--handoff", choices=("callback", "queue", "channel"), default="callback",
+    ap.add_argument("--handoff", choices=("callback", "queue", "channel", "poll"), default="callback",
                     help="where each hop forwards: in the subscriber callback (the limit), or "
                          "from its main thread through a queue.Queue (imuflow's shape) or a "
                          "Zenoh FifoChannel")
