@@ -222,6 +222,38 @@ def test_the_ground_not_there_the_vehicle_stopped_by_its_user_does_not_wait_for_
         s["nodes"]["synth"]["counters"]["samples_out"] > 0
 
 
+def test_the_ground_coming_late_gets_all_the_vehicle_held_for_it(tmp_path):
+    """The vehicle starts first; its ground station comes 9 s later (within link_wait_s) over
+    a healthy link: the 90 or so messages held for it meanwhile (more than the queue of a
+    link that has fallen behind, LINK_QUEUE) all arrive, then the rest; none missing."""
+    with Lab(["vehicle", "ground"], [("vehicle", "ground")]) as lab:
+        doc = radio_pipeline(lab.addr("vehicle", "ground"), duration_s=20.0)
+        doc["hosts"]["vehicle"]["link_wait_s"] = 60
+        vehicle = Part(lab, "vehicle", tmp_path / "vehicle", doc)
+        ground = None
+        try:
+            log = tmp_path / "vehicle" / "run" / "logs" / "sink.log"
+            t_end = time.monotonic() + 60
+            while not (log.exists() and log.stat().st_size) and time.monotonic() < t_end:
+                time.sleep(0.05)
+            time.sleep(9.0)                  # the scenario: the ground comes 9 s late
+            ground = Part(lab, "ground", tmp_path / "ground", doc)
+            codes = vehicle.wait(150), ground.wait(150)
+            outs = vehicle.output(), ground.output()
+        finally:
+            vehicle.close()
+            if ground is not None:
+                ground.close()
+    assert codes == (0, 0), (outs[0][-2000:], outs[1][-2000:])
+    v = json.loads((tmp_path / "vehicle" / "run" / "summary.json").read_text())["nodes"]
+    g = json.loads((tmp_path / "ground" / "run" / "summary.json").read_text())["nodes"]
+    sent = v["synth"]["counters"]["messages_out"]
+    hop = g["hop2"]["counters"]
+    assert sent == 200 and v["synth"]["counters"].get("link_queue_drops", 0) == 0, v["synth"]
+    assert hop["messages_in"] == sent and hop.get("gap_messages", 0) == 0, hop
+    assert hop.get("missed_before_join", 0) == 0, hop
+
+
 def wait_delivered(relay: Relay, nbytes: int, timeout_s: float = 60) -> None:
     t_end = time.monotonic() + timeout_s
     while relay.stats()["a->b"]["delivered_bytes"] < nbytes:
