@@ -91,26 +91,27 @@ def role_hop(args):
 
     if args.handoff == "callback":
         s.declare_subscriber(key, lambda sample: forward(sample.payload.to_bytes()))
+        take = None
     elif args.handoff == "queue":
         q: queue.Queue = queue.Queue(maxsize=256)
         s.declare_subscriber(key, lambda sample: q.put(sample.payload.to_bytes()))
+        take = q.get
     else:
         sub = s.declare_subscriber(key, zenoh.handlers.FifoChannel(256))
 
-    def polled():
-        while True:
-            got = sub.try_recv()
-            if got is not None:
-                return got.payload.to_bytes()
-            time.sleep(POLL_S)
+        def take():
+            if args.handoff == "channel":
+                return sub.recv().payload.to_bytes()
+            while (got := sub.try_recv()) is None:
+                time.sleep(POLL_S)
+            return got.payload.to_bytes()
 
     tok = s.liveliness().declare_token(f"{PREFIX}/@lv/{args.index}")
-    if args.handoff == "callback":
+    if take is None:
         done.wait(600)
     else:
         while not done.is_set():
-            forward(q.get() if args.handoff == "queue" else polled() if args.handoff == "poll"
-                    else sub.recv().payload.to_bytes())
+            forward(take())
     time.sleep(0.5)
     tok.undeclare()
     s.close()

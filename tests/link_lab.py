@@ -98,6 +98,14 @@ class Part:
                 self.proc.wait(10)
             return -999
 
+    def wait_running(self, node: str = "sink", timeout: float = 60) -> None:
+        """Until ``node``'s log file has its first line (the part's nodes are up)."""
+        log = self.folder / "run" / "logs" / f"{node}.log"
+        t_end = time.monotonic() + timeout
+        while not (log.exists() and log.stat().st_size) and time.monotonic() < t_end:
+            time.sleep(0.05)
+        assert log.exists() and log.stat().st_size, self.output()[-3000:]
+
     def output(self) -> str:
         self.log.flush()
         return (self.folder / "out.txt").read_text()

@@ -202,11 +202,7 @@ def test_the_ground_not_there_the_vehicle_stopped_by_its_user_does_not_wait_for_
         doc["hosts"]["vehicle"]["link_wait_s"] = 60
         vehicle = Part(lab, "vehicle", tmp_path / "vehicle", doc)
         try:
-            log = tmp_path / "vehicle" / "run" / "logs" / "sink.log"
-            t_end = time.monotonic() + 60
-            while not (log.exists() and log.stat().st_size) and time.monotonic() < t_end:
-                time.sleep(0.05)
-            assert log.exists(), vehicle.output()[-3000:]
+            vehicle.wait_running()
             t0 = time.monotonic()
             vehicle.proc.send_signal(signal.SIGINT)
             code = vehicle.wait(120)
@@ -232,10 +228,7 @@ def test_the_ground_coming_late_gets_all_the_vehicle_held_for_it(tmp_path):
         vehicle = Part(lab, "vehicle", tmp_path / "vehicle", doc)
         ground = None
         try:
-            log = tmp_path / "vehicle" / "run" / "logs" / "sink.log"
-            t_end = time.monotonic() + 60
-            while not (log.exists() and log.stat().st_size) and time.monotonic() < t_end:
-                time.sleep(0.05)
+            vehicle.wait_running()
             time.sleep(9.0)                  # the scenario: the ground comes 9 s late
             ground = Part(lab, "ground", tmp_path / "ground", doc)
             codes = vehicle.wait(150), ground.wait(150)

@@ -26,6 +26,7 @@ call the stage, encode, draw.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -748,13 +749,16 @@ class Node:
         self._matched.add(output)
         if self.config.outputs[output].get("consumers"):
             deadline = time.monotonic() + MATCH_TIMEOUT_S
-            self._wait_for(self._publishers[output], f"subscriber of output {output!r}", deadline)
+            with self._waiting(f"subscriber of output {output!r}"):
+                self._wait_for(self._publishers[output], f"subscriber of output {output!r}",
+                               deadline)
             # "matching" means one subscriber: the recorder's may be there before a consumer
             # node's (a part of a split run gets its input from another host as soon as it
             # subscribes, before its own consumers are up); every consumer's token says its
             # subscriber is declared
-            self._wait_live(set(self.config.outputs[output].get("consumer_nodes", ())),
-                            f"output {output!r}", deadline)
+            with self._waiting(f"consumers of output {output!r}"):
+                self._wait_live(set(self.config.outputs[output].get("consumer_nodes", ())),
+                                f"output {output!r}", deadline)
 
     def _wait_link(self, output: str, link: dict, pub) -> None:
         """In a link's sender thread: wait for the subscribers of ``output`` on the other host
@@ -762,33 +766,35 @@ class Node:
         host may be unreachable: its subscribers get what arrives once it is there)."""
         deadline = self._started / 1e9 + float(link.get("wait_s", 0.0))
         where = f"output {output!r} on host {link['host']!r}"
-        self._wait_for(pub, f"subscriber of {where}", deadline, main=False)
+        self._wait_for(pub, f"subscriber of {where}", deadline)
         # there too the first subscriber may be the other host's recorder, up before the
         # consumers (a ground station starting under load lost its first 150 messages)
-        self._wait_live(set(link.get("consumer_nodes", ())), where, deadline, main=False)
+        self._wait_live(set(link.get("consumer_nodes", ())), where, deadline)
 
-    def _wait_live(self, want: set[str], where: str, deadline: float, main: bool = True) -> None:
+    @contextlib.contextmanager
+    def _waiting(self, what: str):
+        """The main thread waits inside the runtime for ``what``: its status says so (the
+        runner's watchdog tells a stage held up by its neighbours from a stuck one)."""
+        self.waiting_for = what
+        try:
+            yield
+        finally:
+            self.waiting_for = ""
+
+    def _wait_live(self, want: set[str], where: str, deadline: float) -> None:
         """Wait until the nodes ``want`` (consumers of ``where``) have their liveliness
         tokens, or until ``deadline`` (monotonic s): a consumer's token says its subscriber
-        is declared. ``main``: the node's main thread waits (its status says so)."""
+        is declared."""
         want = want - {self.id}
-        if not want:
-            return
-        if main:
-            self.waiting_for = f"consumers of {where}"
-        try:
-            while True:
-                alive = self._alive_nodes(timeout_s=1.0)
-                if want <= alive:
-                    return
-                if time.monotonic() > deadline:
-                    self.warn(f"consumer(s) {', '.join(sorted(want - alive))} of {where} "
-                              "not there yet; sending anyway")
-                    return
-                time.sleep(0.01)
-        finally:
-            if main:
-                self.waiting_for = ""
+        while want:
+            alive = self._alive_nodes(timeout_s=1.0)
+            if want <= alive:
+                return
+            if time.monotonic() > deadline:
+                self.warn(f"consumer(s) {', '.join(sorted(want - alive))} of {where} "
+                          "not there yet; sending anyway")
+                return
+            time.sleep(0.01)
 
     def _alive_nodes(self, timeout_s: float) -> set[str]:
         """The ids of the pipeline's nodes whose liveliness token is there now (a query)."""
@@ -797,19 +803,13 @@ class Node:
                 for r in self.session.liveliness().get(prefix + "*", timeout=timeout_s)
                 if r.ok is not None}
 
-    def _wait_for(self, pub, what: str, deadline: float, main: bool = True) -> None:
+    def _wait_for(self, pub, what: str, deadline: float) -> None:
         """Wait until ``pub`` has a subscriber, or until ``deadline`` (monotonic s)."""
-        if main:
-            self.waiting_for = what
-        try:
-            while not pub.matching_status.matching:
-                if time.monotonic() > deadline:
-                    self.warn(f"no {what} yet; sending anyway")
-                    return
-                time.sleep(0.002)
-        finally:
-            if main:
-                self.waiting_for = ""
+        while not pub.matching_status.matching:
+            if time.monotonic() > deadline:
+                self.warn(f"no {what} yet; sending anyway")
+                return
+            time.sleep(0.002)
 
     def wired(self, input_name: str) -> bool:
         """True if ``input_name`` is connected in the graph."""
@@ -910,11 +910,10 @@ class Node:
         # what is held for another host until its consumers are there (link_wait_s): a run
         # shorter than that would end before the other host has had it (not when asked to
         # stop: the host's own recording has it)
-        self.waiting_for = "consumers on other hosts (link_wait_s)"
-        for out in self._links.values():
-            for _, sender in out:
-                sender.wait_started()
-        self.waiting_for = ""
+        with self._waiting("consumers on other hosts (link_wait_s)"):
+            for out in self._links.values():
+                for _, sender in out:
+                    sender.wait_started()
         self.state = "finished" if reason in ("finished", "stopped") else "failed"
         self._publish_status(final=True)
         self._closed = True
