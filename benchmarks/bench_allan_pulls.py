@@ -5,8 +5,9 @@ records), the unconstrained weighted least-squares fit of all five coefficients 
 exact covariance of the Allan variance estimates at the *true* model (no selection, no
 non-negativity, no bounds at the fitted model): its pull (estimate - truth) / sigma, in the
 coefficient of the Allan variance. Beside it, whether the bounds ``finish_result`` reports
-hold the truth. Prints the pulls' mean, sd and skewness, the coverage of +-1 sigma and of the
-reported bounds on the same seeds, and the seeds where they differ.
+hold the truth. Prints the pulls' mean, sd, skewness and excess kurtosis, the coverage of
++-1 sigma and of the reported bounds on the same seeds, and the seeds where they differ.
+``bench_allan_law.py`` gives the exact law these pulls should follow.
 
     PYTHONPATH=$PWD .venv/bin/python benchmarks/bench_allan_pulls.py --term R --seeds 200
 
@@ -65,7 +66,8 @@ def main(argv=None):
     plain = np.abs(pulls) < 1
     print(f"{args.term}, {args.duration:g} s, five-term set, seeds {base}..{base + args.seeds - 1}")
     print(f"  plain fit at the true covariance: pull mean {pulls.mean():.3f}, sd "
-          f"{pulls.std():.3f}, skewness {stats.skew(pulls):.2f}; +-1 sigma covers "
+          f"{pulls.std():.3f}, skewness {stats.skew(pulls):.2f}, excess kurtosis "
+          f"{stats.kurtosis(pulls):.2f}; +-1 sigma covers "
           f"{100 * plain.mean():.1f} %")
     print(f"  reported bounds cover {100 * covered.mean():.1f} %; covered only by the reported "
           f"{int((covered & ~plain).sum())}, only by +-1 sigma {int((plain & ~covered).sum())}")

@@ -100,3 +100,42 @@ def test_slope_method_flat_level_uses_0_6648():
     s = fit_slope(taus, dev)
     assert s["B"].value == pytest.approx(1e-3)
     assert s["B"].valid
+
+
+@pytest.mark.parametrize("passes, same", [(10, True), (0, False)])
+def test_unified_bounds_do_not_depend_on_where_the_other_terms_were_held(passes, same):
+    """The bounds of one coefficient take the law at each trial value with the other terms
+    refitted to the data (profiled): on a noise-free five-term curve (20 min at 100 Hz,
+    the exact covariance of its octave estimates) R's interval is the same whether the
+    other terms start at the truth or at a fit whose random walk took part of the ramp
+    (K three times, N 1.1 times the truth). Held where they start (0 passes), the second
+    start moves the interval (the 7 h R's over-coverage, benchmarks/RESULTS.md)."""
+    from imuflow.allan import identify
+    from imuflow.allan.confidence import ONE_SIGMA
+    from imuflow.allan.covariance import avar_covariance
+    from imuflow.allan.guards import check_taus
+    from imuflow.allan.model import FACTORS, POWERS, TERMS
+
+    fs, n = 100.0, 120_000
+    m_all = D.tau_grid(n, fs)
+    m = m_all[check_taus(n, fs, m_all)[1]]
+    truth = dict(Q=1.63e-4, N=1e-3, B=1.065e-3, K=1.93e-4, R=1.29e-5)
+    c0 = np.array([FACTORS[j] * truth[t] ** 2 for j, t in enumerate(TERMS)])
+    A = (m / fs)[:, None] ** POWERS[None, :]
+    a = A @ c0
+    idx = np.arange(m.size)
+
+    def cov(c):
+        return avar_covariance(m, n + 1 - 2 * m, fs, c)
+
+    start = c0 * np.array([1.0, 1.1 ** 2, 1.0, 3.0 ** 2, 1.0])
+    cols, j = np.arange(5), TERMS.index("R")
+    at_truth = identify._unified_edges(j, cols, c0, a, A, idx, cov, 1.0, ONE_SIGMA,
+                                       profile_passes=passes)
+    held = identify._unified_edges(j, cols, start, a, A, idx, cov, 1.0, ONE_SIGMA,
+                                   profile_passes=passes)
+    assert at_truth[2] and held[2]
+    assert at_truth[0] < c0[j] < at_truth[1]
+    width = at_truth[1] - at_truth[0]
+    moved = max(abs(held[0] - at_truth[0]), abs(held[1] - at_truth[1])) / width
+    assert (moved < 0.01) if same else (moved > 0.05), moved

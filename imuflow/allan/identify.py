@@ -381,23 +381,46 @@ def _sandwich(A, sd, Sigma, cols):
     return B @ Sigma @ B.T, B
 
 
-def _unified_edges(j, cols, c, a, A, idx, avar_cov, scale, confidence, iterations=20):
+def _unified_edges(j, cols, c, a, A, idx, avar_cov, scale, confidence, iterations=20,
+                   profile_passes=10):
     """Feldman-Cousins interval (lo, hi) of coefficient ``j`` with the scatter of the
     estimates taken where the coefficient is at each end (Neyman: a value's acceptance
     interval is made with the law at that value; the covariance of Allan variances grows
-    with the terms). The fit with columns ``cols`` is redone at each trial value, with the
-    weights and covariance of the model ``c`` with c_j set to it. Returns (lo, hi,
-    converged)."""
+    with the terms). At each trial value the other coefficients of ``cols`` are profiled:
+    refitted (weighted NNLS, reweighted until they move by less than 1e-4 of themselves,
+    at most ``profile_passes`` times) to the data with c_j held there, so that the law is taken at the model the data allow with that value (the
+    profile construction of a Neyman belt with nuisance parameters; Cranmer, PHYSTAT 2003,
+    "Frequentist hypothesis testing with background uncertainty"): holding them at their
+    fit with c_j's own estimate put the covariance of a trial ramp on top of a random walk
+    that had taken part of the ramp already, and the 7 h five-term R's bounds covered 78 %
+    of 200 seeds, 73 % profiled (benchmarks/RESULTS.md "Allan bounds coverage"). The
+    estimate at each trial is the WLS fit with columns ``cols`` and the weights and
+    covariance of that model. Returns (lo, hi, converged)."""
     pos = int(np.flatnonzero(cols == j)[0])
+    others = cols[cols != j]
 
-    def at(mu):
-        c_t = c.copy()
-        c_t[j] = mu
+    def cov_at(c_t):
         S_t = avar_cov(c_t)[np.ix_(idx, idx)] * scale
         d = np.diag(S_t)
         if not (np.all(np.isfinite(S_t)) and np.all(d > 0)):
             return None
-        V, B = _sandwich(A, np.sqrt(d), S_t, cols)
+        return S_t
+
+    def at(mu):
+        c_t = c.copy()
+        c_t[j] = mu
+        S_t = cov_at(c_t)
+        for _ in range(profile_passes if others.size else 0):
+            if S_t is None:
+                return None
+            was = c_t[others].copy()
+            c_t[others] = _nnls_weighted(A[:, others], a - mu * A[:, j], np.sqrt(np.diag(S_t)))
+            S_t = cov_at(c_t)
+            if np.all(np.abs(c_t[others] - was) <= 1e-4 * np.abs(c_t[others])):
+                break
+        if S_t is None:
+            return None
+        V, B = _sandwich(A, np.sqrt(np.diag(S_t)), S_t, cols)
         return float((B @ a)[pos]), math.sqrt(max(V[pos, pos], 0.0))
 
     first = at(max(c[j], 0.0))
