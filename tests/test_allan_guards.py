@@ -260,3 +260,24 @@ def test_step_in_bias_is_named_not_folded_into_k():
         assert w["t_s"] == pytest.approx(1800.0, abs=5.0)
     for name in ("gyro_x", "gyro_y", "gyro_z"):
         assert fits_or_is_named(res.axis(name))
+
+
+@pytest.mark.parametrize("bump, small", [(0.01, True), (0.10, False)])
+def test_a_misfit_says_how_large_it_is_and_names_a_ripple_as_one(bump, small):
+    """A region outside the band is named by its size: on a long record (EDF 1e6, a band
+    of +-0.2 %) a 1 % bump in the measured curve is a ripple the terms follow to about 1 %
+    (as a Gauss-Markov bank's bias instability gives), not a signal that makes B or K
+    unreadable; a 10 % bump is."""
+    from imuflow.allan.guards import SMALL_MISFIT, check_model_band
+
+    taus = 0.01 * 2.0 ** np.arange(12)
+    model = 1e-3 / np.sqrt(taus)
+    dev = model * (1.0 + bump * np.exp(-0.5 * np.log(taus / 0.16) ** 2))
+    check, findings = check_model_band(taus, dev, model, np.full(taus.size, 1e6),
+                                       np.ones(taus.size, bool), axis="gyro_x")
+    assert len(check["regions"]) == 1 and len(findings) == 1
+    region, text = check["regions"][0], findings[0]["message"]
+    assert region["tau_min_s"] <= 0.16 <= region["tau_max_s"]
+    assert (1.0 - region["ratio_min"] < SMALL_MISFIT) == small
+    assert ("ripple of at most 0.99 %" in text) == small, text   # 1 - 1 / 1.01
+    assert ("not to be read as B or K" in text) == (not small), text

@@ -535,10 +535,22 @@ def check_arrays(t_ns, gyro, accel, fs_hz):
 BAND_CONFIDENCE = 0.95
 """Level of the band of the measured deviation the fitted model must stay inside."""
 _THREE_SIGMA = math.erf(3.0 / math.sqrt(2.0))
+SMALL_MISFIT = 0.03
+"""A region whose model stays within this fraction of the measured deviation is named as a
+small ripple, not as a signal: a long record's band can be under 0.1 % wide, and a bias
+instability made of a few Gauss-Markov processes ripples by about 1 % about the flat
+level (the project simulator's paper IMU, recordings/paper-static)."""
 
 
-def _misfit_reason(slope, above, long_end, short_end):
-    """What a measured shape the five-term model misses comes from."""
+def _misfit_reason(slope, above, long_end, short_end, departure=math.inf, band=math.nan):
+    """What a measured shape the five-term model misses comes from (``departure``: the
+    largest |model / measured - 1| of the region; ``band``: the band's half-width there,
+    relative)."""
+    if departure < SMALL_MISFIT:
+        return (f"a ripple of at most {100 * departure:.2g} % in the measured curve, beyond "
+                f"its scatter on this record (band +-{100 * band:.2g} %) but too small to be "
+                "a signal of its own: a shape the five terms follow only to about that (a "
+                "bias instability made of a few correlated processes gives about 1 %)")
     if not above and slope < -0.6:
         return (f"the measured curve falls with slope {slope:+.2f}, steeper than white noise "
                 "(-1/2): a periodic signal (vibration line) or a bias correlated over a "
@@ -617,7 +629,9 @@ def check_model_band(taus, dev, model, edf, use, *, axis="", confidence=BAND_CON
         slope = float(np.polyfit(ltau[sl][ok], lt[sl][ok], 1)[0]) if ok.sum() >= 2 else math.nan
         ratio = model[r] / dev[r]
         above = bool(np.median(ratio) < 1.0)        # the measured curve above the model
-        reason = _misfit_reason(slope, above, b == idx[-1], a == idx[0])
+        departure = float(np.max(np.abs(ratio - 1.0)))
+        band = float(np.max((hi[r] - lo[r]) / (2.0 * dev[r])))
+        reason = _misfit_reason(slope, above, b == idx[-1], a == idx[0], departure, band)
         region = {"tau_min_s": float(taus[a]), "tau_max_s": float(taus[b]),
                   "ratio_min": float(ratio.min()), "ratio_max": float(ratio.max()),
                   "slope": slope, "reason": reason}
@@ -626,6 +640,8 @@ def check_model_band(taus, dev, model, edf, use, *, axis="", confidence=BAND_CON
             "model_misfit", "warning",
             f"{axis}: the fitted model leaves the {100 * confidence:.3g} % band of the measured "
             f"ADEV at tau {taus[a]:g}..{taus[b]:g} s (model / measured {ratio.min():.3g}.."
-            f"{ratio.max():.3g}): {reason}; the terms there are not to be read as B or K",
+            f"{ratio.max():.3g}): {reason}"
+            + ("" if departure < SMALL_MISFIT else "; the terms there are not to be read as B "
+               "or K"),
             axis=axis, tau_min_s=float(taus[a]), tau_max_s=float(taus[b])))
     return check, out
