@@ -1,8 +1,11 @@
 """Flat memory of the fusion over a long flight (issue 17: gnss_fusion grew about 29 MB an hour
 in a 1 kHz soak): what its views keep for the map (services/gnss_fusion/views.py) stays
-bounded over 20 min of 10 Hz rows (more than it keeps) while the map still spans the whole flight, and the
+bounded over 20 min of 10 Hz rows (more than it keeps) while the map still spans the whole flight, the
 stage's own tables (imuflow/stages/fusion.py, imuflow/ins/ekf.py) do not grow with the flight's
-length. Sizes of structures, not RSS (which a busy machine makes noisy)."""
+length, and the node's Rerun file is written in parts of a bounded number of chunks
+(imuflow/runtime/rerun_sink.py PartedSave: Rerun's sink keeps a manifest row of every chunk of
+an open file) that merge into every row logged. Sizes of structures, not RSS (which a busy
+machine makes noisy); benchmarks/bench_fusion_memory.py measures the RSS."""
 
 import importlib.util
 from pathlib import Path
@@ -11,6 +14,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from imuflow.runtime.node import Node
+from imuflow.runtime.rerun_sink import PartedSave, merge, verify
 from imuflow.stages.base import Report
 from imuflow.stages.fusion import Fusion
 from imuflow.stages.harness import Streams
@@ -35,11 +39,15 @@ class ViewsNode:
     plot = Node.plot
     entity = Node.entity
 
-    def __init__(self, path):
+    def __init__(self, path, part_chunks=None):
         import rerun as rr
 
         rr.init("test-fusion-views", spawn=False)
-        rr.save(str(path))
+        self._rrd = None
+        if part_chunks is None:
+            rr.save(str(path))
+        else:       # as the node saves (Node._init_rerun)
+            self._rrd = PartedSave(rr, path, part_chunks)
         self.rr, self._named, self.params = rr, set(), {"track_period_s": 10.0}
 
 
@@ -79,6 +87,56 @@ def test_the_map_track_and_fixes_stay_bounded_over_a_long_flight_and_span_it(tmp
     last = rows(1190.0, 100).solution
     np.testing.assert_allclose(track[-1], (np.degrees(last.lat_rad[-1]), np.degrees(last.lon_rad[-1])),
                                atol=1e-3)   # the newest rows kept at full density, within 1e-3 deg
+
+
+def log_flight(node, batches):
+    """``batches`` of 10 s of 10 Hz rows through the views into ``node``'s recording."""
+    views = fusion_views().FusionViews(node)
+    for k in range(batches):
+        out = rows(10.0 * k, 100)
+        views.fixes({"t_ns": out.solution.t_ns[::10], "lat_deg": np.degrees(out.solution.lat_rad[::10]),
+                     "lon_deg": np.degrees(out.solution.lon_rad[::10])})
+        views.draw(out)
+        if node._rrd is not None:
+            assert node._rrd.chunks < node._rrd.part_chunks   # what the open part's manifest holds
+    views.finish()
+    node.rr.disconnect()
+
+
+def entity_rows(path) -> dict:
+    """Rows of each time-varying entity of a recording file."""
+    from rerun.chunk import RrdReader
+
+    n: dict = {}
+    for c in RrdReader(str(path)).stream().to_chunks():
+        if not c.is_static:
+            n[c.entity_path] = n.get(c.entity_path, 0) + c.num_rows
+    return n
+
+
+def test_the_rerun_file_is_written_in_bounded_parts_that_merge_into_every_row(tmp_path):
+    # Rerun's file sink keeps a row of its footer's manifest for every chunk of the open file
+    # (about 2.9 kB a chunk with the fusion's figures: 60 MB per hour of sensor time at a batch a
+    # second, in one file); the node opens a new part every part_chunks chunks
+    whole = ViewsNode(tmp_path / "whole.rrd")        # one file, as before the parts
+    log_flight(whole, 18)                            # 3 min of rows
+    folder = tmp_path / "rerun"
+    folder.mkdir()
+    node = ViewsNode(folder / "ins.0.rrd", part_chunks=30)
+    log_flight(node, 18)
+    parts = sorted(folder.glob("*.rrd"))
+    # six series a batch (innovation, std, biases, outage, aligned): 108 chunks, four parts
+    assert len(parts) == 4 and node._rrd.part == 3, parts
+    for p in parts:                                   # each closed with its footer
+        ok, msg = verify(p)
+        assert ok, (p, msg)
+    ok, msg = merge(parts, tmp_path / "pipeline.rrd")
+    assert ok, msg
+    # the merged parts hold what the one file holds: every row of every series, every map and
+    # track figure
+    n, expected = entity_rows(tmp_path / "pipeline.rrd"), entity_rows(tmp_path / "whole.rrd")
+    assert n == expected
+    assert n["/ins/std"] == 1800 and n["/ins/innovation"] == 18 and n["/ins/map/track"] >= 18
 
 
 def sizes(fus):

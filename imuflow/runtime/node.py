@@ -241,6 +241,7 @@ class Node:
         # the runner's watchdog tells a stage held up by its neighbours from a stuck one
         self.waiting_for = ""
         self.rr = None
+        self._rrd = None      # the file sink's parts (rerun_sink.PartedSave) when saving
         self._init_rerun()
         listen = config.zenoh_listen
         if listen is None and config.zenoh_mode == "peer":
@@ -305,9 +306,11 @@ class Node:
         rr.init(f"imuflow-{self.pipeline}", recording_id=self.config.run_id, spawn=False,
                 send_properties=False)
         if mode == "save":
+            from imuflow.runtime.rerun_sink import PartedSave
+
             path = self.config.rerun["path"]
             os.makedirs(os.path.dirname(path), exist_ok=True)
-            rr.save(path)
+            self._rrd = PartedSave(rr, path)    # bounded memory in Rerun's sink (PART_CHUNKS)
         elif mode == "connect":
             rr.connect_grpc(self.config.rerun["url"])
         self.rr = rr
@@ -348,6 +351,8 @@ class Node:
             entity,
             indexes=[rr.TimeColumn("sensor_time", duration=np.asarray(t_ns).astype("timedelta64[ns]"))],
             columns=rr.Scalars.columns(scalars=values.reshape(-1)).partition([k] * n))
+        if self._rrd is not None:
+            self._rrd.count()     # one chunk
 
     def plot_imu(self, samples, prefix: str = "") -> None:
         """Log an :class:`~imuflow.imu.ImuSamples` batch as ``<prefix>gyro`` and

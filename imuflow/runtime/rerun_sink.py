@@ -1,9 +1,10 @@
 """Rerun sinks of a run: the per-node files, their merge, and the default blueprint.
 
 Every node logs under ``/<node_id>/...`` on the timeline ``sensor_time`` into the run's one
-recording id, each process saving its own ``.rrd`` (a process that dies keeps what it flushed).
-At the end the runner merges the parts with ``rerun rrd merge`` into one file that opens in
-``rerun`` and passes ``rerun rrd verify``.
+recording id, each process saving its own ``.rrd`` (a process that dies keeps what it flushed),
+in parts of at most :data:`PART_CHUNKS` chunks (:class:`PartedSave`). At the end the runner
+merges the parts with ``rerun rrd merge`` into one file that opens in ``rerun`` and passes
+``rerun rrd verify``.
 """
 
 from __future__ import annotations
@@ -18,6 +19,51 @@ def rerun_cli() -> str:
     """Path of the ``rerun`` command of this environment."""
     local = Path(sys.executable).parent / "rerun"
     return str(local) if local.exists() else (shutil.which("rerun") or "rerun")
+
+
+PART_CHUNKS = 4096
+"""Chunks a node logs into one ``.rrd`` part before it closes it and opens the next, chunks.
+
+Rerun's file sink keeps a manifest row of every chunk it has written, one entry per timeline
+and component column the recording has, for the footer it writes when the file is closed
+(``re_log_encoding`` ``RrdManifestBuilder``): memory that grows with the chunks logged until
+then. For the fusion (six time series a batch beside its map and track figures: about 2.9 kB a
+chunk) that was about 60 MB per hour of sensor time at one batch a second (issue 17). A part
+closed every ``PART_CHUNKS`` keeps at most that many rows (about 12 MB for the fusion); the
+parts merge into the same recording (benchmarks/bench_fusion_memory.py)."""
+
+
+class PartedSave:
+    """A node's Rerun file sink in parts: ``path``, then ``<stem>.p1.rrd``, ``<stem>.p2.rrd``,
+    ... beside it, a new part (``rr.save``: the previous one closed with its footer) once
+    ``part_chunks`` chunks have been counted (:meth:`count`) into the current one.
+
+    Parameters
+    ----------
+    rr : the rerun module, its global recording initialised
+    path : the first part's path (``<node>.<incarnation>.rrd`` in the run's ``rerun`` folder)
+    part_chunks : chunks a part holds at most (:data:`PART_CHUNKS`)
+    """
+
+    def __init__(self, rr, path, part_chunks: int = PART_CHUNKS):
+        if part_chunks < 1:
+            raise ValueError(f"part_chunks must be at least 1, got {part_chunks}")
+        self.rr, self.path, self.part_chunks = rr, Path(path), int(part_chunks)
+        self.part = 0       # index of the part being written
+        self.chunks = 0     # chunks counted into it
+        rr.save(str(self.path))
+
+    def part_path(self, k: int) -> Path:
+        return self.path if k == 0 else self.path.with_name(f"{self.path.stem}.p{k}{self.path.suffix}")
+
+    def count(self, n: int = 1) -> None:
+        """``n`` more chunks logged (one ``send_columns`` call is one); opens the next part
+        when the current one is full."""
+        self.chunks += n
+        if self.chunks >= self.part_chunks:
+            self.part += 1
+            self.chunks = 0
+            self.rr.save(str(self.part_path(self.part)))
 
 
 def merge(parts: list[Path], out: Path) -> tuple[bool, str]:
