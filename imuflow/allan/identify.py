@@ -386,16 +386,19 @@ def _unified_edges(j, cols, c, a, A, idx, avar_cov, scale, confidence, iteration
     """Feldman-Cousins interval (lo, hi) of coefficient ``j`` with the scatter of the
     estimates taken where the coefficient is at each end (Neyman: a value's acceptance
     interval is made with the law at that value; the covariance of Allan variances grows
-    with the terms). At each trial value the other coefficients of ``cols`` are profiled:
-    refitted (weighted NNLS, reweighted until they move by less than 1e-4 of themselves,
-    at most ``profile_passes`` times) to the data with c_j held there, so that the law is taken at the model the data allow with that value (the
-    profile construction of a Neyman belt with nuisance parameters; Cranmer, PHYSTAT 2003,
-    "Frequentist hypothesis testing with background uncertainty"): holding them at their
-    fit with c_j's own estimate put the covariance of a trial ramp on top of a random walk
-    that had taken part of the ramp already, and the 7 h five-term R's bounds covered 78 %
-    of 200 seeds, 73 % profiled (benchmarks/RESULTS.md "Allan bounds coverage"). The
-    estimate at each trial is the WLS fit with columns ``cols`` and the weights and
-    covariance of that model. Returns (lo, hi, converged)."""
+    with the terms).
+
+    At each trial value the other coefficients of ``cols`` are profiled: refitted (weighted
+    NNLS, reweighted until they move by less than 1e-4 of themselves, at most
+    ``profile_passes`` times) to the data with c_j held there, so that the law is taken at
+    the model the data allow with that value (the profile construction of a Neyman belt
+    with nuisance parameters; K. Cranmer, "Frequentist hypothesis testing with background
+    uncertainty", PHYSTAT 2003). Held at their fit with c_j's own estimate, they put the
+    covariance of a trial ramp on top of a random walk that had taken part of the ramp
+    already: the 7 h five-term R's bounds covered 78 % of 200 seeds, 73 % profiled
+    (benchmarks/RESULTS.md "Allan bounds coverage"). The estimate at each trial is the WLS
+    fit with columns ``cols`` and the weights and covariance of that model. Returns (lo, hi,
+    converged)."""
     pos = int(np.flatnonzero(cols == j)[0])
     others = cols[cols != j]
 

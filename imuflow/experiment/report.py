@@ -491,9 +491,12 @@ def _other_results(ex, out, hor):
                + ", ".join(f"{k} {v:.3f}" for k, v in rat.items()) + ". ")
         txt += F.allan_recovery(rat, f3["bounds"])
         if f3.get("prior_match") is not None:
+            match = f3["prior_match"]
+            how = ("equal to this identification's (the same record; relative difference under 1e-9)"
+                   if match < 1e-9 else
+                   f"within {100 * match:.2g} % of this identification")
             txt += (f" The fusion's prior model (`recordings/paper-static/allan_model.json`, made "
-                    f"by `imuflow simulate` + `imuflow allan`) has gyro_x N, B, K within "
-                    f"{100 * f3['prior_match']:.2g} % of this identification.")
+                    f"by `imuflow simulate` + `imuflow allan`) has gyro_x N, B, K {how}.")
         lines.append(txt + "\n")
     if "fig4" in ex:
         lines.append("### Fig. 4: FT, STFT and CWT of a sum of sines, and aliasing\n")
