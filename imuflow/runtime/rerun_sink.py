@@ -30,7 +30,10 @@ and component column the recording has, for the footer it writes when the file i
 then. For the fusion (six time series a batch beside its map and track figures: about 2.9 kB a
 chunk) that was about 60 MB per hour of sensor time at one batch a second (issue 17). A part
 closed every ``PART_CHUNKS`` keeps at most that many rows (about 12 MB for the fusion); the
-parts merge into the same recording (benchmarks/bench_fusion_memory.py)."""
+parts merge into the same recording (benchmarks/bench_fusion_memory.py). What is counted is
+the node's time series (``Node.plot``: one ``send_columns``, one chunk), the bulk of its
+chunks; its other ``log`` calls (text, figures, status documents) go into the open part
+uncounted."""
 
 
 class PartedSave:
@@ -54,7 +57,10 @@ class PartedSave:
         rr.save(str(self.path))
 
     def part_path(self, k: int) -> Path:
-        return self.path if k == 0 else self.path.with_name(f"{self.path.stem}.p{k}{self.path.suffix}")
+        """The path of part ``k`` (0: ``path`` itself)."""
+        if k == 0:
+            return self.path
+        return self.path.with_name(f"{self.path.stem}.p{k}{self.path.suffix}")
 
     def count(self, n: int = 1) -> None:
         """``n`` more chunks logged (one ``send_columns`` call is one); opens the next part
