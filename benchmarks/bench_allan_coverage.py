@@ -49,7 +49,7 @@ def five_terms(duration_s, N=1e-3):
     return {"Q": Q, "N": N, "B": B, "K": K, "R": R}
 
 
-def run(duration_s, name, truth, seeds, base_seed, max_overlap=None):
+def run(duration_s, name, truth, seeds, base_seed, max_overlap=None, strided_exact=True):
     n = int(round(duration_s * FS))
     inside = {t: 0 for t in TERMS if truth.get(t)}
     ratios = {t: [] for t in inside}
@@ -57,7 +57,8 @@ def run(duration_s, name, truth, seeds, base_seed, max_overlap=None):
     t0 = time.perf_counter()
     for s in range(seeds):
         y = noise(n, FS, truth, seed=base_seed + s)
-        res = finish_result(D.oadev(y, FS, max_overlap=max_overlap), ("gyro_x",))
+        res = finish_result(D.oadev(y, FS, max_overlap=max_overlap), ("gyro_x",),
+                            strided_exact=strided_exact)
         ax = res.axes[0]
         for t in inside:
             term = ax.terms[t]
@@ -83,15 +84,18 @@ def main(argv=None):
                    help="added to every seed (other records than the default run's)")
     p.add_argument("--max-overlap", type=int, default=None,
                    help="stride max(1, m / P) above m = P, as `imuflow allan FILE` and the live "
-                   "monitor compute in bounded memory (1024 there; Greenhall's EDF and the "
-                   "asymptotic correlation instead of the exact covariance); default: fully "
-                   "overlapping")
+                   "monitor compute in bounded memory (1024 there); default: fully overlapping")
+    p.add_argument("--greenhall", action="store_true",
+                   help="with --max-overlap: the live monitor's bounds (Greenhall's EDF and "
+                   "the asymptotic correlation), not the exact covariance `imuflow allan FILE` "
+                   "gives a strided estimate")
     args = p.parse_args(argv)
     seeds = 10 if args.quick else args.seeds
     durations = [1200.0] if args.quick else [float(v) for v in args.durations.split(",")]
     sets = args.sets.split(",")
     overlap = ("fully overlapping" if args.max_overlap is None
-               else f"stride m / {args.max_overlap} above m = {args.max_overlap}")
+               else f"stride m / {args.max_overlap} above m = {args.max_overlap}, "
+               + ("Greenhall's EDF" if args.greenhall else "exact covariance"))
     print(f"{seeds} seeds per case, 68.3 % bounds, octave OADEV at {FS:g} Hz ({overlap})")
     print(f"{'record':>8} {'set':6} {'term':4} {'coverage %':>10} {'median est/true':>16} "
           f"{'sd est/true':>12} {'valid':>6}")
@@ -101,7 +105,7 @@ def main(argv=None):
             truth = PAPER_GYRO if name == "paper" else five_terms(dur)
             rows, dt = run(dur, name, truth, seeds,
                            10_000 * (k + 1) + int(dur) % 997 + args.seed_offset,
-                           args.max_overlap)
+                           args.max_overlap, not args.greenhall)
             label = f"{dur / 60:g} min" if dur < 3600 else f"{dur / 3600:g} h"
             for t, cov, med, sd, v in rows:
                 print(f"{label:>8} {name:6} {t:4} {cov:10.0f} {med:16.4f} {sd:12.4f} "

@@ -60,6 +60,30 @@ def test_stream_equals_arrays_with_the_same_overlap_cap():
                                                          abs=1e-300)
 
 
+def test_the_bounded_memory_analysis_has_the_bounds_of_the_fully_overlapping_one():
+    """``imuflow allan FILE`` streams with a stride of m / 1024 above m = 1024; its terms'
+    bounds are those of the fully overlapping estimator, whose coverage is measured
+    (benchmarks/RESULTS.md "Allan bounds coverage"): the exact covariance and the
+    Feldman-Cousins interval, not Greenhall's EDF (with which the 20 min five-term R's
+    bounds covered 56 % of 200 seeds, and 70 % with this)."""
+    from imuflow.allan import deviation as D
+    from imuflow.allan.identify import finish_result
+
+    fs, n = 100.0, 120_000
+    t, g, a = imu(n, fs, 5, gyro=dict(N=1e-3, B=2e-4, K=2e-5, Q=1e-4))
+    streamed = analyse_stream(chunked(t, g, a, 5000), fs)          # max_overlap 1024
+    for j in range(3):
+        full = finish_result(D.oadev(g[:, j], fs), ("gyro_x",)).axes[0].terms
+        mine = streamed.axes[j].terms
+        for name in "QNBK":
+            if not full[name].valid:
+                continue
+            assert mine[name].valid, (j, name)
+            for edge in ("value", "lo", "hi"):
+                assert getattr(mine[name], edge) == pytest.approx(
+                    getattr(full[name], edge), rel=0.01), (j, name, edge)
+
+
 def test_progress_reports_samples_done():
     fs, n = 100.0, 50_000
     t, g, a = imu(n, fs, 2)

@@ -905,16 +905,31 @@ def edf_segmented(dev, alpha):
     return out
 
 
-def _exact_avar_cov(dev, mask):
+STRIDED_EXACT_TERMS = 256
+"""Terms per cluster length (m / stride) from which a strided overlapping estimator is given
+the fully overlapping one's exact covariance: its sum of d_k^2 is a Riemann sum, at step
+stride, of the full one, whose lag covariances are smooth on the scale m (N, B, K, R), so
+the two covariances differ by O((stride / m)^2); white angle Q, nonzero only at the
+breakpoints, is stride times larger in the strided estimate, where (tau >= P / fs) it is
+a negligible share of the Allan variance. ``imuflow allan FILE`` and the live monitor use
+P = 1024."""
+
+
+def _exact_avar_cov(dev, mask, strided=False):
     """``coeffs -> (k, k)`` exact covariance of the Allan variance estimates at the taus of
-    ``mask`` (NaN elsewhere), for a fully overlapping ADEV of one contiguous record; None for
-    any other estimator (strided, segmented, modified, Hadamard, total), which keeps
-    Greenhall's EDF and the asymptotic tau-tau correlation."""
+    ``mask`` (NaN elsewhere), for an overlapping ADEV of one contiguous record, fully
+    overlapping or (``strided``) strided with at least :data:`STRIDED_EXACT_TERMS` terms per
+    cluster length (there the fully overlapping one's); None for any other estimator
+    (coarser strides, segmented, modified, Hadamard, total), which keeps Greenhall's EDF and
+    the asymptotic tau-tau correlation."""
     m = dev.m.astype(np.int64)
     if dev.kind != "oadev" or not mask.any() or int(dev.meta.get("segments", 1)) != 1:
         return None
     full = dev.n_samples + 1 - 2 * m
-    if np.any(dev.stride[mask] != 1) or np.any(dev.n_terms[mask] != full[mask]):
+    stride = np.maximum(np.asarray(dev.stride, dtype=np.int64), 1)
+    fine = (stride == 1) | (strided & (m >= STRIDED_EXACT_TERMS * stride))
+    terms = -(-full // stride)                       # ceil(full / stride): every stride-th
+    if np.any(~fine[mask]) or np.any(np.abs(dev.n_terms[mask] - terms[mask]) > 1):
         return None
     sel = np.flatnonzero(mask & (full >= 1))
     if sel.size < 2:
@@ -930,7 +945,7 @@ def _exact_avar_cov(dev, mask):
 
 def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
                   fit_tau_range=None, terms=TERMS, warnings=None, static=None,
-                  sensor_time_ns=None):
+                  sensor_time_ns=None, strided_exact=False):
     """Bounds and identification for every axis of a deviation.
 
     Parameters
@@ -951,6 +966,12 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
         Findings to carry into the result.
     static : bool, optional
     sensor_time_ns : int, optional
+    strided_exact : bool
+        A strided overlapping estimator (``max_overlap`` P >= :data:`STRIDED_EXACT_TERMS`)
+        of one contiguous record gets the exact covariance and the Feldman-Cousins bounds
+        of the fully overlapping one (an offline analysis: the basis is computed once per
+        record length, about 1 s); False: Greenhall's EDF, as a live monitor whose record
+        grows at every update does.
 
     Returns
     -------
@@ -977,7 +998,7 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
         if key not in memo:
             memo[key] = edf_segmented(dev, alpha)
         return memo[key].copy()
-    avar_cov = _exact_avar_cov(dev, fit_mask)
+    avar_cov = _exact_avar_cov(dev, fit_mask, strided_exact)
     results = []
     for j, name in enumerate(axes):
         sensor = sensor_of(name)

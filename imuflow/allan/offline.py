@@ -163,7 +163,7 @@ def analyse_arrays(t_ns, gyro, accel, fs_hz=None, *, taus="octave", confidence=O
     last_ns = None if t_ns is None or len(t_ns) == 0 else int(np.asarray(t_ns)[-1])
     return finish_result(dev, axes, confidence=confidence, max_rel_error=max_rel_error,
                          fit_tau_range=fit_tau_range, terms=terms, warnings=findings,
-                         static=static, sensor_time_ns=last_ns)
+                         static=static, sensor_time_ns=last_ns, strided_exact=True)
 
 
 def analyse_stream(chunks, fs_hz=None, *, progress=None, max_overlap=1024,
@@ -230,4 +230,4 @@ def analyse_stream(chunks, fs_hz=None, *, progress=None, max_overlap=1024,
                                 "pair"))
     return finish_result(dev, axes, confidence=confidence, max_rel_error=max_rel_error,
                          fit_tau_range=fit_tau_range, terms=terms, warnings=findings,
-                         static=static, sensor_time_ns=last_ns)
+                         static=static, sensor_time_ns=last_ns, strided_exact=True)
