@@ -911,8 +911,8 @@ the fully overlapping one's exact covariance: its sum of d_k^2 is a Riemann sum,
 stride, of the full one, whose lag covariances are smooth on the scale m (N, B, K, R), so
 the two covariances differ by O((stride / m)^2); white angle Q, nonzero only at the
 breakpoints, is stride times larger in the strided estimate, where (tau >= P / fs) it is
-a negligible share of the Allan variance. ``imuflow allan FILE`` and the live monitor use
-P = 1024."""
+a negligible share of the Allan variance. ``imuflow allan FILE`` uses P = 1024 (the live
+monitor too, with Greenhall's EDF: :func:`finish_result` ``strided_exact``)."""
 
 
 def _exact_avar_cov(dev, mask, strided=False):
