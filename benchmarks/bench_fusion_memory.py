@@ -43,15 +43,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from bench_allan import rss_mb      # this process's VmRSS, MB
+
 REPO = Path(__file__).resolve().parents[1]
-
-
-def rss_mb() -> float:
-    """This process's resident set size, MB (VmRSS of /proc/self/status)."""
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return float("nan")
 
 
 def arrow_mb() -> float:
