@@ -8,6 +8,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -262,6 +263,10 @@ def test_a_killed_runner_leaves_no_process_behind(pipeline_run, tmp_path):
         below = _descendants(run.proc.pid)
         nodes = {n["pid"]: nid for nid, n in run.nodes().items()}
         assert set(nodes) <= below and len(below) > len(nodes)   # the nodes and the fork server
+        # each forked node is named after itself in `top` and `ps` (the command service is not)
+        for pid, nid in nodes.items():
+            if nid != "hop2":
+                assert Path(f"/proc/{pid}/comm").read_text().strip() == nid[:15]
         run.proc.kill()
         run.proc.wait(30)
         deadline = time.monotonic() + 60

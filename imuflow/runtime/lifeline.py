@@ -25,11 +25,14 @@ import sys
 import threading
 import time
 
-__all__ = ["end_with_parent", "end_after_orphaned", "exec_ending_with_parent", "ORPHAN_GRACE_S"]
+__all__ = ["end_with_parent", "end_after_orphaned", "exec_ending_with_parent", "name_process",
+           "ORPHAN_GRACE_S"]
 
 ORPHAN_GRACE_S = 20.0   # how long a process may take to stop after its parent is gone, s
 
 _PR_SET_PDEATHSIG = 1
+_PR_SET_NAME = 15
+_NAME_MAX = 15          # bytes of a thread name, the terminating NUL not counted (prctl(2))
 
 
 def end_with_parent(sig: int = signal.SIGTERM) -> bool:
@@ -50,6 +53,23 @@ def end_with_parent(sig: int = signal.SIGTERM) -> bool:
     if os.getppid() != parent or parent == 1:
         os.kill(os.getpid(), sig)
     return True
+
+
+def name_process(name: str) -> bool:
+    """Name this process ``name`` in ``top``, ``ps`` and ``/proc/PID/comm`` (its main thread's
+    name, at most 15 bytes: longer names are cut); True if it was named.
+
+    Every node is a ``python`` process with the fork server's command line; named after its
+    node, ``top`` shows which stage takes the CPU. The command line is left as it is.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    raw = name.encode("utf-8", "replace")[:_NAME_MAX]
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_NAME, ctypes.c_char_p(raw), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
 
 
 def end_after_orphaned(grace_s: float = ORPHAN_GRACE_S, poll_s: float = 0.25) -> threading.Thread:

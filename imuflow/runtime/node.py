@@ -1111,7 +1111,7 @@ class LogStream:
 
 def child_main(config_json: str, log_path: str | None = None) -> None:
     """Entry of a node process started by the runner (forkserver child or subprocess)."""
-    from imuflow.runtime.lifeline import end_after_orphaned, end_with_parent
+    from imuflow.runtime.lifeline import end_after_orphaned, end_with_parent, name_process
 
     end_with_parent()        # stops (SIGTERM: as on Ctrl-C) if its fork server or runner dies
     end_after_orphaned()     # and is ended if that stop takes longer than ORPHAN_GRACE_S
@@ -1123,6 +1123,7 @@ def child_main(config_json: str, log_path: str | None = None) -> None:
         sys.stdout = LogStream(1)
         sys.stderr = LogStream(2)
     config = NodeConfig.from_json(config_json)
+    name_process(config.node)   # `top` and `ps -o comm` show the node, not "python"
     profile_dir = os.environ.get("IMUFLOW_PROFILE_DIR")
     if profile_dir:
         code = _profiled(config, Path(profile_dir) / f"{config.node}.{config.incarnation}.prof")
