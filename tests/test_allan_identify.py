@@ -123,16 +123,15 @@ def test_unified_bounds_do_not_depend_on_where_the_other_terms_were_held(passes,
     c0 = np.array([FACTORS[j] * truth[t] ** 2 for j, t in enumerate(TERMS)])
     A = (m / fs)[:, None] ** POWERS[None, :]
     a = A @ c0
-    idx = np.arange(m.size)
 
-    def cov(c):
+    def cov(c):     # at every tau of m: the fit's taus
         return avar_covariance(m, n + 1 - 2 * m, fs, c)
 
     start = c0 * np.array([1.0, 1.1 ** 2, 1.0, 3.0 ** 2, 1.0])
     cols, j = np.arange(5), TERMS.index("R")
-    at_truth = identify._unified_edges(j, cols, c0, a, A, idx, cov, 1.0, ONE_SIGMA,
+    at_truth = identify._unified_edges(j, cols, c0, a, A, cov, 1.0, ONE_SIGMA,
                                        profile_passes=passes)
-    held = identify._unified_edges(j, cols, start, a, A, idx, cov, 1.0, ONE_SIGMA,
+    held = identify._unified_edges(j, cols, start, a, A, cov, 1.0, ONE_SIGMA,
                                    profile_passes=passes)
     assert at_truth[2] and held[2]
     assert at_truth[0] < c0[j] < at_truth[1]

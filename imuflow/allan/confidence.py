@@ -30,10 +30,13 @@ import math
 from functools import lru_cache
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 __all__ = [
     "ONE_SIGMA",
+    "chi2_ppf",
+    "norm_ppf",
+    "t_ppf",
     "edf_greenhall",
     "edf_totdev",
     "edf_for",
@@ -44,6 +47,32 @@ __all__ = [
     "ALPHA_OF_TERM",
     "unified_interval",
 ]
+
+
+# Quantiles of the chi-square, normal and Student-t laws: the special functions that
+# scipy.stats' ``ppf`` evaluates (chi2: 2 gammaincinv(nu / 2, q); norm: ndtri; t: stdtrit),
+# called directly. The fits ask for thousands of them per update (the live monitor: about
+# 170 per Allan snapshot), and ``stats.<law>.ppf`` spends 0.5 ms a call checking and
+# broadcasting its arguments around a 2 us evaluation.
+
+
+def chi2_ppf(q, nu):
+    """Quantile ``q`` of the chi-square law with ``nu`` degrees of freedom (NaN for nu <= 0,
+    as ``scipy.stats.chi2.ppf``)."""
+    nu = np.asarray(nu, dtype=np.float64)
+    out = 2.0 * special.gammaincinv(np.where(nu > 0, nu, np.nan) / 2.0, q)
+    return float(out) if out.ndim == 0 else out
+
+
+def norm_ppf(q):
+    """Quantile ``q`` of the standard normal law."""
+    return float(special.ndtri(q))
+
+
+def t_ppf(q, dof):
+    """Quantile ``q`` of Student's t law with ``dof`` degrees of freedom."""
+    return float(special.stdtrit(dof, q))
+
 
 ONE_SIGMA = math.erf(1.0 / math.sqrt(2.0))
 """0.6827: the probability inside +-1 sigma of a normal law (the usual 'error bar')."""
@@ -292,8 +321,8 @@ def chi2_interval(dev, edf, confidence=ONE_SIGMA):
     edf = np.broadcast_to(edf, dev.shape)
     good = np.isfinite(edf) & (edf > 0)
     e = np.where(good, edf, 1.0)
-    c_lo = stats.chi2.ppf((1.0 - confidence) / 2.0, e)
-    c_hi = stats.chi2.ppf((1.0 + confidence) / 2.0, e)
+    c_lo = chi2_ppf((1.0 - confidence) / 2.0, e)
+    c_hi = chi2_ppf((1.0 + confidence) / 2.0, e)
     lo = np.sqrt(e / c_hi) * dev
     hi = np.sqrt(e / c_lo) * dev
     lo = np.where(good, lo, np.nan)
@@ -410,7 +439,7 @@ def _unified_belt(confidence):
     b = 0.5 * (lo_b + hi_b)
     # mu = 0: the interval is [-inf, b], one-sided
     x1 = np.concatenate([[-np.inf], lower(b)])
-    x2 = np.concatenate([[stats.norm.ppf(confidence)], b])
+    x2 = np.concatenate([[norm_ppf(confidence)], b])
     return mus, x1, x2
 
 
@@ -439,7 +468,7 @@ def unified_interval(x, confidence=ONE_SIGMA):
     mus, x1, x2 = _unified_belt(float(confidence))
     x = float(x)
     if x > 30.0:
-        z = stats.norm.ppf((1.0 + confidence) / 2.0)
+        z = norm_ppf((1.0 + confidence) / 2.0)
         return x - z, x + z
     ok = np.isfinite(x1)
     # x1 and x2 rise with mu: hi is where x1(mu) = x, lo where x2(mu) = x

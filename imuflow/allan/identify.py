@@ -63,12 +63,12 @@ import math
 from functools import lru_cache
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize
 
-from imuflow.allan.confidence import (ONE_SIGMA, alpha_from_model, chi2_interval, edf_for,
-                                      edf_greenhall, noise_alpha_from_slope,
-                                      unified_interval)
-from imuflow.allan.covariance import avar_covariance
+from imuflow.allan.confidence import (ONE_SIGMA, alpha_from_model, chi2_interval, chi2_ppf,
+                                      edf_for, edf_greenhall, noise_alpha_from_slope, norm_ppf,
+                                      t_ppf, unified_interval)
+from imuflow.allan.covariance import avar_covariance, avar_covariance_basis
 from imuflow.allan.guards import check_model_band, check_taus, finding
 from imuflow.allan.model import FACTORS, POWERS, TERMS, sampled_flicker_psd
 from imuflow.allan.result import AXES, TERM_UNITS, AllanResult, AxisResult, NoiseTerm, sensor_of
@@ -265,15 +265,10 @@ def avar_correlation(m, fs_hz, coeffs, span):
     -------
     rho : ndarray (k, k)
     """
-    m = np.asarray(m, dtype=np.float64)
-    tau0 = 1.0 / fs_hz
-    fmin = 1e-3 / (m.max() * tau0)
-    f = np.geomspace(fmin, 0.5 * fs_hz, 6000)
+    f, sqrt_f, h2 = _correlation_kernel(tuple(np.asarray(m, dtype=np.float64).tolist()),
+                                        float(fs_hz))
     g = np.asarray(coeffs, dtype=np.float64) @ _psd_terms(f, fs_hz)
-    x = np.pi * f[None, :] * m[:, None] * tau0
-    s4 = np.where(x > 12 * np.pi, 0.375, np.sin(x) ** 4)
-    h2 = 2.0 * s4 / (m[:, None] * np.sin(np.pi * f * tau0)[None, :]) ** 2
-    w = h2 * (g * np.sqrt(f))[None, :]  # f from d(ln f); split between the two factors
+    w = h2 * (g * sqrt_f)[None, :]  # f from d(ln f); split between the two factors
     integ = w @ w.T
     d = np.sqrt(np.diag(integ))
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -283,6 +278,24 @@ def avar_correlation(m, fs_hz, coeffs, span):
     rho[~np.isfinite(rho)] = 0.0
     np.fill_diagonal(rho, 1.0)
     return rho
+
+
+@lru_cache(maxsize=64)
+def _correlation_kernel(m, fs_hz):
+    """The grid f (6000 points, log-spaced), sqrt(f) and |H_m(f)|^2 (k, 6000) of
+    :func:`avar_correlation` for the averaging factors ``m`` (tuple), cached (read-only): they
+    do not depend on the model, which every refit of a record changes."""
+    m = np.asarray(m, dtype=np.float64)
+    tau0 = 1.0 / fs_hz
+    f = np.geomspace(1e-3 / (m.max() * tau0), 0.5 * fs_hz, 6000)
+    x = np.pi * f[None, :] * m[:, None] * tau0
+    s4 = np.where(x > 12 * np.pi, 0.375, np.sin(x) ** 4)
+    h2 = 2.0 * s4 / (m[:, None] * np.sin(np.pi * f * tau0)[None, :]) ** 2
+    for a in (f, h2):
+        a.setflags(write=False)
+    sqrt_f = np.sqrt(f)
+    sqrt_f.setflags(write=False)
+    return f, sqrt_f, h2
 
 
 @lru_cache(maxsize=64)
@@ -381,7 +394,7 @@ def _sandwich(A, sd, Sigma, cols):
     return B @ Sigma @ B.T, B
 
 
-def _unified_edges(j, cols, c, a, A, idx, avar_cov, scale, confidence, iterations=20,
+def _unified_edges(j, cols, c, a, A, cov_idx, scale, confidence, iterations=20,
                    profile_passes=10):
     """Feldman-Cousins interval (lo, hi) of coefficient ``j`` with the scatter of the
     estimates taken where the coefficient is at each end (Neyman: a value's acceptance
@@ -397,13 +410,14 @@ def _unified_edges(j, cols, c, a, A, idx, avar_cov, scale, confidence, iteration
     covariance of a trial ramp on top of a random walk that had taken part of the ramp
     already: the 7 h five-term R's bounds covered 78 % of 200 seeds, 73 % profiled
     (benchmarks/RESULTS.md "Allan bounds coverage"). The estimate at each trial is the WLS
-    fit with columns ``cols`` and the weights and covariance of that model. Returns (lo, hi,
-    converged)."""
+    fit with columns ``cols`` and the weights and covariance of that model (``cov_idx(c)``:
+    the exact covariance of the fitted taus' estimates for the coefficients ``c``, times
+    ``scale``). Returns (lo, hi, converged)."""
     pos = int(np.flatnonzero(cols == j)[0])
     others = cols[cols != j]
 
     def cov_at(c_t):
-        S_t = avar_cov(c_t)[np.ix_(idx, idx)] * scale
+        S_t = cov_idx(c_t) * scale
         d = np.diag(S_t)
         if not (np.all(np.isfinite(S_t)) and np.all(d > 0)):
             return None
@@ -494,7 +508,9 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
     avar_cov : callable, optional
         ``avar_cov(coeffs) -> (k, k)`` covariance of the Allan variance estimates at every
         tau of ``taus`` for the model ``coeffs`` (the exact finite-record covariance of a
-        mixture, :func:`imuflow.allan.covariance.avar_covariance`). When given it sets the
+        mixture, :func:`imuflow.allan.covariance.avar_covariance`; an object with
+        ``block(idx)``, as :class:`ExactAvarCov`, gives the fitted taus' rows and columns
+        directly). When given it sets the
         weights (instead of Greenhall's EDF of the dominant term) and the tau-tau covariance
         of the bounds, whatever ``correlated``, and every term's bounds are the
         Feldman-Cousins interval of its coefficient with the scatter at each end.
@@ -532,6 +548,10 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         return empty("fewer than two usable taus")
     idx = np.flatnonzero(use)
     tu, a = taus[idx], dev[idx] ** 2
+    cov_idx = None          # coeffs -> the exact covariance at the fitted taus
+    if avar_cov is not None:
+        block = getattr(avar_cov, "block", None)
+        cov_idx = block(idx) if block is not None else (lambda cc: avar_cov(cc)[np.ix_(idx, idx)])
     A_all = tu[:, None] ** POWERS[None, :]
     A = A_all.copy()
     A[:, ~free] = 0.0
@@ -545,8 +565,8 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         model = A @ c
         if not np.any(model > 0):
             return empty("the fit found no noise (constant signal?)")
-        if avar_cov is not None:
-            var = np.diag(avar_cov(c))[idx]
+        if cov_idx is not None:
+            var = np.diag(cov_idx(c))
             if np.all(np.isfinite(var) & (var > 0)):
                 sd = np.sqrt(var)
                 continue
@@ -570,7 +590,7 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
     if avar_cov is not None:
         # the exact covariance of the estimates for the fitted mixture (the weights sd of
         # the fit stay those it was made with: the sandwich needs them)
-        S_fit = avar_cov(c)[np.ix_(idx, idx)]
+        S_fit = cov_idx(c)
         if np.all(np.isfinite(S_fit)) and np.all(np.diag(S_fit) > 0):
             Sigma = S_fit
             exact = True
@@ -592,7 +612,7 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         # the covariance is known (exact for the fitted model), not estimated: the bounds
         # take it as it is (scipy's absolute_sigma), widened by the reduced chi-square only
         # where the model misses the data beyond their scatter (chi2 above its 95 % point)
-        if dof > 0 and chi2 > stats.chi2.ppf(0.95, dof):
+        if dof > 0 and chi2 > chi2_ppf(0.95, dof):
             birge = chi2 / dof
     elif dof > 0:
         # the asymptotic covariance scaled by the reduced chi-square (Birge ratio; as
@@ -606,7 +626,7 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
         # a covariance scaled by an estimated chi2 / dof has Student-t, not normal, tails
         # with dof degrees of freedom: the bounds at the two-sided level take t's quantile
         qt = (1.0 + confidence) / 2.0
-        birge *= (stats.t.ppf(qt, dof) / stats.norm.ppf(qt)) ** 2
+        birge *= (t_ppf(qt, dof) / norm_ppf(qt)) ** 2
     Sigma_b = Sigma * birge
     cov = np.full((5, 5), np.nan)
     if active.size:
@@ -640,8 +660,7 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
             tmin, tmax = float(tu[where[0]]), float(tu[where[-1]])
         f = FACTORS[j]
         if c[j] > 0 and exact:
-            c_lo, c_hi, ok = _unified_edges(j, active, c, a, A_all, idx, avar_cov, birge,
-                                            confidence)
+            c_lo, c_hi, ok = _unified_edges(j, active, c, a, A_all, cov_idx, birge, confidence)
             if not ok:
                 note = (note + "; " if note else "") + "poorly determined"
             out[t] = NoiseTerm(t, math.sqrt(c[j] / f), math.sqrt(c_lo / f),
@@ -652,12 +671,12 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
             if not math.isfinite(nu):
                 c_lo = c_hi = c[j]
             elif nu >= 2.0:
-                c_lo = nu * c[j] / stats.chi2.ppf(hi_q, nu)
-                c_hi = nu * c[j] / stats.chi2.ppf(lo_q, nu)
+                c_lo = nu * c[j] / chi2_ppf(hi_q, nu)
+                c_hi = nu * c[j] / chi2_ppf(lo_q, nu)
             else:
                 # poorly determined: the chi-square law with nu < 2 is all tail; use the
                 # normal interval, clipped at zero
-                zz = stats.norm.ppf(hi_q) * math.sqrt(var)
+                zz = norm_ppf(hi_q) * math.sqrt(var)
                 c_lo, c_hi = max(0.0, c[j] - zz), c[j] + zz
                 note = (note + "; " if note else "") + "poorly determined"
             out[t] = NoiseTerm(t, math.sqrt(c[j] / f), math.sqrt(c_lo / f),
@@ -668,8 +687,7 @@ def fit_nnls(taus, dev, edf, *, m=None, fs_hz=None, n_samples=None, order=2, sen
             # though the same data decided "not detected" (no flip-flopping, FC section II)
             cols = np.union1d(active, [j]).astype(int)
             if exact:
-                low, up, _ = _unified_edges(j, cols, c, a, A_all, idx, avar_cov, birge,
-                                            confidence)
+                low, up, _ = _unified_edges(j, cols, c, a, A_all, cov_idx, birge, confidence)
             else:
                 V, B = _sandwich(A_all, sd, Sigma_b, cols)
                 pos = int(np.flatnonzero(cols == j)[0])
@@ -811,7 +829,7 @@ def _widen(term, spread, confidence):
     rms, i.e. one sigma: scaled to the two-sided ``confidence`` by the normal quantile)."""
     if not spread > 0:
         return term
-    zs = stats.norm.ppf((1.0 + confidence) / 2.0) * spread
+    zs = norm_ppf((1.0 + confidence) / 2.0) * spread
     if not term.valid:
         # not detected: [0, hi] is the profile upper limit of the model that keeps the term
         # (fit_nnls), i.e. of the candidate that the spread would add: nothing to widen
@@ -934,13 +952,44 @@ def _exact_avar_cov(dev, mask, strided=False):
     sel = np.flatnonzero(mask & (full >= 1))
     if sel.size < 2:
         return None
-    k = m.size
+    return ExactAvarCov(avar_covariance_basis(m[sel], full[sel], dev.fs_hz), sel, m.size)
 
-    def cov(coeffs):
-        out = np.full((k, k), np.nan)
-        out[np.ix_(sel, sel)] = avar_covariance(m[sel], full[sel], dev.fs_hz, coeffs)
+
+class ExactAvarCov:
+    """``coeffs -> (k, k)`` covariance of the Allan variance estimates at the taus ``sel``
+    of ``k``, NaN elsewhere: the quadratic form sum_ab C_a C_b S^(ab) of the exact basis
+    ``basis`` (5, 5, n, n) of :func:`imuflow.allan.covariance.avar_covariance` (the same
+    values, without rebuilding its cache key at every call). :meth:`block` gives a callable
+    for the rows and columns of some taus only, as the fits ask for it many times."""
+
+    def __init__(self, basis, sel, k):
+        self.sel, self.k = np.asarray(sel), int(k)
+        n = self.sel.size
+        self._flat = np.asarray(basis).reshape(25, n * n)
+
+    def __call__(self, coeffs):
+        n = self.sel.size
+        c = np.asarray(coeffs, dtype=np.float64)
+        out = np.full((self.k, self.k), np.nan)
+        out[np.ix_(self.sel, self.sel)] = (np.outer(c, c).ravel() @ self._flat).reshape(n, n)
         return out
-    return cov
+
+    def block(self, idx):
+        """``coeffs -> (len(idx), len(idx))``: the covariance at the taus ``idx`` (NaN
+        where one of them has no exact covariance)."""
+        idx = np.asarray(idx)
+        where = np.searchsorted(self.sel, idx)
+        inside = (where < self.sel.size) & (self.sel[np.minimum(where, self.sel.size - 1)] == idx)
+        if not inside.all():
+            nan = np.full((idx.size, idx.size), np.nan)
+            return lambda coeffs: nan.copy()
+        n = self.sel.size
+        sub = self._flat.reshape(25, n, n)[:, where][:, :, where].reshape(25, -1)
+
+        def cov(coeffs):
+            c = np.asarray(coeffs, dtype=np.float64)
+            return (np.outer(c, c).ravel() @ sub).reshape(idx.size, idx.size)
+        return cov
 
 
 def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
@@ -1044,7 +1093,7 @@ def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,
         # with a positive coefficient); a named drift is a claim about the record: the ramp
         # must also pass the likelihood-ratio test at 95 % (chi2 rise 3.84 without it)
         rise_r = info.get("selection", {}).get("chi2_rise_without", {}).get("R", math.inf)
-        if r.valid and r.value > 0 and not named and rise_r >= stats.chi2.ppf(0.95, 1):
+        if r.valid and r.value > 0 and not named and rise_r >= chi2_ppf(0.95, 1):
             # a rate ramp in a static record is a drift (temperature, warm-up), not noise
             per_h, unit = (r.value * 3600.0 * 3600.0 / DEG, "deg/h") if sensor == "gyro" \
                 else (r.value * 3600.0, "m/s^2")
