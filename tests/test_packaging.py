@@ -87,7 +87,10 @@ def test_a_pipeline_of_built_in_services_runs(installed):
 
 
 def test_the_experiment_runs(installed):
-    r = imuflow(installed, "experiment", "paper", "--seeds", "1", "--variants", "paper/A,paper/B",
+    """The experiment from the wheel: its prior model and chains are package data. One flight
+    (paper/B: the Allan prior's variant; paper/A would add the GNSS and heading diagnostics'
+    flights, which read nothing more from the package)."""
+    r = imuflow(installed, "experiment", "paper", "--seeds", "1", "--variants", "paper/B",
                 "--no-paper-figures", "--workers", "1", "--quiet", "--out", "exp")
     assert r.returncode == 0, r.stdout + r.stderr
     assert "paper/B" in (installed[1] / "exp" / "EXPERIMENT.md").read_text()
