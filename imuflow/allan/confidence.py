@@ -152,16 +152,26 @@ def _sz(t, F, alpha, d):
 
 
 def _basic_sum(J, M, S, F, alpha, d):
-    """Greenhall eq. (10)."""
-    J = int(J)
-    first = _sz(0.0, F, alpha, d) ** 2
-    second = (1.0 - J / M) * _sz(J / S, F, alpha, d) ** 2
+    """Greenhall eq. (10): sz(0)^2 + (1 - J/M) sz(J/S)^2 + sum_{j<J} 2 (1 - j/M) sz(j/S)^2,
+    evaluated as P - Q / M with the parts P, Q that do not depend on M (cached: a growing
+    record, as the live monitor's, changes M at every update and nothing else)."""
+    p, q = _basic_sum_parts(int(J), S, F, int(alpha), int(d))
+    return p - q / M
+
+
+@lru_cache(maxsize=4096)
+def _basic_sum_parts(J, S, F, alpha, d):
+    """(P, Q) of :func:`_basic_sum`: P = sz(0)^2 + sz(J/S)^2 + 2 sum_{j<J} sz(j/S)^2,
+    Q = J sz(J/S)^2 + 2 sum_{j<J} j sz(j/S)^2."""
+    first = float(_sz(0.0, F, alpha, d)) ** 2
+    last = float(_sz(J / S, F, alpha, d)) ** 2
     if J > 1:
         j = np.arange(1, J, dtype=np.float64)
-        third = np.sum(2.0 * (1.0 - j / M) * _sz(j / S, F, alpha, d) ** 2)
+        z2 = _sz(j / S, F, alpha, d) ** 2
+        inner, inner_j = float(np.sum(z2)), float(np.sum(j * z2))
     else:
-        third = 0.0
-    return float(first + second + third)
+        inner = inner_j = 0.0
+    return first + last + 2.0 * inner, J * last + 2.0 * inner_j
 
 
 def _edf_wpm_simple(N, m):
