@@ -26,10 +26,12 @@ demo: $(STAMP)
 
 # four pytest workers (pytest-xdist), a test file to a worker, the longest files first
 # (tests/conftest.py): most tests wait on processes they pace in real time (two workers
-# kept 0.85 of the 2 cores busy on average), so four files at a time; TEST_WORKERS=0: one
+# kept 0.85 of the 2 cores busy on average), so four files at a time; TEST_WORKERS=0: one.
+# --no-loadscope-reorder: xdist hands out files in the collection's order (longest first)
+# instead of by their number of tests, which sent the long files of few tests out last
 TEST_WORKERS ?= 4
 test: $(STAMP)
-	$(BIN)/python -m pytest -q $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
+	$(BIN)/python -m pytest -q $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder)
 
 schemas: $(STAMP)
 	$(BIN)/python -m grpc_tools.protoc -I schemas --python_out=. --pyi_out=. schemas/imuflow/v1/*.proto

@@ -176,16 +176,19 @@ def rrd_rows(path: Path) -> dict[str, int]:
 
 # The test files that take longest (minutes: pipelines paced in real time, rendered screenshots,
 # several hosts in network namespaces), measured with --durations on this 2-core machine. They
-# are collected first, so that the workers of `make test` (pytest-xdist, a file to a worker)
-# start them first and end together, rather than one worker finishing a long file alone while
-# the others are idle (longest-processing-time-first scheduling). Order only: every test runs.
-LONGEST_FIRST = (   # 25 Dec 2026, 4 workers at load 9: file totals 360 s down to 66 s
-    "test_screenshots.py", "test_experiment.py", "test_cli_files.py", "test_runtime.py",
-    "test_packaging.py", "test_fusion_services.py", "test_source_mavlink.py", "test_fleet.py",
-    "test_cli_mistakes.py", "test_formats.py", "test_watchdog.py", "test_link.py",
-    "test_mavlink_live_pipeline.py", "test_offline_cli.py", "test_split_runs.py",
-    "test_deploy.py", "test_mcap_replay.py", "test_ulog_highrate_pipeline.py",
-    "test_recorder_faults.py", "test_px4_pipeline.py", "test_stage_allan_monitor.py",
+# are collected first, so that the workers of `make test` (pytest-xdist, a file to a worker,
+# `--no-loadscope-reorder`: files in this order, not by their number of tests) start them
+# first and end together, rather than one worker finishing a long file alone while the
+# others are idle (longest-processing-time-first scheduling). Order only: every test runs.
+LONGEST_FIRST = (   # 25 Dec 2026, file wall totals at 4 workers, 339 s down to 37 s
+    "test_screenshots.py", "test_link.py", "test_fusion_services.py", "test_packaging.py",
+    "test_experiment.py", "test_stage_allan_monitor.py", "test_source_mavlink.py",
+    "test_fleet.py", "test_cli_files.py", "test_runtime.py", "test_cli_mistakes.py",
+    "test_mavlink_live_pipeline.py", "test_watchdog.py", "test_formats.py",
+    "test_mcap_replay.py", "test_allan_streaming.py", "test_offline_cli.py", "test_deploy.py",
+    "test_emulator.py", "test_foxglove.py", "test_dsp_services.py", "test_allan_identify.py",
+    "test_ekf.py", "test_cli_allan.py", "test_recorder_faults.py", "test_fusion_memory.py",
+    "test_split_runs.py", "test_ulog_highrate_pipeline.py", "test_px4_pipeline.py",
 )
 
 
