@@ -28,10 +28,14 @@ demo: $(STAMP)
 # (tests/conftest.py): most tests wait on processes they pace in real time (two workers
 # kept 0.85 of the 2 cores busy on average), so four files at a time; TEST_WORKERS=0: one.
 # --no-loadscope-reorder: xdist hands out files in the collection's order (longest first)
-# instead of by their number of tests, which sent the long files of few tests out last
+# instead of by their number of tests, which sent the long files of few tests out last.
+# PYTHONDONTWRITEBYTECODE emptied: byte code is written to __pycache__ (ignored by git), as
+# Python does by default; where the environment turns that off, each of the suite's ~600
+# Python processes compiled imuflow's sources again (0.45 CPU s for `imuflow check`) and
+# each worker rewrote every test module's asserts (11 CPU s a worker)
 TEST_WORKERS ?= 4
 test: $(STAMP)
-	$(BIN)/python -m pytest -q $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder)
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -q $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder)
 
 schemas: $(STAMP)
 	$(BIN)/python -m grpc_tools.protoc -I schemas --python_out=. --pyi_out=. schemas/imuflow/v1/*.proto
