@@ -17,6 +17,7 @@ $(STAMP): pyproject.toml requirements.lock
 	    apt-get update -qq && apt-get install -y -qq mesa-vulkan-drivers; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --disable-pip-version-check -c requirements.lock -e '.[test]'
+	$(BIN)/python -m imuflow.cli.warmup   # numba's kernels compiled into their cache once, here
 	@touch $(STAMP)
 
 setup: $(STAMP)
