@@ -68,7 +68,7 @@ from scipy import optimize
 from imuflow.allan.confidence import (ONE_SIGMA, alpha_from_model, chi2_interval, chi2_ppf,
                                       edf_for, edf_greenhall, noise_alpha_from_slope, norm_ppf,
                                       t_ppf, unified_interval)
-from imuflow.allan.covariance import avar_covariance, avar_covariance_basis
+from imuflow.allan.covariance import avar_covariance_basis
 from imuflow.allan.guards import check_model_band, check_taus, finding
 from imuflow.allan.model import FACTORS, POWERS, TERMS, sampled_flicker_psd
 from imuflow.allan.result import AXES, TERM_UNITS, AllanResult, AxisResult, NoiseTerm, sensor_of
