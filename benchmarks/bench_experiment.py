@@ -35,7 +35,7 @@ def main():
     n = len(seeds) * len(variants)
     print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at start")
     t0 = time.perf_counter()
-    R._warm_up()
+    R.warm_up_flight()
     print(f"warm-up (numba kernels from cache or compiled): {time.perf_counter() - t0:.1f} s")
     modes = [None] + ([1] if args.serial else [])
     for w in modes:

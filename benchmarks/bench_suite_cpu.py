@@ -62,7 +62,8 @@ def kind_of(comm: str, cmd: str, parent_comm: str) -> str:
     words = cmd.split()
     if "exec(eval(sys.stdin" in cmd or "execnet" in cmd:
         return "pytest worker (in-process tests)"
-    if comm == "imuflow-fork" or "multiprocessing.forkserver" in cmd and parent_comm != "imuflow-fork":
+    forkserver_cmd = "multiprocessing.forkserver" in cmd
+    if comm == "imuflow-fork" or (forkserver_cmd and parent_comm != "imuflow-fork"):
         return "fork server"
     if parent_comm == "imuflow-fork":
         return "node " + comm

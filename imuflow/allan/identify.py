@@ -280,17 +280,24 @@ def avar_correlation(m, fs_hz, coeffs, span):
     return rho
 
 
-@lru_cache(maxsize=64)
-def _correlation_kernel(m, fs_hz):
-    """The grid f (6000 points, log-spaced), sqrt(f) and |H_m(f)|^2 (k, 6000) of
-    :func:`avar_correlation` for the averaging factors ``m`` (tuple), cached (read-only): they
-    do not depend on the model, which every refit of a record changes."""
+def _allan_transfer(m, fs_hz, n_freq):
+    """Log-spaced frequencies f (``n_freq``, from 1e-3 / (max m tau0) to fs / 2) and the
+    discrete Allan transfer function |H_m(f)|^2 = 2 sin^4(pi f m tau0) / (m sin(pi f tau0))^2
+    (k, n_freq), sin^4 replaced by its mean 3/8 beyond 12 periods."""
     m = np.asarray(m, dtype=np.float64)
     tau0 = 1.0 / fs_hz
-    f = np.geomspace(1e-3 / (m.max() * tau0), 0.5 * fs_hz, 6000)
+    f = np.geomspace(1e-3 / (m.max() * tau0), 0.5 * fs_hz, n_freq)
     x = np.pi * f[None, :] * m[:, None] * tau0
     s4 = np.where(x > 12 * np.pi, 0.375, np.sin(x) ** 4)
-    h2 = 2.0 * s4 / (m[:, None] * np.sin(np.pi * f * tau0)[None, :]) ** 2
+    return f, 2.0 * s4 / (m[:, None] * np.sin(np.pi * f * tau0)[None, :]) ** 2
+
+
+@lru_cache(maxsize=64)
+def _correlation_kernel(m, fs_hz):
+    """The grid f (6000 points), sqrt(f) and |H_m(f)|^2 (k, 6000) of :func:`avar_correlation`
+    for the averaging factors ``m`` (tuple), cached (read-only): they do not depend on the
+    model, which every refit of a record changes."""
+    f, h2 = _allan_transfer(m, fs_hz, 6000)
     for a in (f, h2):
         a.setflags(write=False)
     sqrt_f = np.sqrt(f)
@@ -303,12 +310,7 @@ def _allan_kernels(m, fs_hz):
     """Frequencies (log-spaced) and the quadrature weights of int |H_m|^2 G df and
     int |H_m|^4 G^2 df for the averaging factors ``m`` (tuple), cached: the same grid serves
     every refit of a record."""
-    m = np.asarray(m, dtype=np.float64)
-    tau0 = 1.0 / fs_hz
-    f = np.geomspace(1e-3 / (m.max() * tau0), 0.5 * fs_hz, 3000)
-    x = np.pi * f[None, :] * m[:, None] * tau0
-    s4 = np.where(x > 12 * np.pi, 0.375, np.sin(x) ** 4)
-    h2 = 2.0 * s4 / (m[:, None] * np.sin(np.pi * f * tau0)[None, :]) ** 2
+    f, h2 = _allan_transfer(m, fs_hz, 3000)
     lf = np.log(f)
     w = np.empty_like(lf)                              # trapezoid weights in ln f
     d = np.diff(lf)
@@ -967,11 +969,15 @@ class ExactAvarCov:
         n = self.sel.size
         self._flat = np.asarray(basis).reshape(25, n * n)
 
-    def __call__(self, coeffs):
-        n = self.sel.size
+    @staticmethod
+    def _form(flat, coeffs, n):
+        """sum_ab C_a C_b S^(ab) of a flattened basis (25, n * n), as (n, n)."""
         c = np.asarray(coeffs, dtype=np.float64)
+        return (np.outer(c, c).ravel() @ flat).reshape(n, n)
+
+    def __call__(self, coeffs):
         out = np.full((self.k, self.k), np.nan)
-        out[np.ix_(self.sel, self.sel)] = (np.outer(c, c).ravel() @ self._flat).reshape(n, n)
+        out[np.ix_(self.sel, self.sel)] = self._form(self._flat, coeffs, self.sel.size)
         return out
 
     def block(self, idx):
@@ -985,11 +991,7 @@ class ExactAvarCov:
             return lambda coeffs: nan.copy()
         n = self.sel.size
         sub = self._flat.reshape(25, n, n)[:, where][:, :, where].reshape(25, -1)
-
-        def cov(coeffs):
-            c = np.asarray(coeffs, dtype=np.float64)
-            return (np.outer(c, c).ravel() @ sub).reshape(idx.size, idx.size)
-        return cov
+        return lambda coeffs: self._form(sub, coeffs, idx.size)
 
 
 def finish_result(dev, axes=AXES, *, confidence=ONE_SIGMA, max_rel_error=0.25,

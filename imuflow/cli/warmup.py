@@ -26,13 +26,13 @@ import numpy as np
 def warm_up() -> list[str]:
     """Run every kernel once; the names of the steps run."""
     from imuflow.allan.offline import analyse_arrays
-    from imuflow.experiment.runner import _warm_up
+    from imuflow.experiment.runner import warm_up_flight
     from imuflow.imu import ImuSamples
     from imuflow.stages import AllanMonitor, harness
 
     logging.getLogger("imuflow.ins.ekf").setLevel(logging.ERROR)   # its "aligned" event
     steps = []
-    _warm_up()          # the experiment's flight: simulator, prefilter, de-noiser, INS, filter
+    warm_up_flight()    # the experiment's flight: simulator, prefilter, de-noiser, INS, filter
     steps.append("flight")
     rng = np.random.default_rng(0)
     n, fs = 3000, 100.0

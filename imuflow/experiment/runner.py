@@ -166,7 +166,7 @@ def run_seed(seed: int, variants, *, duration_s=None, keep_series=True, free=Tru
 
 # --- many seeds -------------------------------------------------------------------------------
 
-def _warm_up():
+def warm_up_flight():
     """Compile (or load from the numba cache) every kernel of a flight once, before forking,
     so that the workers inherit them instead of compiling each its own."""
     run_seed(0, [Variant("paper", "B")], duration_s=3.0, keep_series=False, free=False)
@@ -217,7 +217,7 @@ def run_experiment(seeds, variants=DEFAULT_VARIANTS, *, workers=None, duration_s
     else:
         import multiprocessing as mp
 
-        _warm_up()      # numba kernels compiled (or loaded) once, inherited by the workers
+        warm_up_flight()      # numba kernels compiled (or loaded) once, inherited by the workers
         ctx = mp.get_context("fork")
         with ctx.Pool(workers) as pool:
             for r in pool.imap_unordered(_task, tasks):
